@@ -1,0 +1,176 @@
+"""The ``dmfftc`` command line: ``list``, ``run``, ``reproduce``.
+
+Errors in the input print one line (``dmfftc: error: ...``) and exit with code 2;
+outputs are written to a temporary folder and moved into place only when
+complete, so a failed command leaves nothing half-written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import sys
+import tempfile
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from dmfftc.errors import DmfftcError
+
+__all__ = ["main"]
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got '{text}'") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {v}")
+    return v
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number > 0, got '{text}'") from None
+    if not (v > 0 and v != float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return v
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="dmfftc",
+        description="Discrete model-free fault-tolerant tracking control of redundant manipulators.",
+    )
+    sub = p.add_subparsers(dest="command", required=True)
+    sub.add_parser("list", help="list scenarios, solvers, estimators and robots")
+
+    run = sub.add_parser("run", help="run one scenario (a name or a .toml file)")
+    run.add_argument("scenario", help="scenario name (see 'dmfftc list') or path of a .toml file")
+    run.add_argument("--solver", help="QP solver (overrides the scenario's)")
+    run.add_argument("--iterations", type=_positive_int, help="lvi iterations per step")
+    run.add_argument("--estimator", help="Jacobian estimator: ds1 or ds2")
+    run.add_argument("--duration", type=_positive_float, help="task duration [s]")
+    run.add_argument("--json", action="store_true", help="print one JSON object")
+    run.add_argument("--out", type=Path, help="save the time series, summary and figures here")
+
+    rep = sub.add_parser("reproduce", help="run every paper scenario and write a report")
+    rep.add_argument("--out", type=Path, default=Path("dmfftc-report"),
+                     help="report folder (default: ./dmfftc-report)")
+    rep.add_argument("--iterations", type=_positive_int, default=50,
+                     help="lvi iterations per step (default: 50)")
+    rep.add_argument("--no-figures", action="store_true", help="skip the figures")
+    return p
+
+
+def _atomic_dir(target: Path, write: Callable[[Path], None]) -> None:
+    """Call ``write(tmp)`` and move what it wrote into ``target`` only if it succeeded."""
+    target = target.resolve()
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
+    try:
+        write(tmp)
+        target.mkdir(exist_ok=True)
+        for item in sorted(tmp.rglob("*")):
+            dest = target / item.relative_to(tmp)
+            if item.is_dir():
+                dest.mkdir(exist_ok=True)
+            else:
+                os.replace(item, dest)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _cmd_list() -> int:
+    from dmfftc.estimator import available_estimators
+    from dmfftc.robot import available_robots
+    from dmfftc.scenario import SCENARIOS
+    from dmfftc.solver import available_solvers
+
+    print("scenarios:")
+    for name, make in SCENARIOS.items():
+        print(f"  {name:10s} {make().description}")
+    print("solvers:    " + ", ".join(available_solvers()))
+    print("estimators: " + ", ".join(available_estimators()))
+    print("robots:     " + ", ".join(available_robots()))
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from dmfftc.estimator import available_estimators
+    from dmfftc.result import _jsonable
+    from dmfftc.scenario import load_scenario
+    from dmfftc.simulation import simulate
+    from dmfftc.solver import make_solver
+
+    config = load_scenario(args.scenario).with_overrides(
+        solver=args.solver, iterations=args.iterations, estimator=args.estimator,
+        duration=args.duration)
+    # fail on unknown names before the run, not after it
+    make_solver(config.controller.solver, **config.controller.solver_options())
+    if config.estimator.kind not in available_estimators():
+        from dmfftc.estimator import make_estimator
+
+        make_estimator(config.estimator.kind, config.dt)
+    result = simulate(config)
+    if args.out is not None:
+        def write(tmp: Path) -> None:
+            result.save(tmp)
+            result.plot(tmp)
+
+        _atomic_dir(args.out, write)
+    if args.json:
+        print(json.dumps(_jsonable(result.to_dict())))
+    else:
+        print(result.summary())
+        if args.out is not None:
+            print(f"  saved to {args.out}")
+    return 0
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from dmfftc.report import Row, reproduce, write_report
+
+    def progress(row: Row) -> None:
+        print(f"  {row.scenario:8s} {row.solver:8s} RMSE {row.rmse_mm:.2g} mm "
+              f"(paper {row.paper_rmse_mm if row.paper_rmse_mm is not None else '–'}), "
+              f"max {row.max_error_mm:.2g} mm, loop {row.loop_seconds:.2f} s", flush=True)
+
+    out: Path = args.out
+
+    def write(tmp: Path) -> None:
+        rows = reproduce(tmp, lvi_iterations=args.iterations, figures=not args.no_figures,
+                         progress=progress)
+        write_report(rows, tmp, args.iterations)
+        failed = [f"{r.scenario} ({r.solver})" for r in rows if r.passed is False]
+        print("all scenarios meet their target" if not failed
+              else "not meeting the target: " + ", ".join(failed))
+
+    _atomic_dir(out, write)
+    print(f"report: {out / 'report.md'}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``dmfftc`` command."""
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "list":
+            return _cmd_list()
+        if args.command == "run":
+            return _cmd_run(args)
+        return _cmd_reproduce(args)
+    except DmfftcError as exc:
+        print(f"dmfftc: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("dmfftc: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,199 @@
+"""The DMFFTC controller: QP2 of Sec. III on a Jacobian learned online (Sec. IV).
+
+At each control instant k the controller receives a :class:`~dmfftc.plant.Measurement`
+(joint angles ``θ_k`` and end-effector position ``r_{e,k}``: nothing else), updates
+its Jacobian estimate, and solves
+
+.. math::
+
+    \\min_{\\dot\\theta} \\tfrac12 \\dot\\theta^T\\dot\\theta \\quad\\text{s.t.}\\quad
+    \\underbrace{\\begin{bmatrix} \\hat J \\\\ A \\end{bmatrix}}_{C} \\dot\\theta =
+    \\underbrace{\\begin{bmatrix} \\dot r_d + \\mu_1 (r_d - r_e) \\\\ 0 \\end{bmatrix}}_{d},
+    \\quad \\xi^- \\le \\dot\\theta \\le \\xi^+
+
+(Eqs. (12)–(20)), with the joint-limit conversion of Eq. (17),
+``ξ⁻ = max(β(θ⁻ − θ), θ̇⁻)``, ``ξ⁺ = min(β(θ⁺ − θ), θ̇⁺)``. The fault matrix ``A``
+(Eq. (7)) has one unit row per joint known to be locked; a joint known to be
+degraded has its ``ξ±`` tightened to ``±speed_limit`` (Sec. VI-F).
+
+Safety: a non-finite measurement is rejected (the command is zero and the
+estimator restarts its differences at the next good sample); a command is never
+non-finite; joints known to be locked are commanded exactly zero.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from dmfftc.errors import ConfigError, InfeasibleError
+from dmfftc.estimator.base import Estimator
+from dmfftc.plant.base import Measurement
+from dmfftc.solver.base import Solver
+
+__all__ = ["DMFFTCController", "assemble_qp"]
+
+
+@njit(cache=True)
+def assemble_qp(J, free_rows, locked, r_d, rd_dot, r_e, theta, mu1, beta, theta_lo, theta_hi,
+                vmax, speed_limit, C, d, lo, hi):  # type: ignore[no-untyped-def]
+    """Fill QP2's ``C``, ``d`` (Eqs. (13), (14), (19)) and ``ξ±`` (Eqs. (15), (17)) in place.
+
+    Rows ``0..m−1`` of ``C`` are ``Ĵ``; the unit rows of ``A`` (already in place
+    below them) are not touched. ``free_rows`` is unused padding for a stable
+    signature. Locked joints keep 0 inside their bounds so that ``A θ̇ = 0`` is
+    feasible even at a joint limit.
+    """
+    m = J.shape[0]
+    n = J.shape[1]
+    for i in range(m):
+        for j in range(n):
+            C[i, j] = J[i, j]
+        d[i] = rd_dot[i] + mu1 * (r_d[i] - r_e[i])  # Eq. (11)/(13)
+    for j in range(n):
+        v = min(vmax[j], speed_limit[j])
+        low = max(beta * (theta_lo[j] - theta[j]), -v)  # Eq. (17)
+        high = min(beta * (theta_hi[j] - theta[j]), v)
+        if low > high:  # beyond a limit by more than the speed allows: stop moving outwards
+            if high < 0.0:
+                low = high
+            else:
+                high = low
+        if locked[j]:
+            low = min(low, 0.0)
+            high = max(high, 0.0)
+        lo[j] = low
+        hi[j] = high
+
+
+class DMFFTCController:
+    """Model-free fault-tolerant tracking controller (the paper's Fig. 2).
+
+    Args:
+        n_joints: n.
+        task_dim: m (3 for the paper's position task).
+        dt: sampling gap φ [s].
+        mu1: tracking gain μ1 [1/s] of Eq. (10); μ1 φ must be < 2 for the loop to be stable.
+        beta: limit-conversion gain β [1/s] of Eq. (17).
+        joint_lower, joint_upper: joint-angle limits θ± [rad] (datasheet values, ±inf for none).
+        velocity_limit: joint-speed limits θ̇⁺ = −θ̇⁻ [rad/s] (inf for none).
+        solver: a QP2 solver (see :mod:`dmfftc.solver`).
+        estimator: a Jacobian estimator (see :mod:`dmfftc.estimator`).
+        rank_tol: smallest admissible ratio of singular values of the estimated
+            Jacobian of the free joints when the set of locked joints changes.
+    """
+
+    def __init__(self, *, n_joints: int, task_dim: int, dt: float, mu1: float, beta: float,
+                 joint_lower: np.ndarray, joint_upper: np.ndarray, velocity_limit: np.ndarray,
+                 solver: Solver, estimator: Estimator, rank_tol: float = 1e-6) -> None:
+        if not (math.isfinite(mu1) and mu1 > 0):
+            raise ConfigError(f"controller.mu1 must be > 0 [1/s], got {mu1}")
+        if mu1 * dt >= 2.0:
+            raise ConfigError(f"controller.mu1 * dt = {mu1 * dt:g} must be < 2 for the discrete "
+                              f"loop to be stable; lower mu1 or dt")
+        if not (math.isfinite(beta) and beta > 0):
+            raise ConfigError(f"controller.beta must be > 0 [1/s], got {beta}")
+        self.n = n_joints
+        self.m = task_dim
+        self.dt = dt
+        self.mu1 = float(mu1)
+        self.beta = float(beta)
+        self.theta_lo = np.asarray(joint_lower, dtype=float).copy()
+        self.theta_hi = np.asarray(joint_upper, dtype=float).copy()
+        self.vmax = np.asarray(velocity_limit, dtype=float).copy()
+        self.solver = solver
+        self.estimator = estimator
+        self.rank_tol = rank_tol
+        self._locked = np.zeros(n_joints, dtype=bool)
+        self._C = np.zeros((task_dim, n_joints))
+        self._d = np.zeros(task_dim)
+        self._lo = np.zeros(n_joints)
+        self._hi = np.zeros(n_joints)
+        self._dummy = np.zeros(1, dtype=np.int64)
+        self._restart = False
+        self.rejected_measurements = 0
+
+    @property
+    def J(self) -> np.ndarray:
+        """The current Jacobian estimate (m×n)."""
+        return self.estimator.J
+
+    @property
+    def residual(self) -> float:
+        """The residual ‖e(y)‖ (Eq. (26)) the solver left at the last step."""
+        return self.solver.residual
+
+    def reset(self, measurement: Measurement, J0: np.ndarray) -> None:
+        """Start at ``measurement`` with the babbling estimate ``J0``."""
+        self.estimator.reset(J0, measurement.theta, measurement.position)
+        self.solver.reset()
+        self._set_locked(np.zeros(self.n, dtype=bool), check=False)
+        self._restart = False
+        self.rejected_measurements = 0
+
+    def _set_locked(self, locked: np.ndarray, check: bool = True) -> None:
+        locked = np.asarray(locked, dtype=bool).copy()
+        idx = np.flatnonzero(locked)
+        if check:
+            self._check_rank(locked)
+        C = np.zeros((self.m + len(idx), self.n))
+        for r, j in enumerate(idx):
+            C[self.m + r, j] = 1.0  # Eq. (7): one unit row per locked joint
+        self._C = C
+        self._d = np.zeros(self.m + len(idx))
+        self._locked = locked
+
+    def _check_rank(self, locked: np.ndarray) -> None:
+        free = ~locked
+        names = ", ".join(str(j + 1) for j in np.flatnonzero(locked)) or "none"
+        if int(free.sum()) < self.m:
+            raise InfeasibleError(
+                f"joints {names} are locked: {int(free.sum())} free joint(s) cannot serve a "
+                f"{self.m}-dimensional task"
+            )
+        s = np.linalg.svd(self.estimator.J[:, free], compute_uv=False)
+        if not (s[-1] > self.rank_tol * max(s[0], 1e-300)):
+            raise InfeasibleError(
+                f"joints {names} are locked: the free joints' estimated Jacobian has rank "
+                f"< {self.m} (singular values {np.array2string(s, precision=3)}), so the "
+                f"task cannot be tracked; unlock a joint or reduce the task"
+            )
+
+    def step(self, measurement: Measurement, r_d: np.ndarray, rd_dot: np.ndarray,
+             locked: np.ndarray, speed_limit: np.ndarray) -> np.ndarray:
+        """One control instant: update Ĵ, solve QP2, return the joint-velocity command [rad/s].
+
+        Args:
+            measurement: joint angles and end-effector position, measured now.
+            r_d, rd_dot: desired position [m] and velocity [m/s] now.
+            locked: joints known to be locked (mask, n).
+            speed_limit: known speed limit per joint [rad/s] (inf for none).
+
+        Raises:
+            InfeasibleError: when the set of locked joints changes to one that
+                cannot serve the task (the robot is commanded to stop first).
+        """
+        theta = measurement.theta
+        r_e = measurement.position
+        if not (np.isfinite(theta).all() and np.isfinite(r_e).all()):
+            self.rejected_measurements += 1
+            self._restart = True
+            return np.zeros(self.n)
+        if self._restart:
+            self.estimator.restart_differences(theta, r_e)
+            self._restart = False
+            J = self.estimator.J
+        else:
+            J = self.estimator.update(theta, r_e)
+        if not np.array_equal(locked, self._locked):
+            self._set_locked(locked)
+        assemble_qp(J, self._dummy, self._locked, r_d, rd_dot, r_e, theta, self.mu1, self.beta,
+                    self.theta_lo, self.theta_hi, self.vmax, speed_limit, self._C, self._d,
+                    self._lo, self._hi)
+        x = self.solver.solve(self._C, self._d, self._lo, self._hi)
+        x[self._locked] = 0.0
+        if not np.isfinite(x).all():  # never reached with the built-in solvers
+            return np.zeros(self.n)
+        return x

@@ -1,0 +1,56 @@
+"""Model-free Jacobian estimators, chosen by name."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from types import MappingProxyType
+from typing import Any
+
+from dmfftc.errors import ConfigError, UnknownNameError
+from dmfftc.estimator.babbling import motor_babbling
+from dmfftc.estimator.base import Estimator
+from dmfftc.estimator.zeroing import ZeroingEstimator
+
+__all__ = [
+    "ESTIMATORS",
+    "Estimator",
+    "ZeroingEstimator",
+    "available_estimators",
+    "make_estimator",
+    "motor_babbling",
+]
+
+
+def _ds(order: int) -> Callable[..., Estimator]:
+    def make(dt: float, mu2: float = 100.0, min_speed: float = 1e-5,
+             feedforward: bool = True) -> Estimator:
+        return ZeroingEstimator(dt=dt, mu2=mu2, order=order, min_speed=min_speed,
+                                feedforward=feedforward)
+
+    return make
+
+
+ESTIMATORS: Mapping[str, Callable[..., Estimator]] = MappingProxyType(
+    {"ds1": _ds(1), "ds2": _ds(2)}
+)
+_OPTIONS: Mapping[str, tuple[str, ...]] = MappingProxyType(
+    {"ds1": ("mu2", "min_speed", "feedforward"), "ds2": ("mu2", "min_speed", "feedforward")}
+)
+
+
+def available_estimators() -> list[str]:
+    """Names accepted by :func:`make_estimator`."""
+    return sorted(ESTIMATORS)
+
+
+def make_estimator(name: str, dt: float, **options: Any) -> Estimator:
+    """An estimator by name: ``"ds1"`` (DS-I) or ``"ds2"`` (DS-II)."""
+    if name not in ESTIMATORS:
+        raise UnknownNameError(
+            f"estimator '{name}' is unknown; valid: {', '.join(available_estimators())}"
+        )
+    bad = sorted(set(options) - set(_OPTIONS[name]))
+    if bad:
+        raise ConfigError(f"estimator '{name}': unknown option '{bad[0]}'; allowed: "
+                          f"{', '.join(_OPTIONS[name])}")
+    return ESTIMATORS[name](dt, **options)

@@ -1,0 +1,110 @@
+"""The kinematic plant of the paper's simulations (Sec. VI).
+
+The joint angles are integrated from the commanded velocity, Eq. (41),
+
+.. math:: \\theta_{k+1} = \\theta_k + \\phi\\, \\dot\\theta_k ,
+
+or, as DS-II's Eq. (48) prints it, with the Taylor–Zhang formula
+``θ_{k+1} = 3/2 θ_k − θ_{k−1} + 1/2 θ_{k−2} + φ θ̇_k`` (``integrator="taylor-zhang"``).
+Eq. (41) is the default: it is what a velocity command held for one gap does.
+The end-effector position is the forward kinematics ``f(θ)`` of a DH robot.
+A locked joint keeps its angle exactly (bit for bit) under either integrator.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from dmfftc.errors import ConfigError, DmfftcError
+from dmfftc.plant.base import Measurement, Plant
+from dmfftc.robot import DHRobot, dh_position
+
+__all__ = ["INTEGRATORS", "KinematicPlant"]
+
+INTEGRATORS = ("euler", "taylor-zhang")
+
+
+class KinematicPlant(Plant):
+    """A DH robot whose joints follow velocity commands exactly (up to faults).
+
+    Args:
+        robot: the robot (the plant's truth; the controller never sees it).
+        integrator: ``"euler"`` (Eq. (41), default) or ``"taylor-zhang"`` (Eq. (48)).
+    """
+
+    def __init__(self, robot: DHRobot, integrator: str = "euler") -> None:
+        if integrator not in INTEGRATORS:
+            raise ConfigError(
+                f"plant.integrator must be one of {', '.join(INTEGRATORS)}, got '{integrator}'"
+            )
+        self.robot = robot
+        self.integrator = integrator
+        n = robot.n
+        self._dh = robot.dh_arrays
+        self._theta = np.zeros(n)
+        self._hist = np.zeros((2, n))  # θ_{k-1}, θ_{k-2}
+        self._k = 0
+        self._locked = np.zeros(n, dtype=bool)
+        self._limit = np.full(n, math.inf)
+        self._gain = np.ones(n)
+
+    @property
+    def n_joints(self) -> int:
+        return self.robot.n
+
+    @property
+    def task_dim(self) -> int:
+        return 3
+
+    @property
+    def theta(self) -> np.ndarray:
+        """True joint angles [rad] (for tests and evaluation; a copy)."""
+        return self._theta.copy()
+
+    def _measure(self) -> Measurement:
+        pos = np.empty(3)
+        dh_position(self._theta, *self._dh, pos)
+        return Measurement(self._theta.copy(), pos)
+
+    def reset(self, theta0: np.ndarray) -> Measurement:
+        theta0 = np.asarray(theta0, dtype=float)
+        if theta0.shape != (self.robot.n,) or not np.all(np.isfinite(theta0)):
+            raise ConfigError(
+                f"theta0 must be {self.robot.n} finite joint angles [rad], got {theta0.tolist()}"
+            )
+        self._theta = theta0.copy()
+        self._hist[:] = theta0
+        self._k = 0
+        self._locked[:] = False
+        self._limit[:] = math.inf
+        self._gain[:] = 1.0
+        return self._measure()
+
+    def set_faults(
+        self, locked: np.ndarray, speed_limit: np.ndarray, effectiveness: np.ndarray | None = None
+    ) -> None:
+        self._locked[:] = locked
+        self._limit[:] = speed_limit
+        self._gain[:] = 1.0 if effectiveness is None else effectiveness
+
+    def step(self, command: np.ndarray, dt: float) -> Measurement:
+        u = np.asarray(command, dtype=float)
+        if u.shape != (self.robot.n,) or not np.all(np.isfinite(u)):
+            raise DmfftcError(f"plant: joint-velocity command must be {self.robot.n} finite "
+                              f"numbers [rad/s], got {u.tolist()}")
+        # what the actuators actually do: a fraction of the command, saturated, or nothing
+        v = np.clip(u * self._gain, -self._limit, self._limit)
+        v[self._locked] = 0.0
+        theta = self._theta
+        if self.integrator == "euler" or self._k < 2:
+            new = theta + dt * v  # Eq. (41), and Eq. (47) for the first steps
+        else:
+            new = 1.5 * theta - self._hist[0] + 0.5 * self._hist[1] + dt * v  # Eq. (48)
+        new[self._locked] = theta[self._locked]
+        self._hist[1] = self._hist[0]
+        self._hist[0] = theta
+        self._theta = new
+        self._k += 1
+        return self._measure()

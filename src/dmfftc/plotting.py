@@ -1,0 +1,334 @@
+"""Matplotlib figures (PNG) of one simulation run of the DMFFTC tracking controller.
+
+Only the object API of matplotlib is used (:class:`matplotlib.figure.Figure`), so the
+module never touches pyplot's global state or the backend selection. Joints are
+numbered from 1 in everything a user reads (titles, labels, legends): the joint
+with array index 2 is shown as ``θ3``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+
+MAX_POINTS = 4000
+"""Largest number of samples drawn per series (long runs are subsampled)."""
+
+_LOCK_COLOR = "tab:red"
+_LIMIT_COLOR = "tab:orange"
+_AXES = ("x", "y", "z")
+
+
+class RunLike(Protocol):
+    """What the plotting functions need from a simulation result (N+1 samples, n joints)."""
+
+    @property
+    def name(self) -> str: ...  # scenario name, used in titles
+    @property
+    def t(self) -> np.ndarray: ...  # (N+1,) sample times [s]
+    @property
+    def theta(self) -> np.ndarray: ...  # (N+1, n) measured joint angles [rad]
+    @property
+    def command(self) -> np.ndarray: ...  # (N+1, n) commanded joint velocities [rad/s]
+    @property
+    def r_d(self) -> np.ndarray: ...  # (N+1, 3) desired end-effector position [m]
+    @property
+    def r_e(self) -> np.ndarray: ...  # (N+1, 3) actual end-effector position [m]
+    @property
+    def J_est(self) -> np.ndarray: ...  # (N+1, 3, n) estimated Jacobian
+    @property
+    def locked(self) -> np.ndarray: ...  # (N+1, n) bool, joint locked at that sample
+    @property
+    def speed_limit(self) -> np.ndarray: ...  # (N+1, n) speed limit [rad/s], inf if none
+    @property
+    def error_mm(self) -> np.ndarray: ...  # (N+1,) ||r_d - r_e|| [mm]
+    def true_jacobian(self) -> np.ndarray: ...  # (N+1, 3, n) true Jacobian
+
+
+def fault_spans(mask: np.ndarray, t: np.ndarray) -> list[tuple[float, float]]:
+    """Time intervals of the contiguous ``True`` runs of a sampled boolean mask.
+
+    A run covering samples ``i..j`` (inclusive) is reported as the half-open interval
+    ``[t[i], t[j + 1])``, i.e. it ends at the first sample where the mask is ``False``
+    again; a run reaching the last sample ends at ``t[-1]``.
+
+    Args:
+        mask: (N+1,) boolean mask (e.g. ``res.locked[:, j]``).
+        t: (N+1,) sample times [s].
+
+    Returns:
+        List of ``(start, end)`` times [s] in increasing order (empty if never ``True``).
+
+    Raises:
+        ValueError: If ``mask`` and ``t`` are not 1-D arrays of the same length.
+    """
+    m = np.asarray(mask, dtype=bool)
+    tt = np.asarray(t, dtype=float)
+    if m.ndim != 1 or tt.shape != m.shape:
+        raise ValueError(f"mask and t must be 1-D of equal length, got {m.shape} and {tt.shape}")
+    edges = np.diff(np.concatenate(([0], m.astype(np.int8), [0])))
+    starts = np.flatnonzero(edges == 1)
+    stops = np.minimum(np.flatnonzero(edges == -1), len(tt) - 1)  # first index after a run
+    return list(zip(tt[starts].tolist(), tt[stops].tolist(), strict=True))
+
+
+def _indices(res: RunLike) -> np.ndarray:
+    """Sample indices to draw: at most ~MAX_POINTS, first/last and fault switches kept."""
+    n_samples = len(res.t)
+    if n_samples <= MAX_POINTS:
+        return np.arange(n_samples)
+    idx = np.linspace(0, n_samples - 1, MAX_POINTS).astype(np.intp)
+    faults = np.concatenate([np.asarray(res.locked, bool), ~np.isfinite(res.speed_limit)], axis=1)
+    switch = np.flatnonzero(np.any(faults[1:] != faults[:-1], axis=1))
+    return np.unique(np.concatenate([idx, switch, switch + 1]))
+
+
+def _jlabel(j: int) -> str:
+    """User-facing (1-based) label of the joint with array index ``j``."""
+    return f"θ{j + 1}"
+
+
+def _shade(
+    ax: Axes, t: np.ndarray, masks: np.ndarray, what: str, color: str, joint: int = 0
+) -> None:
+    """Shade the spans where any column of ``masks`` (N+1, n) is True and label the joints.
+
+    Each span is labelled with the joints (1-based) that are affected somewhere in it,
+    e.g. ``"θ3 locked"``; the label goes on the patch (legend) and as text at the top.
+    A 1-D ``masks`` is the single column of the joint with array index ``joint``.
+    """
+    y = 0.98 if what == "locked" else 0.88  # keep the two kinds of text apart
+    masks = np.asarray(masks, dtype=bool)
+    cols = np.arange(masks.shape[1]) if masks.ndim == 2 else np.array([joint])
+    masks = masks.reshape(len(t), -1)
+    any_mask = np.asarray(masks.any(axis=1))
+    for start, end in fault_spans(any_mask, t):
+        inside = (t >= start) & (t <= end) & any_mask
+        joints = cols[masks[inside].any(axis=0)]
+        label = ", ".join(_jlabel(int(j)) for j in joints) + f" {what}"
+        ax.axvspan(start, end, color=color, alpha=0.15, lw=0, label=label)
+        ax.text(
+            start, y, f" {label}", transform=ax.get_xaxis_transform(), va="top",
+            ha="left", fontsize=7, color=color, clip_on=True,
+        )  # fmt: skip
+
+
+def _legend(ax: Axes, **kwargs: Any) -> None:
+    """Legend without duplicated labels (several spans may share one label)."""
+    handles, labels = ax.get_legend_handles_labels()
+    unique = dict(zip(labels, handles, strict=True))
+    if unique:
+        ax.legend(list(unique.values()), list(unique.keys()), **kwargs)
+
+
+def _time_axes(title: str) -> tuple[Figure, Axes]:
+    """New figure with one time axes (x label ``t [s]``, grid) and the given title."""
+    fig = Figure(figsize=(8.0, 4.5), layout="constrained")
+    ax = fig.add_subplot()
+    ax.set_xlabel("t [s]")
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    return fig, ax
+
+
+def plot_path(res: RunLike) -> Figure:
+    """3-D desired (dashed) vs actual end-effector path.
+
+    Args:
+        res: Simulation result (see :class:`RunLike`).
+
+    Returns:
+        Figure with one 3-D axes, coordinates in [mm], roughly equal aspect.
+    """
+    idx = _indices(res)
+    rd = 1e3 * np.asarray(res.r_d)[idx]
+    re = 1e3 * np.asarray(res.r_e)[idx]
+    fig = Figure(figsize=(6.4, 5.6))
+    ax = fig.add_subplot(projection="3d")
+    ax.plot(rd[:, 0], rd[:, 1], rd[:, 2], "k--", lw=1.2, label="desired $r_d$")
+    ax.plot(re[:, 0], re[:, 1], re[:, 2], color="tab:blue", lw=1.0, label="actual $r_e$")
+    both = np.vstack([rd, re])
+    lo, hi = np.nanmin(both, axis=0), np.nanmax(both, axis=0)
+    center, half = (lo + hi) / 2, max(float(np.max(hi - lo)) / 2, 1.0)
+    for set_lim, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), center, strict=True):
+        set_lim(c - half, c + half)
+    ax.set_box_aspect((1.0, 1.0, 1.0))
+    ax.set(
+        xlabel="x [mm]", ylabel="y [mm]", zlabel="z [mm]", title=f"{res.name}: end-effector path"
+    )
+    ax.legend(loc="upper left")
+    return fig
+
+
+def plot_error(res: RunLike) -> Figure:
+    """Tracking error norm and per-axis errors over time, with fault intervals shaded.
+
+    Locked intervals are shaded light red, speed-limited ones light orange, each
+    labelled with the (1-based) joints concerned, e.g. ``"θ3 locked"``.
+
+    Args:
+        res: Simulation result (see :class:`RunLike`).
+
+    Returns:
+        Figure with two axes: ``||r_d - r_e||`` [mm] and ``r_d - r_e`` per axis [mm] vs t [s].
+    """
+    idx = _indices(res)
+    t = np.asarray(res.t, dtype=float)
+    err = 1e3 * (np.asarray(res.r_d) - np.asarray(res.r_e))[idx]
+    fig = Figure(figsize=(8.0, 6.0), layout="constrained")
+    ax0, ax1 = fig.subplots(2, 1, sharex=True)
+    ax0.plot(t[idx], np.asarray(res.error_mm)[idx], color="k", lw=1.0, label="$\\|r_d - r_e\\|$")
+    for k, c in enumerate(("tab:blue", "tab:green", "tab:purple")):
+        ax1.plot(t[idx], err[:, k], color=c, lw=1.0, label=f"$e_{_AXES[k]}$")
+    for ax in (ax0, ax1):
+        _shade(ax, t, res.locked, "locked", _LOCK_COLOR)
+        _shade(ax, t, np.isfinite(res.speed_limit), "speed-limited", _LIMIT_COLOR)
+        ax.grid(True, alpha=0.3)
+    ax0.set(ylabel="tracking error [mm]", title=f"{res.name}: tracking error")
+    ax1.set(ylabel="axis error $r_d - r_e$ [mm]", xlabel="t [s]")
+    _legend(ax0, loc="upper right", fontsize=8)
+    ax1.legend(handles=ax1.get_lines(), loc="upper right", fontsize=8, ncols=3)
+    return fig
+
+
+def plot_joint_angles(res: RunLike) -> Figure:
+    """Measured joint angles θ1..θn over time, locked intervals shaded light red.
+
+    Args:
+        res: Simulation result (see :class:`RunLike`).
+
+    Returns:
+        Figure with one axes: θ_i [rad] vs t [s].
+    """
+    idx = _indices(res)
+    t = np.asarray(res.t, dtype=float)
+    theta = np.asarray(res.theta)[idx]
+    fig, ax = _time_axes(f"{res.name}: joint angles")
+    for j in range(theta.shape[1]):
+        ax.plot(t[idx], theta[:, j], lw=1.0, label=_jlabel(j))
+    _shade(ax, t, res.locked, "locked", _LOCK_COLOR)
+    ax.set_ylabel("joint angle [rad]")
+    _legend(ax, loc="upper right", fontsize=8, ncols=2)
+    return fig
+
+
+def plot_joint_velocities(res: RunLike) -> Figure:
+    """Commanded joint velocities θ̇1..θ̇n over time, finite speed limits as dotted ±lines.
+
+    The last sample (a zero placeholder, no command is issued there) shows the previous
+    command, consistent with the zero-order hold of the commands.
+
+    Args:
+        res: Simulation result (see :class:`RunLike`).
+
+    Returns:
+        Figure with one axes: commanded θ̇_i [rad/s] vs t [s].
+    """
+    idx = _indices(res)
+    t = np.asarray(res.t, dtype=float)[idx]
+    cmd = np.array(res.command, dtype=float)
+    if len(cmd) > 1:  # the last row is a zero placeholder: hold the last command instead
+        cmd[-1] = cmd[-2]
+    cmd = cmd[idx]
+    lim = np.asarray(res.speed_limit, dtype=float)[idx]
+    fig, ax = _time_axes(f"{res.name}: commanded joint velocities")
+    for j in range(cmd.shape[1]):
+        (line,) = ax.plot(t, cmd[:, j], lw=1.0, label=_jlabel(j))
+        finite = np.isfinite(lim[:, j])
+        if finite.any():
+            bound = np.where(finite, lim[:, j], np.nan)
+            kw: dict[str, Any] = {"color": line.get_color(), "ls": ":", "lw": 1.2}
+            ax.plot(t, bound, label=f"{_jlabel(j)} speed limit", **kw)
+            ax.plot(t, -bound, **kw)
+    ax.set_ylabel("commanded joint velocity [rad/s]")
+    _legend(ax, loc="upper right", fontsize=8, ncols=2)
+    return fig
+
+
+def _check_joint(joint: int, n: int) -> int:
+    """Validate a 1-based joint number and return its array index."""
+    if isinstance(joint, bool) or not isinstance(joint, int | np.integer) or not 1 <= joint <= n:
+        raise ValueError(f"joint must be an integer in 1..{n} (1-based), got {joint!r}")
+    return int(joint) - 1
+
+
+def plot_jacobian_column(
+    res: RunLike, joint: int, true_jacobian: np.ndarray | None = None
+) -> Figure:
+    """Estimated (solid) vs true (dashed) Jacobian column of one joint over time (Fig. 7d).
+
+    Args:
+        res: Simulation result (see :class:`RunLike`).
+        joint: Joint number, 1-based (1..n).
+        true_jacobian: Optional precomputed ``res.true_jacobian()`` (N+1, 3, n), to
+            avoid recomputing it when several columns are plotted.
+
+    Returns:
+        Figure with one axes: the 3 entries of column ``joint`` [m/rad] vs t [s], with
+        the intervals where that joint is locked shaded light red.
+
+    Raises:
+        ValueError: If ``joint`` is not in 1..n.
+    """
+    J_est = np.asarray(res.J_est)
+    j = _check_joint(joint, J_est.shape[2])
+    J_true = np.asarray(res.true_jacobian() if true_jacobian is None else true_jacobian)
+    idx = _indices(res)
+    t = np.asarray(res.t, dtype=float)
+    fig, ax = _time_axes(f"{res.name}: column {j + 1} ({_jlabel(j)}) of estimated vs true Jacobian")
+    for k, c in enumerate(("tab:blue", "tab:green", "tab:purple")):
+        name = f"$J_{{{_AXES[k]},{j + 1}}}$"
+        ax.plot(t[idx], J_est[idx, k, j], color=c, lw=1.2, label=f"{name} estimated")
+        ax.plot(t[idx], J_true[idx, k, j], color=c, lw=1.2, ls="--", label=f"{name} true")
+    _shade(ax, t, np.asarray(res.locked)[:, j], "locked", _LOCK_COLOR, joint=j)
+    ax.set_ylabel(f"Jacobian column {j + 1} [m/rad]")
+    _legend(ax, loc="upper right", fontsize=8, ncols=3)
+    return fig
+
+
+def save_figures(
+    res: RunLike, directory: Path, jacobian_joint: int | None = None, dpi: int = 110
+) -> dict[str, Path]:
+    """Write the five standard PNG figures of a run into ``directory``.
+
+    Files: ``path.png``, ``error.png``, ``joint_angles.png``, ``joint_velocities.png`` and
+    ``jacobian_col{j}.png``.
+
+    Args:
+        res: Simulation result (see :class:`RunLike`).
+        directory: Output directory (created if missing).
+        jacobian_joint: 1-based joint whose Jacobian column is plotted; defaults to the
+            first joint that is ever locked, else 3 if n >= 3, else 1.
+        dpi: Resolution of the PNG files [dots per inch].
+
+    Returns:
+        Mapping from figure name (``"path"``, ``"error"``, ``"joint_angles"``,
+        ``"joint_velocities"``, ``"jacobian_col{j}"``) to the written file path.
+
+    Raises:
+        ValueError: If ``jacobian_joint`` is not in 1..n (checked before writing anything).
+    """
+    n = np.asarray(res.theta).shape[1]
+    if jacobian_joint is None:
+        ever = np.flatnonzero(np.asarray(res.locked, dtype=bool).any(axis=0))
+        jacobian_joint = int(ever[0]) + 1 if ever.size else (3 if n >= 3 else 1)
+    jj = _check_joint(jacobian_joint, n) + 1
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    makers = {
+        "path": lambda: plot_path(res),
+        "error": lambda: plot_error(res),
+        "joint_angles": lambda: plot_joint_angles(res),
+        "joint_velocities": lambda: plot_joint_velocities(res),
+        f"jacobian_col{jj}": lambda: plot_jacobian_column(res, jj),
+    }
+    out: dict[str, Path] = {}
+    for name, make in makers.items():
+        path = directory / f"{name}.png"
+        make().savefig(path, dpi=dpi)
+        out[name] = path
+    return out

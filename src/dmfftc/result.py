@@ -1,0 +1,207 @@
+"""The result of one run: time series, metrics, and ``summary()``, ``save()``, ``plot()``."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from dmfftc.scenario.config import ScenarioConfig
+
+__all__ = ["Result"]
+
+
+@dataclass
+class Result:
+    """One run (arrays hold N + 1 samples at ``t_k = k φ``; joints 0-based inside).
+
+    Attributes:
+        config: the scenario that was run.
+        t: times [s].
+        theta: measured joint angles [rad], (N+1, n).
+        command: joint-velocity commands [rad/s], (N+1, n); the last row is zero.
+        r_d, rd_dot: desired position [m] and velocity [m/s], (N+1, m).
+        r_e: measured end-effector position [m], (N+1, m).
+        J_est: the controller's Jacobian estimate used for the command of each step.
+        J0: the motor-babbling estimate.
+        residual: ‖e(y)‖ of Eq. (26) left by the solver at each step.
+        locked: joints locked at each sample (mask).
+        speed_limit: per-joint speed limit in force [rad/s] (inf: none).
+        loop_seconds: wall time of the control loop [s].
+        rejected_measurements: non-finite measurements the controller refused.
+    """
+
+    config: ScenarioConfig
+    t: np.ndarray
+    theta: np.ndarray
+    command: np.ndarray
+    r_d: np.ndarray
+    rd_dot: np.ndarray
+    r_e: np.ndarray
+    J_est: np.ndarray
+    J0: np.ndarray
+    residual: np.ndarray
+    locked: np.ndarray
+    speed_limit: np.ndarray
+    loop_seconds: float
+    rejected_measurements: int = 0
+    _J_true: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def name(self) -> str:
+        """Scenario name."""
+        return self.config.name
+
+    @property
+    def steps(self) -> int:
+        """Number of control steps."""
+        return len(self.t) - 1
+
+    @property
+    def error_mm(self) -> np.ndarray:
+        """Tracking error ‖r_d − r_e‖ [mm] at each sample."""
+        return 1e3 * np.linalg.norm(self.r_d - self.r_e, axis=1)
+
+    @property
+    def rmse_mm(self) -> float:
+        """Root mean square of the tracking error norm over all samples [mm]."""
+        return float(np.sqrt(np.mean(self.error_mm**2)))
+
+    @property
+    def max_error_mm(self) -> float:
+        """Largest tracking error [mm]."""
+        return float(self.error_mm.max())
+
+    def true_jacobian(self) -> np.ndarray:
+        """The plant robot's Jacobian along the run (evaluation only), (N+1, m, n)."""
+        if self._J_true is None:
+            robot = self.config.robot
+            self._J_true = np.stack([robot.jacobian(q) for q in self.theta])
+        return self._J_true
+
+    def locked_motion(self) -> list[dict[str, Any]]:
+        """For each lock window of each joint: the largest motion while locked [rad].
+
+        Motion is ``max |θ_j(t) − θ_j(t_start)|`` over the samples from the onset to
+        one sample after the window's last locked gap.
+        """
+        out = []
+        N = self.steps
+        for j in range(self.locked.shape[1]):
+            mask = self.locked[:N, j]
+            k = 0
+            while k < N:
+                if not mask[k]:
+                    k += 1
+                    continue
+                k0 = k
+                while k < N and mask[k]:
+                    k += 1
+                seg = self.theta[k0:k + 1, j]
+                out.append({"joint": j + 1, "start_s": float(self.t[k0]),
+                            "end_s": float(self.t[k]),
+                            "max_motion_rad": float(np.max(np.abs(seg - seg[0])))})
+        return out
+
+    def speed_limit_report(self) -> list[dict[str, Any]]:
+        """Per speed-limited joint: the limit and the largest commanded and measured speeds."""
+        out = []
+        N = self.steps
+        measured = np.abs(np.diff(self.theta, axis=0)) / np.diff(self.t)[:, None]
+        for j in range(self.speed_limit.shape[1]):
+            lim = self.speed_limit[:N, j]
+            on = np.isfinite(lim)
+            if not on.any():
+                continue
+            over_cmd = np.abs(self.command[:N, j])[on] - lim[on]
+            over_meas = measured[on, j] - lim[on]
+            out.append({"joint": j + 1, "limit_rad_s": float(lim[on].min()),
+                        "max_command_over_limit": float(max(over_cmd.max(), 0.0)),
+                        "max_speed_over_limit": float(max(over_meas.max(), 0.0))})
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON summary (see the README for the fields)."""
+        cfg = self.config
+        res = self.residual[:-1] if self.steps else self.residual
+        return {
+            "scenario": cfg.name,
+            "robot": cfg.robot.name,
+            "solver": cfg.controller.solver,
+            "iterations": cfg.controller.iterations if cfg.controller.solver == "lvi" else None,
+            "estimator": cfg.estimator.kind,
+            "dt": cfg.dt,
+            "duration": cfg.duration,
+            "steps": self.steps,
+            "rmse_mm": self.rmse_mm,
+            "max_error_mm": self.max_error_mm,
+            "paper_rmse_mm": cfg.paper_rmse_mm,
+            "loop_seconds": self.loop_seconds,
+            "residual_median": float(np.median(res)),
+            "residual_max": float(np.max(res)),
+            "locked_joints": self.locked_motion(),
+            "speed_limits": self.speed_limit_report(),
+            "faults": [f.describe() for f in cfg.faults],
+            "rejected_measurements": self.rejected_measurements,
+        }
+
+    def summary(self) -> str:
+        """A few human-readable lines."""
+        d = self.to_dict()
+        solver = self.config.controller.label()
+        lines = [
+            f"{d['scenario']}: {self.steps} steps of {self.config.dt:g} s on {d['robot']}, "
+            f"solver {solver}, estimator {d['estimator']}",
+            f"  RMSE {d['rmse_mm']:.3g} mm"
+            + (f" (paper {d['paper_rmse_mm']:g} mm)" if d["paper_rmse_mm"] is not None else "")
+            + f", max error {d['max_error_mm']:.3g} mm, loop {d['loop_seconds']:.3f} s",
+            f"  solver residual median {d['residual_median']:.2g}, max {d['residual_max']:.2g}",
+        ]
+        for f in d["faults"]:
+            lines.append(f"  fault: {f}")
+        for lm in d["locked_joints"]:
+            lines.append(f"  θ{lm['joint']} locked [{lm['start_s']:g}, {lm['end_s']:g}] s: "
+                         f"moved {lm['max_motion_rad']:.3g} rad")
+        for sl in d["speed_limits"]:
+            lines.append(f"  θ{sl['joint']} limited to {sl['limit_rad_s']:g} rad/s: command over "
+                         f"limit by {sl['max_command_over_limit']:.3g} rad/s")
+        if self.rejected_measurements:
+            lines.append(f"  rejected non-finite measurements: {self.rejected_measurements}")
+        return "\n".join(lines)
+
+    def save(self, directory: str | Path) -> dict[str, Path]:
+        """Write ``timeseries.npz`` and ``summary.json`` into ``directory``."""
+        directory = Path(directory)
+        directory.mkdir(parents=True, exist_ok=True)
+        npz = directory / "timeseries.npz"
+        np.savez_compressed(npz, t=self.t, theta=self.theta, command=self.command, r_d=self.r_d,
+                            rd_dot=self.rd_dot, r_e=self.r_e, J_est=self.J_est,
+                            J_true=self.true_jacobian(), residual=self.residual,
+                            locked=self.locked, speed_limit=self.speed_limit)
+        js = directory / "summary.json"
+        js.write_text(json.dumps(_jsonable(self.to_dict()), indent=2) + "\n")
+        return {"timeseries": npz, "summary": js}
+
+    def plot(self, directory: str | Path, jacobian_joint: int | None = None) -> dict[str, Path]:
+        """Write the PNG figures into ``directory`` (see :mod:`dmfftc.plotting`)."""
+        from dmfftc.plotting import save_figures
+
+        directory = Path(directory)
+        directory.mkdir(parents=True, exist_ok=True)
+        return save_figures(self, directory, jacobian_joint=jacobian_joint)
+
+
+def _jsonable(obj: Any) -> Any:
+    """Replace non-finite floats by None (strict JSON)."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    return obj

@@ -1,0 +1,190 @@
+"""Scenario configuration: frozen dataclasses, validated on construction."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from dmfftc.errors import ConfigError
+from dmfftc.faults import Fault, FaultSchedule
+from dmfftc.robot import DHRobot
+from dmfftc.trajectory import Trajectory
+
+__all__ = ["ControllerConfig", "EstimatorConfig", "ScenarioConfig"]
+
+
+def _positive(value: float, name: str, unit: str) -> float:
+    v = float(value)
+    if not (math.isfinite(v) and v > 0):
+        raise ConfigError(f"{name} must be a finite number > 0 [{unit}], got {value}")
+    return v
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Settings of the QP and its solver (Sec. III).
+
+    Args:
+        mu1: tracking gain μ1 [1/s], Eq. (10).
+        beta: joint-limit conversion gain β [1/s], Eq. (17).
+        solver: QP solver name (see :func:`dmfftc.solver.available_solvers`).
+        iterations: ``lvi`` iterations per control step.
+        tol: ``lvi`` early-stop residual tolerance (0: always run all iterations).
+    """
+
+    mu1: float = 100.0
+    beta: float = 10.0
+    solver: str = "exact"
+    iterations: int = 50
+    tol: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "mu1", _positive(self.mu1, "controller.mu1", "1/s"))
+        object.__setattr__(self, "beta", _positive(self.beta, "controller.beta", "1/s"))
+        if not isinstance(self.solver, str) or not self.solver:
+            raise ConfigError(f"controller.solver must be a solver name, got {self.solver!r}")
+        if isinstance(self.iterations, bool) or not isinstance(self.iterations, int) \
+                or self.iterations < 1:
+            raise ConfigError(f"controller.iterations must be an integer >= 1, "
+                              f"got {self.iterations!r}")
+        tol = float(self.tol)
+        if not (math.isfinite(tol) and tol >= 0):
+            raise ConfigError(f"controller.tol must be a finite number >= 0, got {self.tol}")
+        object.__setattr__(self, "tol", tol)
+
+    def solver_options(self) -> dict[str, Any]:
+        """Keyword options for :func:`dmfftc.solver.make_solver` of this solver."""
+        if self.solver == "lvi":
+            return {"iterations": self.iterations, "tol": self.tol}
+        return {}
+
+    def label(self) -> str:
+        """``exact`` or ``lvi×50``: the solver as shown in reports."""
+        return f"lvi×{self.iterations}" if self.solver == "lvi" else self.solver
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Settings of the Jacobian estimator (Sec. IV).
+
+    Args:
+        kind: estimator name (``ds1``, ``ds2``).
+        mu2: estimator gain μ2 [1/s], Eq. (35).
+        min_speed: hold the estimate when ‖θ̇‖ is below this [rad/s].
+        babble_step: motor-babbling probe Δθ [rad] (Sec. IV-B).
+        babble_scheme: ``forward`` (paper) or ``central`` differences.
+    """
+
+    kind: str = "ds1"
+    mu2: float = 100.0
+    min_speed: float = 1e-5
+    babble_step: float = 1e-3
+    babble_scheme: str = "forward"
+
+    def __post_init__(self) -> None:
+        mu2 = float(self.mu2)
+        if not (math.isfinite(mu2) and mu2 >= 0):
+            raise ConfigError(f"estimator.mu2 must be a finite number >= 0 [1/s], got {self.mu2}")
+        object.__setattr__(self, "mu2", mu2)
+        ms = float(self.min_speed)
+        if not (math.isfinite(ms) and ms >= 0):
+            raise ConfigError(f"estimator.min_speed must be >= 0 [rad/s], got {self.min_speed}")
+        object.__setattr__(self, "min_speed", ms)
+        object.__setattr__(self, "babble_step",
+                           _positive(self.babble_step, "estimator.babble_step", "rad"))
+        if self.babble_scheme not in ("forward", "central"):
+            raise ConfigError(f"estimator.babble_scheme must be 'forward' or 'central', "
+                              f"got {self.babble_scheme!r}")
+
+    def options(self) -> dict[str, Any]:
+        """Keyword options for :func:`dmfftc.estimator.make_estimator`."""
+        return {"mu2": self.mu2, "min_speed": self.min_speed}
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """Everything that defines one run.
+
+    Args:
+        name: scenario name.
+        robot: the simulated robot (the plant's truth; never given to the controller).
+        theta0: start joint angles [rad].
+        trajectory: desired path; its ``origin`` (initPos) is replaced by the
+            measured start position when ``anchor_at_start`` is true.
+        faults: joint faults over time (1-based joints).
+        controller: QP and solver settings.
+        estimator: estimator settings.
+        dt: sampling gap φ [s].
+        duration: task duration [s].
+        integrator: kinematic plant integrator (``euler``, ``taylor-zhang``).
+        anchor_at_start: take initPos from the measured start pose.
+        description: one line for listings.
+        paper_rmse_mm: the RMSE the paper reports [mm], if any.
+    """
+
+    name: str
+    robot: DHRobot
+    theta0: tuple[float, ...]
+    trajectory: Trajectory
+    faults: tuple[Fault, ...] = ()
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    dt: float = 1e-3
+    duration: float = 20.0
+    integrator: str = "euler"
+    anchor_at_start: bool = True
+    description: str = ""
+    paper_rmse_mm: float | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "dt", _positive(self.dt, "dt", "s"))
+        object.__setattr__(self, "duration", _positive(self.duration, "duration", "s"))
+        if self.duration < self.dt:
+            raise ConfigError(f"duration ({self.duration} s) must be >= dt ({self.dt} s)")
+        try:
+            theta0 = tuple(float(v) for v in self.theta0)
+        except (TypeError, ValueError):
+            raise ConfigError(f"theta0 must be a list of numbers [rad], got {self.theta0!r}") \
+                from None
+        if len(theta0) != self.robot.n:
+            raise ConfigError(f"theta0 must have {self.robot.n} entries (one per joint), "
+                              f"got {len(theta0)}")
+        if not all(math.isfinite(v) for v in theta0):
+            raise ConfigError(f"theta0 must be finite [rad], got {list(theta0)}")
+        object.__setattr__(self, "theta0", theta0)
+        object.__setattr__(self, "faults", tuple(self.faults))
+        self.schedule().check_task(3, self.duration)
+        if self.controller.mu1 * self.dt >= 2.0:
+            raise ConfigError(f"controller.mu1 * dt = {self.controller.mu1 * self.dt:g} must be "
+                              f"< 2 for the discrete loop to be stable")
+        if self.estimator.mu2 * self.dt >= 2.0:
+            raise ConfigError(f"estimator.mu2 * dt = {self.estimator.mu2 * self.dt:g} must be "
+                              f"< 2 for the discrete estimator to be stable")
+        from dmfftc.plant.kinematic import INTEGRATORS
+
+        if self.integrator not in INTEGRATORS:
+            raise ConfigError(f"integrator must be one of {', '.join(INTEGRATORS)}, "
+                              f"got {self.integrator!r}")
+
+    @property
+    def steps(self) -> int:
+        """Number of control steps ``round(duration / dt)``."""
+        return round(self.duration / self.dt)
+
+    def schedule(self) -> FaultSchedule:
+        """The fault schedule, checked against the robot."""
+        return FaultSchedule(self.faults, self.robot.n)
+
+    def with_overrides(self, *, solver: str | None = None, iterations: int | None = None,
+                       estimator: str | None = None, duration: float | None = None,
+                       name: str | None = None) -> ScenarioConfig:
+        """A copy with command-line style overrides applied (``None`` keeps the value)."""
+        ctrl = self.controller
+        if solver is not None or iterations is not None:
+            ctrl = replace(ctrl, solver=solver if solver is not None else ctrl.solver,
+                           iterations=iterations if iterations is not None else ctrl.iterations)
+        est = self.estimator if estimator is None else replace(self.estimator, kind=estimator)
+        return replace(self, controller=ctrl, estimator=est,
+                       duration=self.duration if duration is None else duration,
+                       name=self.name if name is None else name)

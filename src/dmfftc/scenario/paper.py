@@ -1,0 +1,98 @@
+"""The paper's simulations, Sec. VI-A to VI-G, as named scenarios.
+
+Settings (Sec. VI-A): Kinova Jaco2, T_d = 20 s, φ = 1 ms,
+θ(0) = [1.596, 2.341, 3.045, −2.498, −1.131, 0.77] rad, μ1 = μ2 = 100, Eq. (67)
+with r = 0.03 m; Sec. VI-E and VI-G use Eq. (68), T_d = 30 s, μ1 = μ2 = 200.
+The interpretation choices are listed in docs/paper.md.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+from dmfftc.faults import Fault
+from dmfftc.robot import jaco2
+from dmfftc.scenario.config import ControllerConfig, EstimatorConfig, ScenarioConfig
+from dmfftc.trajectory import Paper67, Paper68
+
+__all__ = ["PAPER_SCENARIOS", "PAPER_THETA0", "PAPER_F_SPEED_LIMIT"]
+
+#: θ(0) of the simulations [rad] (Sec. VI-A).
+PAPER_THETA0 = (1.596, 2.341, 3.045, -2.498, -1.131, 0.77)
+
+#: θ3's speed limit in ``paper-F`` [rad/s]. The text ("maintained at 10 rad") is
+#: garbled; the healthy run peaks at about 0.2 rad/s (Fig. 8a), so the limit is half that.
+PAPER_F_SPEED_LIMIT = 0.1
+
+inf = math.inf
+
+
+def _base(name: str, description: str, *, faults: tuple[Fault, ...] = (), eq: int = 67,
+          paper_rmse: float | None = None) -> ScenarioConfig:
+    if eq == 67:
+        traj, mu, T = Paper67(r=0.03, T_d=20.0), 100.0, 20.0
+    else:
+        traj, mu, T = Paper68(r=0.03, T_d=30.0, anchor="start"), 200.0, 30.0
+    return ScenarioConfig(
+        name=name,
+        robot=jaco2(),
+        theta0=PAPER_THETA0,
+        trajectory=traj,
+        faults=faults,
+        controller=ControllerConfig(mu1=mu),
+        estimator=EstimatorConfig(mu2=mu),
+        dt=1e-3,
+        duration=T,
+        description=description,
+        paper_rmse_mm=paper_rmse,
+    )
+
+
+def paper_a() -> ScenarioConfig:
+    """Sec. VI-A: all joints healthy (paper RMSE 0.0001 mm)."""
+    return _base("paper-A", "Sec. VI-A: Jaco2, Eq. (67), no fault", paper_rmse=0.0001)
+
+
+def paper_b() -> ScenarioConfig:
+    """Sec. VI-B: θ3 locked for the whole task (paper RMSE 0.0002 mm)."""
+    return _base("paper-B", "Sec. VI-B: θ3 locked", faults=(Fault("lock", (3,)),),
+                 paper_rmse=0.0002)
+
+
+def paper_c() -> ScenarioConfig:
+    """Sec. VI-C: θ3 and θ5 locked (paper RMSE 0.0003 mm)."""
+    return _base("paper-C", "Sec. VI-C: θ3 and θ5 locked", faults=(Fault("lock", (3, 5)),),
+                 paper_rmse=0.0003)
+
+
+def paper_e() -> ScenarioConfig:
+    """Sec. VI-E: healthy on [0, 10) s, θ3 locked on [10, 20) s, θ4 and θ5 from 20 s."""
+    faults = (Fault("lock", (3,), 10.0, 20.0), Fault("lock", (4, 5), 20.0, inf))
+    return _base("paper-E", "Sec. VI-E: normal-faulty transitions, Eq. (68)", faults=faults,
+                 eq=68, paper_rmse=0.0001)
+
+
+def paper_f() -> ScenarioConfig:
+    """Sec. VI-F: θ3 speed-limited to 0.1 rad/s, then locked from 15 s."""
+    faults = (Fault("degrade", (3,), 0.0, 15.0, speed_limit=PAPER_F_SPEED_LIMIT),
+              Fault("lock", (3,), 15.0, inf))
+    return _base("paper-F", f"Sec. VI-F: θ3 limited to {PAPER_F_SPEED_LIMIT} rad/s, locked "
+                 f"from 15 s", faults=faults, paper_rmse=0.0002)
+
+
+def paper_g() -> ScenarioConfig:
+    """Sec. VI-G: θ3 locked on (8, 12) s, then θ3 healthy and θ4 locked (Eq. (68))."""
+    faults = (Fault("lock", (3,), 8.0, 12.0), Fault("lock", (4,), 12.0, inf))
+    return _base("paper-G", "Sec. VI-G: transition far from the rest state", faults=faults,
+                 eq=68)
+
+
+PAPER_SCENARIOS: dict[str, Callable[[], ScenarioConfig]] = {
+    "paper-A": paper_a,
+    "paper-B": paper_b,
+    "paper-C": paper_c,
+    "paper-E": paper_e,
+    "paper-F": paper_f,
+    "paper-G": paper_g,
+}

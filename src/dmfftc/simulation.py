@@ -1,0 +1,115 @@
+"""Run a scenario: plant, babbling, estimator, QP solver and controller in the loop."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from dmfftc.controller import DMFFTCController
+from dmfftc.estimator import make_estimator, motor_babbling
+from dmfftc.plant.base import Plant
+from dmfftc.plant.kinematic import KinematicPlant
+from dmfftc.result import Result
+from dmfftc.scenario.config import ScenarioConfig
+from dmfftc.solver import make_solver
+
+__all__ = ["build_controller", "simulate"]
+
+
+def build_controller(config: ScenarioConfig, n_joints: int, task_dim: int) -> DMFFTCController:
+    """The DMFFTC controller of a scenario (solver and estimator by name).
+
+    Only the robot's datasheet limits are passed on, never its DH table.
+    """
+    robot = config.robot
+    return DMFFTCController(
+        n_joints=n_joints,
+        task_dim=task_dim,
+        dt=config.dt,
+        mu1=config.controller.mu1,
+        beta=config.controller.beta,
+        joint_lower=np.array(robot.lower),
+        joint_upper=np.array(robot.upper),
+        velocity_limit=np.array(robot.velocity_limit),
+        solver=make_solver(config.controller.solver, **config.controller.solver_options()),
+        estimator=make_estimator(config.estimator.kind, config.dt, **config.estimator.options()),
+    )
+
+
+def simulate(config: ScenarioConfig, plant: Plant | None = None) -> Result:
+    """Run ``config`` to the end and return its :class:`~dmfftc.result.Result`.
+
+    The loop at control instant ``t_k = k φ``: the known joint condition at
+    ``t_k`` is applied to the plant and given to the controller, which turns the
+    measurement of ``t_k`` into the command for ``[t_k, t_{k+1})``.
+
+    Args:
+        config: the scenario.
+        plant: the robot to drive (default: the kinematic plant of ``config.robot``).
+
+    Raises:
+        InfeasibleError: the faults leave a task the free joints cannot serve.
+    """
+    robot = config.robot
+    plant = plant if plant is not None else KinematicPlant(robot, config.integrator)
+    n, m = plant.n_joints, plant.task_dim
+    dt, N = config.dt, config.steps
+    times = np.arange(N + 1) * dt
+    schedule = config.schedule()
+    locked_tl, limit_tl, gain_tl = schedule.timeline(times)
+    changes = np.ones(N + 1, dtype=bool)
+    changes[1:] = (np.any(locked_tl[1:] != locked_tl[:-1], axis=1)
+                   | np.any(limit_tl[1:] != limit_tl[:-1], axis=1)
+                   | np.any(gain_tl[1:] != gain_tl[:-1], axis=1))
+
+    meas = plant.reset(np.array(config.theta0))
+    est = config.estimator
+    J0, meas = motor_babbling(plant, meas, dt, est.babble_step, np.array(robot.velocity_limit),
+                              est.babble_scheme)
+    traj = config.trajectory.anchored(meas.position) if config.anchor_at_start \
+        else config.trajectory
+    controller = build_controller(config, n, m)
+    controller.reset(meas, J0)
+
+    theta = np.empty((N + 1, n))
+    r_e = np.empty((N + 1, m))
+    r_d = np.empty((N + 1, m))
+    rd_dot = np.empty((N + 1, m))
+    command = np.zeros((N + 1, n))
+    J_est = np.empty((N + 1, m, n))
+    residual = np.zeros(N + 1)
+    J_est[0] = J0
+    start = time.perf_counter()
+    for k in range(N + 1):
+        pd, vd = traj.evaluate(times[k])
+        theta[k] = meas.theta
+        r_e[k] = meas.position
+        r_d[k] = pd
+        rd_dot[k] = vd
+        if k == N:
+            break
+        if changes[k]:
+            plant.set_faults(locked_tl[k], limit_tl[k], gain_tl[k])
+        cmd = controller.step(meas, pd, vd, locked_tl[k], limit_tl[k])
+        command[k] = cmd
+        residual[k] = controller.residual
+        J_est[k + 1] = controller.J
+        meas = plant.step(cmd, dt)
+    loop_seconds = time.perf_counter() - start
+    return Result(
+        config=config,
+        t=times,
+        theta=theta,
+        command=command,
+        r_d=r_d,
+        rd_dot=rd_dot,
+        r_e=r_e,
+        J_est=J_est,
+        J0=J0,
+        residual=residual,
+        locked=locked_tl,
+        speed_limit=limit_tl,
+        loop_seconds=loop_seconds,
+        rejected_measurements=controller.rejected_measurements,
+    )
