@@ -10,8 +10,9 @@ from dmfftc.faults import Fault, FaultSchedule, fault_from_config
 
 
 def test_condition_and_timeline_agree():
-    s = FaultSchedule((Fault("lock", (3,), 10.0, 20.0),
-                       Fault("degrade", (2,), 5.0, 15.0, speed_limit=0.1)), 6)
+    s = FaultSchedule(
+        (Fault("lock", (3,), 10.0, 20.0), Fault("degrade", (2,), 5.0, 15.0, speed_limit=0.1)), 6
+    )
     times = np.arange(0, 30, 0.5)
     locked, limit, gain = s.timeline(times)
     for k, t in enumerate(times):

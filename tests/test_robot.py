@@ -1,4 +1,4 @@
-"""Forward kinematics and Jacobians of DH robots, against finite differences and the paper's numbers."""
+"""Forward kinematics and Jacobians of DH robots: finite differences, the paper's numbers."""
 
 import math
 
@@ -12,8 +12,9 @@ THETA0 = np.array([1.596, 2.341, 3.045, -2.498, -1.131, 0.77])
 
 
 def fd_jacobian(robot: DHRobot, q: np.ndarray, h: float = 1e-6) -> np.ndarray:
-    cols = [(robot.position(q + h * e) - robot.position(q - h * e)) / (2 * h)
-            for e in np.eye(robot.n)]
+    cols = [
+        (robot.position(q + h * e) - robot.position(q - h * e)) / (2 * h) for e in np.eye(robot.n)
+    ]
     return np.array(cols).T
 
 
@@ -64,10 +65,14 @@ def test_frames_end_at_the_end_effector():
         ({"a": (0.1, 0.2), "alpha": (0.0,), "d": (0.0, 0.0)}, "robot.alpha"),
         ({"a": (0.1,), "alpha": (0.0,), "d": (math.nan,)}, "robot.d"),
         ({"a": (0.1,), "alpha": (0.0,), "d": (0.0,), "sign": (2.0,)}, "robot.sign"),
-        ({"a": (0.1,), "alpha": (0.0,), "d": (0.0,), "lower": (1.0,), "upper": (0.0,)},
-         "robot.lower/upper"),
-        ({"a": (0.1,), "alpha": (0.0,), "d": (0.0,), "velocity_limit": (0.0,)},
-         "robot.velocity_limit"),
+        (
+            {"a": (0.1,), "alpha": (0.0,), "d": (0.0,), "lower": (1.0,), "upper": (0.0,)},
+            "robot.lower/upper",
+        ),
+        (
+            {"a": (0.1,), "alpha": (0.0,), "d": (0.0,), "velocity_limit": (0.0,)},
+            "robot.velocity_limit",
+        ),
     ],
 )
 def test_bad_tables_name_the_field(kwargs, field):

@@ -44,7 +44,7 @@ def _positive_float(text: str) -> float:
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="dmfftc",
-        description="Discrete model-free fault-tolerant tracking control of redundant manipulators.",
+        description="Model-free fault-tolerant tracking control of redundant manipulators.",
     )
     sub = p.add_subparsers(dest="command", required=True)
     sub.add_parser("list", help="list scenarios, solvers, estimators and robots")
@@ -59,10 +59,15 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", type=Path, help="save the time series, summary and figures here")
 
     rep = sub.add_parser("reproduce", help="run every paper scenario and write a report")
-    rep.add_argument("--out", type=Path, default=Path("dmfftc-report"),
-                     help="report folder (default: ./dmfftc-report)")
-    rep.add_argument("--iterations", type=_positive_int, default=50,
-                     help="lvi iterations per step (default: 50)")
+    rep.add_argument(
+        "--out",
+        type=Path,
+        default=Path("dmfftc-report"),
+        help="report folder (default: ./dmfftc-report)",
+    )
+    rep.add_argument(
+        "--iterations", type=_positive_int, default=50, help="lvi iterations per step (default: 50)"
+    )
     rep.add_argument("--no-figures", action="store_true", help="skip the figures")
     return p
 
@@ -108,8 +113,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from dmfftc.solver import make_solver
 
     config = load_scenario(args.scenario).with_overrides(
-        solver=args.solver, iterations=args.iterations, estimator=args.estimator,
-        duration=args.duration)
+        solver=args.solver,
+        iterations=args.iterations,
+        estimator=args.estimator,
+        duration=args.duration,
+    )
     # fail on unknown names before the run, not after it
     make_solver(config.controller.solver, **config.controller.solver_options())
     if config.estimator.kind not in available_estimators():
@@ -118,6 +126,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         make_estimator(config.estimator.kind, config.dt)
     result = simulate(config)
     if args.out is not None:
+
         def write(tmp: Path) -> None:
             result.save(tmp)
             result.plot(tmp)
@@ -136,19 +145,26 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from dmfftc.report import Row, reproduce, write_report
 
     def progress(row: Row) -> None:
-        print(f"  {row.scenario:8s} {row.solver:8s} RMSE {row.rmse_mm:.2g} mm "
-              f"(paper {row.paper_rmse_mm if row.paper_rmse_mm is not None else '–'}), "
-              f"max {row.max_error_mm:.2g} mm, loop {row.loop_seconds:.2f} s", flush=True)
+        print(
+            f"  {row.scenario:8s} {row.solver:8s} RMSE {row.rmse_mm:.2g} mm "
+            f"(paper {row.paper_rmse_mm if row.paper_rmse_mm is not None else '–'}), "
+            f"max {row.max_error_mm:.2g} mm, loop {row.loop_seconds:.2f} s",
+            flush=True,
+        )
 
     out: Path = args.out
 
     def write(tmp: Path) -> None:
-        rows = reproduce(tmp, lvi_iterations=args.iterations, figures=not args.no_figures,
-                         progress=progress)
-        write_report(rows, tmp, args.iterations)
+        rows = reproduce(
+            tmp, lvi_iterations=args.iterations, figures=not args.no_figures, progress=progress
+        )
+        write_report(rows, tmp, args.iterations, shown_as=out)
         failed = [f"{r.scenario} ({r.solver})" for r in rows if r.passed is False]
-        print("all scenarios meet their target" if not failed
-              else "not meeting the target: " + ", ".join(failed))
+        print(
+            "all scenarios meet their target"
+            if not failed
+            else "not meeting the target: " + ", ".join(failed)
+        )
 
     _atomic_dir(out, write)
     print(f"report: {out / 'report.md'}")

@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import numpy.typing as npt
 from numba import njit
 
 from dmfftc.errors import ConfigError, InfeasibleError
@@ -35,10 +36,29 @@ from dmfftc.solver.base import Solver
 
 __all__ = ["DMFFTCController", "assemble_qp"]
 
+FloatArray = npt.NDArray[np.float64]
+
 
 @njit(cache=True)
-def assemble_qp(J, free_rows, locked, r_d, rd_dot, r_e, theta, mu1, beta, theta_lo, theta_hi,
-                vmax, speed_limit, C, d, lo, hi):  # type: ignore[no-untyped-def]
+def assemble_qp(
+    J: FloatArray,
+    free_rows: npt.NDArray[np.int64],
+    locked: npt.NDArray[np.bool_],
+    r_d: FloatArray,
+    rd_dot: FloatArray,
+    r_e: FloatArray,
+    theta: FloatArray,
+    mu1: float,
+    beta: float,
+    theta_lo: FloatArray,
+    theta_hi: FloatArray,
+    vmax: FloatArray,
+    speed_limit: FloatArray,
+    C: FloatArray,
+    d: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+) -> None:
     """Fill QP2's ``C``, ``d`` (Eqs. (13), (14), (19)) and ``ξ±`` (Eqs. (15), (17)) in place.
 
     Rows ``0..m−1`` of ``C`` are ``Ĵ``; the unit rows of ``A`` (already in place
@@ -85,14 +105,28 @@ class DMFFTCController:
             Jacobian of the free joints when the set of locked joints changes.
     """
 
-    def __init__(self, *, n_joints: int, task_dim: int, dt: float, mu1: float, beta: float,
-                 joint_lower: np.ndarray, joint_upper: np.ndarray, velocity_limit: np.ndarray,
-                 solver: Solver, estimator: Estimator, rank_tol: float = 1e-6) -> None:
+    def __init__(
+        self,
+        *,
+        n_joints: int,
+        task_dim: int,
+        dt: float,
+        mu1: float,
+        beta: float,
+        joint_lower: np.ndarray,
+        joint_upper: np.ndarray,
+        velocity_limit: np.ndarray,
+        solver: Solver,
+        estimator: Estimator,
+        rank_tol: float = 1e-6,
+    ) -> None:
         if not (math.isfinite(mu1) and mu1 > 0):
             raise ConfigError(f"controller.mu1 must be > 0 [1/s], got {mu1}")
         if mu1 * dt >= 2.0:
-            raise ConfigError(f"controller.mu1 * dt = {mu1 * dt:g} must be < 2 for the discrete "
-                              f"loop to be stable; lower mu1 or dt")
+            raise ConfigError(
+                f"controller.mu1 * dt = {mu1 * dt:g} must be < 2 for the discrete "
+                f"loop to be stable; lower mu1 or dt"
+            )
         if not (math.isfinite(beta) and beta > 0):
             raise ConfigError(f"controller.beta must be > 0 [1/s], got {beta}")
         self.n = n_joints
@@ -161,8 +195,14 @@ class DMFFTCController:
                 f"task cannot be tracked; unlock a joint or reduce the task"
             )
 
-    def step(self, measurement: Measurement, r_d: np.ndarray, rd_dot: np.ndarray,
-             locked: np.ndarray, speed_limit: np.ndarray) -> np.ndarray:
+    def step(
+        self,
+        measurement: Measurement,
+        r_d: np.ndarray,
+        rd_dot: np.ndarray,
+        locked: np.ndarray,
+        speed_limit: np.ndarray,
+    ) -> np.ndarray:
         """One control instant: update Ĵ, solve QP2, return the joint-velocity command [rad/s].
 
         Args:
@@ -189,9 +229,25 @@ class DMFFTCController:
             J = self.estimator.update(theta, r_e)
         if not np.array_equal(locked, self._locked):
             self._set_locked(locked)
-        assemble_qp(J, self._dummy, self._locked, r_d, rd_dot, r_e, theta, self.mu1, self.beta,
-                    self.theta_lo, self.theta_hi, self.vmax, speed_limit, self._C, self._d,
-                    self._lo, self._hi)
+        assemble_qp(
+            J,
+            self._dummy,
+            self._locked,
+            r_d,
+            rd_dot,
+            r_e,
+            theta,
+            self.mu1,
+            self.beta,
+            self.theta_lo,
+            self.theta_hi,
+            self.vmax,
+            speed_limit,
+            self._C,
+            self._d,
+            self._lo,
+            self._hi,
+        )
         x = self.solver.solve(self._C, self._d, self._lo, self._hi)
         x[self._locked] = 0.0
         if not np.isfinite(x).all():  # never reached with the built-in solvers

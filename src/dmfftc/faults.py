@@ -1,4 +1,4 @@
-"""Joint faults over time windows: locks (Sec. III-A, Eqs. (5)–(8)) and speed degradation (Sec. VI-F).
+"""Joint faults over time windows: locks (Eqs. (5)–(8)) and speed degradation (Sec. VI-F).
 
 Joints are numbered from 1 in everything a user writes, as in the paper
 (θ3 is joint 3); arrays inside are 0-based.
@@ -49,16 +49,18 @@ class Fault:
 
     def __post_init__(self) -> None:
         if self.kind not in FAULT_KINDS:
-            raise ConfigError(f"faults.kind must be one of {', '.join(FAULT_KINDS)}, "
-                              f"got '{self.kind}'")
+            raise ConfigError(
+                f"faults.kind must be one of {', '.join(FAULT_KINDS)}, got '{self.kind}'"
+            )
         joints = self.joints
         if isinstance(joints, int):
             joints = (joints,)
         try:
             joints = tuple(int(j) for j in joints)
         except (TypeError, ValueError):
-            raise ConfigError(f"faults.joints must be joint numbers (1-based), got {joints!r}") \
-                from None
+            raise ConfigError(
+                f"faults.joints must be joint numbers (1-based), got {joints!r}"
+            ) from None
         if not joints:
             raise ConfigError("faults.joints must name at least one joint (1-based)")
         object.__setattr__(self, "joints", joints)
@@ -73,15 +75,18 @@ class Fault:
             raise ConfigError(f"faults.end must be > start ({self.start} s), got {self.end}")
         if self.kind == "degrade":
             if not self.speed_limit > 0:
-                raise ConfigError(f"faults.speed_limit must be > 0 [rad/s], got "
-                                  f"{self.speed_limit} (use kind = \"lock\" for a stopped joint)")
+                raise ConfigError(
+                    f"faults.speed_limit must be > 0 [rad/s], got "
+                    f'{self.speed_limit} (use kind = "lock" for a stopped joint)'
+                )
             if not 0 < self.effectiveness <= 1:
-                raise ConfigError(f"faults.effectiveness must be in (0, 1], got "
-                                  f"{self.effectiveness}")
+                raise ConfigError(
+                    f"faults.effectiveness must be in (0, 1], got {self.effectiveness}"
+                )
             if math.isinf(self.speed_limit) and self.effectiveness == 1.0:
                 raise ConfigError("faults: a 'degrade' fault needs speed_limit or effectiveness")
         elif self.speed_limit != math.inf or self.effectiveness != 1.0:
-            raise ConfigError("faults: speed_limit/effectiveness apply to kind = \"degrade\" only")
+            raise ConfigError('faults: speed_limit/effectiveness apply to kind = "degrade" only')
 
     def active(self, t: float) -> bool:
         """Whether the fault is in force at time ``t`` [s]."""
@@ -108,8 +113,9 @@ def fault_from_config(params: Mapping[str, Any], index: int = 0) -> Fault:
     """A :class:`Fault` from a TOML table; unknown keys are errors."""
     unknown = sorted(set(params) - set(_FAULT_KEYS))
     if unknown:
-        raise ConfigError(f"faults[{index}]: unknown key '{unknown[0]}'; allowed: "
-                          f"{', '.join(_FAULT_KEYS)}")
+        raise ConfigError(
+            f"faults[{index}]: unknown key '{unknown[0]}'; allowed: {', '.join(_FAULT_KEYS)}"
+        )
     if "kind" not in params or "joints" not in params:
         raise ConfigError(f"faults[{index}]: 'kind' and 'joints' are required")
     return Fault(**params)

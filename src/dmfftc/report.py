@@ -32,6 +32,7 @@ class Row:
     max_error_mm: float
     locked_motion_rad: float | None
     loop_seconds: float
+    estimator: str
     figures: dict[str, Path]
 
     @property
@@ -49,13 +50,27 @@ class Row:
 def _row(result: Result, figures: dict[str, Path]) -> Row:
     motions = [lm["max_motion_rad"] for lm in result.locked_motion()]
     cfg = result.config
-    return Row(cfg.name, cfg.description, cfg.controller.label(), cfg.paper_rmse_mm,
-               result.rmse_mm, result.max_error_mm, max(motions) if motions else None,
-               result.loop_seconds, figures)
+    return Row(
+        cfg.name,
+        cfg.description,
+        cfg.controller.label(),
+        cfg.paper_rmse_mm,
+        result.rmse_mm,
+        result.max_error_mm,
+        max(motions) if motions else None,
+        result.loop_seconds,
+        cfg.estimator.kind,
+        figures,
+    )
 
 
-def reproduce(out: Path, lvi_iterations: int = 50, scenarios: tuple[str, ...] = REPRODUCED,
-              figures: bool = True, progress: Any = None) -> list[Row]:
+def reproduce(
+    out: Path,
+    lvi_iterations: int = 50,
+    scenarios: tuple[str, ...] = REPRODUCED,
+    figures: bool = True,
+    progress: Any = None,
+) -> list[Row]:
     """Run each scenario with ``lvi`` (``lvi_iterations`` per step) and the exact solver.
 
     Figures are drawn for the ``lvi`` run (the paper's solver) into ``out/<scenario>/``.
@@ -79,13 +94,17 @@ def _fmt(v: float | None, spec: str = ".2g") -> str:
     return "–" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, spec)
 
 
-def write_report(rows: list[Row], out: Path, lvi_iterations: int) -> Path:
-    """Write ``out/report.md`` and return its path."""
+def write_report(
+    rows: list[Row], out: Path, lvi_iterations: int, shown_as: Path | None = None
+) -> Path:
+    """Write ``out/report.md`` and return its path (``shown_as``: the folder named in it)."""
+    estimators = sorted({r.estimator for r in rows})
     lines = [
         "# DMFFTC: the paper's simulations reproduced",
         "",
-        f"Command: `dmfftc reproduce --out {out}` (lvi at {lvi_iterations} iterations per step "
-        f"and the exact solver; estimator DS-II; φ = 1 ms). RMSE is the root mean square of "
+        f"Command: `dmfftc reproduce --out {shown_as or out}` (lvi at {lvi_iterations} iterations "
+        f"per step and the exact solver; estimator {', '.join(estimators)}; φ = 1 ms). "
+        f"RMSE is the root mean square of "
         f"‖r_d − r_e‖ over all samples; the target is {FACTOR:g}× the paper's value.",
         "",
         "| scenario | setting | solver | paper RMSE [mm] | RMSE [mm] | target [mm] | "

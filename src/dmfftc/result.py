@@ -102,10 +102,15 @@ class Result:
                 k0 = k
                 while k < N and mask[k]:
                     k += 1
-                seg = self.theta[k0:k + 1, j]
-                out.append({"joint": j + 1, "start_s": float(self.t[k0]),
-                            "end_s": float(self.t[k]),
-                            "max_motion_rad": float(np.max(np.abs(seg - seg[0])))})
+                seg = self.theta[k0 : k + 1, j]
+                out.append(
+                    {
+                        "joint": j + 1,
+                        "start_s": float(self.t[k0]),
+                        "end_s": float(self.t[k]),
+                        "max_motion_rad": float(np.max(np.abs(seg - seg[0]))),
+                    }
+                )
         return out
 
     def speed_limit_report(self) -> list[dict[str, Any]]:
@@ -120,9 +125,14 @@ class Result:
                 continue
             over_cmd = np.abs(self.command[:N, j])[on] - lim[on]
             over_meas = measured[on, j] - lim[on]
-            out.append({"joint": j + 1, "limit_rad_s": float(lim[on].min()),
-                        "max_command_over_limit": float(max(over_cmd.max(), 0.0)),
-                        "max_speed_over_limit": float(max(over_meas.max(), 0.0))})
+            out.append(
+                {
+                    "joint": j + 1,
+                    "limit_rad_s": float(lim[on].min()),
+                    "max_command_over_limit": float(max(over_cmd.max(), 0.0)),
+                    "max_speed_over_limit": float(max(over_meas.max(), 0.0)),
+                }
+            )
         return out
 
     def to_dict(self) -> dict[str, Any]:
@@ -165,11 +175,15 @@ class Result:
         for f in d["faults"]:
             lines.append(f"  fault: {f}")
         for lm in d["locked_joints"]:
-            lines.append(f"  θ{lm['joint']} locked [{lm['start_s']:g}, {lm['end_s']:g}] s: "
-                         f"moved {lm['max_motion_rad']:.3g} rad")
+            lines.append(
+                f"  θ{lm['joint']} locked [{lm['start_s']:g}, {lm['end_s']:g}] s: "
+                f"moved {lm['max_motion_rad']:.3g} rad"
+            )
         for sl in d["speed_limits"]:
-            lines.append(f"  θ{sl['joint']} limited to {sl['limit_rad_s']:g} rad/s: command over "
-                         f"limit by {sl['max_command_over_limit']:.3g} rad/s")
+            lines.append(
+                f"  θ{sl['joint']} limited to {sl['limit_rad_s']:g} rad/s: command over "
+                f"limit by {sl['max_command_over_limit']:.3g} rad/s"
+            )
         if self.rejected_measurements:
             lines.append(f"  rejected non-finite measurements: {self.rejected_measurements}")
         return "\n".join(lines)
@@ -179,10 +193,20 @@ class Result:
         directory = Path(directory)
         directory.mkdir(parents=True, exist_ok=True)
         npz = directory / "timeseries.npz"
-        np.savez_compressed(npz, t=self.t, theta=self.theta, command=self.command, r_d=self.r_d,
-                            rd_dot=self.rd_dot, r_e=self.r_e, J_est=self.J_est,
-                            J_true=self.true_jacobian(), residual=self.residual,
-                            locked=self.locked, speed_limit=self.speed_limit)
+        np.savez_compressed(
+            npz,
+            t=self.t,
+            theta=self.theta,
+            command=self.command,
+            r_d=self.r_d,
+            rd_dot=self.rd_dot,
+            r_e=self.r_e,
+            J_est=self.J_est,
+            J_true=self.true_jacobian(),
+            residual=self.residual,
+            locked=self.locked,
+            speed_limit=self.speed_limit,
+        )
         js = directory / "summary.json"
         js.write_text(json.dumps(_jsonable(self.to_dict()), indent=2) + "\n")
         return {"timeseries": npz, "summary": js}

@@ -23,9 +23,13 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 
 import numpy as np
+import numpy.typing as npt
 from numba import njit
 
 from dmfftc.errors import ConfigError, UnknownNameError
+
+FloatArray = npt.NDArray[np.float64]
+DHArrays = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
 
 __all__ = [
     "ROBOTS",
@@ -40,7 +44,15 @@ __all__ = [
 
 
 @njit(cache=True)
-def dh_frames(q, a, alpha, d, offset, sign, frames):  # type: ignore[no-untyped-def]
+def dh_frames(
+    q: FloatArray,
+    a: FloatArray,
+    alpha: FloatArray,
+    d: FloatArray,
+    offset: FloatArray,
+    sign: FloatArray,
+    frames: FloatArray,
+) -> None:
     """Fill ``frames[i]`` (4×4) with ``A_1 ⋯ A_{i}``; ``frames[0]`` is the base.
 
     Args:
@@ -74,7 +86,15 @@ def dh_frames(q, a, alpha, d, offset, sign, frames):  # type: ignore[no-untyped-
 
 
 @njit(cache=True)
-def dh_position(q, a, alpha, d, offset, sign, out):  # type: ignore[no-untyped-def]
+def dh_position(
+    q: FloatArray,
+    a: FloatArray,
+    alpha: FloatArray,
+    d: FloatArray,
+    offset: FloatArray,
+    sign: FloatArray,
+    out: FloatArray,
+) -> None:
     """End-effector position ``r_e = f(q)`` [m] (Eq. (1)), written into ``out`` (3,).
 
     Only the rotation needed for the next frame is carried; no 4×4 products.
@@ -98,7 +118,7 @@ def dh_position(q, a, alpha, d, offset, sign, out):  # type: ignore[no-untyped-d
         px += R00 * tx + R01 * ty + R02 * tz
         py += R10 * tx + R11 * ty + R12 * tz
         pz += R20 * tx + R21 * ty + R22 * tz
-        # rotation of A_i: columns c0 = (ct, st, 0), c1 = (-st ca, ct ca, sa), c2 = (st sa, -ct sa, ca)
+        # rotation of A_i: columns (ct, st, 0), (-st ca, ct ca, sa), (st sa, -ct sa, ca)
         n00 = R00 * ct + R01 * st
         n01 = -R00 * st * ca + R01 * ct * ca + R02 * sa
         n02 = R00 * st * sa - R01 * ct * sa + R02 * ca
@@ -117,7 +137,16 @@ def dh_position(q, a, alpha, d, offset, sign, out):  # type: ignore[no-untyped-d
 
 
 @njit(cache=True)
-def dh_position_jacobian(q, a, alpha, d, offset, sign, frames, out):  # type: ignore[no-untyped-def]
+def dh_position_jacobian(
+    q: FloatArray,
+    a: FloatArray,
+    alpha: FloatArray,
+    d: FloatArray,
+    offset: FloatArray,
+    sign: FloatArray,
+    frames: FloatArray,
+    out: FloatArray,
+) -> None:
     """Geometric position Jacobian ``J = ∂f/∂q`` (3×n) of Eq. (2), into ``out``.
 
     Column i is ``s_i z_{i-1} × (p_n − p_{i-1})`` (revolute joints), with
@@ -140,7 +169,9 @@ def dh_position_jacobian(q, a, alpha, d, offset, sign, frames, out):  # type: ig
         out[2, i] = sign[i] * (zx * dy - zy * dx)
 
 
-def _tuple(values: Sequence[float] | np.ndarray, field_name: str, n: int | None) -> tuple[float, ...]:
+def _tuple(
+    values: Sequence[float] | np.ndarray, field_name: str, n: int | None
+) -> tuple[float, ...]:
     try:
         out = tuple(float(v) for v in values)
     except (TypeError, ValueError):
@@ -175,7 +206,7 @@ class DHRobot:
     lower: tuple[float, ...] = ()
     upper: tuple[float, ...] = ()
     velocity_limit: tuple[float, ...] = ()
-    _arrays: tuple[np.ndarray, ...] = field(init=False, repr=False, compare=False)
+    _arrays: DHArrays = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         n = len(self.a)
@@ -189,8 +220,11 @@ class DHRobot:
         fix(self, "sign", _tuple(self.sign or (1.0,) * n, "robot.sign", n))
         fix(self, "lower", _tuple(self.lower or (-math.inf,) * n, "robot.lower", n))
         fix(self, "upper", _tuple(self.upper or (math.inf,) * n, "robot.upper", n))
-        fix(self, "velocity_limit", _tuple(self.velocity_limit or (math.inf,) * n,
-                                           "robot.velocity_limit", n))
+        fix(
+            self,
+            "velocity_limit",
+            _tuple(self.velocity_limit or (math.inf,) * n, "robot.velocity_limit", n),
+        )
         for name in ("a", "alpha", "d", "offset"):
             vals = getattr(self, name)
             if not all(math.isfinite(v) for v in vals):
@@ -200,15 +234,21 @@ class DHRobot:
         for i, (lo, hi) in enumerate(zip(self.lower, self.upper, strict=True)):
             if math.isnan(lo) or math.isnan(hi) or not lo < hi:
                 raise ConfigError(
-                    f"robot.lower/upper of joint {i + 1} must satisfy lower < upper, got [{lo}, {hi}]"
+                    f"robot.lower/upper of joint {i + 1} must satisfy lower < upper, "
+                    f"got [{lo}, {hi}]"
                 )
         if not all(v > 0 and not math.isnan(v) for v in self.velocity_limit):
             raise ConfigError(
                 f"robot.velocity_limit entries must be > 0 [rad/s] (inf for none), "
                 f"got {list(self.velocity_limit)}"
             )
-        arrays = tuple(np.array(getattr(self, k), dtype=float)
-                       for k in ("a", "alpha", "d", "offset", "sign"))
+        arrays: DHArrays = (
+            np.array(self.a),
+            np.array(self.alpha),
+            np.array(self.d),
+            np.array(self.offset),
+            np.array(self.sign),
+        )
         fix(self, "_arrays", arrays)
 
     @property
@@ -217,7 +257,7 @@ class DHRobot:
         return len(self.a)
 
     @property
-    def dh_arrays(self) -> tuple[np.ndarray, ...]:
+    def dh_arrays(self) -> DHArrays:
         """``(a, alpha, d, offset, sign)`` as float arrays (for compiled kernels)."""
         return self._arrays
 
@@ -297,8 +337,13 @@ def random_dh_robot(seed: int, n: int = 7, name: str | None = None) -> DHRobot:
     a = rng.uniform(0.05, 0.3, n) * rng.choice([0.0, 1.0], n, p=[0.4, 0.6])
     d = rng.uniform(0.05, 0.35, n) * rng.choice([-1.0, 1.0], n)
     alpha = rng.choice([-math.pi / 2, math.pi / 2], n) + rng.uniform(-0.3, 0.3, n)
-    return DHRobot(name=name or f"random-{seed}", a=tuple(a), alpha=tuple(alpha), d=tuple(d),
-                   offset=tuple(rng.uniform(-math.pi, math.pi, n)))
+    return DHRobot(
+        name=name or f"random-{seed}",
+        a=tuple(a),
+        alpha=tuple(alpha),
+        d=tuple(d),
+        offset=tuple(rng.uniform(-math.pi, math.pi, n)),
+    )
 
 
 ROBOTS: Mapping[str, Callable[[], DHRobot]] = MappingProxyType({"jaco2": jaco2})

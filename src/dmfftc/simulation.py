@@ -59,16 +59,20 @@ def simulate(config: ScenarioConfig, plant: Plant | None = None) -> Result:
     schedule = config.schedule()
     locked_tl, limit_tl, gain_tl = schedule.timeline(times)
     changes = np.ones(N + 1, dtype=bool)
-    changes[1:] = (np.any(locked_tl[1:] != locked_tl[:-1], axis=1)
-                   | np.any(limit_tl[1:] != limit_tl[:-1], axis=1)
-                   | np.any(gain_tl[1:] != gain_tl[:-1], axis=1))
+    changes[1:] = (
+        np.any(locked_tl[1:] != locked_tl[:-1], axis=1)
+        | np.any(limit_tl[1:] != limit_tl[:-1], axis=1)
+        | np.any(gain_tl[1:] != gain_tl[:-1], axis=1)
+    )
 
     meas = plant.reset(np.array(config.theta0))
     est = config.estimator
-    J0, meas = motor_babbling(plant, meas, dt, est.babble_step, np.array(robot.velocity_limit),
-                              est.babble_scheme)
-    traj = config.trajectory.anchored(meas.position) if config.anchor_at_start \
-        else config.trajectory
+    J0, meas = motor_babbling(
+        plant, meas, dt, est.babble_step, np.array(robot.velocity_limit), est.babble_scheme
+    )
+    traj = (
+        config.trajectory.anchored(meas.position) if config.anchor_at_start else config.trajectory
+    )
     controller = build_controller(config, n, m)
     controller.reset(meas, J0)
 

@@ -22,10 +22,12 @@ __all__ = [
 
 
 def _ds(order: int) -> Callable[..., Estimator]:
-    def make(dt: float, mu2: float = 100.0, min_speed: float = 1e-5,
-             feedforward: bool = True) -> Estimator:
-        return ZeroingEstimator(dt=dt, mu2=mu2, order=order, min_speed=min_speed,
-                                feedforward=feedforward)
+    def make(
+        dt: float, mu2: float = 100.0, min_speed: float = 1e-5, feedforward: bool = True
+    ) -> Estimator:
+        return ZeroingEstimator(
+            dt=dt, mu2=mu2, order=order, min_speed=min_speed, feedforward=feedforward
+        )
 
     return make
 
@@ -51,6 +53,7 @@ def make_estimator(name: str, dt: float, **options: Any) -> Estimator:
         )
     bad = sorted(set(options) - set(_OPTIONS[name]))
     if bad:
-        raise ConfigError(f"estimator '{name}': unknown option '{bad[0]}'; allowed: "
-                          f"{', '.join(_OPTIONS[name])}")
+        raise ConfigError(
+            f"estimator '{name}': unknown option '{bad[0]}'; allowed: {', '.join(_OPTIONS[name])}"
+        )
     return ESTIMATORS[name](dt, **options)

@@ -18,9 +18,14 @@ from dmfftc.plant.base import Measurement, Plant
 __all__ = ["motor_babbling"]
 
 
-def motor_babbling(plant: Plant, start: Measurement, dt: float, step: float = 1e-3,
-                   velocity_limit: np.ndarray | None = None,
-                   scheme: str = "forward") -> tuple[np.ndarray, Measurement]:
+def motor_babbling(
+    plant: Plant,
+    start: Measurement,
+    dt: float,
+    step: float = 1e-3,
+    velocity_limit: np.ndarray | None = None,
+    scheme: str = "forward",
+) -> tuple[np.ndarray, Measurement]:
     """Estimate ``J0`` by probing each joint, and return the robot to its start.
 
     Args:
@@ -47,8 +52,7 @@ def motor_babbling(plant: Plant, start: Measurement, dt: float, step: float = 1e
 
     def move(i: int, delta: float) -> Measurement:
         nonlocal meas
-        gaps = max(1, math.ceil(abs(delta) / (0.9 * vmax[i] * dt))) if math.isfinite(vmax[i]) \
-            else 1
+        gaps = max(1, math.ceil(abs(delta) / (0.9 * vmax[i] * dt))) if math.isfinite(vmax[i]) else 1
         cmd = np.zeros(n)
         cmd[i] = delta / (gaps * dt)
         for _ in range(gaps):

@@ -39,6 +39,7 @@ import math
 from typing import ClassVar
 
 import numpy as np
+import numpy.typing as npt
 from numba import njit
 
 from dmfftc.errors import ConfigError
@@ -46,10 +47,25 @@ from dmfftc.estimator.base import Estimator
 
 __all__ = ["ZeroingEstimator", "zeroing_update"]
 
+FloatArray = npt.NDArray[np.float64]
+
 
 @njit(cache=True)
-def zeroing_update(theta, r, state_theta, state_r, V, W, Jh, k, order, dt, mu2, min_speed,
-                   feedforward):  # type: ignore[no-untyped-def]
+def zeroing_update(
+    theta: FloatArray,
+    r: FloatArray,
+    state_theta: FloatArray,
+    state_r: FloatArray,
+    V: FloatArray,
+    W: FloatArray,
+    Jh: FloatArray,
+    k: int,
+    order: int,
+    dt: float,
+    mu2: float,
+    min_speed: float,
+    feedforward: bool,
+) -> int:
     """One DS-I/DS-II step, in place. Returns the new step count.
 
     Args:
@@ -131,15 +147,23 @@ class ZeroingEstimator(Estimator):
 
     name: ClassVar[str] = "zeroing"
 
-    def __init__(self, dt: float, mu2: float = 100.0, order: int = 2,
-                 min_speed: float = 1e-5, feedforward: bool = True) -> None:
+    def __init__(
+        self,
+        dt: float,
+        mu2: float = 100.0,
+        order: int = 2,
+        min_speed: float = 1e-5,
+        feedforward: bool = True,
+    ) -> None:
         if not (math.isfinite(dt) and dt > 0):
             raise ConfigError(f"dt must be > 0 [s], got {dt}")
         if not (math.isfinite(mu2) and mu2 >= 0):
             raise ConfigError(f"estimator.mu2 must be >= 0 [1/s], got {mu2}")
         if mu2 * dt >= 2.0:
-            raise ConfigError(f"estimator.mu2 * dt = {mu2 * dt:g} must be < 2 for the discrete "
-                              f"estimator to be stable; lower mu2 or dt")
+            raise ConfigError(
+                f"estimator.mu2 * dt = {mu2 * dt:g} must be < 2 for the discrete "
+                f"estimator to be stable; lower mu2 or dt"
+            )
         if order not in (1, 2):
             raise ConfigError(f"estimator order must be 1 (DS-I) or 2 (DS-II), got {order}")
         if not (math.isfinite(min_speed) and min_speed >= 0):
@@ -173,9 +197,21 @@ class ZeroingEstimator(Estimator):
         self._k = 0
 
     def update(self, theta: np.ndarray, r_e: np.ndarray) -> np.ndarray:
-        self._k = zeroing_update(theta, r_e, self._theta, self._r, self._V, self._W, self._Jh,
-                                 self._k, self.order, self.dt, self.mu2, self.min_speed,
-                                 self.feedforward)
+        self._k = zeroing_update(
+            theta,
+            r_e,
+            self._theta,
+            self._r,
+            self._V,
+            self._W,
+            self._Jh,
+            self._k,
+            self.order,
+            self.dt,
+            self.mu2,
+            self.min_speed,
+            self.feedforward,
+        )
         return self._Jh[0]
 
     @property

@@ -92,8 +92,10 @@ class KinematicPlant(Plant):
     def step(self, command: np.ndarray, dt: float) -> Measurement:
         u = np.asarray(command, dtype=float)
         if u.shape != (self.robot.n,) or not np.all(np.isfinite(u)):
-            raise DmfftcError(f"plant: joint-velocity command must be {self.robot.n} finite "
-                              f"numbers [rad/s], got {u.tolist()}")
+            raise DmfftcError(
+                f"plant: joint-velocity command must be {self.robot.n} finite "
+                f"numbers [rad/s], got {u.tolist()}"
+            )
         # what the actuators actually do: a fraction of the command, saturated, or nothing
         v = np.clip(u * self._gain, -self._limit, self._limit)
         v[self._locked] = 0.0

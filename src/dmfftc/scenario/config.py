@@ -44,10 +44,14 @@ class ControllerConfig:
         object.__setattr__(self, "beta", _positive(self.beta, "controller.beta", "1/s"))
         if not isinstance(self.solver, str) or not self.solver:
             raise ConfigError(f"controller.solver must be a solver name, got {self.solver!r}")
-        if isinstance(self.iterations, bool) or not isinstance(self.iterations, int) \
-                or self.iterations < 1:
-            raise ConfigError(f"controller.iterations must be an integer >= 1, "
-                              f"got {self.iterations!r}")
+        if (
+            isinstance(self.iterations, bool)
+            or not isinstance(self.iterations, int)
+            or self.iterations < 1
+        ):
+            raise ConfigError(
+                f"controller.iterations must be an integer >= 1, got {self.iterations!r}"
+            )
         tol = float(self.tol)
         if not (math.isfinite(tol) and tol >= 0):
             raise ConfigError(f"controller.tol must be a finite number >= 0, got {self.tol}")
@@ -91,11 +95,14 @@ class EstimatorConfig:
         if not (math.isfinite(ms) and ms >= 0):
             raise ConfigError(f"estimator.min_speed must be >= 0 [rad/s], got {self.min_speed}")
         object.__setattr__(self, "min_speed", ms)
-        object.__setattr__(self, "babble_step",
-                           _positive(self.babble_step, "estimator.babble_step", "rad"))
+        object.__setattr__(
+            self, "babble_step", _positive(self.babble_step, "estimator.babble_step", "rad")
+        )
         if self.babble_scheme not in ("forward", "central"):
-            raise ConfigError(f"estimator.babble_scheme must be 'forward' or 'central', "
-                              f"got {self.babble_scheme!r}")
+            raise ConfigError(
+                f"estimator.babble_scheme must be 'forward' or 'central', "
+                f"got {self.babble_scheme!r}"
+            )
 
     def options(self) -> dict[str, Any]:
         """Keyword options for :func:`dmfftc.estimator.make_estimator`."""
@@ -145,27 +152,34 @@ class ScenarioConfig:
         try:
             theta0 = tuple(float(v) for v in self.theta0)
         except (TypeError, ValueError):
-            raise ConfigError(f"theta0 must be a list of numbers [rad], got {self.theta0!r}") \
-                from None
+            raise ConfigError(
+                f"theta0 must be a list of numbers [rad], got {self.theta0!r}"
+            ) from None
         if len(theta0) != self.robot.n:
-            raise ConfigError(f"theta0 must have {self.robot.n} entries (one per joint), "
-                              f"got {len(theta0)}")
+            raise ConfigError(
+                f"theta0 must have {self.robot.n} entries (one per joint), got {len(theta0)}"
+            )
         if not all(math.isfinite(v) for v in theta0):
             raise ConfigError(f"theta0 must be finite [rad], got {list(theta0)}")
         object.__setattr__(self, "theta0", theta0)
         object.__setattr__(self, "faults", tuple(self.faults))
         self.schedule().check_task(3, self.duration)
         if self.controller.mu1 * self.dt >= 2.0:
-            raise ConfigError(f"controller.mu1 * dt = {self.controller.mu1 * self.dt:g} must be "
-                              f"< 2 for the discrete loop to be stable")
+            raise ConfigError(
+                f"controller.mu1 * dt = {self.controller.mu1 * self.dt:g} must be "
+                f"< 2 for the discrete loop to be stable"
+            )
         if self.estimator.mu2 * self.dt >= 2.0:
-            raise ConfigError(f"estimator.mu2 * dt = {self.estimator.mu2 * self.dt:g} must be "
-                              f"< 2 for the discrete estimator to be stable")
+            raise ConfigError(
+                f"estimator.mu2 * dt = {self.estimator.mu2 * self.dt:g} must be "
+                f"< 2 for the discrete estimator to be stable"
+            )
         from dmfftc.plant.kinematic import INTEGRATORS
 
         if self.integrator not in INTEGRATORS:
-            raise ConfigError(f"integrator must be one of {', '.join(INTEGRATORS)}, "
-                              f"got {self.integrator!r}")
+            raise ConfigError(
+                f"integrator must be one of {', '.join(INTEGRATORS)}, got {self.integrator!r}"
+            )
 
     @property
     def steps(self) -> int:
@@ -176,15 +190,28 @@ class ScenarioConfig:
         """The fault schedule, checked against the robot."""
         return FaultSchedule(self.faults, self.robot.n)
 
-    def with_overrides(self, *, solver: str | None = None, iterations: int | None = None,
-                       estimator: str | None = None, duration: float | None = None,
-                       name: str | None = None) -> ScenarioConfig:
+    def with_overrides(
+        self,
+        *,
+        solver: str | None = None,
+        iterations: int | None = None,
+        estimator: str | None = None,
+        duration: float | None = None,
+        name: str | None = None,
+    ) -> ScenarioConfig:
         """A copy with command-line style overrides applied (``None`` keeps the value)."""
         ctrl = self.controller
         if solver is not None or iterations is not None:
-            ctrl = replace(ctrl, solver=solver if solver is not None else ctrl.solver,
-                           iterations=iterations if iterations is not None else ctrl.iterations)
+            ctrl = replace(
+                ctrl,
+                solver=solver if solver is not None else ctrl.solver,
+                iterations=iterations if iterations is not None else ctrl.iterations,
+            )
         est = self.estimator if estimator is None else replace(self.estimator, kind=estimator)
-        return replace(self, controller=ctrl, estimator=est,
-                       duration=self.duration if duration is None else duration,
-                       name=self.name if name is None else name)
+        return replace(
+            self,
+            controller=ctrl,
+            estimator=est,
+            duration=self.duration if duration is None else duration,
+            name=self.name if name is None else name,
+        )

@@ -21,10 +21,21 @@ from dmfftc.trajectory import trajectory_from_config
 
 __all__ = ["load_scenario_file", "scenario_from_dict"]
 
-_TOP = ("name", "description", "dt", "duration", "theta0", "integrator", "paper_rmse_mm",
-        "robot", "trajectory", "faults", "controller", "estimator")
-_ROBOT = ("preset", "name", "a", "alpha", "d", "offset", "sign", "lower", "upper",
-          "velocity_limit")
+_TOP = (
+    "name",
+    "description",
+    "dt",
+    "duration",
+    "theta0",
+    "integrator",
+    "paper_rmse_mm",
+    "robot",
+    "trajectory",
+    "faults",
+    "controller",
+    "estimator",
+)
+_ROBOT = ("preset", "name", "a", "alpha", "d", "offset", "sign", "lower", "upper", "velocity_limit")
 
 
 def _check_keys(table: Any, allowed: tuple[str, ...], where: str) -> Mapping[str, Any]:
@@ -58,7 +69,7 @@ def _robot(table: Mapping[str, Any]) -> DHRobot:
     for key in ("a", "alpha", "d"):
         if key not in table:
             raise ConfigError(f"robot: '{key}' is required (or give preset = \"jaco2\")")
-    kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in table.items()}
+    kwargs: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in table.items()}
     kwargs.setdefault("name", "custom")
     return DHRobot(**kwargs)
 
@@ -68,8 +79,9 @@ def _table(cls: type, table: Any, where: str) -> Any:
     return cls(**_check_keys(table, allowed, where))
 
 
-def scenario_from_dict(data: Mapping[str, Any], base_dir: Path | None = None,
-                       default_name: str = "scenario") -> ScenarioConfig:
+def scenario_from_dict(
+    data: Mapping[str, Any], base_dir: Path | None = None, default_name: str = "scenario"
+) -> ScenarioConfig:
     """A :class:`ScenarioConfig` from the parsed TOML document ``data``."""
     _check_keys(data, _TOP, "scenario file")
     _finite_tree({k: v for k, v in data.items() if k not in ("robot", "faults")}, "")

@@ -14,9 +14,9 @@ from collections.abc import Callable
 from dmfftc.faults import Fault
 from dmfftc.robot import jaco2
 from dmfftc.scenario.config import ControllerConfig, EstimatorConfig, ScenarioConfig
-from dmfftc.trajectory import Paper67, Paper68
+from dmfftc.trajectory import Paper67, Paper68, Trajectory
 
-__all__ = ["PAPER_SCENARIOS", "PAPER_THETA0", "PAPER_F_SPEED_LIMIT"]
+__all__ = ["PAPER_F_SPEED_LIMIT", "PAPER_SCENARIOS", "PAPER_THETA0"]
 
 #: θ(0) of the simulations [rad] (Sec. VI-A).
 PAPER_THETA0 = (1.596, 2.341, 3.045, -2.498, -1.131, 0.77)
@@ -28,8 +28,15 @@ PAPER_F_SPEED_LIMIT = 0.1
 inf = math.inf
 
 
-def _base(name: str, description: str, *, faults: tuple[Fault, ...] = (), eq: int = 67,
-          paper_rmse: float | None = None) -> ScenarioConfig:
+def _base(
+    name: str,
+    description: str,
+    *,
+    faults: tuple[Fault, ...] = (),
+    eq: int = 67,
+    paper_rmse: float | None = None,
+) -> ScenarioConfig:
+    traj: Trajectory
     if eq == 67:
         traj, mu, T = Paper67(r=0.03, T_d=20.0), 100.0, 20.0
     else:
@@ -56,36 +63,48 @@ def paper_a() -> ScenarioConfig:
 
 def paper_b() -> ScenarioConfig:
     """Sec. VI-B: θ3 locked for the whole task (paper RMSE 0.0002 mm)."""
-    return _base("paper-B", "Sec. VI-B: θ3 locked", faults=(Fault("lock", (3,)),),
-                 paper_rmse=0.0002)
+    return _base(
+        "paper-B", "Sec. VI-B: θ3 locked", faults=(Fault("lock", (3,)),), paper_rmse=0.0002
+    )
 
 
 def paper_c() -> ScenarioConfig:
     """Sec. VI-C: θ3 and θ5 locked (paper RMSE 0.0003 mm)."""
-    return _base("paper-C", "Sec. VI-C: θ3 and θ5 locked", faults=(Fault("lock", (3, 5)),),
-                 paper_rmse=0.0003)
+    return _base(
+        "paper-C", "Sec. VI-C: θ3 and θ5 locked", faults=(Fault("lock", (3, 5)),), paper_rmse=0.0003
+    )
 
 
 def paper_e() -> ScenarioConfig:
     """Sec. VI-E: healthy on [0, 10) s, θ3 locked on [10, 20) s, θ4 and θ5 from 20 s."""
     faults = (Fault("lock", (3,), 10.0, 20.0), Fault("lock", (4, 5), 20.0, inf))
-    return _base("paper-E", "Sec. VI-E: normal-faulty transitions, Eq. (68)", faults=faults,
-                 eq=68, paper_rmse=0.0001)
+    return _base(
+        "paper-E",
+        "Sec. VI-E: normal-faulty transitions, Eq. (68)",
+        faults=faults,
+        eq=68,
+        paper_rmse=0.0001,
+    )
 
 
 def paper_f() -> ScenarioConfig:
     """Sec. VI-F: θ3 speed-limited to 0.1 rad/s, then locked from 15 s."""
-    faults = (Fault("degrade", (3,), 0.0, 15.0, speed_limit=PAPER_F_SPEED_LIMIT),
-              Fault("lock", (3,), 15.0, inf))
-    return _base("paper-F", f"Sec. VI-F: θ3 limited to {PAPER_F_SPEED_LIMIT} rad/s, locked "
-                 f"from 15 s", faults=faults, paper_rmse=0.0002)
+    faults = (
+        Fault("degrade", (3,), 0.0, 15.0, speed_limit=PAPER_F_SPEED_LIMIT),
+        Fault("lock", (3,), 15.0, inf),
+    )
+    return _base(
+        "paper-F",
+        f"Sec. VI-F: θ3 limited to {PAPER_F_SPEED_LIMIT} rad/s, locked from 15 s",
+        faults=faults,
+        paper_rmse=0.0002,
+    )
 
 
 def paper_g() -> ScenarioConfig:
     """Sec. VI-G: θ3 locked on (8, 12) s, then θ3 healthy and θ4 locked (Eq. (68))."""
     faults = (Fault("lock", (3,), 8.0, 12.0), Fault("lock", (4,), 12.0, inf))
-    return _base("paper-G", "Sec. VI-G: transition far from the rest state", faults=faults,
-                 eq=68)
+    return _base("paper-G", "Sec. VI-G: transition far from the rest state", faults=faults, eq=68)
 
 
 PAPER_SCENARIOS: dict[str, Callable[[], ScenarioConfig]] = {

@@ -1,0 +1,7 @@
+"""``python -m dmfftc`` is the ``dmfftc`` command."""
+
+import sys
+
+from dmfftc.cli import main
+
+sys.exit(main())
