@@ -62,19 +62,14 @@ def test_controller_never_receives_the_robot():
     import inspect
 
     params = set(inspect.signature(DMFFTCController).parameters)
-    assert params == {
-        "n_joints",
-        "task_dim",
-        "dt",
-        "mu1",
-        "beta",
-        "joint_lower",
-        "joint_upper",
-        "velocity_limit",
-        "solver",
-        "estimator",
-        "rank_tol",
-    }
+    assert params == {"n_joints", "task_dim", "dt", "mu1", "beta", "joint_lower",
+                      "joint_upper", "velocity_limit", "solver", "estimator", "rank_tol",
+                      "position_model"}
+    # position_model is the model-based baseline's hook; the model-free build leaves it unset
+    from dmfftc.simulation import build_controller
+
+    ctrl = build_controller(get_scenario("paper-B"), 6, 3)
+    assert ctrl.position_model is None
 
 
 def test_paper_b_end_to_end_with_both_solvers():

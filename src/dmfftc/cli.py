@@ -17,6 +17,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from dmfftc.errors import DmfftcError
+from dmfftc.scenario.config import CONTROLLER_KINDS
 
 __all__ = ["main"]
 
@@ -51,12 +52,38 @@ def _parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="run one scenario (a name or a .toml file)")
     run.add_argument("scenario", help="scenario name (see 'dmfftc list') or path of a .toml file")
+    run.add_argument(
+        "--controller", choices=CONTROLLER_KINDS, help="controller (overrides the scenario's)"
+    )
     run.add_argument("--solver", help="QP solver (overrides the scenario's)")
     run.add_argument("--iterations", type=_positive_int, help="lvi iterations per step")
     run.add_argument("--estimator", help="Jacobian estimator: ds1 or ds2")
     run.add_argument("--duration", type=_positive_float, help="task duration [s]")
     run.add_argument("--json", action="store_true", help="print one JSON object")
     run.add_argument("--out", type=Path, help="save the time series, summary and figures here")
+
+    cmp_ = sub.add_parser(
+        "compare", help="one scenario under several controllers/estimators/solvers"
+    )
+    cmp_.add_argument("scenario", help="scenario name or .toml file")
+    cmp_.add_argument(
+        "--controllers",
+        default="model-free",
+        help="comma-separated: model-free, model-based, model-based-open, "
+        "pseudoinverse, pseudoinverse-open (default: model-free)",
+    )
+    cmp_.add_argument(
+        "--estimators",
+        default=None,
+        help="comma-separated estimator names (default: the scenario's)",
+    )
+    cmp_.add_argument(
+        "--solvers",
+        default=None,
+        help="comma-separated solver names; lvi:N for N iterations (default: the scenario's)",
+    )
+    cmp_.add_argument("--duration", type=_positive_float, help="task duration [s]")
+    cmp_.add_argument("--out", type=Path, help="save compare.csv, compare.md, errors.png here")
 
     rep = sub.add_parser("reproduce", help="run every paper scenario and write a report")
     rep.add_argument(
@@ -113,6 +140,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from dmfftc.solver import make_solver
 
     config = load_scenario(args.scenario).with_overrides(
+        controller=args.controller,
         solver=args.solver,
         iterations=args.iterations,
         estimator=args.estimator,
@@ -138,6 +166,48 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(result.summary())
         if args.out is not None:
             print(f"  saved to {args.out}")
+    return 0
+
+
+def _split(text: str | None, default: str) -> list[str]:
+    items = [s.strip() for s in (text or default).split(",") if s.strip()]
+    return items or [default]
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from dmfftc.compare import CompareRow, compare, markdown_table, plot_overlay, write_table
+    from dmfftc.scenario import load_scenario
+
+    base = load_scenario(args.scenario).with_overrides(duration=args.duration)
+    default_solver = (
+        f"lvi:{base.controller.iterations}"
+        if base.controller.solver == "lvi"
+        else base.controller.solver
+    )
+
+    def progress(row: CompareRow) -> None:
+        print(
+            f"  {row.label:28s} RMSE {row.rmse_mm:.3g} mm, max {row.max_error_mm:.3g} mm, "
+            f"{row.step_us:.1f} µs/step",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    rows, results = compare(
+        base,
+        controllers=_split(args.controllers, "model-free"),
+        estimators=_split(args.estimators, base.estimator.kind),
+        solvers=_split(args.solvers, default_solver),
+        progress=progress,
+    )
+    print(markdown_table(rows))
+    if args.out is not None:
+
+        def write(tmp: Path) -> None:
+            write_table(rows, tmp, base.name)
+            plot_overlay(results, [r.label for r in rows]).savefig(tmp / "errors.png", dpi=110)
+
+        _atomic_dir(args.out, write)
     return 0
 
 
@@ -179,6 +249,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_list()
         if args.command == "run":
             return _cmd_run(args)
+        if args.command == "compare":
+            return _cmd_compare(args)
         return _cmd_reproduce(args)
     except DmfftcError as exc:
         print(f"dmfftc: error: {exc}", file=sys.stderr)

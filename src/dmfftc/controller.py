@@ -24,6 +24,8 @@ non-finite; joints known to be locked are commanded exactly zero.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -33,8 +35,9 @@ from dmfftc.errors import ConfigError, InfeasibleError
 from dmfftc.estimator.base import Estimator
 from dmfftc.plant.base import Measurement
 from dmfftc.solver.base import Solver
+from dmfftc.solver.exact import ExactSolver
 
-__all__ = ["DMFFTCController", "assemble_qp"]
+__all__ = ["DMFFTCController", "PseudoinverseController", "assemble_qp"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -103,6 +106,9 @@ class DMFFTCController:
         estimator: a Jacobian estimator (see :mod:`dmfftc.estimator`).
         rank_tol: smallest admissible ratio of singular values of the estimated
             Jacobian of the free joints when the set of locked joints changes.
+        position_model: for the model-based baseline only: when given, the error term
+            of Eq. (13) uses ``position_model(θ)`` instead of the measured ``r_e``
+            (a controller without end-effector feedback). ``None`` (default): measured.
     """
 
     def __init__(
@@ -119,6 +125,7 @@ class DMFFTCController:
         solver: Solver,
         estimator: Estimator,
         rank_tol: float = 1e-6,
+        position_model: Callable[[np.ndarray], np.ndarray] | None = None,
     ) -> None:
         if not (math.isfinite(mu1) and mu1 > 0):
             raise ConfigError(f"controller.mu1 must be > 0 [1/s], got {mu1}")
@@ -140,6 +147,7 @@ class DMFFTCController:
         self.solver = solver
         self.estimator = estimator
         self.rank_tol = rank_tol
+        self.position_model = position_model
         self._locked = np.zeros(n_joints, dtype=bool)
         self._C = np.zeros((task_dim, n_joints))
         self._d = np.zeros(task_dim)
@@ -229,6 +237,8 @@ class DMFFTCController:
             J = self.estimator.update(theta, r_e)
         if not np.array_equal(locked, self._locked):
             self._set_locked(locked)
+        if self.position_model is not None:
+            r_e = self.position_model(theta)
         assemble_qp(
             J,
             self._dummy,
@@ -248,8 +258,56 @@ class DMFFTCController:
             self._lo,
             self._hi,
         )
-        x = self.solver.solve(self._C, self._d, self._lo, self._hi)
+        x = self._solve()
         x[self._locked] = 0.0
         if not np.isfinite(x).all():  # never reached with the built-in solvers
             return np.zeros(self.n)
+        return x
+
+    def _solve(self) -> np.ndarray:
+        """Solve QP2 as assembled in ``_C``, ``_d``, ``_lo``, ``_hi`` (Eqs. (18)–(20))."""
+        return self.solver.solve(self._C, self._d, self._lo, self._hi)
+
+
+class PseudoinverseController(DMFFTCController):
+    """The classic pseudoinverse fault-tolerant scheme (the paper's related work, Sec. II).
+
+    The locked joints' columns are removed and the (damped) pseudoinverse of the
+    remaining Jacobian gives the command,
+    ``θ̇_F = J_Fᵀ (J_F J_Fᵀ + λ² I)⁻¹ (ṙ_d + μ1 (r_d − r_e))``, ``θ̇_locked = 0``,
+    which is then saturated to ``ξ±`` of Eq. (17) joint by joint (a pseudoinverse
+    scheme has no other way to respect limits). With a model Jacobian
+    (:class:`~dmfftc.estimator.model.ModelJacobian`) this is the textbook baseline.
+
+    Args:
+        damping: λ [m] of the damped least squares (0: the plain pseudoinverse).
+        **kwargs: as :class:`DMFFTCController` except ``solver``.
+    """
+
+    def __init__(self, *, damping: float = 0.0, **kwargs: Any) -> None:
+        if not (math.isfinite(damping) and damping >= 0):
+            raise ConfigError(f"controller.damping must be >= 0 [m], got {damping}")
+        super().__init__(solver=ExactSolver(), **kwargs)
+        self.damping = float(damping)
+        self._residual = math.nan
+
+    @property
+    def residual(self) -> float:
+        """‖Ĵθ̇ − d‖ after saturation [m/s] (no QP: the task-space residual)."""
+        return self._residual
+
+    def _solve(self) -> np.ndarray:
+        m = self.m
+        J = self._C[:m]
+        d = self._d[:m]
+        free = ~self._locked
+        Jf = J[:, free]
+        H = Jf @ Jf.T + self.damping**2 * np.eye(m)
+        x = np.zeros(self.n)
+        try:
+            x[free] = Jf.T @ np.linalg.solve(H, d)
+        except np.linalg.LinAlgError:
+            x[free] = np.linalg.pinv(Jf) @ d
+        np.clip(x, self._lo, self._hi, out=x)
+        self._residual = float(np.linalg.norm(J @ x - d))
         return x

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 
-from dmfftc.controller import DMFFTCController
+from dmfftc.controller import DMFFTCController, PseudoinverseController
 from dmfftc.estimator import make_estimator, motor_babbling
+from dmfftc.estimator.model import ModelJacobian
 from dmfftc.plant.base import Plant
 from dmfftc.plant.kinematic import KinematicPlant
 from dmfftc.result import Result
@@ -20,20 +22,34 @@ __all__ = ["build_controller", "simulate"]
 def build_controller(config: ScenarioConfig, n_joints: int, task_dim: int) -> DMFFTCController:
     """The DMFFTC controller of a scenario (solver and estimator by name).
 
-    Only the robot's datasheet limits are passed on, never its DH table.
+    The model-free controller is given the robot's datasheet limits only, never its DH
+    table; the model-based baselines get ``config.model`` (default: the true table).
     """
     robot = config.robot
-    return DMFFTCController(
+    ctrl = config.controller
+    common: dict[str, Any] = dict(
         n_joints=n_joints,
         task_dim=task_dim,
         dt=config.dt,
-        mu1=config.controller.mu1,
-        beta=config.controller.beta,
+        mu1=ctrl.mu1,
+        beta=ctrl.beta,
         joint_lower=np.array(robot.lower),
         joint_upper=np.array(robot.upper),
         velocity_limit=np.array(robot.velocity_limit),
-        solver=make_solver(config.controller.solver, **config.controller.solver_options()),
-        estimator=make_estimator(config.estimator.kind, config.dt, **config.estimator.options()),
+    )
+    if ctrl.kind == "model-free":
+        estimator = make_estimator(config.estimator.kind, config.dt, **config.estimator.options())
+        return DMFFTCController(
+            solver=make_solver(ctrl.solver, **ctrl.solver_options()), estimator=estimator, **common
+        )
+    # the baselines are given a kinematic model (the paper's Sec. VI-D comparison)
+    model = ModelJacobian(config.model if config.model is not None else robot)
+    if ctrl.feedback == "model":
+        common["position_model"] = model.position
+    if ctrl.kind == "pseudoinverse":
+        return PseudoinverseController(damping=ctrl.damping, estimator=model, **common)
+    return DMFFTCController(
+        solver=make_solver(ctrl.solver, **ctrl.solver_options()), estimator=model, **common
     )
 
 

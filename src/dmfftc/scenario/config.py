@@ -11,7 +11,9 @@ from dmfftc.faults import Fault, FaultSchedule
 from dmfftc.robot import DHRobot
 from dmfftc.trajectory import Trajectory
 
-__all__ = ["ControllerConfig", "EstimatorConfig", "ScenarioConfig"]
+__all__ = ["CONTROLLER_KINDS", "ControllerConfig", "EstimatorConfig", "ScenarioConfig"]
+
+CONTROLLER_KINDS = ("model-free", "model-based", "pseudoinverse")
 
 
 def _positive(value: float, name: str, unit: str) -> float:
@@ -26,20 +28,44 @@ class ControllerConfig:
     """Settings of the QP and its solver (Sec. III).
 
     Args:
+        kind: ``model-free`` (the paper's DMFFTC), ``model-based`` (the same QP on the
+            Jacobian of a kinematic model: the paper's comparison, Sec. VI-D) or
+            ``pseudoinverse`` (locked columns removed, damped pseudoinverse of the model).
         mu1: tracking gain μ1 [1/s], Eq. (10).
         beta: joint-limit conversion gain β [1/s], Eq. (17).
         solver: QP solver name (see :func:`dmfftc.solver.available_solvers`).
         iterations: ``lvi`` iterations per control step.
         tol: ``lvi`` early-stop residual tolerance (0: always run all iterations).
+        feedback: for model-based kinds: ``measured`` (the error term uses the measured
+            r_e, as the model-free scheme does) or ``model`` (r_e computed by the model's
+            forward kinematics: no end-effector sensor).
+        damping: ``pseudoinverse`` damping λ [m].
     """
 
+    kind: str = "model-free"
     mu1: float = 100.0
     beta: float = 10.0
     solver: str = "exact"
     iterations: int = 50
     tol: float = 0.0
+    feedback: str = "measured"
+    damping: float = 0.0
 
     def __post_init__(self) -> None:
+        if self.kind not in CONTROLLER_KINDS:
+            raise ConfigError(
+                f"controller.kind must be one of {', '.join(CONTROLLER_KINDS)}, got {self.kind!r}"
+            )
+        if self.feedback not in ("measured", "model"):
+            raise ConfigError(
+                f"controller.feedback must be 'measured' or 'model', got {self.feedback!r}"
+            )
+        damping = float(self.damping)
+        if not (math.isfinite(damping) and damping >= 0):
+            raise ConfigError(
+                f"controller.damping must be a finite number >= 0 [m], got {self.damping}"
+            )
+        object.__setattr__(self, "damping", damping)
         object.__setattr__(self, "mu1", _positive(self.mu1, "controller.mu1", "1/s"))
         object.__setattr__(self, "beta", _positive(self.beta, "controller.beta", "1/s"))
         if not isinstance(self.solver, str) or not self.solver:
@@ -64,8 +90,13 @@ class ControllerConfig:
         return {}
 
     def label(self) -> str:
-        """``exact`` or ``lvi×50``: the solver as shown in reports."""
-        return f"lvi×{self.iterations}" if self.solver == "lvi" else self.solver
+        """``exact``, ``lvi×50``, ``model-based/exact``, ...: as shown in reports."""
+        if self.kind == "pseudoinverse":
+            return "pseudoinverse" + (f" λ={self.damping:g}" if self.damping else "")
+        solver = f"lvi×{self.iterations}" if self.solver == "lvi" else self.solver
+        if self.kind == "model-based":
+            return f"model-based/{solver}" + (" (open loop)" if self.feedback == "model" else "")
+        return solver
 
 
 @dataclass(frozen=True)
@@ -128,6 +159,8 @@ class ScenarioConfig:
         anchor_at_start: take initPos from the measured start pose.
         description: one line for listings.
         paper_rmse_mm: the RMSE the paper reports [mm], if any.
+        model: the kinematic model given to model-based controllers (default: the
+            robot's own table, a perfect model); never used by the model-free one.
     """
 
     name: str
@@ -143,8 +176,13 @@ class ScenarioConfig:
     anchor_at_start: bool = True
     description: str = ""
     paper_rmse_mm: float | None = None
+    model: DHRobot | None = None
 
     def __post_init__(self) -> None:
+        if self.model is not None and self.model.n != self.robot.n:
+            raise ConfigError(
+                f"model must have as many joints as the robot ({self.robot.n}), got {self.model.n}"
+            )
         object.__setattr__(self, "dt", _positive(self.dt, "dt", "s"))
         object.__setattr__(self, "duration", _positive(self.duration, "duration", "s"))
         if self.duration < self.dt:
@@ -193,6 +231,7 @@ class ScenarioConfig:
     def with_overrides(
         self,
         *,
+        controller: str | None = None,
         solver: str | None = None,
         iterations: int | None = None,
         estimator: str | None = None,
@@ -201,12 +240,13 @@ class ScenarioConfig:
     ) -> ScenarioConfig:
         """A copy with command-line style overrides applied (``None`` keeps the value)."""
         ctrl = self.controller
-        if solver is not None or iterations is not None:
-            ctrl = replace(
-                ctrl,
-                solver=solver if solver is not None else ctrl.solver,
-                iterations=iterations if iterations is not None else ctrl.iterations,
-            )
+        changes: dict[str, Any] = {
+            k: v
+            for k, v in (("kind", controller), ("solver", solver), ("iterations", iterations))
+            if v is not None
+        }
+        if changes:
+            ctrl = replace(ctrl, **changes)
         est = self.estimator if estimator is None else replace(self.estimator, kind=estimator)
         return replace(
             self,

@@ -34,6 +34,7 @@ _TOP = (
     "faults",
     "controller",
     "estimator",
+    "model",
 )
 _ROBOT = ("preset", "name", "a", "alpha", "d", "offset", "sign", "lower", "upper", "velocity_limit")
 
@@ -59,16 +60,16 @@ def _finite_tree(obj: Any, where: str) -> None:
             _finite_tree(v, f"{where}[{i}]")
 
 
-def _robot(table: Mapping[str, Any]) -> DHRobot:
-    table = _check_keys(table, _ROBOT, "robot")
+def _robot(table: Mapping[str, Any], where: str = "robot") -> DHRobot:
+    table = _check_keys(table, _ROBOT, where)
     if "preset" in table:
         extra = sorted(set(table) - {"preset"})
         if extra:
-            raise ConfigError(f"robot: '{extra[0]}' cannot be combined with preset")
+            raise ConfigError(f"{where}: '{extra[0]}' cannot be combined with preset")
         return make_robot(str(table["preset"]))
     for key in ("a", "alpha", "d"):
         if key not in table:
-            raise ConfigError(f"robot: '{key}' is required (or give preset = \"jaco2\")")
+            raise ConfigError(f"{where}: '{key}' is required (or give preset = \"jaco2\")")
     kwargs: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in table.items()}
     kwargs.setdefault("name", "custom")
     return DHRobot(**kwargs)
@@ -112,6 +113,7 @@ def scenario_from_dict(
         anchor_at_start=origin is None,
         description=str(data.get("description", "")),
         paper_rmse_mm=data.get("paper_rmse_mm"),
+        model=_robot(data["model"], "model") if "model" in data else None,
     )
 
 

@@ -10,13 +10,20 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import replace
 
 from dmfftc.faults import Fault
-from dmfftc.robot import jaco2
+from dmfftc.robot import DHRobot, jaco2
 from dmfftc.scenario.config import ControllerConfig, EstimatorConfig, ScenarioConfig
 from dmfftc.trajectory import Paper67, Paper68, Trajectory
 
-__all__ = ["PAPER_F_SPEED_LIMIT", "PAPER_SCENARIOS", "PAPER_THETA0"]
+__all__ = [
+    "PAPER_D_BIAS",
+    "PAPER_F_SPEED_LIMIT",
+    "PAPER_SCENARIOS",
+    "PAPER_THETA0",
+    "biased_jaco2",
+]
 
 #: θ(0) of the simulations [rad] (Sec. VI-A).
 PAPER_THETA0 = (1.596, 2.341, 3.045, -2.498, -1.131, 0.77)
@@ -107,10 +114,49 @@ def paper_g() -> ScenarioConfig:
     return _base("paper-G", "Sec. VI-G: transition far from the rest state", faults=faults, eq=68)
 
 
+#: The model error of Sec. VI-D: α4 + Δν [rad] and d6 + Δν [m] with Δν = 0.008.
+PAPER_D_BIAS = 0.008
+
+
+def biased_jaco2() -> DHRobot:
+    """The Jaco2 table with the Sec. VI-D bias, as given to the model-based controller."""
+    robot = jaco2()
+    alpha = list(robot.alpha)
+    d = list(robot.d)
+    alpha[3] += PAPER_D_BIAS
+    d[5] += PAPER_D_BIAS
+    return robot.with_changes(name="jaco2-biased", alpha=tuple(alpha), d=tuple(d))
+
+
+def _paper_d(name: str, joints: tuple[int, ...], paper_rmse: float | None) -> ScenarioConfig:
+    locked = " and ".join(f"θ{j}" for j in joints)
+    cfg = _base(
+        name,
+        f"Sec. VI-D: model-based QP on a biased model, {locked} locked",
+        faults=(Fault("lock", joints),),
+        paper_rmse=paper_rmse,
+    )
+    return replace(
+        cfg, model=biased_jaco2(), controller=replace(cfg.controller, kind="model-based")
+    )
+
+
+def paper_d() -> ScenarioConfig:
+    """Sec. VI-D, Fig. 5b: the model-based scheme with a biased model, θ3 locked (0.0984 mm)."""
+    return _paper_d("paper-D", (3,), 0.0984)
+
+
+def paper_d2() -> ScenarioConfig:
+    """Sec. VI-D, Fig. 6b: as paper-D with θ3 and θ5 locked (the paper gives no number)."""
+    return _paper_d("paper-D2", (3, 5), None)
+
+
 PAPER_SCENARIOS: dict[str, Callable[[], ScenarioConfig]] = {
     "paper-A": paper_a,
     "paper-B": paper_b,
     "paper-C": paper_c,
+    "paper-D": paper_d,
+    "paper-D2": paper_d2,
     "paper-E": paper_e,
     "paper-F": paper_f,
     "paper-G": paper_g,
