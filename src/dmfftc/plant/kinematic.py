@@ -16,14 +16,56 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import numpy.typing as npt
+from numba import njit
 
 from dmfftc.errors import ConfigError, DmfftcError
 from dmfftc.plant.base import Measurement, Plant
 from dmfftc.robot import DHRobot, dh_position
 
-__all__ = ["INTEGRATORS", "KinematicPlant"]
+__all__ = ["INTEGRATORS", "KinematicPlant", "kinematic_step"]
 
 INTEGRATORS = ("euler", "taylor-zhang")
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@njit(cache=True)
+def kinematic_step(
+    theta: FloatArray,
+    hist: FloatArray,
+    command: FloatArray,
+    gain: FloatArray,
+    limit: FloatArray,
+    locked: npt.NDArray[np.bool_],
+    dt: float,
+    taylor_zhang: bool,
+    k: int,
+) -> bool:
+    """Advance ``theta`` in place by one gap; ``hist`` holds θ_{k−1}, θ_{k−2}.
+
+    The actuator output is ``clip(gain · command, ±limit)``, zero for a locked joint,
+    integrated by Eq. (41) (or Eq. (48) once three samples exist). A locked joint
+    keeps its angle bit for bit. Returns False (and changes nothing) when the
+    command is not finite.
+    """
+    n = theta.shape[0]
+    for i in range(n):
+        if not math.isfinite(command[i]):
+            return False
+    for i in range(n):
+        v = min(max(command[i] * gain[i], -limit[i]), limit[i])
+        old = theta[i]
+        if locked[i]:
+            new = old
+        elif taylor_zhang and k >= 2:
+            new = 1.5 * old - hist[0, i] + 0.5 * hist[1, i] + dt * v  # Eq. (48)
+        else:
+            new = old + dt * v  # Eq. (41), and Eq. (47) for the first steps
+        hist[1, i] = hist[0, i]
+        hist[0, i] = old
+        theta[i] = new
+    return True
 
 
 class KinematicPlant(Plant):
@@ -91,22 +133,21 @@ class KinematicPlant(Plant):
 
     def step(self, command: np.ndarray, dt: float) -> Measurement:
         u = np.asarray(command, dtype=float)
-        if u.shape != (self.robot.n,) or not np.all(np.isfinite(u)):
+        ok = u.shape == (self.robot.n,) and kinematic_step(
+            self._theta,
+            self._hist,
+            u,
+            self._gain,
+            self._limit,
+            self._locked,
+            dt,
+            self.integrator == "taylor-zhang",
+            self._k,
+        )
+        if not ok:
             raise DmfftcError(
                 f"plant: joint-velocity command must be {self.robot.n} finite "
                 f"numbers [rad/s], got {u.tolist()}"
             )
-        # what the actuators actually do: a fraction of the command, saturated, or nothing
-        v = np.clip(u * self._gain, -self._limit, self._limit)
-        v[self._locked] = 0.0
-        theta = self._theta
-        if self.integrator == "euler" or self._k < 2:
-            new = theta + dt * v  # Eq. (41), and Eq. (47) for the first steps
-        else:
-            new = 1.5 * theta - self._hist[0] + 0.5 * self._hist[1] + dt * v  # Eq. (48)
-        new[self._locked] = theta[self._locked]
-        self._hist[1] = self._hist[0]
-        self._hist[0] = theta
-        self._theta = new
         self._k += 1
         return self._measure()
