@@ -17,7 +17,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from dmfftc.errors import DmfftcError
-from dmfftc.scenario.config import CONTROLLER_KINDS
+from dmfftc.scenario.config import CONTROLLER_KINDS, PLANT_KINDS
 
 __all__ = ["main"]
 
@@ -42,6 +42,16 @@ def _positive_float(text: str) -> float:
     return v
 
 
+def _nonnegative_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, got '{text}'") from None
+    if not (v >= 0 and v != float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
+    return v
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="dmfftc",
@@ -57,8 +67,14 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--solver", help="QP solver (overrides the scenario's)")
     run.add_argument("--iterations", type=_positive_int, help="lvi iterations per step")
-    run.add_argument("--estimator", help="Jacobian estimator: ds1 or ds2")
+    run.add_argument("--estimator", help="Jacobian estimator: ds1, ds2, broyden, kalman, rls")
     run.add_argument("--duration", type=_positive_float, help="task duration [s]")
+    run.add_argument("--plant", choices=PLANT_KINDS, help="simulated robot (default: kinematic)")
+    run.add_argument("--joint-noise", type=_nonnegative_float, metavar="RAD",
+                     help="encoder noise σ [rad] (Gaussian, seeded)")
+    run.add_argument("--position-noise", type=_nonnegative_float, metavar="M",
+                     help="end-effector measurement noise σ [m] (Gaussian, seeded)")
+    run.add_argument("--seed", type=int, help="seed of the sensor noise")
     run.add_argument("--json", action="store_true", help="print one JSON object")
     run.add_argument("--out", type=Path, help="save the time series, summary and figures here")
 
@@ -145,6 +161,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         iterations=args.iterations,
         estimator=args.estimator,
         duration=args.duration,
+        plant=args.plant,
+        joint_noise=args.joint_noise,
+        position_noise=args.position_noise,
+        seed=args.seed,
     )
     # fail on unknown names before the run, not after it
     make_solver(config.controller.solver, **config.controller.solver_options())
@@ -255,6 +275,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except DmfftcError as exc:
         print(f"dmfftc: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # `dmfftc run ... | head`
+        sys.stderr.close()
+        return 0
     except KeyboardInterrupt:
         print("dmfftc: interrupted", file=sys.stderr)
         return 130

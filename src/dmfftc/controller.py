@@ -156,6 +156,8 @@ class DMFFTCController:
         self._dummy = np.zeros(1, dtype=np.int64)
         self._restart = False
         self.rejected_measurements = 0
+        self.estimator_failures = 0
+        self._J_good = np.zeros((task_dim, n_joints))
 
     @property
     def J(self) -> np.ndarray:
@@ -170,6 +172,8 @@ class DMFFTCController:
     def reset(self, measurement: Measurement, J0: np.ndarray) -> None:
         """Start at ``measurement`` with the babbling estimate ``J0``."""
         self.estimator.reset(J0, measurement.theta, measurement.position)
+        self._J_good[:] = self.estimator.J
+        self.estimator_failures = 0
         self.solver.reset()
         self._set_locked(np.zeros(self.n, dtype=bool), check=False)
         self._restart = False
@@ -235,6 +239,14 @@ class DMFFTCController:
             J = self.estimator.J
         else:
             J = self.estimator.update(theta, r_e)
+        if not np.isfinite(J).all():
+            # the estimate blew up (e.g. differentiated sensor noise): fall back to the
+            # last finite estimate and restart its differences; never solve with NaN
+            self.estimator_failures += 1
+            self.estimator.reset(self._J_good, theta, r_e)
+            J = self.estimator.J
+        else:
+            self._J_good[:] = J
         if not np.array_equal(locked, self._locked):
             self._set_locked(locked)
         if self.position_model is not None:

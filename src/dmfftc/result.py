@@ -34,6 +34,10 @@ class Result:
         speed_limit: per-joint speed limit in force [rad/s] (inf: none).
         loop_seconds: wall time of the control loop [s].
         rejected_measurements: non-finite measurements the controller refused.
+        estimator_failures: steps where the estimate became non-finite and was reset to
+            the last finite one.
+        theta_measured, r_measured: what the sensors delivered to the controller (the
+            same arrays as ``theta``/``r_e``, the truth, when the sensors are ideal).
     """
 
     config: ScenarioConfig
@@ -50,6 +54,9 @@ class Result:
     speed_limit: np.ndarray
     loop_seconds: float
     rejected_measurements: int = 0
+    estimator_failures: int = 0
+    theta_measured: np.ndarray | None = None
+    r_measured: np.ndarray | None = None
     _J_true: np.ndarray | None = field(default=None, repr=False)
 
     @property
@@ -158,6 +165,7 @@ class Result:
             "speed_limits": self.speed_limit_report(),
             "faults": [f.describe() for f in cfg.faults],
             "rejected_measurements": self.rejected_measurements,
+            "estimator_failures": self.estimator_failures,
         }
 
     def summary(self) -> str:
@@ -183,6 +191,10 @@ class Result:
             lines.append(
                 f"  θ{sl['joint']} limited to {sl['limit_rad_s']:g} rad/s: command over "
                 f"limit by {sl['max_command_over_limit']:.3g} rad/s"
+            )
+        if self.estimator_failures:
+            lines.append(
+                f"  estimator reset after a non-finite estimate: {self.estimator_failures}"
             )
         if self.rejected_measurements:
             lines.append(f"  rejected non-finite measurements: {self.rejected_measurements}")

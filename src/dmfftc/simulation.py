@@ -8,12 +8,14 @@ from typing import Any
 import numpy as np
 
 from dmfftc.controller import DMFFTCController, PseudoinverseController
+from dmfftc.errors import ConfigError
 from dmfftc.estimator import make_estimator, motor_babbling
 from dmfftc.estimator.model import ModelJacobian
 from dmfftc.plant.base import Plant
 from dmfftc.plant.kinematic import KinematicPlant
 from dmfftc.result import Result
 from dmfftc.scenario.config import ScenarioConfig
+from dmfftc.sensors import SensedPlant
 from dmfftc.solver import make_solver
 
 __all__ = ["build_controller", "simulate"]
@@ -53,6 +55,40 @@ def build_controller(config: ScenarioConfig, n_joints: int, task_dim: int) -> DM
     )
 
 
+def make_plant(config: ScenarioConfig) -> Plant:
+    """The scenario's robot: kinematic or MuJoCo, seen through its sensors."""
+    pc = config.plant
+    plant: Plant
+    if pc.kind == "kinematic":
+        plant = KinematicPlant(config.robot, config.integrator)
+    else:
+        from dmfftc.plant.mujoco import MujocoPlant
+
+        options: dict[str, Any] = dict(
+            timestep=pc.timestep,
+            servo_time_constant=pc.servo_time_constant,
+            lock_damping=pc.lock_damping,
+        )
+        if pc.model == "dh":
+            plant = MujocoPlant.from_dh(config.robot, **options)
+        elif pc.model == "dm-control-jaco":
+            plant = MujocoPlant.from_dm_control_jaco(tool_length=pc.tool_length, **options)
+        else:
+            if not pc.joints:
+                raise ConfigError(
+                    f"plant.joints must name the arm's joints of the MJCF file {pc.model}"
+                )
+            plant = MujocoPlant.from_file(pc.model, joints=pc.joints, site=pc.site, **options)
+        if plant.n_joints != config.robot.n:
+            raise ConfigError(
+                f"plant: the MuJoCo model has {plant.n_joints} joints, the "
+                f"scenario's robot {config.robot.n}"
+            )
+    if not config.sensors.ideal:
+        plant = SensedPlant(plant, config.sensors, seed=config.seed)
+    return plant
+
+
 def simulate(config: ScenarioConfig, plant: Plant | None = None) -> Result:
     """Run ``config`` to the end and return its :class:`~dmfftc.result.Result`.
 
@@ -68,7 +104,8 @@ def simulate(config: ScenarioConfig, plant: Plant | None = None) -> Result:
         InfeasibleError: the faults leave a task the free joints cannot serve.
     """
     robot = config.robot
-    plant = plant if plant is not None else KinematicPlant(robot, config.integrator)
+    plant = plant if plant is not None else make_plant(config)
+    sensed = plant if isinstance(plant, SensedPlant) else None
     n, m = plant.n_joints, plant.task_dim
     dt, N = config.dt, config.steps
     times = np.arange(N + 1) * dt
@@ -94,6 +131,8 @@ def simulate(config: ScenarioConfig, plant: Plant | None = None) -> Result:
 
     theta = np.empty((N + 1, n))
     r_e = np.empty((N + 1, m))
+    theta_meas = np.empty((N + 1, n)) if sensed is not None else theta
+    r_meas = np.empty((N + 1, m)) if sensed is not None else r_e
     r_d = np.empty((N + 1, m))
     rd_dot = np.empty((N + 1, m))
     command = np.zeros((N + 1, n))
@@ -103,8 +142,13 @@ def simulate(config: ScenarioConfig, plant: Plant | None = None) -> Result:
     start = time.perf_counter()
     for k in range(N + 1):
         pd, vd = traj.evaluate(times[k])
-        theta[k] = meas.theta
-        r_e[k] = meas.position
+        if sensed is not None:  # log the truth and what the controller saw
+            truth = sensed.true_measurement
+            assert truth is not None
+            theta[k] = truth.theta
+            r_e[k] = truth.position
+        theta_meas[k] = meas.theta
+        r_meas[k] = meas.position
         r_d[k] = pd
         rd_dot[k] = vd
         if k == N:
@@ -132,4 +176,7 @@ def simulate(config: ScenarioConfig, plant: Plant | None = None) -> Result:
         speed_limit=limit_tl,
         loop_seconds=loop_seconds,
         rejected_measurements=controller.rejected_measurements,
+        estimator_failures=controller.estimator_failures,
+        theta_measured=theta_meas,
+        r_measured=r_meas,
     )

@@ -3,15 +3,25 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
+from types import MappingProxyType
 from typing import Any
 
 from dmfftc.errors import ConfigError
 from dmfftc.faults import Fault, FaultSchedule
 from dmfftc.robot import DHRobot
+from dmfftc.sensors import SensorConfig
 from dmfftc.trajectory import Trajectory
 
-__all__ = ["CONTROLLER_KINDS", "ControllerConfig", "EstimatorConfig", "ScenarioConfig"]
+__all__ = [
+    "CONTROLLER_KINDS",
+    "PLANT_KINDS",
+    "ControllerConfig",
+    "EstimatorConfig",
+    "PlantConfig",
+    "ScenarioConfig",
+]
 
 CONTROLLER_KINDS = ("model-free", "model-based", "pseudoinverse")
 
@@ -104,11 +114,13 @@ class EstimatorConfig:
     """Settings of the Jacobian estimator (Sec. IV).
 
     Args:
-        kind: estimator name (``ds1``, ``ds2``).
+        kind: estimator name (``ds1``, ``ds2``, ``broyden``, ``kalman``, ``rls``).
         mu2: estimator gain μ2 [1/s], Eq. (35).
         min_speed: hold the estimate when ‖θ̇‖ is below this [rad/s].
         babble_step: motor-babbling probe Δθ [rad] (Sec. IV-B).
         babble_scheme: ``forward`` (paper) or ``central`` differences.
+        params: options of that estimator beyond ``mu2``/``min_speed`` (e.g. ``forgetting``
+            for ``rls``, ``q`` and ``r`` for ``kalman``; see docs/estimators.md).
     """
 
     kind: str = "ds1"
@@ -116,8 +128,12 @@ class EstimatorConfig:
     min_speed: float = 1e-5
     babble_step: float = 1e-3
     babble_scheme: str = "forward"
+    params: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        if not isinstance(self.params, Mapping):
+            raise ConfigError(f"estimator.params must be a table, got {self.params!r}")
+        object.__setattr__(self, "params", MappingProxyType(dict(self.params)))
         mu2 = float(self.mu2)
         if not (math.isfinite(mu2) and mu2 >= 0):
             raise ConfigError(f"estimator.mu2 must be a finite number >= 0 [1/s], got {self.mu2}")
@@ -136,8 +152,64 @@ class EstimatorConfig:
             )
 
     def options(self) -> dict[str, Any]:
-        """Keyword options for :func:`dmfftc.estimator.make_estimator`."""
-        return {"mu2": self.mu2, "min_speed": self.min_speed}
+        """Keyword options for :func:`dmfftc.estimator.make_estimator`.
+
+        ``mu2`` and ``min_speed`` go to the estimators that take them; ``params`` go
+        as they are (and are checked by :func:`~dmfftc.estimator.make_estimator`).
+        """
+        from dmfftc.estimator import estimator_options
+
+        accepted = estimator_options(self.kind)
+        out: dict[str, Any] = {k: getattr(self, k) for k in ("mu2", "min_speed") if k in accepted}
+        out.update(self.params)
+        return out
+
+
+PLANT_KINDS = ("kinematic", "mujoco")
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """Which simulated robot runs the scenario.
+
+    Args:
+        kind: ``kinematic`` (the paper's simulations) or ``mujoco`` (physics; needs the
+            ``mujoco`` extra).
+        model: for ``mujoco``: ``dh`` (an MJCF built from the scenario's DH table),
+            ``dm-control-jaco`` (the Jaco arm shipped by dm-control), or the path of an
+            MJCF file (then ``joints`` and ``site`` name the arm's joints and end-effector).
+        joints: hinge joint names of an MJCF file, in controller order.
+        site: end-effector site of an MJCF file.
+        tool_length: for ``dm-control-jaco``: the pen beyond the wrist site [m].
+        timestep: physics step [s]; the control gap must be a multiple of it.
+        servo_time_constant: velocity-servo time constant [s].
+        lock_damping: joint damping that makes a locked joint stand still [N·m·s/rad].
+    """
+
+    kind: str = "kinematic"
+    model: str = "dh"
+    joints: tuple[str, ...] = ()
+    site: str = "ee"
+    tool_length: float = 0.0
+    timestep: float = 5e-4
+    servo_time_constant: float = 1e-4
+    lock_damping: float = 1e9
+
+    def __post_init__(self) -> None:
+        if self.kind not in PLANT_KINDS:
+            raise ConfigError(
+                f"plant.kind must be one of {', '.join(PLANT_KINDS)}, got {self.kind!r}"
+            )
+        object.__setattr__(self, "joints", tuple(str(j) for j in self.joints))
+        for name, unit in (
+            ("timestep", "s"),
+            ("servo_time_constant", "s"),
+            ("lock_damping", "N·m·s/rad"),
+        ):
+            _positive(getattr(self, name), f"plant.{name}", unit)
+        tl = float(self.tool_length)
+        if not (math.isfinite(tl) and tl >= 0):
+            raise ConfigError(f"plant.tool_length must be >= 0 [m], got {self.tool_length}")
 
 
 @dataclass(frozen=True)
@@ -161,6 +233,9 @@ class ScenarioConfig:
         paper_rmse_mm: the RMSE the paper reports [mm], if any.
         model: the kinematic model given to model-based controllers (default: the
             robot's own table, a perfect model); never used by the model-free one.
+        plant: the simulated robot (kinematic or MuJoCo).
+        sensors: encoder and camera models (default: ideal sensors).
+        seed: seed of the sensor noise.
     """
 
     name: str
@@ -177,8 +252,13 @@ class ScenarioConfig:
     description: str = ""
     paper_rmse_mm: float | None = None
     model: DHRobot | None = None
+    plant: PlantConfig = field(default_factory=PlantConfig)
+    sensors: SensorConfig = field(default_factory=SensorConfig)
+    seed: int = 0
 
     def __post_init__(self) -> None:
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
+            raise ConfigError(f"seed must be an integer, got {self.seed!r}")
         if self.model is not None and self.model.n != self.robot.n:
             raise ConfigError(
                 f"model must have as many joints as the robot ({self.robot.n}), got {self.model.n}"
@@ -237,6 +317,10 @@ class ScenarioConfig:
         estimator: str | None = None,
         duration: float | None = None,
         name: str | None = None,
+        plant: str | None = None,
+        joint_noise: float | None = None,
+        position_noise: float | None = None,
+        seed: int | None = None,
     ) -> ScenarioConfig:
         """A copy with command-line style overrides applied (``None`` keeps the value)."""
         ctrl = self.controller
@@ -247,11 +331,24 @@ class ScenarioConfig:
         }
         if changes:
             ctrl = replace(ctrl, **changes)
-        est = self.estimator if estimator is None else replace(self.estimator, kind=estimator)
+        est = self.estimator
+        if estimator is not None and estimator != est.kind:  # another estimator: its defaults
+            est = replace(est, kind=estimator, params={})
+        sensors = self.sensors
+        noise: dict[str, Any] = {
+            k: v
+            for k, v in (("joint_noise", joint_noise), ("position_noise", position_noise))
+            if v is not None
+        }
+        if noise:
+            sensors = replace(sensors, **noise)
         return replace(
             self,
             controller=ctrl,
             estimator=est,
+            plant=self.plant if plant is None else replace(self.plant, kind=plant),
+            sensors=sensors,
+            seed=self.seed if seed is None else seed,
             duration=self.duration if duration is None else duration,
             name=self.name if name is None else name,
         )

@@ -16,7 +16,8 @@ from typing import Any
 from dmfftc.errors import ConfigError
 from dmfftc.faults import FaultSchedule
 from dmfftc.robot import DHRobot, make_robot
-from dmfftc.scenario.config import ControllerConfig, EstimatorConfig, ScenarioConfig
+from dmfftc.scenario.config import ControllerConfig, EstimatorConfig, PlantConfig, ScenarioConfig
+from dmfftc.sensors import SensorConfig
 from dmfftc.trajectory import trajectory_from_config
 
 __all__ = ["load_scenario_file", "scenario_from_dict"]
@@ -35,6 +36,9 @@ _TOP = (
     "controller",
     "estimator",
     "model",
+    "plant",
+    "sensors",
+    "seed",
 )
 _ROBOT = ("preset", "name", "a", "alpha", "d", "offset", "sign", "lower", "upper", "velocity_limit")
 
@@ -114,6 +118,9 @@ def scenario_from_dict(
         description=str(data.get("description", "")),
         paper_rmse_mm=data.get("paper_rmse_mm"),
         model=_robot(data["model"], "model") if "model" in data else None,
+        plant=_table(PlantConfig, data.get("plant", {}), "plant"),
+        sensors=_table(SensorConfig, data.get("sensors", {}), "sensors"),
+        seed=data.get("seed", 0),
     )
 
 

@@ -34,6 +34,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
+from dmfftc.errors import ConfigError
+
 __all__ = [
     "PROBLEM_OK",
     "Solver",
@@ -151,17 +153,17 @@ def as_arrays(
         The four arrays (the inputs themselves when they already are C-contiguous float64).
 
     Raises:
-        ValueError: If a shape does not match.
+        ConfigError: If a shape does not match.
     """
     C = _as_f64(C)
     d = _as_f64(d)
     lower = _as_f64(lower)
     upper = _as_f64(upper)
     if C.ndim != 2:
-        raise ValueError(f"C of the QP must be a 2-D array (p, n); got shape {C.shape}")
+        raise ConfigError(f"C of the QP must be a 2-D array (p, n); got shape {C.shape}")
     p, n = C.shape
     if d.shape != (p,) or lower.shape != (n,) or upper.shape != (n,):
-        raise ValueError(
+        raise ConfigError(
             f"QP shapes do not match: C {C.shape} needs d ({p},), lower and upper ({n},); "
             f"got d {d.shape}, lower {lower.shape}, upper {upper.shape}"
         )
@@ -169,16 +171,16 @@ def as_arrays(
 
 
 def raise_for_problem_code(code: int) -> None:
-    """Raise the ``ValueError`` that describes a code of :func:`check_problem_kernel`.
+    """Raise the ``ConfigError`` (a ``ValueError``) that describes a code of :func:`check_problem_kernel`.
 
     Args:
         code: A return value of :func:`check_problem_kernel`.
 
     Raises:
-        ValueError: Unless ``code`` is :data:`PROBLEM_OK`.
+        ConfigError: Unless ``code`` is :data:`PROBLEM_OK`.
     """
     if code != PROBLEM_OK:
-        raise ValueError(_PROBLEM_MESSAGES.get(code, f"malformed QP (code {code})"))
+        raise ConfigError(_PROBLEM_MESSAGES.get(code, f"malformed QP (code {code})"))
 
 
 def as_problem(
@@ -197,7 +199,7 @@ def as_problem(
         already are).
 
     Raises:
-        ValueError: If a shape does not match, ``C`` or ``d`` is not finite, a bound is NaN or
+        ConfigError: If a shape does not match, ``C`` or ``d`` is not finite, a bound is NaN or
             ``lower > upper`` somewhere.
     """
     C, d, lower, upper = as_arrays(C, d, lower, upper)
@@ -240,7 +242,7 @@ def kkt_residual(
     u = _as_f64(u)
     p, n = C.shape
     if x.shape != (n,) or u.shape != (p,):
-        raise ValueError(f"x must have shape ({n},) and u ({p},); got {x.shape} and {u.shape}")
+        raise ConfigError(f"x must have shape ({n},) and u ({p},); got {x.shape} and {u.shape}")
     r = float(kkt_residual_kernel(C, d, lower, upper, x, u))
     return r if math.isfinite(r) else math.inf
 

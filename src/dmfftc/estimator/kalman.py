@@ -1,0 +1,273 @@
+"""A Kalman filter on the entries of the Jacobian, with the block structure exploited.
+
+Model. The state is ``x = vec(J)`` (row-major, m·n entries [m/rad]); the data
+pair is DS-I's ``(Δθ_k, Δr_k)`` (see :mod:`dmfftc.estimator.broyden`):
+
+.. math:: x_{k+1} = x_k + w_k, \\quad w_k \\sim \\mathcal N(0, q\\varphi\\, I_{mn}); \\qquad
+          \\Delta r_k = (I_m \\otimes \\Delta\\theta_k^T)\\, x_k + v_k, \\quad
+          v_k \\sim \\mathcal N(0, r\\, I_m).
+
+``q`` [(m/rad)²/s] is the random-walk intensity per second (``Q = qφ I`` per
+gap); ``r`` [m²] the variance of one component of ``Δr``: with independent
+position noise of standard deviation σ_r on each sample, ``Var(Δr_i) = 2σ_r²``,
+so ``r = 2σ_r²`` (the differences of successive gaps are then correlated,
+which the filter ignores; the curvature term ``½ΔθᵀHΔθ`` also lands in ``v``).
+
+Block structure. Write ``x = [J_1; …; J_m]`` (rows ``J_i ∈ ℝⁿ``). The
+measurement of row i is ``Δr_i = Δθᵀ J_i + v_i`` with the *same* regressor
+``h = Δθ`` for every row, and ``Q``, ``R`` and the prior ``P_0 = p0 I`` are
+isotropic. If the covariance is ``I_m ⊗ P`` (P n×n) before a step, then the
+innovation covariance is ``(hᵀPh + r) I_m``, the gain ``I_m ⊗ (Ph/S)`` and the
+posterior ``I_m ⊗ (P − Ph hᵀP/S)``: the form is preserved, the rows never
+correlate, and one n×n ``P`` serves all m rows. A step therefore costs
+O(n² + mn) instead of the O((mn)³) of a generic filter on ``vec(J)``:
+
+.. math:: P^- = (1 - c)P + q\\varphi I, \\quad c = q\\varphi/p_{\\max}; \\qquad
+          S = h^T P^- h + r; \\qquad
+          J_i \\mathrel{+}= P^- h\\, (\\Delta r_i - h^T J_i)/S; \\qquad
+          P = P^- - P^- h\\, h^T P^- / S .
+
+Bounded covariance. A plain random walk lets ``P`` grow by ``qφ`` per step in
+every direction the motion does not excite (a locked joint's column, the
+directions orthogonal to a slowly varying path). The time update above is the
+exact covariance update of a mean-reverting (Ornstein–Uhlenbeck) random walk
+with stationary variance ``p_max`` [(m/rad)²]: each eigenvalue of ``P`` tends to
+``p_max`` and never exceeds it (for ``p0 ≤ p_max``), so ``trace(P) ≤ n·p_max``
+while excited directions keep the full ``qφ`` drift. (Scaling the whole ``P``
+once its trace hits a cap would instead shrink the gain along the motion.) A
+trace cap ``n·p_max`` is still applied as a numerical backstop.
+
+θ̇ → 0. ``J`` is a function of θ alone, so a robot at rest gives neither data
+nor drift: when ``‖Δθ‖/φ < min_speed`` [rad/s] both the measurement and, by
+default, the time update are skipped, and ``J`` and ``P`` stay exactly as they
+were. ``noise_at_rest=True`` keeps the time update at rest (the usual
+random walk in time), still bounded by ``p_max``. The filter itself stays
+bounded at small ``Δθ`` (its gain ``Ph/S → 0``); the dead band only makes "at
+rest" exact. A non-finite sample is ignored altogether.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import ClassVar
+
+import numpy as np
+from numba import njit
+
+from dmfftc.errors import ConfigError
+from dmfftc.estimator.broyden import SecantEstimator, as_number, secant_pair
+
+__all__ = ["KalmanEstimator", "block_measurement_update", "cap_trace", "kalman_update"]
+
+
+@njit(cache=True)
+def block_measurement_update(
+    J: np.ndarray, P: np.ndarray, h: np.ndarray, dr: np.ndarray, Ph: np.ndarray, s0: float
+) -> float:
+    """The shared-covariance rank-one update of all m rows of ``J``, in place, O(n² + mn).
+
+    ``S = s0 + hᵀPh``; ``J_i += Ph (Δr_i − hᵀJ_i)/S`` for every row i;
+    ``P −= Ph (Ph)ᵀ/S`` (kept exactly symmetric). ``s0`` is ``r`` for the Kalman
+    filter and λ for recursive least squares.
+
+    Args:
+        J: estimate (m, n), updated in place.
+        P: shared covariance (n, n), symmetric, updated in place.
+        h: regressor Δθ (n,).
+        dr: measurement Δr (m,).
+        Ph: scratch (n,), receives ``P h``.
+        s0: the constant part of the innovation variance (> 0).
+
+    Returns:
+        ``S``; when it is not a finite positive number nothing is changed.
+    """
+    n = h.shape[0]
+    m = dr.shape[0]
+    S = s0
+    for a in range(n):
+        s = 0.0
+        for b in range(n):
+            s += P[a, b] * h[b]
+        Ph[a] = s
+        S += h[a] * s
+    if not (S > 0.0 and math.isfinite(S)):
+        return S
+    inv = 1.0 / S
+    for i in range(m):
+        e = dr[i]
+        for j in range(n):
+            e -= J[i, j] * h[j]
+        g = e * inv
+        for j in range(n):
+            J[i, j] += g * Ph[j]
+    for a in range(n):
+        for b in range(a, n):
+            v = P[a, b] - Ph[a] * Ph[b] * inv
+            P[a, b] = v
+            P[b, a] = v
+    return S
+
+
+@njit(cache=True)
+def cap_trace(P: np.ndarray, cap: float) -> None:
+    """Scale ``P`` in place so that ``trace(P) ≤ cap`` (a numerical backstop)."""
+    n = P.shape[0]
+    tr = 0.0
+    for a in range(n):
+        tr += P[a, a]
+    if tr > cap:
+        s = cap / tr
+        for a in range(n):
+            for b in range(n):
+                P[a, b] *= s
+
+
+@njit(cache=True)
+def kalman_update(
+    theta: np.ndarray,
+    r: np.ndarray,
+    prev_theta: np.ndarray,
+    prev_r: np.ndarray,
+    dtheta: np.ndarray,
+    dr: np.ndarray,
+    Ph: np.ndarray,
+    J: np.ndarray,
+    P: np.ndarray,
+    qdt: float,
+    rvar: float,
+    p_max: float,
+    min_step: float,
+    noise_at_rest: bool,
+) -> int:
+    """One Kalman step on ``vec(J)`` with the block structure, in place, no allocation.
+
+    Args:
+        theta, r: new measurement (n,) [rad], (m,) [m].
+        prev_theta, prev_r: previous measurement (updated in place).
+        dtheta, dr, Ph: scratch (n,), (m,), (n,).
+        J: estimate (m, n) [m/rad]; P: shared covariance (n, n) [(m/rad)²].
+        qdt: process noise per gap ``qφ`` [(m/rad)²]; rvar: ``r`` [m²].
+        p_max: stationary variance of the bounded random walk [(m/rad)²].
+        min_step: dead band ``min_speed · φ`` [rad] on ‖Δθ‖.
+        noise_at_rest: apply the time update in the dead band too.
+
+    Returns:
+        1 after a measurement update, 0 in the dead band, -1 for a non-finite sample.
+    """
+    ss = secant_pair(theta, r, prev_theta, prev_r, dtheta, dr)
+    if ss < 0.0:
+        return -1
+    moving = ss > 0.0 and ss >= min_step * min_step
+    if not (moving or noise_at_rest):
+        return 0
+    n = P.shape[0]
+    if qdt > 0.0:
+        c = 1.0 - qdt / p_max
+        for a in range(n):
+            for b in range(n):
+                P[a, b] *= c
+            P[a, a] += qdt
+    if moving:
+        block_measurement_update(J, P, dtheta, dr, Ph, rvar)
+    cap_trace(P, n * p_max)
+    return 1 if moving else 0
+
+
+def _positive(value: float, field: str, unit: str) -> float:
+    v = as_number(value, f"estimator.{field}")
+    if not (math.isfinite(v) and v > 0):
+        raise ConfigError(f"estimator.{field} must be a finite number > 0 [{unit}], got {value}")
+    return v
+
+
+class KalmanEstimator(SecantEstimator):
+    """Kalman filter on ``vec(J)`` with one shared n×n covariance (O(n²) per step).
+
+    Args:
+        dt: sampling gap φ [s].
+        q: random-walk intensity [(m/rad)²/s] (``Q = qφ I`` per gap), >= 0. Default
+            1e-3: the Jacobian of a ~1 m arm changes by ``‖∂J/∂θ‖·‖θ̇‖`` ≈ 0.5 m/rad²
+            × 0.1 rad/s = 0.05 m/rad per second of motion, and a random walk of
+            intensity q drifts by √q ≈ 0.03 m/rad in one second.
+        r: variance of one component of Δr [m²], ``2σ_r²`` for position noise σ_r.
+            Default 2e-12 (σ_r = 1 µm). Only ``q/r`` matters for the estimate (with
+            ``p0``, ``p_max`` scaled alike); it sets the gain along the motion, about
+            ``‖Δθ‖√(qφ/r)`` per step.
+        p0: initial variance of each entry of ``J0`` [(m/rad)²]. Default 1e-6 (σ = 1e-3
+            m/rad, the error of forward-difference motor babbling with Δθ = 1e-3 rad).
+        p_max: stationary (largest) variance of an entry [(m/rad)²], >= p0 and >= qφ;
+            ``trace(P) ≤ n·p_max``. Default 1.0: no entry of the Jacobian of an arm
+            of about 1 m reach exceeds 1 m/rad, so a larger uncertainty says nothing.
+        noise_at_rest: keep the time update when the robot is at rest (default False:
+            J depends on θ only, so it does not drift while θ stands still).
+        min_speed: dead band on ``‖Δθ‖/φ`` [rad/s].
+
+    Raises:
+        ConfigError: an option is out of range.
+    """
+
+    name: ClassVar[str] = "kalman"
+
+    def __init__(
+        self,
+        dt: float,
+        q: float = 1e-3,
+        r: float = 2e-12,
+        p0: float = 1e-6,
+        p_max: float = 1.0,
+        noise_at_rest: bool = False,
+        min_speed: float = 1e-5,
+    ) -> None:
+        super().__init__(dt, min_speed)
+        q = as_number(q, "estimator.q")
+        if not (math.isfinite(q) and q >= 0):
+            raise ConfigError(f"estimator.q must be a finite number >= 0 [(m/rad)²/s], got {q}")
+        self.q = q
+        self.r = _positive(r, "r", "m²")
+        self.p0 = _positive(p0, "p0", "(m/rad)²")
+        self.p_max = _positive(p_max, "p_max", "(m/rad)²")
+        if self.p0 > self.p_max:
+            raise ConfigError(
+                f"estimator.p0 ({self.p0:g}) must be <= estimator.p_max ({self.p_max:g}) [(m/rad)²]"
+            )
+        if self.q * self.dt > self.p_max:
+            raise ConfigError(
+                f"estimator.q * dt ({self.q * self.dt:g}) must be <= "
+                f"estimator.p_max ({self.p_max:g}) [(m/rad)²]"
+            )
+        if not isinstance(noise_at_rest, bool):
+            raise ConfigError(
+                f"estimator.noise_at_rest must be true or false, got {noise_at_rest!r}"
+            )
+        self.noise_at_rest = noise_at_rest
+        self._P = np.zeros((0, 0))
+        self._Ph = np.zeros(0)
+
+    def _allocate(self, m: int, n: int) -> None:
+        self._P = self.p0 * np.eye(n)
+        self._Ph = np.zeros(n)
+
+    @property
+    def P(self) -> np.ndarray:
+        """The covariance of each row of ``J`` (n×n, shared by all rows) [(m/rad)²]."""
+        return self._P
+
+    def update(self, theta: np.ndarray, r_e: np.ndarray) -> np.ndarray:
+        self._check(theta, r_e)
+        kalman_update(
+            theta,
+            r_e,
+            self._theta,
+            self._r,
+            self._dtheta,
+            self._dr,
+            self._Ph,
+            self._J,
+            self._P,
+            self.q * self.dt,
+            self.r,
+            self.p_max,
+            self._min_step,
+            self.noise_at_rest,
+        )
+        return self._J

@@ -1,0 +1,288 @@
+"""MJCF (MuJoCo XML) models built in code from a standard DH table.
+
+Standard DH, ``A_i = R_z(θ_i) T_z(d_i) T_x(a_i) R_x(α_i)`` with
+``θ_i = s_i q_i + o_i``, becomes a chain of nested MuJoCo bodies:
+
+* body ``link{i}`` sits at DH frame ``i−1``, pre-rotated by ``R_z(o_i)``; its hinge
+  joint ``joint{i}`` turns about the body's local axis ``s_i z`` through the body
+  origin, so that at ``qpos_i = q_i`` the body frame is ``F_{i−1} R_z(θ_i)``
+  (the joint of DH link i turns about ``z_{i−1}``);
+* the next body is placed in it at ``pos = (a_i, 0, d_i)`` (``T_z(d_i) T_x(a_i)``)
+  with orientation ``R_x(α_i) R_z(o_{i+1})``;
+* the end-effector site ``ee`` is the origin of DH frame n, at ``(a_n, 0, d_n)`` in
+  the last body with orientation ``R_x(α_n)`` (so the site frame *is* DH frame n).
+
+So ``qpos = q`` puts the site at exactly :meth:`dmfftc.robot.DHRobot.position` ``(q)``
+(to rounding, about 1e-16 m). This module needs only NumPy: the XML is a string.
+
+Mass model (plausible, not any real arm's): each link has a joint housing (a
+cylinder along the joint axis, 0.6 kg, radius 4 cm, 8 cm long) and capsules along
+its DH segments ``d_i`` (along z) and ``a_i`` (along x) of 3.5 kg per metre and
+radius 3 cm; MuJoCo computes the inertias from these solids. A 0.41 m link
+therefore weighs about 2 kg, a zero-length wrist link 0.6 kg. Contacts are
+disabled (a free arm in the air). Every body has ``gravcomp="1"``: gravity is
+compensated, as the Jaco2's firmware does in its velocity mode.
+
+The second half of the module holds the facts about dm-control's Kinova Jaco
+model (``dm_control/third_party/kinova/jaco_arm.xml``): its joint angles are
+Kinova's *physical* actuator angles Q, and Kinova's j2n6s300 DH table with the
+kinova-ros mapping ``θ = s ⊙ Q + o`` (:func:`kinova_to_dh`) reproduces its
+``wristsite`` to 4 µm (see docs/mujoco.md).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+
+from dmfftc.errors import BackendNotInstalledError, ConfigError
+from dmfftc.robot import DHRobot
+
+__all__ = [
+    "DEFAULT_ARMATURE",
+    "DEFAULT_KV",
+    "DEFAULT_TIMESTEP",
+    "DM_CONTROL_JACO_JOINTS",
+    "DM_CONTROL_JACO_SITE",
+    "DM_CONTROL_JACO_TOOL_SITE",
+    "HOUSING_MASS",
+    "INSTALL_HINT",
+    "KINOVA_OFFSET",
+    "KINOVA_SIGN",
+    "LINK_MASS_PER_METRE",
+    "PAPER_EXPERIMENT_THETA0_A",
+    "PAPER_EXPERIMENT_THETA0_B",
+    "dh_joint_names",
+    "dh_to_kinova",
+    "dh_to_mjcf",
+    "dm_control_jaco_path",
+    "dm_control_jaco_robot",
+    "kinova_to_dh",
+]
+
+#: Physics timestep [s] of the built model (two substeps per 1 ms control gap).
+DEFAULT_TIMESTEP = 5e-4
+#: Velocity-servo gain written in the XML [N·m·s/rad]; MujocoPlant rescales it per joint.
+DEFAULT_KV = 1000.0
+#: Reflected rotor inertia of each joint [kg·m²] (geared motor), MJCF ``armature``.
+DEFAULT_ARMATURE = 0.01
+#: Mass of a joint housing [kg].
+HOUSING_MASS = 0.6
+#: Mass per metre of a link segment [kg/m].
+LINK_MASS_PER_METRE = 3.5
+
+_HOUSING_RADIUS = 0.04
+_HOUSING_HALF_LENGTH = 0.04
+_LINK_RADIUS = 0.03
+_MIN_SEGMENT = 1e-6  # [m] shorter DH segments get no capsule
+
+
+def _f(x: float) -> str:
+    """A float written so that it reads back bit for bit."""
+    return repr(float(x) + 0.0)  # + 0.0 turns -0.0 into 0.0
+
+
+def _vec(*xs: float) -> str:
+    return " ".join(_f(x) for x in xs)
+
+
+def _quat_rx_rz(alpha: float, offset: float) -> tuple[float, float, float, float]:
+    """Unit quaternion (w, x, y, z) of ``R_x(alpha) R_z(offset)`` (angles in rad)."""
+    ca, sa = math.cos(alpha / 2), math.sin(alpha / 2)
+    co, so = math.cos(offset / 2), math.sin(offset / 2)
+    return (ca * co, sa * co, -sa * so, ca * so)
+
+
+def dh_joint_names(robot: DHRobot, prefix: str = "") -> list[str]:
+    """Names of the hinge joints that :func:`dh_to_mjcf` writes: ``joint1 … jointn``."""
+    return [f"{prefix}joint{i + 1}" for i in range(robot.n)]
+
+
+def _link_geoms(i: int, a: float, d: float, prefix: str, indent: str) -> list[str]:
+    """Housing and segment capsules of DH link ``i`` (0-based) in its body frame."""
+    lines = [
+        f'{indent}<geom name="{prefix}housing{i + 1}" type="cylinder" '
+        f'size="{_vec(_HOUSING_RADIUS, _HOUSING_HALF_LENGTH)}" mass="{_f(HOUSING_MASS)}" '
+        f'rgba="0.25 0.25 0.3 1"/>'
+    ]
+    if abs(d) > _MIN_SEGMENT:
+        lines.append(
+            f'{indent}<geom name="{prefix}link{i + 1}_d" type="capsule" '
+            f'fromto="{_vec(0, 0, 0, 0, 0, d)}" size="{_f(_LINK_RADIUS)}" '
+            f'mass="{_f(LINK_MASS_PER_METRE * abs(d))}" rgba="0.7 0.7 0.75 1"/>'
+        )
+    if abs(a) > _MIN_SEGMENT:
+        lines.append(
+            f'{indent}<geom name="{prefix}link{i + 1}_a" type="capsule" '
+            f'fromto="{_vec(0, 0, d, a, 0, d)}" size="{_f(_LINK_RADIUS)}" '
+            f'mass="{_f(LINK_MASS_PER_METRE * abs(a))}" rgba="0.7 0.7 0.75 1"/>'
+        )
+    return lines
+
+
+def dh_to_mjcf(
+    robot: DHRobot,
+    *,
+    timestep: float = DEFAULT_TIMESTEP,
+    kv: float = DEFAULT_KV,
+    armature: float = DEFAULT_ARMATURE,
+    damping: float = 0.0,
+    gravity: bool = True,
+    prefix: str = "",
+    site: str = "ee",
+) -> str:
+    """An MJCF model of ``robot`` with velocity servos, as an XML string.
+
+    Args:
+        robot: the DH robot; its finite ``lower``/``upper`` become joint ranges [rad]
+            (on the joint coordinate q, as the controller sees it).
+        timestep: physics timestep [s].
+        kv: velocity-servo gain of every ``<velocity>`` actuator [N·m·s/rad]
+            (actuator ``{prefix}vel{i}`` drives ``{prefix}joint{i}``; ``ctrl`` is
+            the commanded joint velocity [rad/s]).
+        armature: reflected rotor inertia per joint [kg·m²].
+        damping: viscous joint damping [N·m·s/rad].
+        gravity: with gravity (−9.81 m/s² along world z), compensated on every body.
+        prefix: prepended to every body, joint, geom and actuator name.
+        site: name of the end-effector site (the origin of the last DH frame).
+
+    Returns:
+        The MJCF document (``implicitfast`` integrator, contacts disabled).
+
+    Raises:
+        ConfigError: a non-positive timestep or gain, or negative armature/damping.
+    """
+    for value, name, unit in ((timestep, "timestep", "s"), (kv, "kv", "N·m·s/rad")):
+        if not (math.isfinite(value) and value > 0):
+            raise ConfigError(f"mujoco.{name} must be a finite number > 0 [{unit}], got {value}")
+    for value, name, unit in ((armature, "armature", "kg·m²"), (damping, "damping", "N·m·s/rad")):
+        if not (math.isfinite(value) and value >= 0):
+            raise ConfigError(f"mujoco.{name} must be a finite number >= 0 [{unit}], got {value}")
+    n = robot.n
+    joints = dh_joint_names(robot, prefix)
+    g = -9.81 if gravity else 0.0
+    out = [
+        f"<mujoco model={quoteattr(robot.name)}>",
+        '  <compiler angle="radian" autolimits="true"/>',
+        f'  <option timestep="{_f(timestep)}" integrator="implicitfast" gravity="{_vec(0, 0, g)}">',
+        '    <flag contact="disable"/>',
+        "  </option>",
+        "  <default>",
+        f'    <joint type="hinge" armature="{_f(armature)}" damping="{_f(damping)}"/>',
+        '    <geom contype="0" conaffinity="0"/>',
+        "  </default>",
+        "  <worldbody>",
+        f'    <geom name="{prefix}base" type="cylinder" size="0.06 0.02" pos="0 0 -0.02" '
+        f'mass="1" rgba="0.2 0.2 0.2 1"/>',
+    ]
+    indent = "    "
+    quat = _quat_rx_rz(0.0, robot.offset[0])
+    pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    for i in range(n):
+        a, d, alpha = robot.a[i], robot.d[i], robot.alpha[i]
+        out.append(
+            f'{indent}<body name="{prefix}link{i + 1}" pos="{_vec(*pos)}" '
+            f'quat="{_vec(*quat)}" gravcomp="{1 if gravity else 0}">'
+        )
+        inner = indent + "  "
+        lo, hi = robot.lower[i], robot.upper[i]
+        limits = f' range="{_vec(lo, hi)}"' if math.isfinite(lo) and math.isfinite(hi) else ""
+        out.append(f'{inner}<joint name="{joints[i]}" axis="{_vec(0, 0, robot.sign[i])}"{limits}/>')
+        out.extend(_link_geoms(i, a, d, prefix, inner))
+        pos = (a, 0.0, d)
+        if i + 1 < n:
+            quat = _quat_rx_rz(alpha, robot.offset[i + 1])
+        else:
+            out.append(
+                f'{inner}<site name={quoteattr(site)} pos="{_vec(*pos)}" '
+                f'quat="{_vec(*_quat_rx_rz(alpha, 0.0))}" size="0.01" rgba="1 0.3 0.1 1"/>'
+            )
+        indent = inner
+    for _ in range(n):
+        indent = indent[:-2]
+        out.append(f"{indent}</body>")
+    out.append("  </worldbody>")
+    out.append("  <actuator>")
+    for i, joint in enumerate(joints):
+        out.append(f'    <velocity name="{prefix}vel{i + 1}" joint="{joint}" kv="{_f(kv)}"/>')
+    out.append("  </actuator>")
+    out.append("</mujoco>")
+    return "\n".join(out) + "\n"
+
+
+# ---------------------------------------------------------------- the dm-control Jaco model
+
+INSTALL_HINT = "pip install 'dmfftc[mujoco]'"
+
+#: Kinova's physical-angle → DH mapping (kinova-ros, j2n6s300): θ = s ⊙ Q + o.
+KINOVA_SIGN = (-1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
+KINOVA_OFFSET = (0.0, -math.pi / 2, math.pi / 2, 0.0, -math.pi, math.pi / 2)
+#: θ(0) of the paper's experiments (Sec. VII-A and VII-B), in Kinova physical angles Q [rad].
+PAPER_EXPERIMENT_THETA0_A = (-1.596, 4.612, 1.474, -2.498, 2.011, -0.801)
+PAPER_EXPERIMENT_THETA0_B = (4.9467, 3.6651, 1.3740, 4.1542, 1.5102, -1.7237)
+
+DM_CONTROL_JACO_JOINTS = tuple(f"joint_{i}" for i in range(1, 7))
+DM_CONTROL_JACO_SITE = "wristsite"
+#: Site added by ``MujocoPlant.from_dm_control_jaco(tool_length=...)`` at the tool tip.
+DM_CONTROL_JACO_TOOL_SITE = "dmfftc_tool"
+
+
+def kinova_to_dh(Q: Sequence[float] | np.ndarray) -> np.ndarray:
+    """Kinova physical actuator angles Q [rad] → DH angles θ = s ⊙ Q + o [rad]."""
+    return np.asarray(KINOVA_SIGN) * np.asarray(Q, dtype=float) + np.asarray(KINOVA_OFFSET)
+
+
+def dh_to_kinova(theta: Sequence[float] | np.ndarray) -> np.ndarray:
+    """DH angles θ [rad] → Kinova physical angles Q = s ⊙ (θ − o) [rad] (s = ±1)."""
+    return np.asarray(KINOVA_SIGN) * (np.asarray(theta, dtype=float) - np.asarray(KINOVA_OFFSET))
+
+
+def dm_control_jaco_robot(tool_length: float = 0.0) -> DHRobot:
+    """Kinova's j2n6s300 DH table in the dm-control Jaco model's coordinates (qpos = Q).
+
+    Signs and offsets are :data:`KINOVA_SIGN`/:data:`KINOVA_OFFSET`, so
+    ``position(qpos)`` is the model's ``wristsite`` (``tool_length = 0``) or the
+    tool tip ``tool_length`` [m] beyond it. D4 = D5 = 0.07406 m as in the MJCF
+    (kinova-ros: 0.0741). Joint limits are the physical ranges [47°, 313°] and
+    [19°, 341°] of joints 2 and 3; speed limits 36°/s (joints 1–3), 48°/s (4–6).
+    """
+    aa = math.radians(30.0)
+    k = math.sin(aa) / math.sin(2 * aa)
+    D1, D2, D3, D4, D5, e2 = 0.2755, 0.41, 0.2073, 0.07406, 0.07406, 0.0098
+    inf, deg = math.inf, math.radians
+    return DHRobot(
+        name="jaco2-dm-control",
+        a=(0.0, D2, 0.0, 0.0, 0.0, 0.0),
+        alpha=(math.pi / 2, math.pi, math.pi / 2, math.pi / 3, math.pi / 3, math.pi),
+        d=(D1, 0.0, -e2, -(D3 + k * D4), -k * (D4 + D5), -(k * D5 + tool_length)),
+        sign=KINOVA_SIGN,
+        offset=KINOVA_OFFSET,
+        lower=(-inf, deg(47.0), deg(19.0), -inf, -inf, -inf),
+        upper=(inf, deg(313.0), deg(341.0), inf, inf, inf),
+        velocity_limit=(deg(36.0),) * 3 + (deg(48.0),) * 3,
+    )
+
+
+def dm_control_jaco_path() -> Path:
+    """Path of ``dm_control/third_party/kinova/jaco_arm.xml`` in the installed dm-control.
+
+    Raises:
+        BackendNotInstalledError: dm-control is not installed (or lacks the model).
+    """
+    spec = importlib.util.find_spec("dm_control")
+    if spec is None or not spec.submodule_search_locations:
+        raise BackendNotInstalledError(
+            f"the dm-control Jaco model needs the 'dm-control' package: {INSTALL_HINT}"
+        )
+    for root in spec.submodule_search_locations:
+        path = Path(root) / "third_party" / "kinova" / "jaco_arm.xml"
+        if path.is_file():
+            return path
+    raise BackendNotInstalledError(
+        f"the installed dm-control has no third_party/kinova/jaco_arm.xml: {INSTALL_HINT}"
+    )

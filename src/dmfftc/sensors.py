@@ -1,0 +1,205 @@
+"""Sensors as on hardware, for any plant: noisy encoders and a slow, late camera.
+
+:class:`SensedPlant` wraps a :class:`~dmfftc.plant.base.Plant` and is a plant
+itself, so the controller (and motor babbling) see only what real sensors give:
+
+* **joint encoders**: the true joint angles plus fresh Gaussian noise of standard
+  deviation ``joint_noise`` σ_θ [rad] on every joint at every control step;
+* **a camera** for the end-effector position: a new sample only every
+  ``1 / camera_rate`` seconds (``camera_rate = None``: at every control step),
+  taken at the first control instant at or after its nominal time, with Gaussian
+  noise σ_r = ``position_noise`` [m] on each coordinate; between samples the last
+  delivered sample is held. A sample is delivered ``camera_latency`` seconds
+  after it was taken, or ``camera_latency_samples`` camera samples later.
+
+Before the first delayed sample arrives the camera reports the start pose (the
+robot stood still at ``θ0`` before :meth:`SensedPlant.reset`). Noise comes from
+``numpy.random.Generator`` streams seeded by ``seed``; :meth:`SensedPlant.reset`
+re-seeds them, so every run of the same plant and config sees the same noise.
+The encoder and camera streams are independent: changing the camera rate does
+not change the encoder noise.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from dmfftc.errors import ConfigError
+from dmfftc.plant.base import Measurement, Plant
+
+__all__ = ["SensedPlant", "SensorConfig"]
+
+_TIME_TOL = 1e-9  # [s] slack for comparing accumulated control times
+
+
+def _nonnegative(value: float, name: str, unit: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"sensors.{name} must be a number >= 0 [{unit}], got {value!r}") from None
+    if not (math.isfinite(v) and v >= 0):
+        raise ConfigError(f"sensors.{name} must be a finite number >= 0 [{unit}], got {value}")
+    return v
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """What the robot's sensors deliver (frozen, validated; all zero = ideal sensors).
+
+    Args:
+        joint_noise: encoder noise σ_θ [rad] (standard deviation, every joint).
+        position_noise: camera noise σ_r [m] (standard deviation, each coordinate).
+        camera_rate: camera frame rate [Hz]; ``None``: a sample at every control step.
+        camera_latency: delay [s] from taking a camera sample to delivering it.
+        camera_latency_samples: delay in camera samples (instead of seconds);
+            at most one of the two latencies may be non-zero.
+    """
+
+    joint_noise: float = 0.0
+    position_noise: float = 0.0
+    camera_rate: float | None = None
+    camera_latency: float = 0.0
+    camera_latency_samples: int = 0
+
+    def __post_init__(self) -> None:
+        fix = object.__setattr__
+        fix(self, "joint_noise", _nonnegative(self.joint_noise, "joint_noise", "rad"))
+        fix(self, "position_noise", _nonnegative(self.position_noise, "position_noise", "m"))
+        fix(self, "camera_latency", _nonnegative(self.camera_latency, "camera_latency", "s"))
+        if self.camera_rate is not None:
+            rate = _nonnegative(self.camera_rate, "camera_rate", "Hz")
+            if rate == 0:
+                raise ConfigError(
+                    "sensors.camera_rate must be > 0 [Hz] (or absent for a "
+                    "sample at every control step), got 0"
+                )
+            fix(self, "camera_rate", rate)
+        k = self.camera_latency_samples
+        if isinstance(k, bool) or not isinstance(k, int) or k < 0:
+            raise ConfigError(f"sensors.camera_latency_samples must be an integer >= 0, got {k!r}")
+        if k > 0 and self.camera_latency > 0:
+            raise ConfigError(
+                "sensors: give camera_latency [s] or camera_latency_samples, not both"
+            )
+
+    @property
+    def ideal(self) -> bool:
+        """True when the sensors return the plant's values unchanged."""
+        return (
+            self.joint_noise == 0
+            and self.position_noise == 0
+            and self.camera_rate is None
+            and self.camera_latency == 0
+            and self.camera_latency_samples == 0
+        )
+
+
+class SensedPlant(Plant):
+    """A plant seen through :class:`SensorConfig` sensors (itself a :class:`Plant`).
+
+    Args:
+        plant: the plant whose true measurements are sensed.
+        config: the sensors.
+        seed: seed of the noise streams (re-applied at every reset).
+
+    Attributes:
+        plant: the wrapped plant.
+        config: the sensors.
+        true_measurement: the wrapped plant's last (true) measurement.
+        time: control time since the last reset [s].
+    """
+
+    def __init__(self, plant: Plant, config: SensorConfig | None = None, seed: int = 0) -> None:
+        if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
+            raise ConfigError(f"sensors.seed must be an integer, got {seed!r}")
+        self.plant = plant
+        self.config = config if config is not None else SensorConfig()
+        self.seed = int(seed)
+        self.time = 0.0
+        self.true_measurement: Measurement | None = None
+        self._rng_joint, self._rng_camera = self._streams()
+        self._held = np.zeros(plant.task_dim)
+        self._pending: deque[tuple[float, np.ndarray]] = deque()
+        self._next_sample = 0  # index j of the next nominal camera time j / rate
+
+    def _streams(self) -> tuple[np.random.Generator, np.random.Generator]:
+        a, b = np.random.SeedSequence(self.seed).spawn(2)
+        return np.random.default_rng(a), np.random.default_rng(b)
+
+    @property
+    def n_joints(self) -> int:
+        return self.plant.n_joints
+
+    @property
+    def task_dim(self) -> int:
+        return self.plant.task_dim
+
+    def set_faults(
+        self, locked: np.ndarray, speed_limit: np.ndarray, effectiveness: np.ndarray | None = None
+    ) -> None:
+        self.plant.set_faults(locked, speed_limit, effectiveness)
+
+    # ------------------------------------------------------------------ sensing
+    def _encoders(self, theta: np.ndarray) -> np.ndarray:
+        s = self.config.joint_noise
+        if s == 0:
+            return theta.copy()
+        return theta + s * self._rng_joint.standard_normal(theta.shape)
+
+    def _camera_sample(self, position: np.ndarray) -> np.ndarray:
+        s = self.config.position_noise
+        if s == 0:
+            return position.copy()
+        return position + s * self._rng_camera.standard_normal(position.shape)
+
+    def _camera_due(self) -> bool:
+        rate = self.config.camera_rate
+        return rate is None or self.time >= self._next_sample / rate - _TIME_TOL
+
+    def _take_sample(self, position: np.ndarray) -> None:
+        """Record a camera sample of ``position`` at the current time."""
+        rate = self.config.camera_rate
+        self._pending.append((self.time, self._camera_sample(position)))
+        if rate is not None:
+            self._next_sample = math.floor((self.time + _TIME_TOL) * rate) + 1
+
+    def _deliver(self) -> None:
+        """Move the samples whose latency has passed to the held output."""
+        k = self.config.camera_latency_samples
+        if k > 0:
+            while len(self._pending) > k:
+                self._held = self._pending.popleft()[1]
+            return
+        latency = self.config.camera_latency
+        while self._pending and self._pending[0][0] + latency <= self.time + _TIME_TOL:
+            self._held = self._pending.popleft()[1]
+
+    def _sense(self, true: Measurement) -> Measurement:
+        self.true_measurement = true
+        if self._camera_due():
+            self._take_sample(true.position)
+        self._deliver()
+        return Measurement(self._encoders(true.theta), self._held.copy())
+
+    # ------------------------------------------------------------------ Plant
+    def reset(self, theta0: np.ndarray) -> Measurement:
+        true = self.plant.reset(theta0)
+        self._rng_joint, self._rng_camera = self._streams()
+        self.time = 0.0
+        self._next_sample = 0
+        self._pending.clear()
+        # the robot stood still at θ0 before: a start-pose sample is already delivered
+        self._held = self._camera_sample(true.position)
+        k = self.config.camera_latency_samples
+        for _ in range(k):  # and k older ones are in the pipeline
+            self._pending.append((-math.inf, self._held.copy()))
+        return self._sense(true)
+
+    def step(self, command: np.ndarray, dt: float) -> Measurement:
+        true = self.plant.step(command, dt)
+        self.time += dt
+        return self._sense(true)
