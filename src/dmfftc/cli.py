@@ -13,10 +13,11 @@ import os
 import shutil
 import sys
 import tempfile
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from dmfftc.errors import DmfftcError
+from dmfftc.errors import ConfigError, DmfftcError
 from dmfftc.scenario.config import CONTROLLER_KINDS, PLANT_KINDS
 
 __all__ = ["main"]
@@ -70,10 +71,18 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--estimator", help="Jacobian estimator: ds1, ds2, broyden, kalman, rls")
     run.add_argument("--duration", type=_positive_float, help="task duration [s]")
     run.add_argument("--plant", choices=PLANT_KINDS, help="simulated robot (default: kinematic)")
-    run.add_argument("--joint-noise", type=_nonnegative_float, metavar="RAD",
-                     help="encoder noise σ [rad] (Gaussian, seeded)")
-    run.add_argument("--position-noise", type=_nonnegative_float, metavar="M",
-                     help="end-effector measurement noise σ [m] (Gaussian, seeded)")
+    run.add_argument(
+        "--joint-noise",
+        type=_nonnegative_float,
+        metavar="RAD",
+        help="encoder noise σ [rad] (Gaussian, seeded)",
+    )
+    run.add_argument(
+        "--position-noise",
+        type=_nonnegative_float,
+        metavar="M",
+        help="end-effector measurement noise σ [m] (Gaussian, seeded)",
+    )
     run.add_argument("--seed", type=int, help="seed of the sensor noise")
     run.add_argument("--json", action="store_true", help="print one JSON object")
     run.add_argument("--out", type=Path, help="save the time series, summary and figures here")
@@ -100,6 +109,23 @@ def _parser() -> argparse.ArgumentParser:
     )
     cmp_.add_argument("--duration", type=_positive_float, help="task duration [s]")
     cmp_.add_argument("--out", type=Path, help="save compare.csv, compare.md, errors.png here")
+
+    sw = sub.add_parser("sweep", help="a fault campaign from a spec file (resumable)")
+    sw.add_argument("spec", type=Path, help="campaign spec (.toml)")
+    sw.add_argument("--out", type=Path, help="results folder (default: ./<spec name>)")
+    sw.add_argument("--jobs", type=_positive_int, help="local processes (default: one per core)")
+    sw.add_argument(
+        "--workers", type=_positive_int, help="start a local Dask cluster with this many workers"
+    )
+    sw.add_argument("--scheduler", help="address of a running Dask scheduler to join")
+    sw.add_argument("--limit", type=_positive_int, help="run at most this many new episodes")
+    sw.add_argument(
+        "--chunk",
+        type=_positive_int,
+        default=10,
+        help="episodes per task (and per write to the results; default 10)",
+    )
+    sw.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     rep = sub.add_parser("reproduce", help="run every paper scenario and write a report")
     rep.add_argument(
@@ -231,6 +257,45 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from dmfftc.campaign import (
+        episodes,
+        load_sweep_spec,
+        plot_rmse_by_subset,
+        run_campaign,
+        summarize,
+        write_summary,
+    )
+
+    spec = load_sweep_spec(args.spec)
+    if args.scheduler is not None and args.workers is not None:
+        raise ConfigError("give --scheduler (join a cluster) or --workers (start one), not both")
+    total = len(episodes(spec))  # validates the whole campaign before anything runs
+    out: Path = args.out if args.out is not None else Path(spec.name)
+    print(f"{spec.name}: {total} episodes -> {out / 'episodes.csv'}", file=sys.stderr)
+    start = time.perf_counter()
+    rows = run_campaign(
+        spec,
+        out,
+        workers=args.jobs,
+        scheduler=args.scheduler,
+        dask_workers=args.workers,
+        progress=not args.no_progress,
+        limit=args.limit,
+        chunk_size=args.chunk,
+    )
+    elapsed = time.perf_counter() - start
+    summary = summarize(rows)
+    write_summary(summary, out)
+    plot_rmse_by_subset(rows).savefig(out / "rmse_by_subset.png", dpi=110)
+    ok = sum(r["success"] == "True" for r in rows)
+    print(
+        f"{len(rows)}/{total} episodes, {ok} succeeded; {elapsed:.1f} s; "
+        f"summary: {out / 'summary.md'}"
+    )
+    return 0
+
+
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from dmfftc.report import Row, reproduce, write_report
 
@@ -271,6 +336,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_run(args)
         if args.command == "compare":
             return _cmd_compare(args)
+        if args.command == "sweep":
+            return _cmd_sweep(args)
         return _cmd_reproduce(args)
     except DmfftcError as exc:
         print(f"dmfftc: error: {exc}", file=sys.stderr)

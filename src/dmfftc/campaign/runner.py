@@ -1,0 +1,238 @@
+"""Run a campaign: episodes in parallel, one CSV row each, resumable.
+
+Rows are appended to ``episodes.csv`` as episodes finish (one ``write`` and
+``flush`` per chunk of episodes), so an interrupted campaign loses only the
+chunks in flight; a re-run reads the file, drops a torn last line, and skips
+the episodes whose key is already there. Metrics do not depend on the executor:
+every episode is deterministic given its inputs and seed.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any
+
+from dmfftc.campaign.spec import Episode, SweepSpec, episodes
+from dmfftc.errors import BackendNotInstalledError, DmfftcError
+
+__all__ = ["FIELDS", "read_rows", "run_campaign", "run_episode"]
+
+FIELDS = (
+    "key",
+    "robot",
+    "trajectory",
+    "faults",
+    "pose",
+    "theta0",
+    "noise",
+    "controller",
+    "solver",
+    "estimator",
+    "seed",
+    "rmse_mm",
+    "max_error_mm",
+    "detection_latency_s",
+    "success",
+    "error",
+    "seconds",
+)
+
+
+def run_episode(ep: Episode, spec: SweepSpec) -> dict[str, Any]:
+    """Run one episode and return its row (errors become a failed row, not an exception)."""
+    from dataclasses import replace
+
+    from dmfftc.simulation import simulate
+
+    t0 = time.perf_counter()
+    row: dict[str, Any] = {
+        "key": ep.key,
+        "robot": ep.robot,
+        "trajectory": ep.trajectory,
+        "faults": "+".join(str(j) for j in ep.faults) or "none",
+        "pose": ep.pose,
+        "theta0": " ".join(f"{v:.6f}" for v in ep.theta0),
+        "noise": ep.noise,
+        "controller": ep.controller,
+        "solver": ep.solver,
+        "estimator": ep.estimator,
+        "seed": ep.seed,
+        "rmse_mm": math.nan,
+        "max_error_mm": math.nan,
+        "detection_latency_s": "",
+        "success": False,
+        "error": "",
+    }
+    try:
+        cfg = ep.config(spec.base_config(), spec)
+        if ep.noise > 0:
+            cfg = replace(cfg, sensors=replace(cfg.sensors, joint_noise=ep.noise), seed=ep.seed)
+        res = _fast_or_readable(cfg, simulate)
+        row["rmse_mm"] = res.rmse_mm
+        row["max_error_mm"] = res.max_error_mm
+        row["success"] = bool(math.isfinite(res.rmse_mm) and res.rmse_mm <= spec.success_rmse_mm)
+    except DmfftcError as exc:
+        row["error"] = str(exc).replace("\n", " ")
+    row["seconds"] = time.perf_counter() - t0
+    return row
+
+
+def _fast_or_readable(cfg: Any, simulate: Callable[[Any], Any]) -> Any:
+    try:
+        from dmfftc.engine import simulate_fast, supports
+    except ImportError:  # pragma: no cover - the engine ships with the package
+        return simulate(cfg)
+    return simulate_fast(cfg) if supports(cfg) else simulate(cfg)
+
+
+def _run_chunk(chunk: Sequence[Episode], spec: SweepSpec) -> list[dict[str, Any]]:
+    return [run_episode(ep, spec) for ep in chunk]
+
+
+def read_rows(path: Path) -> list[dict[str, str]]:
+    """The complete rows of an ``episodes.csv`` (a torn last line is dropped)."""
+    if not path.exists():
+        return []
+    text = path.read_text()
+    if text and not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]  # the last row was cut by an interruption
+    rows = list(csv.DictReader(io.StringIO(text)))
+    return [r for r in rows if None not in r and len(r) == len(FIELDS)]
+
+
+def _rewrite(path: Path, rows: list[dict[str, str]]) -> None:
+    tmp = path.with_suffix(".tmp")
+    with tmp.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=FIELDS)
+        w.writeheader()
+        w.writerows(rows)
+    os.replace(tmp, path)
+
+
+def _chunks(items: Sequence[Episode], size: int) -> Iterator[list[Episode]]:
+    for i in range(0, len(items), size):
+        yield list(items[i : i + size])
+
+
+class _Progress:
+    def __init__(self, total: int, done: int, stream: Any) -> None:
+        self.total, self.done, self.stream = total, done, stream
+        self.start = time.perf_counter()
+        self.new = 0
+        self.last = 0.0
+
+    def update(self, n: int) -> None:
+        self.done += n
+        self.new += n
+        now = time.perf_counter()
+        if now - self.last < 0.5 and self.done < self.total:
+            return
+        self.last = now
+        rate = self.new / max(now - self.start, 1e-9)
+        eta = (self.total - self.done) / rate if rate > 0 else math.inf
+        width = 30
+        fill = int(width * self.done / max(self.total, 1))
+        bar = "#" * fill + "." * (width - fill)
+        end = "\n" if self.done >= self.total else ""
+        self.stream.write(
+            f"\r[{bar}] {self.done}/{self.total} episodes, {rate:.1f}/s, ETA {eta:.0f} s{end}"
+        )
+        self.stream.flush()
+
+
+def _executor_map(
+    chunks: list[list[Episode]],
+    spec: SweepSpec,
+    workers: int | None,
+    scheduler: str | None,
+    dask_workers: int | None,
+) -> Iterable[list[dict[str, Any]]]:
+    if scheduler is not None or dask_workers is not None:
+        try:
+            from distributed import Client, LocalCluster
+            from distributed import as_completed as dask_completed
+        except ImportError:
+            raise BackendNotInstalledError(
+                "the Dask executor needs dask.distributed: pip install 'dmfftc[dask]'"
+            ) from None
+        cluster = None
+        if scheduler is not None:
+            client = Client(scheduler)
+        else:
+            cluster = LocalCluster(
+                n_workers=dask_workers, threads_per_worker=1, processes=True, dashboard_address=None
+            )
+            client = Client(cluster)
+        try:
+            futures = [client.submit(_run_chunk, c, spec, pure=False) for c in chunks]
+            for fut in dask_completed(futures):
+                yield fut.result()
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+        return
+    n = workers if workers is not None else (os.cpu_count() or 1)
+    if n <= 1:
+        for c in chunks:
+            yield _run_chunk(c, spec)
+        return
+    with ProcessPoolExecutor(max_workers=n) as pool:
+        futs = [pool.submit(_run_chunk, c, spec) for c in chunks]
+        for f in as_completed(futs):
+            yield f.result()
+
+
+def run_campaign(
+    spec: SweepSpec,
+    out: Path,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    dask_workers: int | None = None,
+    chunk_size: int = 10,
+    progress: bool = True,
+    limit: int | None = None,
+) -> list[dict[str, str]]:
+    """Run (or resume) ``spec`` into ``out/episodes.csv``; return all rows.
+
+    Args:
+        spec: the campaign.
+        out: its folder (created).
+        workers: local processes (default: one per core; 1 runs in this process).
+        scheduler: address of a running Dask scheduler to submit to.
+        dask_workers: start a local Dask cluster with this many workers.
+        chunk_size: episodes per task.
+        progress: draw a progress bar on stderr.
+        limit: run at most this many new episodes (for tests and trials).
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "episodes.csv"
+    done = read_rows(path)
+    seen = {r["key"] for r in done}
+    _rewrite(path, done)  # drop a torn line and normalise before appending
+    todo = [ep for ep in episodes(spec) if ep.key not in seen]
+    if limit is not None:
+        todo = todo[:limit]
+    bar = _Progress(len(seen) + len(todo), len(seen), sys.stderr) if progress else None
+    with path.open("a", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=FIELDS)
+        for rows in _executor_map(
+            list(_chunks(todo, chunk_size)), spec, workers, scheduler, dask_workers
+        ):
+            buf = io.StringIO()
+            csv.DictWriter(buf, fieldnames=FIELDS).writerows(rows)
+            fh.write(buf.getvalue())  # one write per chunk
+            fh.flush()
+            if bar is not None:
+                bar.update(len(rows))
+        del writer
+    return read_rows(path)

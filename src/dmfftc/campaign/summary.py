@@ -1,0 +1,107 @@
+"""Campaign summaries: one line per fault subset, and RMSE by subset as a figure."""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+
+__all__ = ["plot_rmse_by_subset", "summarize", "write_summary"]
+
+
+def _f(v: str) -> float:
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def summarize(rows: Sequence[dict[str, str]]) -> list[dict[str, Any]]:
+    """Per fault subset (and controller/solver/estimator/noise): counts and RMSE statistics."""
+    groups: dict[tuple[str, ...], list[dict[str, str]]] = defaultdict(list)
+    for r in rows:
+        groups[(r["faults"], r["controller"], r["solver"], r["estimator"], r["noise"])].append(r)
+    out = []
+    for (faults, ctrl, solver, est, noise), rs in sorted(
+        groups.items(), key=lambda kv: (len(kv[0][0].split("+")), kv[0])
+    ):
+        rmse = np.array([_f(r["rmse_mm"]) for r in rs])
+        ok = np.isfinite(rmse)
+        out.append(
+            {
+                "faults": faults,
+                "controller": ctrl,
+                "solver": solver,
+                "estimator": est,
+                "noise": noise,
+                "episodes": len(rs),
+                "success_rate": sum(r["success"] == "True" for r in rs) / len(rs),
+                "errors": sum(bool(r["error"]) for r in rs),
+                "rmse_median_mm": float(np.median(rmse[ok])) if ok.any() else math.nan,
+                "rmse_max_mm": float(np.max(rmse[ok])) if ok.any() else math.nan,
+                "seconds_mean": float(np.mean([_f(r["seconds"]) for r in rs])),
+            }
+        )
+    return out
+
+
+def write_summary(summary: Sequence[dict[str, Any]], out: Path) -> dict[str, Path]:
+    """``summary.csv`` and ``summary.md``."""
+    import csv
+
+    keys = list(summary[0]) if summary else []
+    p_csv = out / "summary.csv"
+    with p_csv.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=keys)
+        w.writeheader()
+        w.writerows(summary)
+    lines = [
+        "| faults | controller | solver | estimator | noise [rad] | episodes | success | "
+        "errors | RMSE median [mm] | RMSE max [mm] | s/episode |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for s in summary:
+        joints = (
+            "none" if s["faults"] == "none" else ", ".join(f"θ{j}" for j in s["faults"].split("+"))
+        )
+        lines.append(
+            f"| {joints} | {s['controller']} | {s['solver']} | {s['estimator']} | "
+            f"{s['noise']} | {s['episodes']} | {100 * s['success_rate']:.0f} % | "
+            f"{s['errors']} | {s['rmse_median_mm']:.3g} | {s['rmse_max_mm']:.3g} | "
+            f"{s['seconds_mean']:.3f} |"
+        )
+    p_md = out / "summary.md"
+    p_md.write_text("\n".join(lines) + "\n")
+    return {"csv": p_csv, "markdown": p_md}
+
+
+def plot_rmse_by_subset(rows: Sequence[dict[str, str]]) -> Figure:
+    """Box plot of the RMSE [mm] of every fault subset (log scale), joints 1-based."""
+    groups: dict[str, list[float]] = defaultdict(list)
+    for r in rows:
+        v = _f(r["rmse_mm"])
+        if math.isfinite(v):
+            groups[r["faults"]].append(max(v, 1e-9))
+    names = sorted(groups, key=lambda s: (len(s.split("+")), s))
+    fig = Figure(figsize=(max(6.0, 0.45 * len(names) + 2), 4.5))
+    ax = fig.add_subplot()
+    if names:
+        ax.boxplot([groups[n] for n in names], showfliers=True)
+        ax.set_xticks(range(1, len(names) + 1))
+        ax.set_xticklabels(
+            ["none" if n == "none" else "θ" + ",".join(n.split("+")) for n in names],
+            rotation=60,
+            fontsize=8,
+        )
+        ax.set_yscale("log")
+    ax.set_xlabel("locked joints")
+    ax.set_ylabel("RMSE [mm]")
+    ax.set_title("RMSE by fault subset")
+    ax.grid(True, axis="y", which="both", alpha=0.3)
+    fig.tight_layout()
+    return fig

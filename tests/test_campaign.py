@@ -1,0 +1,176 @@
+"""Fault campaigns: episodes, resumption after an interruption, executors, spec errors."""
+
+import csv
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from dmfftc import ConfigError
+from dmfftc.campaign import (
+    FIELDS,
+    SweepSpec,
+    episodes,
+    load_sweep_spec,
+    read_rows,
+    run_campaign,
+    summarize,
+)
+from dmfftc.cli import main
+
+SMALL = dict(
+    name="small",
+    base="paper-B",
+    duration=0.3,
+    min_faults=1,
+    max_faults=2,
+    fault_joints=(3, 4, 5),
+    poses=3,
+    min_sigma=0.02,
+)
+
+
+def _spec_file(tmp_path: Path, **over) -> Path:
+    p = tmp_path / "spec.toml"
+    items = {**SMALL, **over}
+    lines = []
+    for k, v in items.items():
+        if isinstance(v, str):
+            lines.append(f'{k} = "{v}"')
+        elif isinstance(v, tuple | list):
+            lines.append(f"{k} = {list(v)!r}".replace("'", '"'))
+        else:
+            lines.append(f"{k} = {v}")
+    p.write_text("\n".join(lines) + "\n")
+    return p
+
+
+def test_every_subset_and_pose_is_an_episode_with_a_stable_key():
+    spec = SweepSpec(**SMALL)
+    eps = episodes(spec)
+    # subsets of {3, 4, 5} of size 1 and 2: 3 + 3 = 6; × 3 poses
+    assert len(eps) == 18
+    assert len({e.key for e in eps}) == 18
+    assert {e.faults for e in eps} == {(3,), (4,), (5,), (3, 4), (3, 5), (4, 5)}
+    assert [e.key for e in episodes(spec)] == [e.key for e in eps]  # deterministic
+    assert [e.seed for e in episodes(spec)] == [e.seed for e in eps]
+
+
+def test_start_poses_are_away_from_singularities_and_limits():
+    spec = SweepSpec(**SMALL)
+    robot = spec.base_config().robot
+    import numpy as np
+
+    for ep in episodes(spec):
+        q = np.array(ep.theta0)
+        free = np.array([j not in ep.faults for j in range(1, 7)])
+        assert np.linalg.svd(robot.jacobian(q)[:, free], compute_uv=False)[2] >= 0.02 - 1e-12
+        for i in (1, 2):  # joints 2 and 3 have finite limits
+            assert robot.lower[i] + 0.2 - 1e-12 <= q[i] <= robot.upper[i] - 0.2 + 1e-12
+
+
+def test_results_do_not_depend_on_the_executor(tmp_path):
+    spec = SweepSpec(**{**SMALL, "max_faults": 1})
+    serial = run_campaign(spec, tmp_path / "a", workers=1, progress=False)
+    procs = run_campaign(spec, tmp_path / "b", workers=2, progress=False, chunk_size=2)
+    dask = run_campaign(spec, tmp_path / "c", dask_workers=2, progress=False, chunk_size=2)
+
+    def metrics(rows):
+        return {r["key"]: (r["rmse_mm"], r["max_error_mm"], r["success"]) for r in rows}
+
+    assert len(serial) == 9
+    assert metrics(serial) == metrics(procs) == metrics(dask)
+    assert all(math.isfinite(float(r["rmse_mm"])) for r in serial)
+
+
+def test_resume_skips_finished_episodes_and_drops_a_torn_row(tmp_path):
+    spec = SweepSpec(**SMALL)
+    out = tmp_path / "camp"
+    first = run_campaign(spec, out, workers=1, progress=False, limit=5)
+    assert len(first) == 5
+    # simulate an interruption in the middle of writing a row
+    with (out / "episodes.csv").open("a") as fh:
+        fh.write("base|t-1|f9|p0,half a row")
+    rows = run_campaign(spec, out, workers=1, progress=False)
+    keys = [r["key"] for r in rows]
+    assert len(keys) == len(set(keys)) == 18
+    assert {r["key"] for r in first} <= set(keys)
+
+
+def test_killed_campaign_resumes_without_duplicates_or_gaps(tmp_path):
+    spec_path = _spec_file(tmp_path, duration=5.0, poses=10)
+    out = tmp_path / "killed"
+    cmd = [
+        sys.executable,
+        "-m",
+        "dmfftc",
+        "sweep",
+        str(spec_path),
+        "--out",
+        str(out),
+        "--jobs",
+        "1",
+        "--no-progress",
+        "--chunk",
+        "1",
+    ]
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
+    )
+    path = out / "episodes.csv"
+    deadline = time.time() + 120
+    while time.time() < deadline:  # wait until some rows are on disk, then kill hard
+        if path.exists() and len(read_rows(path)) >= 2:
+            break
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    before = read_rows(path)
+    assert 2 <= len(before) < 60
+    assert main(["sweep", str(spec_path), "--out", str(out), "--jobs", "1", "--no-progress"]) == 0
+    after = read_rows(path)
+    keys = [r["key"] for r in after]
+    assert len(keys) == len(set(keys)) == 60
+    assert {e.key for e in episodes(load_sweep_spec(spec_path))} == set(keys)
+    assert (out / "summary.md").exists() and (out / "rmse_by_subset.png").stat().st_size > 0
+    with path.open() as fh:
+        assert next(csv.reader(fh)) == list(FIELDS)
+
+
+def test_summary_groups_by_fault_subset(tmp_path):
+    rows = run_campaign(
+        SweepSpec(**{**SMALL, "max_faults": 1}), tmp_path, workers=1, progress=False
+    )
+    summary = summarize(rows)
+    assert [s["faults"] for s in summary] == ["3", "4", "5"]
+    assert all(s["episodes"] == 3 for s in summary)
+
+
+@pytest.mark.parametrize(
+    ("over", "match"),
+    [
+        ({"poses": 0}, "sweep.poses"),
+        ({"min_faults": 3, "max_faults": 1}, "min_faults"),
+        ({"controllers": ["mpc"]}, "sweep.controllers"),
+        ({"noise": [-1.0]}, "sweep.noise"),
+        ({"fault_kind": "jam"}, "sweep.fault_kind"),
+        ({"duration": -1.0}, "sweep.duration"),
+        ({"colour": "red"}, "unknown key 'colour'"),
+    ],
+)
+def test_spec_validation(tmp_path, over, match):
+    with pytest.raises(ConfigError, match=match):
+        load_sweep_spec(_spec_file(tmp_path, **over))
+
+
+def test_fault_joint_outside_range_and_cli_exit_code(tmp_path, capsys):
+    p = _spec_file(tmp_path, fault_joints=[7])
+    with pytest.raises(ConfigError, match="joint 7 is outside 1..6"):
+        episodes(load_sweep_spec(p))
+    assert main(["sweep", str(p), "--out", str(tmp_path / "x")]) == 2
+    assert "joint 7 is outside 1..6" in capsys.readouterr().err
