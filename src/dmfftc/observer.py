@@ -1,0 +1,743 @@
+"""The discrete joint-state observer of Sec. V and a fault detector on top of it.
+
+Reading of Sec. V (docs/observer.md gives it equation by equation): joint ``i``
+executes a fraction ``σ_i`` of the velocity it is commanded, so the measured joint
+angles ``θ_r`` obey (Eqs. (55)–(57), ``Λ = diag(σ_i)`` restricted to the n joints)
+
+.. math:: \\dot\\theta_r = \\Lambda\\, \\dot\\theta_{\\mathrm{cmd}},
+
+with ``σ_i = 1`` healthy, ``0`` locked, in between degraded. ``θ̇_cmd`` is the primal
+part of the controller's primal–dual vector ``y`` (what the joints are told). The
+observer of Eq. (58) predicts the joint angles with its estimate ``Λ̂`` and corrects
+the prediction with the measurement,
+
+.. math:: \\dot{\\hat\\theta} = \\hat\\Lambda \\dot\\theta_{\\mathrm{cmd}}
+          - k_1(\\hat\\theta - \\theta_r),
+          \\qquad \\dot{\\hat\\sigma}_i = -k_1 k_2\\, \\dot\\theta_{\\mathrm{cmd},i}\\,
+          \\tilde y_i / m_i^2,
+
+so that the distance variables ``ỹ = θ̂ − θ_r`` [rad] and ``Λ̃ = Λ − Λ̂`` obey Eq. (60),
+``ỹ̇ = −Λ̃ θ̇_cmd − k1 ỹ``, ``Λ̃̇ = k2 diag(θ̇_cmd) ỹ`` (normalised). The sign of the
+printed adaptation law in Eq. (58) and the missing minus sign of Eq. (61) are read
+as typos: as printed the error system has a positive eigenvalue. The normaliser
+``m_i² = max(E_i, θ̇_cmd,i²)`` (``E_i``: the mean-square command of the last ``1/μ3``
+seconds) makes ``k2`` the adaptation rate [1/s] whatever the joint's speed, as the
+pseudo-inverse ``θ̇⁺`` does in Eq. (37); with the paper's gains (k1 = 200, k2 = 100)
+the linearised error dynamics ``s² + k1 s + k1 k2`` have ``ω_n = 141 rad/s`` and damping
+``1/√2``.
+
+Discretisation (Eqs. (61)–(66)): Euler for the first two steps, then the Taylor–Zhang
+step ``x_{k+1} = 3/2 x_k − x_{k−1} + 1/2 x_{k−2} + φ ẋ_k`` for ``ỹ`` (driven by the
+measured velocity ``θ̇_r,k = (θ_k − θ_{k−1})/φ``) and for ``σ̂`` (``Λ̃`` and ``Λ̂`` differ
+by the constant ``Λ``, which the three-step formula carries through exactly).
+
+Persistent excitation: ``σ_i`` is only observable while joint ``i`` is driven. ``σ̂_i``
+is frozen (its history collapsed) whenever the command is zero or the RMS command
+``√E_i`` is below ``min_command`` [rad/s]; by default ``min_command`` is where the
+estimate's noise standard deviation, predicted from ``noise_std``, reaches 0.15.
+
+:class:`FaultDetector` turns ``σ̂`` into verdicts with thresholds, persistence times
+counted over excited samples only, and hysteresis, and emits :class:`DetectionEvent`\\ s
+(1-based joints). A joint believed locked is commanded zero by a closed loop and so
+no longer excited; :meth:`FaultDetector.probe_command` returns small symmetric probing
+velocities for such joints so that a recovery can be seen.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Literal
+
+import numpy as np
+from numba import njit
+from numpy.typing import ArrayLike, NDArray
+
+from dmfftc.errors import ConfigError, MeasurementError
+
+__all__ = [
+    "EVENT_KINDS",
+    "JOINT_STATES",
+    "DetectionEvent",
+    "FaultDetector",
+    "JointStateObserver",
+    "observer_update",
+]
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+EventKind = Literal["locked", "degraded", "recovered"]
+
+#: Kinds of :class:`DetectionEvent`.
+EVENT_KINDS: tuple[str, ...] = ("locked", "degraded", "recovered")
+#: Per-joint beliefs of :class:`FaultDetector`.
+JOINT_STATES: tuple[str, ...] = ("healthy", "degraded", "locked")
+
+#: Smallest default excitation threshold [rad/s] (noise-free measurements).
+MIN_COMMAND_FLOOR = 1e-4
+#: Predicted standard deviation of ``σ̂`` at the default excitation threshold.
+SIGMA_STD_AT_GATE = 0.15
+
+_HEALTHY, _DEGRADED, _LOCKED = 0, 1, 2
+
+
+@njit(cache=True)
+def observer_update(  # type: ignore[no-untyped-def]
+    theta,
+    command,
+    theta_prev,
+    Y,
+    S,
+    E,
+    excited,
+    k,
+    order,
+    dt,
+    mu3,
+    k1,
+    k2,
+    min_command,
+    sigma_lo,
+    sigma_hi,
+):
+    """One step of the discrete observer, Eqs. (61)–(66), in place. Returns the new step count.
+
+    Args:
+        theta: measured joint angles θ_r,k [rad], (n,).
+        command: joint-velocity command θ̇_cmd [rad/s] applied over the gap that ended
+            with ``theta``, (n,).
+        theta_prev: the previous measurement θ_r,k−1 [rad] (overwritten with ``theta``).
+        Y: (3, n) history ỹ_k, ỹ_{k−1}, ỹ_{k−2} [rad] (row 0 newest; receives ỹ_{k+1}).
+        S: (3, n) history of σ̂ (row 0 newest; receives the new estimate).
+        E: (n,) mean-square command [rad²/s²], a first-order filter of rate μ3.
+        excited: (n,) bool, set to whether σ̂_i was adapted at this step.
+        k: number of steps since the last (re)start; k ≤ 2 uses Euler, Eqs. (62), (65).
+        order: 1 (Euler throughout) or 2 (Taylor–Zhang for k > 2, Eqs. (63), (66)).
+        dt: sampling gap φ [s]; mu3: excitation-filter rate [1/s]; k1: innovation gain
+            [1/s]; k2: adaptation rate [1/s].
+        min_command: excitation threshold on √E [rad/s].
+        sigma_lo, sigma_hi: projection bounds of σ̂.
+    """
+    n = theta.shape[0]
+    inv = 1.0 / dt
+    k += 1
+    three = order == 2 and k > 2
+    gate2 = min_command * min_command
+    for i in range(n):
+        u = command[i]
+        v = (theta[i] - theta_prev[i]) * inv  # measured θ̇_r over the gap
+        theta_prev[i] = theta[i]
+        E[i] += dt * mu3 * (u * u - E[i])
+        s0 = S[0, i]
+        # Eq. (61): ỹ̇ = −Λ̃ θ̇_cmd − k1 ỹ, with the unknown Λθ̇_cmd measured as θ̇_r
+        yd = s0 * u - v - k1 * Y[0, i]
+        # Eq. (63) (Taylor–Zhang), or Eq. (62) (Euler) for k <= 2
+        yn = (1.5 * Y[0, i] - Y[1, i] + 0.5 * Y[2, i] + dt * yd) if three else Y[0, i] + dt * yd
+        Y[2, i] = Y[1, i]
+        Y[1, i] = Y[0, i]
+        Y[0, i] = yn
+        if u != 0.0 and E[i] >= gate2:
+            excited[i] = True
+            # Eq. (64), normalised: Λ̃̇ = k1 k2 θ̇_cmd ỹ / m², and σ̂̇ = −Λ̃̇ (Λ constant)
+            sd = -k1 * k2 * u * yn / max(E[i], u * u)
+            # Eq. (66) (Taylor–Zhang), or Eq. (65) (Euler) for k <= 2
+            sn = (1.5 * s0 - S[1, i] + 0.5 * S[2, i] + dt * sd) if three else s0 + dt * sd
+            if sn < sigma_lo or sn > sigma_hi:  # projection: hold at the bound
+                sn = min(max(sn, sigma_lo), sigma_hi)
+                S[2, i] = sn
+                S[1, i] = sn
+            else:
+                S[2, i] = S[1, i]
+                S[1, i] = s0
+            S[0, i] = sn
+        else:  # not excited: hold σ̂ and forget its history (the next step restarts cleanly)
+            excited[i] = False
+            S[2, i] = s0
+            S[1, i] = s0
+    return k
+
+
+def _error_system(order: int, dt: float, k1: float, k2: float) -> tuple[FloatArray, FloatArray]:
+    """Linearised per-joint error system of :func:`observer_update` at a constant command.
+
+    State ``[ỹ_k, ỹ_{k−1}, ỹ_{k−2}, σ̂_k, σ̂_{k−1}, σ̂_{k−2}, w_{k−1}]`` for a command of
+    1 rad/s (the normalised law makes the dynamics independent of its size), input the
+    joint-angle noise ``w_k`` [rad]. Returns ``(A, b)`` with ``x_{k+1} = A x_k + b w_k``.
+    """
+
+    def step(x: FloatArray, w: float) -> FloatArray:
+        y0, y1, y2, s0, s1, s2, wp = x
+        if order == 2:
+            yn = 1.5 * y0 - y1 + 0.5 * y2 + dt * (s0 - k1 * y0) - (w - wp)
+            sn = 1.5 * s0 - s1 + 0.5 * s2 - dt * k1 * k2 * yn
+        else:
+            yn = y0 + dt * (s0 - k1 * y0) - (w - wp)
+            sn = s0 - dt * k1 * k2 * yn
+        return np.array([yn, y0, y1, sn, s0, s1, w])
+
+    eye = np.eye(7)
+    A = np.column_stack([step(eye[j], 0.0) for j in range(7)])
+    b = step(np.zeros(7), 1.0)
+    return A, b
+
+
+def _check_positive(value: float, name: str, unit: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} must be a number > 0 [{unit}], got {value!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise ConfigError(f"{name} must be a finite number > 0 [{unit}], got {value!r}")
+    return v
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    v = a.view()
+    v.flags.writeable = False
+    return v
+
+
+class JointStateObserver:
+    """The discrete joint-state observer of Sec. V, Eqs. (54)–(66), one per robot.
+
+    Args:
+        n_joints: n.
+        dt: sampling gap φ [s].
+        mu3: rate [1/s] of the excitation filter ``E`` (mean-square command over about
+            ``1/μ3`` s), used for the persistent-excitation gate and the normaliser.
+            The paper's μ3 is the gain of the primal–dual network of Eq. (54); in dmfftc
+            that network is the controller's discrete QP solver, which hands the observer
+            its command directly (docs/observer.md). ``μ3 φ`` must be ≤ 1.
+        k1: innovation gain k1 [1/s] of Eq. (58): ỹ decays at this rate.
+        k2: adaptation rate k2 [1/s] of Eq. (58) (normalised, see the module docstring).
+        order: 1 (Euler, DS-I style) or 2 (Euler for k ≤ 2, then Taylor–Zhang; DS-II,
+            the paper's Eqs. (62)–(66)).
+        noise_std: standard deviation of the joint-angle measurement noise [rad]; sets
+            the default ``min_command``.
+        min_command: excitation threshold [rad/s]: σ̂_i is held while the RMS command
+            of joint i is below it. Default: ``max(1e-4, noise_gain · noise_std / 0.15)``,
+            the speed at which σ̂'s predicted noise standard deviation is 0.15.
+        sigma0: initial σ̂ (1: all joints assumed healthy, as the paper's A = 0).
+        sigma_bounds: projection bounds ``(lo, hi)`` of σ̂, with ``lo < sigma0 < hi``.
+
+    Raises:
+        ConfigError: an argument is out of range, or the gains make the discrete error
+            system unstable at this ``dt``.
+    """
+
+    def __init__(
+        self,
+        n_joints: int,
+        dt: float,
+        mu3: float = 100.0,
+        k1: float = 200.0,
+        k2: float = 100.0,
+        *,
+        order: int = 2,
+        noise_std: float = 0.0,
+        min_command: float | None = None,
+        sigma0: float = 1.0,
+        sigma_bounds: tuple[float, float] = (-0.5, 1.5),
+    ) -> None:
+        if (
+            isinstance(n_joints, bool)
+            or not isinstance(n_joints, (int, np.integer))
+            or n_joints < 1
+        ):
+            raise ConfigError(f"observer.n_joints must be an integer >= 1, got {n_joints!r}")
+        self.n = int(n_joints)
+        self.dt = _check_positive(dt, "observer.dt", "s")
+        self.mu3 = _check_positive(mu3, "observer.mu3", "1/s")
+        if self.mu3 * self.dt > 1.0:
+            raise ConfigError(
+                f"observer.mu3 * dt = {self.mu3 * self.dt:g} must be <= 1; lower mu3 or dt"
+            )
+        self.k1 = _check_positive(k1, "observer.k1", "1/s")
+        self.k2 = _check_positive(k2, "observer.k2", "1/s")
+        if isinstance(order, bool) or order not in (1, 2):
+            raise ConfigError(
+                f"observer.order must be 1 (Euler) or 2 (Taylor-Zhang), got {order!r}"
+            )
+        self.order = int(order)
+        try:
+            ns = float(noise_std)
+        except (TypeError, ValueError):
+            ns = math.nan
+        if not (math.isfinite(ns) and ns >= 0):
+            raise ConfigError(
+                f"observer.noise_std must be a finite number >= 0 [rad], got {noise_std!r}"
+            )
+        self.noise_std = ns
+        try:
+            lo, hi = (float(v) for v in sigma_bounds)
+        except (TypeError, ValueError):
+            raise ConfigError(
+                f"observer.sigma_bounds must be two numbers (lo, hi), got {sigma_bounds!r}"
+            ) from None
+        try:
+            s0 = float(sigma0)
+        except (TypeError, ValueError):
+            s0 = math.nan
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < s0 < hi):
+            raise ConfigError(
+                f"observer.sigma_bounds must be finite with lo < sigma0 < hi, "
+                f"got {sigma_bounds!r} and sigma0 = {sigma0!r}"
+            )
+        self.sigma0 = s0
+        self.sigma_bounds = (lo, hi)
+        A, b = _error_system(self.order, self.dt, self.k1, self.k2)
+        rho = float(np.max(np.abs(np.linalg.eigvals(A))))
+        if not rho < 1.0 - 1e-9:
+            raise ConfigError(
+                f"observer gains k1 = {self.k1:g}, k2 = {self.k2:g} [1/s] make the order-"
+                f"{self.order} error system unstable at dt = {self.dt:g} s (spectral radius "
+                f"{rho:.4f}); lower k1, k2 or dt"
+            )
+        self.spectral_radius = rho
+        self.noise_gain = self._noise_gain(A, b)
+        if min_command is None:
+            self.min_command = max(
+                MIN_COMMAND_FLOOR, self.noise_gain * self.noise_std / SIGMA_STD_AT_GATE
+            )
+        else:
+            self.min_command = _check_positive(min_command, "observer.min_command", "rad/s")
+        self._theta_prev = np.zeros(self.n)
+        self._Y = np.zeros((3, self.n))
+        self._S = np.full((3, self.n), self.sigma0)
+        self._E = np.zeros(self.n)
+        self._excited = np.zeros(self.n, dtype=bool)
+        self._k = 0
+        self._have_prev = False
+        self.steps = 0
+        self.rejected_measurements = 0
+
+    @staticmethod
+    def _noise_gain(A: FloatArray, b: FloatArray) -> float:
+        """``g`` [1/s] with ``std(σ̂) = g · noise_std / |θ̇_cmd|`` in steady state.
+
+        The stationary covariance ``Σ_k A^k b bᵀ A^kᵀ`` by doubling.
+        """
+        P = np.outer(b, b)
+        M = A.copy()
+        for _ in range(40):
+            P = P + M @ P @ M.T
+            M = M @ M
+            if not np.any(M):
+                break
+        return float(math.sqrt(max(P[3, 3], 0.0)))
+
+    def predicted_sigma_std(self, speed: float) -> float:
+        """Predicted standard deviation of σ̂ for a joint commanded at ``speed`` [rad/s].
+
+        From the linearised error system and ``noise_std``; ``inf`` at zero speed.
+        """
+        s = abs(float(speed))
+        return math.inf if s == 0.0 else self.noise_gain * self.noise_std / s
+
+    def reset(self, theta0: ArrayLike | None = None) -> None:
+        """Start again: σ̂ = ``sigma0``, ỹ = 0, no excitation.
+
+        Args:
+            theta0: the current measured joint angles [rad]; without it the first
+                :meth:`update` only records its measurement.
+        """
+        self._Y[:] = 0.0
+        self._S[:] = self.sigma0
+        self._E[:] = 0.0
+        self._excited[:] = False
+        self._k = 0
+        self.steps = 0
+        self.rejected_measurements = 0
+        self._have_prev = False
+        if theta0 is not None:
+            th = self._vector(theta0, "theta0")
+            if not np.isfinite(th).all():
+                raise MeasurementError(f"observer: theta0 must be finite [rad], got {th.tolist()}")
+            self._theta_prev[:] = th
+            self._have_prev = True
+
+    def _vector(self, value: ArrayLike, name: str) -> FloatArray:
+        try:
+            a = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise MeasurementError(
+                f"observer: {name} must be {self.n} numbers, got {value!r}"
+            ) from None
+        if a.shape != (self.n,):
+            raise MeasurementError(f"observer: {name} must have shape ({self.n},), got {a.shape}")
+        return a
+
+    def update(self, theta_measured: ArrayLike, command_previous: ArrayLike) -> FloatArray:
+        """Take the measurement of this instant and return σ̂ (a copy, shape (n,)).
+
+        Args:
+            theta_measured: joint angles θ_r,k measured now [rad].
+            command_previous: the joint-velocity command [rad/s] the joints were given
+                over the gap that just ended (``[t_{k−1}, t_k)``), probes included.
+
+        A non-finite measurement is rejected (counted in ``rejected_measurements``): the
+        estimate is held and the differences restart at the next good sample.
+
+        Raises:
+            MeasurementError: wrong shapes, or a non-finite command.
+        """
+        theta = self._vector(theta_measured, "theta_measured")
+        cmd = self._vector(command_previous, "command_previous")
+        if not np.isfinite(cmd).all():
+            raise MeasurementError(
+                f"observer: command_previous must be finite [rad/s], got {cmd.tolist()}"
+            )
+        self.steps += 1
+        if not np.isfinite(theta).all():
+            self.rejected_measurements += 1
+            self._have_prev = False
+            self._excited[:] = False
+            return self._S[0].copy()
+        if not self._have_prev:  # first sample, or after a rejected one: restart
+            self._theta_prev[:] = theta
+            self._have_prev = True
+            self._Y[1:] = self._Y[0]
+            self._S[1:] = self._S[0]
+            self._excited[:] = False
+            self._k = 0
+            return self._S[0].copy()
+        self._k = observer_update(
+            theta,
+            cmd,
+            self._theta_prev,
+            self._Y,
+            self._S,
+            self._E,
+            self._excited,
+            self._k,
+            self.order,
+            self.dt,
+            self.mu3,
+            self.k1,
+            self.k2,
+            self.min_command,
+            self.sigma_bounds[0],
+            self.sigma_bounds[1],
+        )
+        return self._S[0].copy()
+
+    @property
+    def sigma_hat(self) -> FloatArray:
+        """diag(Λ̂): the estimated effectiveness per joint (read-only view)."""
+        return _readonly(self._S[0])
+
+    @property
+    def y_tilde(self) -> FloatArray:
+        """The distance variable ỹ_r = θ̂ − θ_r [rad] of Eqs. (59)–(63) (read-only view)."""
+        return _readonly(self._Y[0])
+
+    @property
+    def lambda_tilde(self) -> FloatArray:
+        """diag(Λ̃) = 1 − σ̂: the distance of Λ̂ from the healthy Λ = I (read-only).
+
+        This is Eq. (59)'s ``Λ − Λ̂`` under the hypothesis the observer tests (all joints
+        healthy): zero while they are, away from zero for a faulty joint. With the true
+        ``σ`` known (simulation), ``σ − σ̂`` is the other reading.
+        """
+        return _readonly(1.0 - self._S[0])
+
+    @property
+    def theta_hat(self) -> FloatArray:
+        """The observer's joint-angle estimate ŷ_r = θ̂ = θ_r + ỹ [rad] (a new array)."""
+        return self._theta_prev + self._Y[0]
+
+    @property
+    def excited(self) -> BoolArray:
+        """Joints whose σ̂ was adapted at the last update (read-only view)."""
+        return _readonly(self._excited)
+
+    @property
+    def excitation(self) -> FloatArray:
+        """RMS command √E over the last ≈ 1/μ3 s [rad/s] (a new array)."""
+        return np.sqrt(self._E)
+
+
+@dataclass(frozen=True)
+class DetectionEvent:
+    """A change of the detector's belief about one joint.
+
+    Attributes:
+        joint: 1-based joint number, as in the paper (θ3 is joint 3).
+        onset_s: the true onset [s], unknown to the detector (``None``); a runner that
+            knows the fault schedule fills it in with :meth:`with_onset`.
+        detected_s: time of the measurement on which the decision was taken [s].
+        kind: ``"locked"``, ``"degraded"`` or ``"recovered"``.
+        effectiveness: the new belief: 0 for locked, the estimated σ for degraded,
+            1 for recovered.
+    """
+
+    joint: int
+    onset_s: float | None
+    detected_s: float
+    kind: EventKind
+    effectiveness: float
+
+    def __post_init__(self) -> None:
+        if (
+            isinstance(self.joint, bool)
+            or not isinstance(self.joint, (int, np.integer))
+            or self.joint < 1
+        ):
+            raise ConfigError(f"event.joint must be a 1-based joint number, got {self.joint!r}")
+        if self.kind not in EVENT_KINDS:
+            raise ConfigError(
+                f"event.kind must be one of {', '.join(EVENT_KINDS)}, got {self.kind!r}"
+            )
+
+    @property
+    def latency_s(self) -> float | None:
+        """``detected_s − onset_s`` [s], or ``None`` while the onset is unknown."""
+        return None if self.onset_s is None else self.detected_s - self.onset_s
+
+    def with_onset(self, onset_s: float | None) -> DetectionEvent:
+        """A copy with the true onset [s] filled in."""
+        return replace(self, onset_s=None if onset_s is None else float(onset_s))
+
+    def describe(self) -> str:
+        """One line, 1-based joint."""
+        text = f"θ{self.joint} {self.kind} at {self.detected_s:.3f} s"
+        if self.kind == "degraded":
+            text += f" (effectiveness {self.effectiveness:.2f})"
+        if self.latency_s is not None:
+            text += f", {1e3 * self.latency_s:.1f} ms after onset"
+        return text
+
+
+class FaultDetector:
+    """Decide, per joint, healthy / degraded / locked from the observer's σ̂.
+
+    Decision rule (docs/observer.md), per joint, with σ̂ its estimate:
+
+    * zones: *lock* ``σ̂ < lock_level``; *degrade* ``lock_level ≤ σ̂ < degrade_level``;
+      *ok* ``σ̂ ≥ degrade_level``. Hysteresis: a degraded joint goes back to healthy
+      only when ``σ̂ ≥ recover_level``; a locked joint leaves the lock only when
+      ``σ̂ ≥ lock_release`` (to degraded) or ``σ̂ ≥ recover_level`` (recovered).
+    * a belief changes when σ̂ stays in the new zone for the zone's persistence time
+      (``lock_persistence``, ``degrade_persistence``, ``recover_persistence``), counted
+      over *excited* samples only: while a joint is not driven its σ̂ is frozen and
+      proves nothing, so the count pauses.
+    * the effectiveness of a degraded joint is an exponential average of σ̂ over
+      excited samples (time constant ``effectiveness_tau``).
+
+    Args:
+        observer: the joint-state observer to drive (owned: :meth:`update` updates it).
+        lock_level, lock_release, degrade_level, recover_level: thresholds on σ̂,
+            ``0 < lock_level < lock_release < degrade_level < recover_level``.
+        lock_persistence, degrade_persistence, recover_persistence: persistence [s].
+        effectiveness_tau: averaging time constant of a degraded joint's σ̂ [s].
+        probe_speed: amplitude of the recovery probe [rad/s] (default
+            ``max(0.01, 3 · observer.min_command)``).
+        probe_period: time between probes of a joint believed locked [s].
+        probe_duration: length of one probe, +speed then −speed [s].
+    """
+
+    def __init__(
+        self,
+        observer: JointStateObserver,
+        *,
+        lock_level: float = 0.2,
+        lock_release: float = 0.35,
+        degrade_level: float = 0.8,
+        recover_level: float = 0.9,
+        lock_persistence: float = 0.002,
+        degrade_persistence: float = 0.1,
+        recover_persistence: float = 0.02,
+        effectiveness_tau: float = 0.02,
+        probe_speed: float | None = None,
+        probe_period: float = 1.0,
+        probe_duration: float = 0.1,
+    ) -> None:
+        if not isinstance(observer, JointStateObserver):
+            raise ConfigError(
+                f"detector.observer must be a JointStateObserver, got {type(observer).__name__}"
+            )
+        levels = {}
+        for name, value in (
+            ("lock_level", lock_level),
+            ("lock_release", lock_release),
+            ("degrade_level", degrade_level),
+            ("recover_level", recover_level),
+        ):
+            levels[name] = _check_positive(value, f"detector.{name}", "-")
+        if not (
+            levels["lock_level"]
+            < levels["lock_release"]
+            < levels["degrade_level"]
+            < levels["recover_level"]
+        ):
+            raise ConfigError(
+                "detector levels must satisfy lock_level < lock_release < degrade_level < "
+                f"recover_level, got {lock_level}, {lock_release}, {degrade_level}, "
+                f"{recover_level}"
+            )
+        self.observer = observer
+        self.lock_level = levels["lock_level"]
+        self.lock_release = levels["lock_release"]
+        self.degrade_level = levels["degrade_level"]
+        self.recover_level = levels["recover_level"]
+        self.lock_persistence = _check_positive(lock_persistence, "detector.lock_persistence", "s")
+        self.degrade_persistence = _check_positive(
+            degrade_persistence, "detector.degrade_persistence", "s"
+        )
+        self.recover_persistence = _check_positive(
+            recover_persistence, "detector.recover_persistence", "s"
+        )
+        self.effectiveness_tau = _check_positive(
+            effectiveness_tau, "detector.effectiveness_tau", "s"
+        )
+        self.probe_speed = (
+            max(0.01, 3.0 * observer.min_command)
+            if probe_speed is None
+            else _check_positive(probe_speed, "detector.probe_speed", "rad/s")
+        )
+        self.probe_period = _check_positive(probe_period, "detector.probe_period", "s")
+        self.probe_duration = _check_positive(probe_duration, "detector.probe_duration", "s")
+        if self.probe_duration > self.probe_period:
+            raise ConfigError(
+                f"detector.probe_duration ({self.probe_duration:g} s) must be "
+                f"<= probe_period ({self.probe_period:g} s)"
+            )
+        n = observer.n
+        self._persist = {
+            _HEALTHY: self.recover_persistence,
+            _DEGRADED: self.degrade_persistence,
+            _LOCKED: self.lock_persistence,
+        }
+        self._state = np.zeros(n, dtype=np.int64)
+        self._candidate = np.full(n, -1, dtype=np.int64)
+        self._count = np.zeros(n)
+        self._eff = np.ones(n)
+        self._locked_at = np.full(n, math.nan)
+        self._events: list[DetectionEvent] = []
+        self._t0 = 0.0
+        self._t: float | None = None
+
+    def reset(self, theta0: ArrayLike | None = None, t0: float = 0.0) -> None:
+        """All joints healthy, no events; resets the observer too.
+
+        Args:
+            theta0: the current measured joint angles [rad] (see
+                :meth:`JointStateObserver.reset`).
+            t0: time of ``theta0`` [s]; the internal clock of :meth:`update` counts from it.
+        """
+        self.observer.reset(theta0)
+        self._state[:] = _HEALTHY
+        self._candidate[:] = -1
+        self._count[:] = 0.0
+        self._eff[:] = 1.0
+        self._locked_at[:] = math.nan
+        self._events = []
+        self._t0 = float(t0)
+        self._t = None
+
+    @property
+    def events(self) -> tuple[DetectionEvent, ...]:
+        """All events since the last reset, oldest first."""
+        return tuple(self._events)
+
+    def states(self) -> tuple[str, ...]:
+        """Belief per joint: ``"healthy"``, ``"degraded"`` or ``"locked"`` (0-based order)."""
+        return tuple(JOINT_STATES[s] for s in self._state)
+
+    def locked_mask(self) -> BoolArray:
+        """Joints believed locked (bool, (n,)): the rows of A (Eq. (7))."""
+        return self._state == _LOCKED
+
+    def speed_scale(self) -> FloatArray:
+        """Believed effectiveness per joint: 1 healthy, the estimate degraded, 0 locked."""
+        out = np.ones(self.observer.n)
+        deg = self._state == _DEGRADED
+        out[deg] = np.clip(self._eff[deg], 0.0, 1.0)
+        out[self._state == _LOCKED] = 0.0
+        return out
+
+    def probe_command(self, t: float) -> FloatArray:
+        """Probing velocities [rad/s] to add to the command over ``[t, t + φ)``.
+
+        Zero except for joints believed locked, which are probed every
+        ``probe_period`` seconds after the detection with ``+probe_speed`` for half of
+        ``probe_duration`` and ``−probe_speed`` for the other half (a joint that has
+        recovered comes back to where it was). A probe of a still-locked joint moves
+        nothing.
+        """
+        out = np.zeros(self.observer.n)
+        for i in np.flatnonzero(self._state == _LOCKED):
+            age = t - self._locked_at[i]
+            if age < self.probe_period:
+                continue
+            phase = age % self.probe_period
+            if phase < 0.5 * self.probe_duration:
+                out[i] = self.probe_speed
+            elif phase < self.probe_duration:
+                out[i] = -self.probe_speed
+        return out
+
+    def _zone(self, state: int, s: float) -> int:
+        if state == _LOCKED:
+            if s >= self.recover_level:
+                return _HEALTHY
+            return _DEGRADED if s >= self.lock_release else _LOCKED
+        if s < self.lock_level:
+            return _LOCKED
+        if state == _DEGRADED:
+            return _HEALTHY if s >= self.recover_level else _DEGRADED
+        return _DEGRADED if s < self.degrade_level else _HEALTHY
+
+    def update(
+        self, theta_measured: ArrayLike, command_previous: ArrayLike, t: float | None = None
+    ) -> list[DetectionEvent]:
+        """Update the observer and the beliefs; return the events decided at this instant.
+
+        Args:
+            theta_measured: joint angles measured now [rad].
+            command_previous: the command the joints were given over the gap that just
+                ended [rad/s], probes included.
+            t: time of the measurement [s] (default: the internal clock, ``t0 + steps·φ``).
+        """
+        obs = self.observer
+        sigma = obs.update(theta_measured, command_previous)
+        now = self._t0 + obs.steps * obs.dt if t is None else float(t)
+        self._t = now
+        excited = obs.excited
+        a = obs.dt / self.effectiveness_tau
+        new: list[DetectionEvent] = []
+        for i in np.flatnonzero(excited):
+            s = float(sigma[i])
+            self._eff[i] += min(a, 1.0) * (s - self._eff[i])
+            state = int(self._state[i])
+            zone = self._zone(state, s)
+            if zone == state:
+                self._candidate[i] = -1
+                self._count[i] = 0.0
+                continue
+            if zone != self._candidate[i]:
+                self._candidate[i] = zone
+                self._count[i] = 0.0
+            self._count[i] += obs.dt
+            if self._count[i] >= self._persist[zone] - 1e-12:
+                new.append(self._transition(int(i), zone, now))
+        self._events.extend(new)
+        return new
+
+    def _transition(self, i: int, zone: int, now: float) -> DetectionEvent:
+        self._state[i] = zone
+        self._candidate[i] = -1
+        self._count[i] = 0.0
+        kind: EventKind
+        if zone == _LOCKED:
+            kind, eff = "locked", 0.0
+            self._locked_at[i] = now
+        elif zone == _DEGRADED:
+            kind, eff = "degraded", float(np.clip(self._eff[i], 0.0, 1.0))
+            self._locked_at[i] = math.nan
+        else:
+            kind, eff = "recovered", 1.0
+            self._locked_at[i] = math.nan
+        return DetectionEvent(
+            joint=i + 1, onset_s=None, detected_s=now, kind=kind, effectiveness=eff
+        )
