@@ -18,14 +18,10 @@ from typing import Any
 import numpy as np
 import pytest
 
+from dmfftc.detector import DetectionEvent, FaultDetector
 from dmfftc.errors import ConfigError, MeasurementError
 from dmfftc.estimator import motor_babbling
-from dmfftc.observer import (
-    DetectionEvent,
-    FaultDetector,
-    JointStateObserver,
-    observer_update,
-)
+from dmfftc.observer import JointStateObserver, observer_update
 from dmfftc.plant.kinematic import KinematicPlant
 from dmfftc.scenario.paper import PAPER_SCENARIOS
 from dmfftc.simulation import build_controller

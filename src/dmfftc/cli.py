@@ -84,6 +84,11 @@ def _parser() -> argparse.ArgumentParser:
         help="end-effector measurement noise σ [m] (Gaussian, seeded)",
     )
     run.add_argument("--seed", type=int, help="seed of the sensor noise")
+    run.add_argument(
+        "--detect",
+        action="store_true",
+        help="do not tell the controller about faults: detect them online (Sec. V)",
+    )
     run.add_argument("--json", action="store_true", help="print one JSON object")
     run.add_argument("--out", type=Path, help="save the time series, summary and figures here")
 
@@ -191,6 +196,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         joint_noise=args.joint_noise,
         position_noise=args.position_noise,
         seed=args.seed,
+        detect=True if args.detect else None,
     )
     # fail on unknown names before the run, not after it
     make_solver(config.controller.solver, **config.controller.solver_options())

@@ -191,6 +191,14 @@ class DMFFTCController:
         self._d = np.zeros(self.m + len(idx))
         self._locked = locked
 
+    def feasible(self, locked: np.ndarray) -> bool:
+        """Whether the task can be served with ``locked`` joints (from the estimate Ĵ)."""
+        try:
+            self._check_rank(np.asarray(locked, dtype=bool))
+        except InfeasibleError:
+            return False
+        return True
+
     def _check_rank(self, locked: np.ndarray) -> None:
         free = ~locked
         names = ", ".join(str(j + 1) for j in np.flatnonzero(locked)) or "none"

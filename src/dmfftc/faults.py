@@ -155,6 +155,23 @@ class FaultSchedule:
                     gain[idx] = np.minimum(gain[idx], f.effectiveness)
         return locked, limit, gain
 
+    def onset(self, joint: int, kind: str, t: float) -> float | None:
+        """When the condition of ``joint`` (1-based) that a detector reported at ``t`` began.
+
+        For ``"locked"``/``"degraded"``: the latest start ≤ t of a fault of that kind on
+        the joint; for ``"recovered"``: the latest end ≤ t. ``None`` if there is none
+        (a false alarm).
+        """
+        want = {"locked": "lock", "degraded": "degrade"}.get(kind)
+        best: float | None = None
+        for f in self.faults:
+            if joint not in f.joints:
+                continue
+            edge = f.end if want is None else (f.start if f.kind == want else None)
+            if edge is not None and edge <= t and (best is None or edge > best):
+                best = edge
+        return best
+
     def change_times(self) -> list[float]:
         """Sorted instants at which the joint condition changes [s]."""
         ts = {0.0}

@@ -38,6 +38,11 @@ class Result:
             the last finite one.
         theta_measured, r_measured: what the sensors delivered to the controller (the
             same arrays as ``theta``/``r_e``, the truth, when the sensors are ideal).
+        sigma_hat, y_tilde, lambda_tilde: for ``detect`` runs, the observer's estimated
+            joint conditions σ̂, distance variables ỹ_r and diag(Λ̃) at each sample.
+        believed_locked: for ``detect`` runs, the joints the detector believed locked.
+        detections: for ``detect`` runs, the detector's
+            :class:`~dmfftc.observer.DetectionEvent` list (onsets from the schedule).
     """
 
     config: ScenarioConfig
@@ -57,6 +62,11 @@ class Result:
     estimator_failures: int = 0
     theta_measured: np.ndarray | None = None
     r_measured: np.ndarray | None = None
+    sigma_hat: np.ndarray | None = None
+    y_tilde: np.ndarray | None = None
+    lambda_tilde: np.ndarray | None = None
+    believed_locked: np.ndarray | None = None
+    detections: list[Any] = field(default_factory=list)
     _J_true: np.ndarray | None = field(default=None, repr=False)
 
     @property
@@ -166,6 +176,18 @@ class Result:
             "faults": [f.describe() for f in cfg.faults],
             "rejected_measurements": self.rejected_measurements,
             "estimator_failures": self.estimator_failures,
+            "detect": cfg.detect,
+            "detections": [
+                {
+                    "joint": e.joint,
+                    "onset_s": e.onset_s,
+                    "detected_s": e.detected_s,
+                    "kind": e.kind,
+                    "effectiveness": e.effectiveness,
+                    "latency_s": e.latency_s,
+                }
+                for e in self.detections
+            ],
         }
 
     def summary(self) -> str:
@@ -192,6 +214,8 @@ class Result:
                 f"  θ{sl['joint']} limited to {sl['limit_rad_s']:g} rad/s: command over "
                 f"limit by {sl['max_command_over_limit']:.3g} rad/s"
             )
+        for e in self.detections:
+            lines.append(f"  detected: {e.describe()}")
         if self.estimator_failures:
             lines.append(
                 f"  estimator reset after a non-finite estimate: {self.estimator_failures}"

@@ -92,9 +92,15 @@ def make_plant(config: ScenarioConfig) -> Plant:
 def simulate(config: ScenarioConfig, plant: Plant | None = None) -> Result:
     """Run ``config`` to the end and return its :class:`~dmfftc.result.Result`.
 
-    The loop at control instant ``t_k = k φ``: the known joint condition at
-    ``t_k`` is applied to the plant and given to the controller, which turns the
-    measurement of ``t_k`` into the command for ``[t_k, t_{k+1})``.
+    The loop at control instant ``t_k = k φ``: the joint condition of the fault
+    schedule at ``t_k`` is applied to the plant and, unless ``config.detect``, given to
+    the controller, which turns the measurement of ``t_k`` into the command for
+    ``[t_k, t_{k+1})``. With ``config.detect`` the controller is told nothing: the
+    joint-state observer (Sec. V) compares the command sent over the last gap with
+    the measured joint motion, and its detector's belief gives the locked joints
+    (rows of ``A``) and the tightened speed bounds; a joint believed degraded to an
+    effectiveness s gets its command divided by s (and a bound of s·θ̇⁺), and a joint
+    believed locked receives small recovery probes.
 
     Args:
         config: the scenario.
@@ -128,6 +134,15 @@ def simulate(config: ScenarioConfig, plant: Plant | None = None) -> Result:
     )
     controller = build_controller(config, n, m)
     controller.reset(meas, J0)
+    detector = None
+    if config.detect:
+        detector = config.observer.build(n, dt, config.sensors.joint_noise)
+        detector.reset(meas.theta, t0=0.0)
+        sigma = np.ones((N + 1, n))
+        y_tilde = np.zeros((N + 1, n))
+        lambda_tilde = np.zeros((N + 1, n))
+        believed = np.zeros((N + 1, n), dtype=bool)
+        vmax = np.array(robot.velocity_limit)
 
     theta = np.empty((N + 1, n))
     r_e = np.empty((N + 1, m))
@@ -155,12 +170,50 @@ def simulate(config: ScenarioConfig, plant: Plant | None = None) -> Result:
             break
         if changes[k]:
             plant.set_faults(locked_tl[k], limit_tl[k], gain_tl[k])
-        cmd = controller.step(meas, pd, vd, locked_tl[k], limit_tl[k])
+        if detector is None:
+            cmd = controller.step(meas, pd, vd, locked_tl[k], limit_tl[k])
+        else:
+            if k > 0:  # θ_k against what the joints were sent over [t_{k-1}, t_k)
+                detector.update(meas.theta, command[k - 1], t=times[k])
+            obs = detector.observer
+            sigma[k], y_tilde[k], lambda_tilde[k] = obs.sigma_hat, obs.y_tilde, obs.lambda_tilde
+            lock = detector.locked_mask()
+            if not np.array_equal(lock, believed[k - 1 if k else 0]) and not controller.feasible(
+                lock
+            ):  # a joint may have recovered unseen: give up the oldest lock beliefs
+                for j in np.argsort(detector.locked_since()):
+                    if lock[j]:
+                        detector.release(int(j) + 1, times[k])
+                        lock = detector.locked_mask()
+                        if controller.feasible(lock):
+                            break
+            believed[k] = lock
+            scale = detector.speed_scale()
+            degraded = (scale < 1.0) & ~lock
+            bound = np.where(degraded, scale * vmax, np.inf)
+            cmd = controller.step(meas, pd, vd, lock, bound)
+            if degraded.any():
+                cmd[degraded] /= scale[degraded]
+            cmd = cmd + detector.probe_command(times[k])
         command[k] = cmd
         residual[k] = controller.residual
         J_est[k + 1] = controller.J
         meas = plant.step(cmd, dt)
     loop_seconds = time.perf_counter() - start
+    detection: dict[str, Any] = {}
+    if detector is not None:
+        obs = detector.observer
+        sigma[N], y_tilde[N], lambda_tilde[N] = obs.sigma_hat, obs.y_tilde, obs.lambda_tilde
+        believed[N] = detector.locked_mask()
+        detection = dict(
+            sigma_hat=sigma,
+            y_tilde=y_tilde,
+            lambda_tilde=lambda_tilde,
+            believed_locked=believed,
+            detections=[
+                e.with_onset(schedule.onset(e.joint, e.kind, e.detected_s)) for e in detector.events
+            ],
+        )
     return Result(
         config=config,
         t=times,
@@ -179,4 +232,5 @@ def simulate(config: ScenarioConfig, plant: Plant | None = None) -> Result:
         estimator_failures=controller.estimator_failures,
         theta_measured=theta_meas,
         r_measured=r_meas,
+        **detection,
     )

@@ -19,6 +19,7 @@ __all__ = [
     "PLANT_KINDS",
     "ControllerConfig",
     "EstimatorConfig",
+    "ObserverConfig",
     "PlantConfig",
     "ScenarioConfig",
 ]
@@ -165,6 +166,71 @@ class EstimatorConfig:
         return out
 
 
+@dataclass(frozen=True)
+class ObserverConfig:
+    """The joint-state observer (Sec. V) and its detector, for ``detect`` runs.
+
+    Args:
+        mu3, k1, k2: the paper's gains [1/s] (Sec. VI-H: 100, 200, 100).
+        order: 1 (Euler) or 2 (Euler, then Taylor–Zhang, Eqs. (62)–(66)).
+        min_command: excitation threshold [rad/s] (default: from the encoder noise).
+        lock_level, lock_release, degrade_level, recover_level: thresholds on σ̂.
+        lock_persistence, degrade_persistence, recover_persistence: persistence [s].
+        probe_speed: recovery-probe speed [rad/s] (default from ``min_command``).
+        probe_period, probe_duration: recovery probes of a joint believed locked [s].
+
+    See docs/observer.md for the reading of Sec. V and the decision rule.
+    """
+
+    mu3: float = 100.0
+    k1: float = 200.0
+    k2: float = 100.0
+    order: int = 2
+    min_command: float | None = None
+    lock_level: float = 0.2
+    lock_release: float = 0.35
+    degrade_level: float = 0.8
+    recover_level: float = 0.9
+    lock_persistence: float = 0.002
+    degrade_persistence: float = 0.1
+    recover_persistence: float = 0.02
+    probe_speed: float | None = None
+    probe_period: float = 1.0
+    probe_duration: float = 0.1
+
+    def build(self, n_joints: int, dt: float, noise_std: float) -> Any:
+        """A :class:`~dmfftc.observer.FaultDetector` driving a fresh observer."""
+        from dmfftc.detector import FaultDetector
+        from dmfftc.observer import JointStateObserver
+
+        obs = JointStateObserver(
+            n_joints,
+            dt,
+            self.mu3,
+            self.k1,
+            self.k2,
+            order=self.order,
+            noise_std=noise_std,
+            min_command=self.min_command,
+        )
+        det = {
+            k: getattr(self, k)
+            for k in (
+                "lock_level",
+                "lock_release",
+                "degrade_level",
+                "recover_level",
+                "lock_persistence",
+                "degrade_persistence",
+                "recover_persistence",
+                "probe_speed",
+                "probe_period",
+                "probe_duration",
+            )
+        }
+        return FaultDetector(obs, **det)
+
+
 PLANT_KINDS = ("kinematic", "mujoco")
 
 
@@ -236,6 +302,10 @@ class ScenarioConfig:
         plant: the simulated robot (kinematic or MuJoCo).
         sensors: encoder and camera models (default: ideal sensors).
         seed: seed of the sensor noise.
+        detect: the controller is not told about faults: the joint-state observer's
+            verdict builds ``A`` and the speed bounds (Sec. V); the plant still fails
+            as ``faults`` say.
+        observer: observer and detector settings for ``detect`` runs.
     """
 
     name: str
@@ -255,8 +325,14 @@ class ScenarioConfig:
     plant: PlantConfig = field(default_factory=PlantConfig)
     sensors: SensorConfig = field(default_factory=SensorConfig)
     seed: int = 0
+    detect: bool = False
+    observer: ObserverConfig = field(default_factory=ObserverConfig)
 
     def __post_init__(self) -> None:
+        if not isinstance(self.detect, bool):
+            raise ConfigError(f"detect must be true or false, got {self.detect!r}")
+        if self.detect:  # validate the observer settings now, not mid-run
+            self.observer.build(self.robot.n, float(self.dt), self.sensors.joint_noise)
         if isinstance(self.seed, bool) or not isinstance(self.seed, int):
             raise ConfigError(f"seed must be an integer, got {self.seed!r}")
         if self.model is not None and self.model.n != self.robot.n:
@@ -321,6 +397,7 @@ class ScenarioConfig:
         joint_noise: float | None = None,
         position_noise: float | None = None,
         seed: int | None = None,
+        detect: bool | None = None,
     ) -> ScenarioConfig:
         """A copy with command-line style overrides applied (``None`` keeps the value)."""
         ctrl = self.controller
@@ -349,6 +426,7 @@ class ScenarioConfig:
             plant=self.plant if plant is None else replace(self.plant, kind=plant),
             sensors=sensors,
             seed=self.seed if seed is None else seed,
+            detect=self.detect if detect is None else detect,
             duration=self.duration if duration is None else duration,
             name=self.name if name is None else name,
         )

@@ -16,7 +16,13 @@ from typing import Any
 from dmfftc.errors import ConfigError
 from dmfftc.faults import FaultSchedule
 from dmfftc.robot import DHRobot, make_robot
-from dmfftc.scenario.config import ControllerConfig, EstimatorConfig, PlantConfig, ScenarioConfig
+from dmfftc.scenario.config import (
+    ControllerConfig,
+    EstimatorConfig,
+    ObserverConfig,
+    PlantConfig,
+    ScenarioConfig,
+)
 from dmfftc.sensors import SensorConfig
 from dmfftc.trajectory import trajectory_from_config
 
@@ -39,6 +45,8 @@ _TOP = (
     "plant",
     "sensors",
     "seed",
+    "detect",
+    "observer",
 )
 _ROBOT = ("preset", "name", "a", "alpha", "d", "offset", "sign", "lower", "upper", "velocity_limit")
 
@@ -121,6 +129,8 @@ def scenario_from_dict(
         plant=_table(PlantConfig, data.get("plant", {}), "plant"),
         sensors=_table(SensorConfig, data.get("sensors", {}), "sensors"),
         seed=data.get("seed", 0),
+        detect=data.get("detect", False),
+        observer=_table(ObserverConfig, data.get("observer", {}), "observer"),
     )
 
 

@@ -14,7 +14,12 @@ from dataclasses import replace
 
 from dmfftc.faults import Fault
 from dmfftc.robot import DHRobot, jaco2
-from dmfftc.scenario.config import ControllerConfig, EstimatorConfig, ScenarioConfig
+from dmfftc.scenario.config import (
+    ControllerConfig,
+    EstimatorConfig,
+    ObserverConfig,
+    ScenarioConfig,
+)
 from dmfftc.trajectory import Paper67, Paper68, Trajectory
 
 __all__ = [
@@ -151,6 +156,24 @@ def paper_d2() -> ScenarioConfig:
     return _paper_d("paper-D2", (3, 5), None)
 
 
+def paper_h() -> ScenarioConfig:
+    """Sec. VI-H: Eq. (67) with r = 0.02 m; θ3 fails at 12 s and the controller is not
+    told: the observer (μ3 = 100, k1 = 200, k2 = 100) must find it (paper: within
+    0.023 s, RMSE 0.0004 mm)."""
+    cfg = _base(
+        "paper-H",
+        "Sec. VI-H: θ3 fails at 12 s, found by the observer",
+        faults=(Fault("lock", (3,), 12.0),),
+        paper_rmse=0.0004,
+    )
+    return replace(
+        cfg,
+        trajectory=Paper67(r=0.02, T_d=20.0),
+        detect=True,
+        observer=ObserverConfig(mu3=100.0, k1=200.0, k2=100.0),
+    )
+
+
 PAPER_SCENARIOS: dict[str, Callable[[], ScenarioConfig]] = {
     "paper-A": paper_a,
     "paper-B": paper_b,
@@ -160,4 +183,5 @@ PAPER_SCENARIOS: dict[str, Callable[[], ScenarioConfig]] = {
     "paper-E": paper_e,
     "paper-F": paper_f,
     "paper-G": paper_g,
+    "paper-H": paper_h,
 }

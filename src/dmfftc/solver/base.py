@@ -171,7 +171,7 @@ def as_arrays(
 
 
 def raise_for_problem_code(code: int) -> None:
-    """Raise the ``ConfigError`` (a ``ValueError``) that describes a code of :func:`check_problem_kernel`.
+    """Raise the ``ConfigError`` (a ``ValueError``) for a code of :func:`check_problem_kernel`.
 
     Args:
         code: A return value of :func:`check_problem_kernel`.

@@ -1,0 +1,349 @@
+"""A fault detector on the joint-state observer: thresholds, persistence, hysteresis.
+
+:class:`FaultDetector` turns the observer's ``σ̂`` (:mod:`dmfftc.observer`) into
+verdicts with thresholds, persistence times counted over excited samples only, and
+hysteresis, and emits :class:`DetectionEvent`\\ s (1-based joints). A joint believed
+locked is commanded zero by a closed loop and so no longer excited;
+:meth:`FaultDetector.probe_command` returns small symmetric probing velocities for
+such joints so that a recovery can be seen, and :meth:`FaultDetector.release` lets a
+closed loop give up a lock belief that would leave the task infeasible (the joint is
+re-detected within the lock persistence if it is still locked). docs/observer.md
+states the rule.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from dmfftc.errors import ConfigError
+from dmfftc.observer import JointStateObserver, _check_positive
+
+__all__ = ["EVENT_KINDS", "JOINT_STATES", "DetectionEvent", "FaultDetector"]
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+EventKind = Literal["locked", "degraded", "recovered", "released"]
+
+#: Kinds of :class:`DetectionEvent` (``released``: a lock belief given up to keep the
+#: task feasible, see :meth:`FaultDetector.release`).
+EVENT_KINDS: tuple[str, ...] = ("locked", "degraded", "recovered", "released")
+#: Per-joint beliefs of :class:`FaultDetector`.
+JOINT_STATES: tuple[str, ...] = ("healthy", "degraded", "locked")
+
+_HEALTHY, _DEGRADED, _LOCKED = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class DetectionEvent:
+    """A change of the detector's belief about one joint.
+
+    Attributes:
+        joint: 1-based joint number, as in the paper (θ3 is joint 3).
+        onset_s: the true onset [s], unknown to the detector (``None``); a runner that
+            knows the fault schedule fills it in with :meth:`with_onset`.
+        detected_s: time of the measurement on which the decision was taken [s].
+        kind: ``"locked"``, ``"degraded"``, ``"recovered"`` or ``"released"``.
+        effectiveness: the new belief: 0 for locked, the estimated σ for degraded,
+            1 for recovered.
+    """
+
+    joint: int
+    onset_s: float | None
+    detected_s: float
+    kind: EventKind
+    effectiveness: float
+
+    def __post_init__(self) -> None:
+        if (
+            isinstance(self.joint, bool)
+            or not isinstance(self.joint, (int, np.integer))
+            or self.joint < 1
+        ):
+            raise ConfigError(f"event.joint must be a 1-based joint number, got {self.joint!r}")
+        if self.kind not in EVENT_KINDS:
+            raise ConfigError(
+                f"event.kind must be one of {', '.join(EVENT_KINDS)}, got {self.kind!r}"
+            )
+
+    @property
+    def latency_s(self) -> float | None:
+        """``detected_s − onset_s`` [s], or ``None`` while the onset is unknown."""
+        return None if self.onset_s is None else self.detected_s - self.onset_s
+
+    def with_onset(self, onset_s: float | None) -> DetectionEvent:
+        """A copy with the true onset [s] filled in."""
+        return replace(self, onset_s=None if onset_s is None else float(onset_s))
+
+    def describe(self) -> str:
+        """One line, 1-based joint."""
+        text = f"θ{self.joint} {self.kind} at {self.detected_s:.3f} s"
+        if self.kind == "degraded":
+            text += f" (effectiveness {self.effectiveness:.2f})"
+        if self.latency_s is not None:
+            text += f", {1e3 * self.latency_s:.1f} ms after onset"
+        return text
+
+
+class FaultDetector:
+    """Decide, per joint, healthy / degraded / locked from the observer's σ̂.
+
+    Decision rule (docs/observer.md), per joint, with σ̂ its estimate:
+
+    * zones: *lock* ``σ̂ < lock_level``; *degrade* ``lock_level ≤ σ̂ < degrade_level``;
+      *ok* ``σ̂ ≥ degrade_level``. Hysteresis: a degraded joint goes back to healthy
+      only when ``σ̂ ≥ recover_level``; a locked joint leaves the lock only when
+      ``σ̂ ≥ lock_release`` (to degraded) or ``σ̂ ≥ recover_level`` (recovered).
+    * a belief changes when σ̂ stays in the new zone for the zone's persistence time
+      (``lock_persistence``, ``degrade_persistence``, ``recover_persistence``), counted
+      over *excited* samples only: while a joint is not driven its σ̂ is frozen and
+      proves nothing, so the count pauses.
+    * the effectiveness of a degraded joint is an exponential average of σ̂ over
+      excited samples (time constant ``effectiveness_tau``).
+
+    Args:
+        observer: the joint-state observer to drive (owned: :meth:`update` updates it).
+        lock_level, lock_release, degrade_level, recover_level: thresholds on σ̂,
+            ``0 < lock_level < lock_release < degrade_level < recover_level``.
+        lock_persistence, degrade_persistence, recover_persistence: persistence [s].
+        effectiveness_tau: averaging time constant of a degraded joint's σ̂ [s].
+        probe_speed: amplitude of the recovery probe [rad/s] (default
+            ``max(0.01, 3 · observer.min_command)``).
+        probe_period: time between probes of a joint believed locked [s].
+        probe_duration: length of one probe, +speed then −speed [s].
+    """
+
+    def __init__(
+        self,
+        observer: JointStateObserver,
+        *,
+        lock_level: float = 0.2,
+        lock_release: float = 0.35,
+        degrade_level: float = 0.8,
+        recover_level: float = 0.9,
+        lock_persistence: float = 0.002,
+        degrade_persistence: float = 0.1,
+        recover_persistence: float = 0.02,
+        effectiveness_tau: float = 0.02,
+        probe_speed: float | None = None,
+        probe_period: float = 1.0,
+        probe_duration: float = 0.1,
+    ) -> None:
+        if not isinstance(observer, JointStateObserver):
+            raise ConfigError(
+                f"detector.observer must be a JointStateObserver, got {type(observer).__name__}"
+            )
+        levels = {}
+        for name, value in (
+            ("lock_level", lock_level),
+            ("lock_release", lock_release),
+            ("degrade_level", degrade_level),
+            ("recover_level", recover_level),
+        ):
+            levels[name] = _check_positive(value, f"detector.{name}", "-")
+        if not (
+            levels["lock_level"]
+            < levels["lock_release"]
+            < levels["degrade_level"]
+            < levels["recover_level"]
+        ):
+            raise ConfigError(
+                "detector levels must satisfy lock_level < lock_release < degrade_level < "
+                f"recover_level, got {lock_level}, {lock_release}, {degrade_level}, "
+                f"{recover_level}"
+            )
+        self.observer = observer
+        self.lock_level = levels["lock_level"]
+        self.lock_release = levels["lock_release"]
+        self.degrade_level = levels["degrade_level"]
+        self.recover_level = levels["recover_level"]
+        self.lock_persistence = _check_positive(lock_persistence, "detector.lock_persistence", "s")
+        self.degrade_persistence = _check_positive(
+            degrade_persistence, "detector.degrade_persistence", "s"
+        )
+        self.recover_persistence = _check_positive(
+            recover_persistence, "detector.recover_persistence", "s"
+        )
+        self.effectiveness_tau = _check_positive(
+            effectiveness_tau, "detector.effectiveness_tau", "s"
+        )
+        self.probe_speed = (
+            max(0.01, 3.0 * observer.min_command)
+            if probe_speed is None
+            else _check_positive(probe_speed, "detector.probe_speed", "rad/s")
+        )
+        self.probe_period = _check_positive(probe_period, "detector.probe_period", "s")
+        self.probe_duration = _check_positive(probe_duration, "detector.probe_duration", "s")
+        if self.probe_duration > self.probe_period:
+            raise ConfigError(
+                f"detector.probe_duration ({self.probe_duration:g} s) must be "
+                f"<= probe_period ({self.probe_period:g} s)"
+            )
+        n = observer.n
+        self._persist = {
+            _HEALTHY: self.recover_persistence,
+            _DEGRADED: self.degrade_persistence,
+            _LOCKED: self.lock_persistence,
+        }
+        self._state = np.zeros(n, dtype=np.int64)
+        self._candidate = np.full(n, -1, dtype=np.int64)
+        self._count = np.zeros(n)
+        self._eff = np.ones(n)
+        self._locked_at = np.full(n, math.nan)
+        self._events: list[DetectionEvent] = []
+        self._t0 = 0.0
+        self._t: float | None = None
+
+    def reset(self, theta0: ArrayLike | None = None, t0: float = 0.0) -> None:
+        """All joints healthy, no events; resets the observer too.
+
+        Args:
+            theta0: the current measured joint angles [rad] (see
+                :meth:`JointStateObserver.reset`).
+            t0: time of ``theta0`` [s]; the internal clock of :meth:`update` counts from it.
+        """
+        self.observer.reset(theta0)
+        self._state[:] = _HEALTHY
+        self._candidate[:] = -1
+        self._count[:] = 0.0
+        self._eff[:] = 1.0
+        self._locked_at[:] = math.nan
+        self._events = []
+        self._t0 = float(t0)
+        self._t = None
+
+    @property
+    def events(self) -> tuple[DetectionEvent, ...]:
+        """All events since the last reset, oldest first."""
+        return tuple(self._events)
+
+    def states(self) -> tuple[str, ...]:
+        """Belief per joint: ``"healthy"``, ``"degraded"`` or ``"locked"`` (0-based order)."""
+        return tuple(JOINT_STATES[s] for s in self._state)
+
+    def locked_mask(self) -> BoolArray:
+        """Joints believed locked (bool, (n,)): the rows of A (Eq. (7))."""
+        return self._state == _LOCKED
+
+    def speed_scale(self) -> FloatArray:
+        """Believed effectiveness per joint: 1 healthy, the estimate degraded, 0 locked."""
+        out = np.ones(self.observer.n)
+        deg = self._state == _DEGRADED
+        out[deg] = np.clip(self._eff[deg], 0.0, 1.0)
+        out[self._state == _LOCKED] = 0.0
+        return out
+
+    def probe_command(self, t: float) -> FloatArray:
+        """Probing velocities [rad/s] to add to the command over ``[t, t + φ)``.
+
+        Zero except for joints believed locked, which are probed every
+        ``probe_period`` seconds after the detection with ``+probe_speed`` for half of
+        ``probe_duration`` and ``−probe_speed`` for the other half (a joint that has
+        recovered comes back to where it was). A probe of a still-locked joint moves
+        nothing.
+        """
+        out = np.zeros(self.observer.n)
+        for i in np.flatnonzero(self._state == _LOCKED):
+            age = t - self._locked_at[i]
+            if age < self.probe_period:
+                continue
+            phase = age % self.probe_period
+            if phase < 0.5 * self.probe_duration:
+                out[i] = self.probe_speed
+            elif phase < self.probe_duration:
+                out[i] = -self.probe_speed
+        return out
+
+    def locked_since(self) -> FloatArray:
+        """When each joint believed locked was found locked [s] (NaN for the others)."""
+        return self._locked_at.copy()
+
+    def release(self, joint: int, t: float) -> DetectionEvent:
+        """Give up the belief that ``joint`` (1-based) is locked, at time ``t`` [s].
+
+        For a closed loop whose believed lock set leaves the task infeasible (the
+        joint may have recovered unseen, since a locked joint is not driven). The joint
+        is healthy again for the controller; if it is still locked, the observer finds
+        it again after ``lock_persistence`` of driving.
+        """
+        i = joint - 1
+        if self._state[i] != _LOCKED:
+            raise ConfigError(f"detector.release: joint {joint} is not believed locked")
+        self._state[i] = _HEALTHY
+        self._candidate[i] = -1
+        self._count[i] = 0.0
+        self._eff[i] = 1.0
+        self._locked_at[i] = math.nan
+        self.observer.reset_joint(i)
+        event = DetectionEvent(joint, None, float(t), "released", 1.0)
+        self._events.append(event)
+        return event
+
+    def _zone(self, state: int, s: float) -> int:
+        if state == _LOCKED:
+            if s >= self.recover_level:
+                return _HEALTHY
+            return _DEGRADED if s >= self.lock_release else _LOCKED
+        if s < self.lock_level:
+            return _LOCKED
+        if state == _DEGRADED:
+            return _HEALTHY if s >= self.recover_level else _DEGRADED
+        return _DEGRADED if s < self.degrade_level else _HEALTHY
+
+    def update(
+        self, theta_measured: ArrayLike, command_previous: ArrayLike, t: float | None = None
+    ) -> list[DetectionEvent]:
+        """Update the observer and the beliefs; return the events decided at this instant.
+
+        Args:
+            theta_measured: joint angles measured now [rad].
+            command_previous: the command the joints were given over the gap that just
+                ended [rad/s], probes included.
+            t: time of the measurement [s] (default: the internal clock, ``t0 + steps·φ``).
+        """
+        obs = self.observer
+        sigma = obs.update(theta_measured, command_previous)
+        now = self._t0 + obs.steps * obs.dt if t is None else float(t)
+        self._t = now
+        excited = obs.excited
+        a = obs.dt / self.effectiveness_tau
+        new: list[DetectionEvent] = []
+        for i in np.flatnonzero(excited):
+            s = float(sigma[i])
+            self._eff[i] += min(a, 1.0) * (s - self._eff[i])
+            state = int(self._state[i])
+            zone = self._zone(state, s)
+            if zone == state:
+                self._candidate[i] = -1
+                self._count[i] = 0.0
+                continue
+            if zone != self._candidate[i]:
+                self._candidate[i] = zone
+                self._count[i] = 0.0
+            self._count[i] += obs.dt
+            if self._count[i] >= self._persist[zone] - 1e-12:
+                new.append(self._transition(int(i), zone, now))
+        self._events.extend(new)
+        return new
+
+    def _transition(self, i: int, zone: int, now: float) -> DetectionEvent:
+        self._state[i] = zone
+        self._candidate[i] = -1
+        self._count[i] = 0.0
+        kind: EventKind
+        if zone == _LOCKED:
+            kind, eff = "locked", 0.0
+            self._locked_at[i] = now
+        elif zone == _DEGRADED:
+            kind, eff = "degraded", float(np.clip(self._eff[i], 0.0, 1.0))
+            self._locked_at[i] = math.nan
+        else:
+            kind, eff = "recovered", 1.0
+            self._locked_at[i] = math.nan
+        return DetectionEvent(
+            joint=i + 1, onset_s=None, detected_s=now, kind=kind, effectiveness=eff
+        )
