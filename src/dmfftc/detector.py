@@ -115,6 +115,13 @@ class FaultDetector:
             ``max(0.01, 3 · observer.min_command)``).
         probe_period: time between probes of a joint believed locked [s].
         probe_duration: length of one probe, +speed then −speed [s].
+        fast_lock: also run the one-step motion test for locks (:meth:`_fast_test`).
+        fast_ratio: a commanded joint that moved less than this fraction of its
+            commanded step is a lock candidate (< 0.5, so a joint at half speed is not).
+        fast_sigmas: commanded steps below this many noise standard deviations of a
+            measured step are not tested.
+        fast_samples: consecutive samples the one-step test must hold (a healthy joint
+            passes it only on a ``(1 − fast_ratio) · fast_sigmas``-sigma noise excursion).
     """
 
     def __init__(
@@ -132,6 +139,10 @@ class FaultDetector:
         probe_speed: float | None = None,
         probe_period: float = 1.0,
         probe_duration: float = 0.1,
+        fast_lock: bool = True,
+        fast_ratio: float = 0.1,
+        fast_sigmas: float = 8.0,
+        fast_samples: int = 1,
     ) -> None:
         if not isinstance(observer, JointStateObserver):
             raise ConfigError(
@@ -178,6 +189,21 @@ class FaultDetector:
         )
         self.probe_period = _check_positive(probe_period, "detector.probe_period", "s")
         self.probe_duration = _check_positive(probe_duration, "detector.probe_duration", "s")
+        self.fast_lock = bool(fast_lock)
+        self.fast_ratio = _check_positive(fast_ratio, "detector.fast_ratio", "-")
+        if self.fast_ratio >= 0.5:
+            raise ConfigError(f"detector.fast_ratio must be < 0.5, got {fast_ratio}")
+        self.fast_sigmas = _check_positive(fast_sigmas, "detector.fast_sigmas", "-")
+        if isinstance(fast_samples, bool) or not isinstance(fast_samples, int) or fast_samples < 1:
+            raise ConfigError(
+                f"detector.fast_samples must be an integer >= 1, got {fast_samples!r}"
+            )
+        self.fast_samples = fast_samples
+        # the smallest commanded step [rad] the fast test trusts: fast_sigmas standard
+        # deviations of a measured step (two noisy samples), and never below 1e-9 rad
+        self._fast_min = max(1e-9, self.fast_sigmas * math.sqrt(2.0) * observer.noise_std)
+        self._fast_count = np.zeros(observer.n, dtype=np.int64)
+        self._theta_prev = np.full(observer.n, math.nan)
         if self.probe_duration > self.probe_period:
             raise ConfigError(
                 f"detector.probe_duration ({self.probe_duration:g} s) must be "
@@ -215,6 +241,8 @@ class FaultDetector:
         self._events = []
         self._t0 = float(t0)
         self._t = None
+        self._fast_count[:] = 0
+        self._theta_prev[:] = math.nan if theta0 is None else np.asarray(theta0, dtype=float)
 
     @property
     def events(self) -> tuple[DetectionEvent, ...]:
@@ -283,6 +311,40 @@ class FaultDetector:
         self._events.append(event)
         return event
 
+    def _fast_test(
+        self, theta: np.ndarray, command: np.ndarray, now: float
+    ) -> list[DetectionEvent]:
+        """One-step motion test for locks (not in the paper; docs/observer.md).
+
+        A joint commanded a step ``|φ u| ≥ fast_min`` that moved less than
+        ``fast_ratio · |φ u|`` (plus the noise allowance) is a lock candidate; after
+        ``fast_samples`` consecutive such samples it is declared locked and
+        the observer's σ̂ of that joint is set to 0. This catches a lock of a fast
+        joint in a couple of samples, where the observer's dynamics need ~20 ms.
+        """
+        obs = self.observer
+        expected = obs.dt * command
+        moved = theta - self._theta_prev
+        noise = self.fast_sigmas * math.sqrt(2.0) * obs.noise_std
+        need = self.fast_samples
+        floor = max(self._fast_min + noise, obs.dt * obs.min_command)  # same gate as σ̂
+        out = []
+        for i in range(obs.n):
+            e = abs(expected[i])
+            if (
+                self._state[i] != _LOCKED
+                and e >= floor
+                and abs(moved[i]) <= self.fast_ratio * e + noise
+            ):
+                self._fast_count[i] += 1
+                if self._fast_count[i] >= need:
+                    obs.set_sigma(i, 0.0)
+                    out.append(self._transition(i, _LOCKED, now))
+                    self._fast_count[i] = 0
+            else:
+                self._fast_count[i] = 0
+        return out
+
     def _zone(self, state: int, s: float) -> int:
         if state == _LOCKED:
             if s >= self.recover_level:
@@ -312,6 +374,10 @@ class FaultDetector:
         excited = obs.excited
         a = obs.dt / self.effectiveness_tau
         new: list[DetectionEvent] = []
+        theta = np.asarray(theta_measured, dtype=float)
+        if self.fast_lock and np.isfinite(theta).all():
+            new.extend(self._fast_test(theta, np.asarray(command_previous, float), now))
+            self._theta_prev[:] = theta
         for i in np.flatnonzero(excited):
             s = float(sigma[i])
             self._eff[i] += min(a, 1.0) * (s - self._eff[i])

@@ -337,8 +337,12 @@ class JointStateObserver:
 
     def reset_joint(self, i: int) -> None:
         """Start joint ``i`` (0-based) again from σ̂ = ``sigma0`` and ỹ = 0 (all history)."""
+        self.set_sigma(i, self.sigma0)
+
+    def set_sigma(self, i: int, value: float) -> None:
+        """Set σ̂ of joint ``i`` (0-based) to ``value`` with ỹ = 0 (all history)."""
         self._Y[:, i] = 0.0
-        self._S[:, i] = self.sigma0
+        self._S[:, i] = value
 
     def _vector(self, value: ArrayLike, name: str) -> FloatArray:
         try:

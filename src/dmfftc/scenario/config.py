@@ -178,6 +178,9 @@ class ObserverConfig:
         lock_persistence, degrade_persistence, recover_persistence: persistence [s].
         probe_speed: recovery-probe speed [rad/s] (default from ``min_command``).
         probe_period, probe_duration: recovery probes of a joint believed locked [s].
+        fast_lock, fast_ratio, fast_sigmas, fast_samples: the one-step motion test for
+            locks that runs beside the observer (not in the paper; ``fast_lock = false``
+            leaves the paper's observer alone).
 
     See docs/observer.md for the reading of Sec. V and the decision rule.
     """
@@ -197,6 +200,10 @@ class ObserverConfig:
     probe_speed: float | None = None
     probe_period: float = 1.0
     probe_duration: float = 0.1
+    fast_lock: bool = True
+    fast_ratio: float = 0.1
+    fast_sigmas: float = 8.0
+    fast_samples: int = 1
 
     def build(self, n_joints: int, dt: float, noise_std: float) -> Any:
         """A :class:`~dmfftc.observer.FaultDetector` driving a fresh observer."""
@@ -226,6 +233,10 @@ class ObserverConfig:
                 "probe_speed",
                 "probe_period",
                 "probe_duration",
+                "fast_lock",
+                "fast_ratio",
+                "fast_sigmas",
+                "fast_samples",
             )
         }
         return FaultDetector(obs, **det)
