@@ -10,6 +10,7 @@ import numpy as np
 from dmfftc.controller import DMFFTCController, PseudoinverseController
 from dmfftc.errors import ConfigError
 from dmfftc.estimator import make_estimator, motor_babbling
+from dmfftc.estimator.filtered import FilteredEstimator
 from dmfftc.estimator.model import ModelJacobian
 from dmfftc.plant.base import Plant
 from dmfftc.plant.kinematic import KinematicPlant
@@ -41,6 +42,8 @@ def build_controller(config: ScenarioConfig, n_joints: int, task_dim: int) -> DM
     )
     if ctrl.kind == "model-free":
         estimator = make_estimator(config.estimator.kind, config.dt, **config.estimator.options())
+        if config.estimator.filter_tau > 0:
+            estimator = FilteredEstimator(estimator, config.dt, config.estimator.filter_tau)
         return DMFFTCController(
             solver=make_solver(ctrl.solver, **ctrl.solver_options()), estimator=estimator, **common
         )

@@ -122,6 +122,9 @@ class EstimatorConfig:
         babble_scheme: ``forward`` (paper) or ``central`` differences.
         params: options of that estimator beyond ``mu2``/``min_speed`` (e.g. ``forgetting``
             for ``rls``, ``q`` and ``r`` for ``kalman``; see docs/estimators.md).
+        filter_tau: time constant [s] of the second-order low-pass prefilter of the
+            estimator's inputs (0: none, as in the paper; see
+            :class:`~dmfftc.estimator.filtered.FilteredEstimator`).
     """
 
     kind: str = "ds1"
@@ -130,8 +133,13 @@ class EstimatorConfig:
     babble_step: float = 1e-3
     babble_scheme: str = "forward"
     params: Mapping[str, Any] = field(default_factory=dict)
+    filter_tau: float = 0.0
 
     def __post_init__(self) -> None:
+        ft = float(self.filter_tau)
+        if not (math.isfinite(ft) and ft >= 0):
+            raise ConfigError(f"estimator.filter_tau must be >= 0 [s], got {self.filter_tau}")
+        object.__setattr__(self, "filter_tau", ft)
         if not isinstance(self.params, Mapping):
             raise ConfigError(f"estimator.params must be a table, got {self.params!r}")
         object.__setattr__(self, "params", MappingProxyType(dict(self.params)))
