@@ -20,7 +20,7 @@ def test_paper_h_detects_theta3_within_the_papers_latency():
     assert ev.latency_s is not None and 0 < ev.latency_s <= 0.005  # paper: 0.023 s
     assert res.rmse_mm <= 0.0012
     # from the detection on, θ3 only receives the small recovery probes
-    k = int(round(ev.detected_s / res.config.dt))
+    k = round(ev.detected_s / res.config.dt)
     probe = max(0.01, 3 * 1e-4)
     assert np.abs(res.command[k:-1, 2]).max() <= probe + 1e-15
     assert np.all(res.command[k : k + 900, 2] == 0.0)  # no probe in the first second
