@@ -22,3 +22,15 @@ def test_quickstart_as_a_script():
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
     assert p.stdout.count("paper-B") == 2
+
+
+def test_detection_study_runs_and_reports_every_joint():
+    module = runpy.run_path(str(EXAMPLES / "detection_study.py"))
+    rows = module["study"](runs=2, duration=4.0, noises=(0.0,))
+    (row,) = rows
+    assert row["false_alarms"] == 0 and row["tracked"] == 2
+    lat = row["latency_s"]
+    assert set(lat) == {1, 2, 3, 4, 5, 6}
+    # joints 1-5 move the end-effector and are found within a few samples when noise-free
+    assert all(0 < lat[j] <= 0.005 for j in range(1, 6))
+    assert "| 0 |" in module["table"](rows)

@@ -290,6 +290,40 @@ def plot_jacobian_column(
     return fig
 
 
+def plot_observer(res: Any) -> Figure:
+    """The paper's Fig. 10 for a ``detect`` run: tracking error, ỹ_r, diag(Λ̃) over time.
+
+    Args:
+        res: a :class:`~dmfftc.result.Result` with ``sigma_hat``, ``y_tilde`` and
+            ``lambda_tilde`` (a run with ``detect``).
+
+    Returns:
+        Figure with three axes sharing the time axis; the detections are marked.
+    """
+    if getattr(res, "y_tilde", None) is None:
+        raise ValueError("plot_observer needs a run with detect = true")
+    idx = _indices(res)
+    t = np.asarray(res.t, dtype=float)
+    fig = Figure(figsize=(8.0, 7.5), layout="constrained")
+    ax0, ax1, ax2 = fig.subplots(3, 1, sharex=True)
+    ax0.plot(t[idx], np.asarray(res.error_mm)[idx], color="k", lw=1.0)
+    ax0.set(ylabel="tracking error [mm]", title=f"{res.name}: joint-state observer")
+    n = np.asarray(res.theta).shape[1]
+    for j in range(n):
+        ax1.plot(t[idx], 1e3 * np.asarray(res.y_tilde)[idx, j], lw=1.0, label=_jlabel(j))
+        ax2.plot(t[idx], np.asarray(res.lambda_tilde)[idx, j], lw=1.0, label=_jlabel(j))
+    ax1.set(ylabel=r"$\tilde y_r$ [mrad]")
+    ax2.set(ylabel=r"diag $\tilde\Lambda$ = 1 − σ̂", xlabel="t [s]")
+    for ax in (ax0, ax1, ax2):
+        _shade(ax, t, res.locked, "locked", _LOCK_COLOR)
+        for ev in res.detections:
+            ax.axvline(ev.detected_s, color="tab:red", lw=0.8, ls=":")
+        ax.grid(True, alpha=0.3)
+    ax1.legend(loc="upper right", fontsize=7, ncols=n)
+    ax2.legend(loc="upper right", fontsize=7, ncols=n)
+    return fig
+
+
 def save_figures(
     res: RunLike, directory: Path, jacobian_joint: int | None = None, dpi: int = 110
 ) -> dict[str, Path]:
@@ -326,6 +360,8 @@ def save_figures(
         "joint_velocities": lambda: plot_joint_velocities(res),
         f"jacobian_col{jj}": lambda: plot_jacobian_column(res, jj),
     }
+    if getattr(res, "y_tilde", None) is not None:
+        makers["observer"] = lambda: plot_observer(res)
     out: dict[str, Path] = {}
     for name, make in makers.items():
         path = directory / f"{name}.png"

@@ -14,7 +14,8 @@ from dmfftc.simulation import simulate
 __all__ = ["REPRODUCED", "Row", "reproduce", "write_report"]
 
 #: Paper scenarios built so far, in the paper's order.
-REPRODUCED = ("paper-A", "paper-B", "paper-C", "paper-E", "paper-F", "paper-G")
+REPRODUCED = ("paper-A", "paper-B", "paper-C", "paper-D", "paper-D2", "paper-E", "paper-F",
+              "paper-G", "paper-H")
 
 #: The acceptance factor: our RMSE must be within this factor of the paper's.
 FACTOR = 3.0
@@ -67,7 +68,7 @@ def _row(result: Result, figures: dict[str, Path]) -> Row:
 def reproduce(
     out: Path,
     lvi_iterations: int = 50,
-    scenarios: tuple[str, ...] = REPRODUCED,
+    scenarios: tuple[str, ...] | None = None,
     figures: bool = True,
     progress: Any = None,
 ) -> list[Row]:
@@ -76,7 +77,7 @@ def reproduce(
     Figures are drawn for the ``lvi`` run (the paper's solver) into ``out/<scenario>/``.
     """
     rows = []
-    for name in scenarios:
+    for name in REPRODUCED if scenarios is None else scenarios:
         base = get_scenario(name)
         for solver in ("lvi", "exact"):
             cfg = base.with_overrides(solver=solver, iterations=lvi_iterations)
