@@ -34,3 +34,11 @@ def test_detection_study_runs_and_reports_every_joint():
     # joints 1-5 move the end-effector and are found within a few samples when noise-free
     assert all(0 < lat[j] <= 0.005 for j in range(1, 6))
     assert "| 0 |" in module["table"](rows)
+
+
+def test_estimator_study_runs_every_combination():
+    module = runpy.run_path(str(EXAMPLES / "estimator_study.py"))
+    rmse, resets = module["run"]("paper-B", "kalman", 1e-5, duration=1.0)
+    assert rmse < 0.05 and resets == 0
+    rmse, _ = module["run"]("paper-B", "ds1", 0.0, duration=1.0)
+    assert rmse < 0.001
