@@ -145,8 +145,8 @@ def plot_path(res: RunLike) -> Figure:
         Figure with one 3-D axes, coordinates in [mm], roughly equal aspect.
     """
     idx = _indices(res)
-    rd = 1e3 * np.asarray(res.r_d)[idx]
-    re = 1e3 * np.asarray(res.r_e)[idx]
+    rd = 1e3 * np.asarray(res.r_d)[idx, :3]
+    re = 1e3 * np.asarray(res.r_e)[idx, :3]
     fig = Figure(figsize=(6.4, 5.6))
     ax = fig.add_subplot(projection="3d")
     ax.plot(rd[:, 0], rd[:, 1], rd[:, 2], "k--", lw=1.2, label="desired $r_d$")
@@ -178,7 +178,7 @@ def plot_error(res: RunLike) -> Figure:
     """
     idx = _indices(res)
     t = np.asarray(res.t, dtype=float)
-    err = 1e3 * (np.asarray(res.r_d) - np.asarray(res.r_e))[idx]
+    err = 1e3 * (np.asarray(res.r_d) - np.asarray(res.r_e))[idx, :3]
     fig = Figure(figsize=(8.0, 6.0), layout="constrained")
     ax0, ax1 = fig.subplots(2, 1, sharex=True)
     ax0.plot(t[idx], np.asarray(res.error_mm)[idx], color="k", lw=1.0, label="$\\|r_d - r_e\\|$")

@@ -81,8 +81,19 @@ class Result:
 
     @property
     def error_mm(self) -> np.ndarray:
-        """Tracking error ‖r_d − r_e‖ [mm] at each sample."""
-        return 1e3 * np.linalg.norm(self.r_d - self.r_e, axis=1)
+        """Position tracking error ‖p_d − p_e‖ [mm] at each sample."""
+        return 1e3 * np.linalg.norm(self.r_d[:, :3] - self.r_e[:, :3], axis=1)
+
+    @property
+    def orientation_error_deg(self) -> np.ndarray | None:
+        """For the pose task: the angle of ``R_d R_eᵀ`` [deg] at each sample."""
+        if self.r_d.shape[1] != 6:
+            return None
+        from dmfftc.task import rotation_angle
+
+        return np.degrees(
+            [rotation_angle(a, b) for a, b in zip(self.r_d[:, 3:], self.r_e[:, 3:], strict=True)]
+        )
 
     @property
     def rmse_mm(self) -> float:
@@ -95,7 +106,7 @@ class Result:
         return float(self.error_mm.max())
 
     def true_jacobian(self) -> np.ndarray:
-        """The plant robot's Jacobian along the run (evaluation only), (N+1, m, n)."""
+        """The plant robot's position Jacobian along the run (evaluation only), (N+1, 3, n)."""
         if self._J_true is None:
             robot = self.config.robot
             self._J_true = np.stack([robot.jacobian(q) for q in self.theta])
@@ -177,6 +188,11 @@ class Result:
             "rejected_measurements": self.rejected_measurements,
             "estimator_failures": self.estimator_failures,
             "detect": cfg.detect,
+            "task": cfg.task,
+            "orientation_rmse_deg": None
+            if (o := self.orientation_error_deg) is None
+            else float(np.sqrt(np.mean(o**2))),
+            "orientation_max_deg": None if o is None else float(o.max()),
             "detections": [
                 {
                     "joint": e.joint,
@@ -202,6 +218,12 @@ class Result:
             + f", max error {d['max_error_mm']:.3g} mm, loop {d['loop_seconds']:.3f} s",
             f"  solver residual median {d['residual_median']:.2g}, max {d['residual_max']:.2g}",
         ]
+        if d["orientation_rmse_deg"] is not None:
+            lines.insert(
+                2,
+                f"  orientation RMSE {d['orientation_rmse_deg']:.3g} deg, max "
+                f"{d['orientation_max_deg']:.3g} deg",
+            )
         for f in d["faults"]:
             lines.append(f"  fault: {f}")
         for lm in d["locked_joints"]:

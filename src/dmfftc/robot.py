@@ -37,6 +37,7 @@ __all__ = [
     "available_robots",
     "dh_position",
     "dh_position_jacobian",
+    "iiwa14",
     "jaco2",
     "make_robot",
     "random_dh_robot",
@@ -324,6 +325,27 @@ def jaco2() -> DHRobot:
     )
 
 
+def iiwa14() -> DHRobot:
+    """KUKA LBR iiwa 14 R820 (7 joints), standard DH from the published link lengths.
+
+    d1 = 0.36, d3 = 0.42, d5 = 0.40, d7 = 0.126 m (flange), all a_i = 0, α alternating
+    ∓π/2; joint ranges ±170°, ±120°, ±170°, ±120°, ±170°, ±120°, ±175°; speed limits
+    85, 85, 100, 75, 130, 135, 135 °/s (KUKA datasheet).
+    """
+    deg = math.radians
+    h = math.pi / 2
+    rng = (170.0, 120.0, 170.0, 120.0, 170.0, 120.0, 175.0)
+    return DHRobot(
+        name="iiwa14",
+        a=(0.0,) * 7,
+        alpha=(-h, h, h, -h, -h, h, 0.0),
+        d=(0.36, 0.0, 0.42, 0.0, 0.40, 0.0, 0.126),
+        lower=tuple(-deg(v) for v in rng),
+        upper=tuple(deg(v) for v in rng),
+        velocity_limit=tuple(deg(v) for v in (85.0, 85.0, 100.0, 75.0, 130.0, 135.0, 135.0)),
+    )
+
+
 def random_dh_robot(seed: int, n: int = 7, name: str | None = None) -> DHRobot:
     """A random (seeded) revolute DH robot of reasonable arm size, for model-free tests.
 
@@ -346,7 +368,7 @@ def random_dh_robot(seed: int, n: int = 7, name: str | None = None) -> DHRobot:
     )
 
 
-ROBOTS: Mapping[str, Callable[[], DHRobot]] = MappingProxyType({"jaco2": jaco2})
+ROBOTS: Mapping[str, Callable[[], DHRobot]] = MappingProxyType({"jaco2": jaco2, "iiwa14": iiwa14})
 
 
 def available_robots() -> list[str]:

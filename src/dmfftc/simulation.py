@@ -63,10 +63,12 @@ def make_plant(config: ScenarioConfig) -> Plant:
     pc = config.plant
     plant: Plant
     if pc.kind == "kinematic":
-        plant = KinematicPlant(config.robot, config.integrator)
+        plant = KinematicPlant(config.robot, config.integrator, task=config.task)
     else:
         from dmfftc.plant.mujoco import MujocoPlant
 
+        if config.task != "position":
+            raise ConfigError('plant.kind = "mujoco" supports the position task only')
         options: dict[str, Any] = dict(
             timestep=pc.timestep,
             servo_time_constant=pc.servo_time_constant,

@@ -21,7 +21,8 @@ from numba import njit
 
 from dmfftc.errors import ConfigError, DmfftcError
 from dmfftc.plant.base import Measurement, Plant
-from dmfftc.robot import DHRobot, dh_position
+from dmfftc.robot import DHRobot, dh_frames, dh_position
+from dmfftc.task import rotvec_from_matrix, task_dim
 
 __all__ = ["INTEGRATORS", "KinematicPlant", "kinematic_step"]
 
@@ -76,13 +77,17 @@ class KinematicPlant(Plant):
         integrator: ``"euler"`` (Eq. (41), default) or ``"taylor-zhang"`` (Eq. (48)).
     """
 
-    def __init__(self, robot: DHRobot, integrator: str = "euler") -> None:
+    def __init__(self, robot: DHRobot, integrator: str = "euler", task: str = "position") -> None:
         if integrator not in INTEGRATORS:
             raise ConfigError(
                 f"plant.integrator must be one of {', '.join(INTEGRATORS)}, got '{integrator}'"
             )
         self.robot = robot
         self.integrator = integrator
+        self.task = task
+        self._m = task_dim(task)
+        self._frames = np.empty((robot.n + 1, 4, 4))
+        self._R0 = np.eye(3)
         n = robot.n
         self._dh = robot.dh_arrays
         self._theta = np.zeros(n)
@@ -98,7 +103,7 @@ class KinematicPlant(Plant):
 
     @property
     def task_dim(self) -> int:
-        return 3
+        return self._m
 
     @property
     def theta(self) -> np.ndarray:
@@ -106,9 +111,14 @@ class KinematicPlant(Plant):
         return self._theta.copy()
 
     def _measure(self) -> Measurement:
-        pos = np.empty(3)
-        dh_position(self._theta, *self._dh, pos)
-        return Measurement(self._theta.copy(), pos)
+        if self._m == 3:
+            pos = np.empty(3)
+            dh_position(self._theta, *self._dh, pos)
+            return Measurement(self._theta.copy(), pos)
+        dh_frames(self._theta, *self._dh, self._frames)  # pose task: [p; log(R R0ᵀ)]
+        T = self._frames[-1]
+        o = rotvec_from_matrix(T[:3, :3] @ self._R0.T)
+        return Measurement(self._theta.copy(), np.concatenate([T[:3, 3], o]))
 
     def reset(self, theta0: np.ndarray) -> Measurement:
         theta0 = np.asarray(theta0, dtype=float)
@@ -122,6 +132,9 @@ class KinematicPlant(Plant):
         self._locked[:] = False
         self._limit[:] = math.inf
         self._gain[:] = 1.0
+        if self._m == 6:
+            dh_frames(self._theta, *self._dh, self._frames)
+            self._R0 = self._frames[-1, :3, :3].copy()
         return self._measure()
 
     def set_faults(

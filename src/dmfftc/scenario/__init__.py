@@ -8,6 +8,7 @@ from types import MappingProxyType
 
 from dmfftc.errors import UnknownNameError
 from dmfftc.scenario.config import ControllerConfig, EstimatorConfig, ScenarioConfig
+from dmfftc.scenario.extra import EXTRA_SCENARIOS
 from dmfftc.scenario.loader import load_scenario_file, scenario_from_dict
 from dmfftc.scenario.paper import PAPER_SCENARIOS
 
@@ -23,7 +24,9 @@ __all__ = [
     "scenario_from_dict",
 ]
 
-SCENARIOS: Mapping[str, Callable[[], ScenarioConfig]] = MappingProxyType(dict(PAPER_SCENARIOS))
+SCENARIOS: Mapping[str, Callable[[], ScenarioConfig]] = MappingProxyType(
+    {**PAPER_SCENARIOS, **EXTRA_SCENARIOS}
+)
 
 
 def available_scenarios() -> list[str]:

@@ -12,6 +12,7 @@ from dmfftc.errors import ConfigError
 from dmfftc.faults import Fault, FaultSchedule
 from dmfftc.robot import DHRobot
 from dmfftc.sensors import SensorConfig
+from dmfftc.task import PoseTrajectory, task_dim
 from dmfftc.trajectory import Trajectory
 
 __all__ = [
@@ -325,6 +326,8 @@ class ScenarioConfig:
             verdict builds ``A`` and the speed bounds (Sec. V); the plant still fails
             as ``faults`` say.
         observer: observer and detector settings for ``detect`` runs.
+        task: ``position`` (m = 3, the paper's) or ``pose`` (m = 6: position and
+            orientation, see :mod:`dmfftc.task`; needs a ``pose`` trajectory).
     """
 
     name: str
@@ -346,6 +349,7 @@ class ScenarioConfig:
     seed: int = 0
     detect: bool = False
     observer: ObserverConfig = field(default_factory=ObserverConfig)
+    task: str = "position"
 
     def __post_init__(self) -> None:
         if not isinstance(self.detect, bool):
@@ -376,7 +380,13 @@ class ScenarioConfig:
             raise ConfigError(f"theta0 must be finite [rad], got {list(theta0)}")
         object.__setattr__(self, "theta0", theta0)
         object.__setattr__(self, "faults", tuple(self.faults))
-        self.schedule().check_task(3, self.duration)
+        m = task_dim(self.task)
+        if (m == 6) != isinstance(self.trajectory, PoseTrajectory):
+            raise ConfigError(
+                'task = "pose" needs a trajectory of kind "pose" (and a pose '
+                'trajectory needs task = "pose")'
+            )
+        self.schedule().check_task(m, self.duration)
         if self.controller.mu1 * self.dt >= 2.0:
             raise ConfigError(
                 f"controller.mu1 * dt = {self.controller.mu1 * self.dt:g} must be "

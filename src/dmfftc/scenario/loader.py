@@ -24,7 +24,8 @@ from dmfftc.scenario.config import (
     ScenarioConfig,
 )
 from dmfftc.sensors import SensorConfig
-from dmfftc.trajectory import trajectory_from_config
+from dmfftc.task import pose_from_config
+from dmfftc.trajectory import Trajectory, trajectory_from_config
 
 __all__ = ["load_scenario_file", "scenario_from_dict"]
 
@@ -47,6 +48,7 @@ _TOP = (
     "seed",
     "detect",
     "observer",
+    "task",
 )
 _ROBOT = ("preset", "name", "a", "alpha", "d", "offset", "sign", "lower", "upper", "velocity_limit")
 
@@ -104,7 +106,10 @@ def scenario_from_dict(
     robot = _robot(data["robot"])
     traj_table = dict(_check_keys(data["trajectory"], tuple(data["trajectory"]), "trajectory"))
     origin = traj_table.pop("origin", None)
-    trajectory = trajectory_from_config(traj_table, base_dir)
+    if traj_table.get("kind") == "pose":
+        trajectory: Trajectory = pose_from_config(traj_table)
+    else:
+        trajectory = trajectory_from_config(traj_table, base_dir)
     if origin is not None:
         trajectory = trajectory.anchored(tuple(float(v) for v in origin))
     faults_data = data.get("faults", [])
@@ -131,6 +136,7 @@ def scenario_from_dict(
         seed=data.get("seed", 0),
         detect=data.get("detect", False),
         observer=_table(ObserverConfig, data.get("observer", {}), "observer"),
+        task=str(data.get("task", "position")),
     )
 
 
