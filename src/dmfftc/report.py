@@ -14,8 +14,17 @@ from dmfftc.simulation import simulate
 __all__ = ["REPRODUCED", "Row", "reproduce", "write_report"]
 
 #: Paper scenarios built so far, in the paper's order.
-REPRODUCED = ("paper-A", "paper-B", "paper-C", "paper-D", "paper-D2", "paper-E", "paper-F",
-              "paper-G", "paper-H")
+REPRODUCED = (
+    "paper-A",
+    "paper-B",
+    "paper-C",
+    "paper-D",
+    "paper-D2",
+    "paper-E",
+    "paper-F",
+    "paper-G",
+    "paper-H",
+)
 
 #: The acceptance factor: our RMSE must be within this factor of the paper's.
 FACTOR = 3.0
@@ -35,6 +44,7 @@ class Row:
     loop_seconds: float
     estimator: str
     figures: dict[str, Path]
+    detections: str = ""
 
     @property
     def target_mm(self) -> float | None:
@@ -62,6 +72,11 @@ def _row(result: Result, figures: dict[str, Path]) -> Row:
         result.loop_seconds,
         cfg.estimator.kind,
         figures,
+        "; ".join(
+            f"θ{e.joint} {e.kind}"
+            + (f" +{1e3 * e.latency_s:.0f} ms" if e.latency_s is not None else "")
+            for e in result.detections
+        ),
     )
 
 
@@ -109,15 +124,15 @@ def write_report(
         f"‖r_d − r_e‖ over all samples; the target is {FACTOR:g}× the paper's value.",
         "",
         "| scenario | setting | solver | paper RMSE [mm] | RMSE [mm] | target [mm] | "
-        "max error [mm] | locked-joint motion [rad] | loop [s] | meets target |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "max error [mm] | locked-joint motion [rad] | detections | loop [s] | meets target |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         ok = {True: "yes", False: "**no**", None: "–"}[r.passed]
         lines.append(
             f"| {r.scenario} | {r.description} | {r.solver} | {_fmt(r.paper_rmse_mm, 'g')} | "
             f"{r.rmse_mm:.2g} | {_fmt(r.target_mm, 'g')} | {r.max_error_mm:.2g} | "
-            f"{_fmt(r.locked_motion_rad)} | {r.loop_seconds:.3f} | {ok} |"
+            f"{_fmt(r.locked_motion_rad)} | {r.detections or '–'} | {r.loop_seconds:.3f} | {ok} |"
         )
     lines += ["", "## Figures", ""]
     for r in rows:
