@@ -1,0 +1,169 @@
+"""Helpers of ``benchmarks/run.py``: machine details, repeated timing, subprocesses, a table."""
+
+from __future__ import annotations
+
+import datetime
+import importlib.metadata
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+__all__ = [
+    "Table",
+    "cold_compile_seconds",
+    "dmfftc_command",
+    "machine_lines",
+    "median_seconds",
+    "process_seconds",
+]
+
+#: A process doing what ``dmfftc run paper-B`` does, with the fast engine.
+FAST_RUN = (
+    "from dmfftc.scenario import load_scenario; from dmfftc.engine import simulate_fast; "
+    "print(simulate_fast(load_scenario('paper-B')).summary())"
+)
+
+
+def _cpu_model() -> str:
+    """The ``model name`` of /proc/cpuinfo (or what ``platform`` knows)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def _version(package: str) -> str:
+    try:
+        return importlib.metadata.version(package)
+    except importlib.metadata.PackageNotFoundError:
+        return "not installed"
+
+
+def machine_lines(load_only: bool = False) -> list[str]:
+    """Markdown lines describing the machine (or only its load average).
+
+    Args:
+        load_only: Only the load-average line (printed again at the end).
+
+    Returns:
+        The lines.
+    """
+    load = ", ".join(f"{v:.2f}" for v in os.getloadavg()) if hasattr(os, "getloadavg") else "?"
+    if load_only:
+        return [f"- load average (1, 5, 15 min) at the end: {load}"]
+    affinity = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else "?"
+    now = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    versions = ", ".join(
+        f"{p} {_version(p)}" for p in ("numpy", "numba", "llvmlite", "scipy", "qpsolvers", "daqp")
+    )
+    return [
+        f"- date: {now}",
+        f"- CPU: {_cpu_model()}; {os.cpu_count()} logical cores ({affinity} usable)",
+        f"- OS: {platform.platform()}",
+        f"- Python {platform.python_version()} ({sys.executable})",
+        f"- packages: {versions}",
+        f"- load average (1, 5, 15 min) at the start: {load}",
+    ]
+
+
+def median_seconds(fn: Callable[[], object], repeats: int) -> float:
+    """Median wall time [s] of ``repeats`` calls of ``fn``."""
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def dmfftc_command() -> list[str]:
+    """The ``dmfftc`` console script of this interpreter (``python -m dmfftc.cli`` if none)."""
+    script = Path(sys.executable).with_name("dmfftc")
+    return [str(script)] if script.exists() else [sys.executable, "-m", "dmfftc.cli"]
+
+
+def process_seconds(
+    command: Sequence[str], repeats: int, env: dict[str, str] | None = None
+) -> float:
+    """Median wall time [s] of a whole process, after one unmeasured warm-up run.
+
+    Args:
+        command: The command line.
+        repeats: Measured runs.
+        env: Environment (default: this process's).
+
+    Returns:
+        The median.
+
+    Raises:
+        subprocess.CalledProcessError: If the command fails.
+    """
+
+    def run() -> None:
+        subprocess.run(command, check=True, capture_output=True, env=env)
+
+    run()
+    return median_seconds(run, repeats)
+
+
+def cold_compile_seconds(entry: str) -> float:
+    """Seconds of the first call of ``dmfftc.engine.simulate_fast`` or ``dmfftc.simulate``.
+
+    Run in a fresh process whose numba cache is an empty temporary folder, on paper-B
+    shortened to 0.1 s, so that the time is the compilation of every kernel the call needs.
+
+    Args:
+        entry: ``"simulate_fast"`` or ``"simulate"``.
+
+    Returns:
+        The time [s].
+    """
+    module = "dmfftc.engine" if entry == "simulate_fast" else "dmfftc.simulation"
+    code = (
+        f"import time; from {module} import {entry}; from dmfftc.scenario import get_scenario; "
+        "c = get_scenario('paper-B').with_overrides(duration=0.1); t = time.perf_counter(); "
+        f"{entry}(c); print(time.perf_counter() - t)"
+    )
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        out = subprocess.run(
+            [sys.executable, "-c", code], check=True, capture_output=True, text=True, env=env
+        )
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+class Table:
+    """A Markdown table of measurements, grouped in sections."""
+
+    def __init__(self) -> None:
+        self.rows: list[tuple[str, str, str]] = []
+
+    def section(self, title: str) -> None:
+        """Start a section (a bold row)."""
+        self.rows.append((f"**{title}**", "", ""))
+        print(f"... {title}", file=sys.stderr, flush=True)
+
+    def row(self, label: str, value: str, verdict: str = "") -> None:
+        """Add a measurement."""
+        self.rows.append((label, value, verdict))
+
+    @staticmethod
+    def verdict(met: bool, target: str) -> str:
+        """``met (target …)`` or ``MISSED (target …)``."""
+        return f"{'met' if met else 'MISSED'} ({target})"
+
+    def print(self) -> None:
+        """Print the table to stdout."""
+        print("| measurement | value | target |")
+        print("|---|---|---|")
+        for label, value, verdict in self.rows:
+            print(f"| {label} | {value} | {verdict} |")

@@ -1,0 +1,282 @@
+"""Speed of dmfftc's control loop: the readable path, the fast engine and a qpsolvers baseline.
+
+Run from the repository root (the package installed, e.g. ``pip install -e .[qp]``)::
+
+    python benchmarks/run.py          # the full table (a few minutes)
+    python benchmarks/run.py --quick  # fewer repeats, no cold-start compile (about a minute)
+
+Every number is a median over repeated runs (the machine may be shared and noisy); the load
+average is printed before and after. Nothing here is a test: a missed target is reported,
+never raised.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_util import (
+    FAST_RUN,
+    Table,
+    cold_compile_seconds,
+    dmfftc_command,
+    machine_lines,
+    median_seconds,
+    process_seconds,
+)
+from fused_step import FusedController  # the helpers beside this script
+
+from dmfftc.controller import assemble_qp
+from dmfftc.engine import simulate_fast
+from dmfftc.estimator import motor_babbling
+from dmfftc.plant.kinematic import KinematicPlant
+from dmfftc.result import Result
+from dmfftc.scenario import ScenarioConfig, get_scenario
+from dmfftc.simulation import build_controller, simulate
+
+#: Targets of issue 6.
+TARGET_EXACT_LOOP_MS = 30.0
+TARGET_LVI_ITER_US = 0.15
+TARGET_STEP_P99_US = 20.0
+TARGET_PROCESS_S = 1.5
+
+
+def paper_b(solver: str = "exact", iterations: int = 50) -> ScenarioConfig:
+    """paper-B (θ3 locked, 20 s at 1 kHz) with ``solver``."""
+    return get_scenario("paper-B").with_overrides(solver=solver, iterations=iterations)
+
+
+def loop_ms(run: Callable[[ScenarioConfig], Result], config: ScenarioConfig, repeats: int) -> float:
+    """Median ``loop_seconds`` [ms] of ``repeats`` warm runs."""
+    run(config)  # warm: compile or load every kernel
+    return 1e3 * statistics.median(run(config).loop_seconds for _ in range(repeats))
+
+
+def controller_latency_us(
+    config: ScenarioConfig, calls: int, fused: bool = False
+) -> tuple[float, float, np.ndarray]:
+    """Median and 99th percentile [µs] of the controller's ``step`` called from Python.
+
+    Args:
+        config: The scenario (its controller, plant, path and faults).
+        calls: Number of timed calls (one per control instant, wrapping around the episode).
+        fused: Time the one-dispatch prototype of ``benchmarks/fused_step.py`` instead of
+            ``DMFFTCController.step``.
+
+    Returns:
+        ``(median, p99, commands)``, the commands [rad/s] as a (calls, n) array.
+    """
+    robot = config.robot
+    plant = KinematicPlant(robot, config.integrator)
+    meas = plant.reset(np.array(config.theta0))
+    est = config.estimator
+    J0, meas = motor_babbling(
+        plant, meas, config.dt, est.babble_step, np.array(robot.velocity_limit), est.babble_scheme
+    )
+    times = np.arange(config.steps + 1) * config.dt
+    P, V = config.trajectory.anchored(meas.position).sample(times)
+    locked, limit, gain = config.schedule().timeline(times)
+    controller = build_controller(config, robot.n, 3)
+    controller.reset(meas, J0)
+    stepper = FusedController(controller) if fused else controller
+    plant.set_faults(locked[0], limit[0], gain[0])
+    lat = np.empty(calls)
+    commands = np.empty((calls, robot.n))
+    clock = time.perf_counter_ns
+    for i in range(calls):
+        k = i % config.steps
+        t0 = clock()
+        cmd = stepper.step(meas, P[k], V[k], locked[k], limit[k])
+        lat[i] = clock() - t0
+        commands[i] = cmd
+        meas = plant.step(cmd, config.dt)
+    return float(np.median(lat)) / 1e3, float(np.percentile(lat, 99)) / 1e3, commands
+
+
+def rebuild_qps(result: Result) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """The QP2 instances ``(C, d, lower, upper)`` the controller solved at each step."""
+    config = result.config
+    robot, ctrl = config.robot, config.controller
+    lo_lim, hi_lim, vmax = (np.array(v) for v in (robot.lower, robot.upper, robot.velocity_limit))
+    qps: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+    for k in range(result.steps):
+        locked = result.locked[k]
+        C = np.zeros((3 + int(locked.sum()), robot.n))
+        C[np.arange(3, C.shape[0]), np.flatnonzero(locked)] = 1.0
+        d, lo, hi = np.zeros(C.shape[0]), np.empty(robot.n), np.empty(robot.n)
+        assemble_qp(
+            result.J_est[k + 1],
+            np.zeros(1, np.int64),
+            locked,
+            result.r_d[k],
+            result.rd_dot[k],
+            result.r_e[k],
+            result.theta[k],
+            ctrl.mu1,
+            ctrl.beta,
+            lo_lim,
+            hi_lim,
+            vmax,
+            result.speed_limit[k],
+            C,
+            d,
+            lo,
+            hi,
+        )
+        qps.append((C, d, lo, hi))
+    return qps
+
+
+def qpsolvers_rows(table: Table, exact: Result, repeats: int) -> None:
+    """The same QPs solved per step by qpsolvers + daqp from Python (if installed)."""
+    try:
+        import qpsolvers
+    except ImportError:
+        table.row("qpsolvers + daqp baseline", "not installed (pip install -e .[qp])")
+        return
+    if "daqp" not in qpsolvers.available_solvers:
+        table.row("qpsolvers + daqp baseline", "daqp not installed")
+        return
+    qps = rebuild_qps(exact)
+    eye, zero = np.eye(exact.theta.shape[1]), np.zeros(exact.theta.shape[1])
+
+    def solve_all() -> float:
+        worst = 0.0
+        for k, (C, d, lo, hi) in enumerate(qps):
+            x = qpsolvers.solve_qp(eye, zero, A=C, b=d, lb=lo, ub=hi, solver="daqp")
+            worst = max(worst, float(np.max(np.abs(x - exact.command[k]))))
+        return worst
+
+    worst = solve_all()
+    total = median_seconds(solve_all, repeats)
+    n = len(qps)
+    table.row(
+        "qpsolvers+daqp, same QPs, loop from Python",
+        f"{1e3 * total:.0f} ms ({1e6 * total / n:.1f} µs per QP; "
+        f"largest difference to the exact solver {worst:.1e} rad/s)",
+    )
+    readable = loop_ms(simulate, paper_b("qpsolvers:daqp"), max(1, repeats // 2))
+    table.row("readable loop with solver qpsolvers:daqp", f"{readable:.0f} ms")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Measure and print the table (Markdown)."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer repeats, no cold compile")
+    args = parser.parse_args(argv)
+    quick = args.quick
+    slow_reps, fast_reps = (2, 5) if quick else (5, 21)
+    calls = 5_000 if quick else 20_000
+    processes, episodes = (3, 10) if quick else (5, 50)
+
+    print("# dmfftc benchmark" + (" (--quick)" if quick else ""))
+    print()
+    for line in machine_lines():
+        print(line)
+    print()
+    table = Table()
+    steps = paper_b().steps
+
+    table.section("paper-B control loop (20 s at 1 kHz, 20 000 steps), median loop_seconds")
+    for label, config in (("exact", paper_b()), ("lvi×50", paper_b("lvi", 50))):
+        slow = loop_ms(simulate, config, slow_reps)
+        fast = loop_ms(simulate_fast, config, fast_reps)
+        target = f"target ≤ {TARGET_EXACT_LOOP_MS:g} ms" if label == "exact" else ""
+        table.row(
+            f"{label}: readable `simulate` / fast `simulate_fast`",
+            f"{slow:.0f} ms / {fast:.1f} ms = {slow / fast:.0f}×",
+            table.verdict(fast <= TARGET_EXACT_LOOP_MS, target) if target else "",
+        )
+
+    t1 = loop_ms(simulate_fast, paper_b("lvi", 1), fast_reps)
+    t200 = loop_ms(simulate_fast, paper_b("lvi", 200), fast_reps)
+    per_iter = 1e3 * (t200 - t1) / (steps * 199)
+    table.row(
+        "lvi, time per iteration in the fast loop ((t200 − t1) / (steps × 199))",
+        f"{per_iter:.3f} µs (loop {t1:.1f} ms at 1, {t200:.0f} ms at 200 iterations)",
+        table.verdict(per_iter <= TARGET_LVI_ITER_US, f"target ≤ {TARGET_LVI_ITER_US} µs"),
+    )
+
+    table.section(f"DMFFTCController.step called from Python, {calls} calls")
+    for label, config in (("exact", paper_b()), ("lvi×50", paper_b("lvi", 50))):
+        controller_latency_us(config, 500)  # warm
+        med, p99, commands = controller_latency_us(config, calls)
+        table.row(
+            f"{label}: median / p99",
+            f"{med:.1f} µs / {p99:.1f} µs",
+            table.verdict(p99 <= TARGET_STEP_P99_US, f"target p99 ≤ {TARGET_STEP_P99_US:g} µs"),
+        )
+        if label == "exact":
+            exact_commands = commands
+    controller_latency_us(paper_b(), 500, fused=True)  # warm
+    med, p99, commands = controller_latency_us(paper_b(), calls, fused=True)
+    agree = float(np.max(np.abs(commands - exact_commands)))
+    table.row(
+        "exact, prototype one-dispatch step (`benchmarks/fused_step.py`): median / p99",
+        f"{med:.1f} µs / {p99:.1f} µs (commands agree to {agree:.1e} rad/s)",
+        table.verdict(p99 <= TARGET_STEP_P99_US, "what a fused controller.py step would give"),
+    )
+
+    table.section(f"whole process, warm numba cache, median of {processes}")
+    run_b = process_seconds([*dmfftc_command(), "run", "paper-B"], processes)
+    table.row(
+        "`dmfftc run paper-B` (readable loop)",
+        f"{run_b:.2f} s",
+        table.verdict(run_b <= TARGET_PROCESS_S, f"target ≤ {TARGET_PROCESS_S} s"),
+    )
+    fast_b = process_seconds([sys.executable, "-c", FAST_RUN], processes)
+    table.row("the same run through `simulate_fast` (`python -c`, see docs)", f"{fast_b:.2f} s")
+    imp = process_seconds([sys.executable, "-c", "import dmfftc"], processes)
+    table.row("`python -c 'import dmfftc'`", f"{imp:.2f} s")
+
+    table.section("baselines")
+    exact = simulate_fast(paper_b())
+    qpsolvers_rows(table, exact, 1 if quick else 3)
+
+    table.section(f"fast engine over {episodes} paper-B episodes (exact)")
+    config = paper_b()
+    simulate_fast(config)
+    start = time.perf_counter()
+    loops = [
+        simulate_fast(dataclasses.replace(config, name=f"sweep-{i}")).loop_seconds
+        for i in range(episodes)
+    ]
+    wall = time.perf_counter() - start
+    table.row(
+        "episode-steps per second, whole `simulate_fast` call",
+        f"{episodes * steps / wall / 1e6:.2f} M/s ({1e3 * wall / episodes:.1f} ms/episode)",
+    )
+    table.row(
+        "episode-steps per second, loop only", f"{episodes * steps / sum(loops) / 1e6:.2f} M/s"
+    )
+    traj = config.trajectory.anchored(exact.r_e[0])
+    sample = median_seconds(lambda: traj.sample(exact.t), 3)
+    table.row("path sampling in Python (done once per path, then cached)", f"{1e3 * sample:.0f} ms")
+
+    if not quick:
+        table.section("cold start: first call with an empty numba cache (NUMBA_CACHE_DIR)")
+        table.row(
+            "`simulate_fast` (compiles the package kernels and the fused loop)",
+            f"{cold_compile_seconds('simulate_fast'):.1f} s",
+        )
+        table.row(
+            "`simulate` (compiles the package kernels)", f"{cold_compile_seconds('simulate'):.1f} s"
+        )
+    table.print()
+    print()
+    for line in machine_lines(load_only=True):
+        print(line)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,494 @@
+"""The fast engine: the control loop of :func:`dmfftc.simulation.simulate` in one numba call.
+
+:func:`simulate_fast` runs a scenario made of the built-in components (the model-free
+controller on the position task, the kinematic plant (Euler or Taylor–Zhang) with ideal sensors,
+DS-I/DS-II, the ``lvi`` and ``exact`` solvers, the known fault timeline: locks, speed limits,
+effectiveness; no observer-based detection) and returns the same
+:class:`~dmfftc.result.Result` as :func:`~dmfftc.simulation.simulate` (the tests check 1e-9;
+on x86-64 the arrays are equal bit for bit). The loop is one ``@njit(cache=True)`` function
+calling the package's kernels (:func:`~dmfftc.robot.dh_position`,
+:func:`~dmfftc.estimator.zeroing.zeroing_update`, :func:`~dmfftc.controller.assemble_qp`,
+:func:`~dmfftc.solver.lvi.lvi_kernel`, :func:`~dmfftc.solver.exact.exact_kernel`), so the
+mathematics is written once; it adds the glue of ``DMFFTCController.step`` (rejected
+measurements, the fall-back to the last finite estimate, locked joints commanded 0), of the
+solver wrappers (warm starts, the exact solver's reset after a failure) and of
+``KinematicPlant.step``.
+
+Left in Python: the motor babbling (the readable :func:`~dmfftc.estimator.motor_babbling`, a
+few dozen plant steps), the sampling of the desired path (cached for the built-in path types)
+and the controller's rank check when the set of locked joints changes: the kernel pauses
+there, Python runs the controller's own check (same SVD, same
+:class:`~dmfftc.errors.InfeasibleError`) and the kernel resumes.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from dmfftc.controller import DMFFTCController, assemble_qp
+from dmfftc.errors import ConfigError
+from dmfftc.estimator import motor_babbling
+from dmfftc.estimator.zeroing import ZeroingEstimator, zeroing_update
+from dmfftc.plant.base import Measurement
+from dmfftc.plant.kinematic import INTEGRATORS, KinematicPlant
+from dmfftc.result import Result
+from dmfftc.robot import dh_position
+from dmfftc.scenario.config import ScenarioConfig
+from dmfftc.simulation import build_controller
+from dmfftc.solver import SOLVERS
+from dmfftc.solver.base import (
+    PROBLEM_OK,
+    check_problem_kernel,
+    kkt_residual_kernel,
+    raise_for_problem_code,
+)
+from dmfftc.solver.exact import EXACT_CONVERGED, ExactSolver, exact_kernel
+from dmfftc.solver.lvi import LVISolver, lvi_kernel
+from dmfftc.trajectory import Circle, Lissajous, Paper67, Paper68, Polyline, Trajectory
+
+__all__ = ["simulate_fast", "supports", "unsupported_reason"]
+
+#: Solver names the engine mirrors, with the class each must be registered as.
+_SOLVERS = {"exact": ExactSolver, "lvi": LVISolver}
+#: Estimator names the engine mirrors (both are ``ZeroingEstimator``).
+_ESTIMATORS = ("ds1", "ds2")
+_LVI, _EXACT = 0, 1
+#: Kernel return codes.
+_DONE, _RANK_CHECK, _BAD_PROBLEM = 0, 1, 2
+#: Slots of the integer state vector (it carries the loop state across a pause).
+_PLANT_K, _EST_K, _RESTART, _REJECTED, _SOL_N, _SOL_P, _EST_FAILURES = range(7)
+#: Modules whose kernels are compiled into the fused loop. numba invalidates its cache of a
+#: function when the function's own file changes, not when a callee's does, so a change in one
+#: of these flushes the engine's cached kernels (see :func:`_refresh_cache`).
+_KERNEL_MODULES = (
+    "dmfftc.robot",
+    "dmfftc.controller",
+    "dmfftc.estimator.zeroing",
+    "dmfftc.solver.base",
+    "dmfftc.solver.lvi",
+    "dmfftc.solver.exact",
+)
+#: Path types whose samples are cached (frozen dataclasses compared by value).
+_CACHED_PATHS = (Paper67, Paper68, Circle, Lissajous, Polyline)
+
+
+@njit(cache=True)
+def _fault_rows(locked, m):  # type: ignore[no-untyped-def]
+    """``C`` (zeros but the unit rows of Eq. (7) below row ``m``), ``d`` (zeros) and ``H``."""
+    n = locked.shape[0]
+    p = m + int(locked.sum())
+    C = np.zeros((p, n))
+    r = m
+    for j in range(n):
+        if locked[j]:
+            C[r, j] = 1.0
+            r += 1
+    return C, np.zeros(p), np.empty((p, p))
+
+
+@njit(cache=True)
+def _finite(a):  # type: ignore[no-untyped-def]
+    """Whether every entry of the 1-D or 2-D array ``a`` is finite (no temporary array)."""
+    if a.ndim == 1:
+        for i in range(a.shape[0]):  # noqa: SIM110 (no generator expressions in numba)
+            if not math.isfinite(a[i]):
+                return False
+        return True
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            if not math.isfinite(a[i, j]):
+                return False
+    return True
+
+
+@njit(cache=True)
+def _copy(src, dst):  # type: ignore[no-untyped-def]
+    """``dst[:] = src`` for 1-D or 2-D arrays, as plain loops (no view objects)."""
+    if src.ndim == 1:
+        for i in range(src.shape[0]):
+            dst[i] = src[i]
+    else:
+        for i in range(src.shape[0]):
+            for j in range(src.shape[1]):
+                dst[i, j] = src[i, j]
+
+
+@njit(cache=True)
+def _same(a, b):  # type: ignore[no-untyped-def]
+    """Whether the 1-D masks ``a`` and ``b`` are equal."""
+    for i in range(a.shape[0]):  # noqa: SIM110 (no generator expressions in numba)
+        if a[i] != b[i]:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _plant_step(cmd, plant, dh, k, dt, taylor_zhang, v):  # type: ignore[no-untyped-def]
+    """``KinematicPlant.step`` in place: ``cmd`` [rad/s] for ``dt`` [s], then measure.
+
+    ``plant`` and ``dh`` are those of :func:`_episode_kernel`, ``k`` the steps done since the
+    reset (the first two are Euler steps under Taylor–Zhang), ``v`` scratch (n,).
+    """
+    theta, hist, pos, locked, limit, gain = plant
+    for j in range(theta.shape[0]):
+        v[j] = 0.0 if locked[j] else min(max(cmd[j] * gain[j], -limit[j]), limit[j])
+    for j in range(theta.shape[0]):
+        th = theta[j]
+        if locked[j]:
+            new = th
+        elif not taylor_zhang or k < 2:
+            new = th + dt * v[j]  # Eq. (41) / (47)
+        else:
+            new = 1.5 * th - hist[0, j] + 0.5 * hist[1, j] + dt * v[j]  # Eq. (48)
+        hist[1, j] = hist[0, j]
+        hist[0, j] = th
+        theta[j] = new
+    dh_position(theta, dh[0], dh[1], dh[2], dh[3], dh[4], pos)
+
+
+@njit(cache=True)
+def _reset_estimator(est, theta, pos, J):  # type: ignore[no-untyped-def]
+    """``ZeroingEstimator.reset(J, θ, r_e)`` in place (``J`` may be ``Jh[0]`` itself)."""
+    est_theta, est_r, Vh, Wh, Jh = est
+    est_theta[:] = theta
+    est_r[:] = pos
+    Vh[:] = 0.0
+    Wh[:] = 0.0
+    for i in (2, 1, 0):  # Jh[0] last: J may be a view of it
+        _copy(J, Jh[i])
+
+
+@njit(cache=True)
+def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, k0, resume):  # type: ignore[no-untyped-def]
+    """Steps ``k0..N`` of :func:`~dmfftc.simulation.simulate`, all state updated in place.
+
+    Args:
+        dh: The plant robot's DH table ``(a, alpha, d, offset, sign)`` [m, rad], (n,) each.
+        path: ``(r_d, ṙ_d, locked, speed_limit, effectiveness, changes)``: the desired path
+            [m], [m/s] (N+1, m), the known joint condition (N+1, n) and where it changes.
+        limits: The controller's ``(θ⁻, θ⁺, θ̇⁺)`` [rad, rad, rad/s], (n,) each.
+        fpar: ``[φ [s], μ1 [1/s], β [1/s], μ2 [1/s], min_speed [rad/s], solver tol]``.
+        ipar: ``[order, feedforward, taylor_zhang, solver (0 lvi, 1 exact), iterations]``.
+        plant: ``(θ [rad], (θ_{k−1}; θ_{k−2}), r_e [m], locked, speed_limit, effectiveness)``.
+        est: ``(θ, r, V, W, Jh)``, the state of ``zeroing_update``.
+        ctrl: ``(locked, ybuf, istate, fstate, J_good)``: the controller's locked set, the
+            solver's warm start (lvi ``[x; u]``, exact ``u``; length 2n + m), the integer
+            state (slots ``_PLANT_K`` ...; ``_SOL_N``, ``_SOL_P``: ``n``, ``p`` of the last
+            solve, ``n = −1`` for none or after a failed exact solve), ``[residual of the last
+            solve]`` and the last finite estimate.
+        out: The Result arrays ``(theta, r_e, command, J_est, residual)``, filled in place.
+        k0: First step.
+        resume: Step ``k0`` passed its rank check (measurement and estimate already done):
+            install the new locked set and go on.
+
+    Returns:
+        ``(code, k, problem)``: ``_DONE``; ``_RANK_CHECK`` at step ``k`` (``Jh[0]`` is its
+        estimate: check it, then call again from ``k`` with ``resume``); or ``_BAD_PROBLEM``
+        and the code of :func:`~dmfftc.solver.base.check_problem_kernel`.
+    """
+    P, Vd, locked_tl, limit_tl, gain_tl, changes = path
+    dt, mu1, beta, mu2, min_speed, tol = fpar[0], fpar[1], fpar[2], fpar[3], fpar[4], fpar[5]
+    order, feedforward, taylor_zhang = ipar[0], ipar[1] != 0, ipar[2] != 0
+    theta, _, pos, plant_locked, plant_limit, plant_gain = plant
+    Jh = est[4]
+    locked, ybuf, istate, fstate, J_good = ctrl
+    theta_out, r_e_out, command, J_est, residual = out
+    n, m, N = theta.shape[0], pos.shape[0], P.shape[0] - 1
+    plant_k, est_k, restart = istate[_PLANT_K], istate[_EST_K], istate[_RESTART] != 0
+    rejected, failures = istate[_REJECTED], istate[_EST_FAILURES]
+    sol = istate[_SOL_N : _SOL_P + 1]
+    last_res = fstate[0]
+    C, d, H = _fault_rows(locked, m)
+    lo, hi, x, v = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    dummy = np.zeros(1, dtype=np.int64)
+    work = np.empty(7 * n + 4 * (m + n))  # enough for either solver
+    code, problem, k = _DONE, PROBLEM_OK, k0
+    while True:
+        ok = True
+        if not (resume and k == k0):
+            _copy(theta, theta_out[k])
+            _copy(pos, r_e_out[k])
+            if k == N:
+                break
+            if changes[k]:  # KinematicPlant.set_faults
+                plant_locked[:] = locked_tl[k]
+                plant_limit[:] = limit_tl[k]
+                plant_gain[:] = gain_tl[k]
+            ok = _finite(theta) and _finite(pos)
+            if not ok:  # DMFFTCController.step: command 0, restart the differences later
+                rejected += 1
+                restart = True
+            elif restart:  # ZeroingEstimator.restart_differences
+                _reset_estimator(est, theta, pos, Jh[0])
+                est_k, restart = 0, False
+            else:
+                est_k = zeroing_update(theta, pos, *est, est_k, order, dt, mu2, min_speed,
+                                       feedforward)  # fmt: skip
+            if ok and _finite(Jh[0]):
+                _copy(Jh[0], J_good)
+            elif ok:  # DMFFTCController.step: back to the last finite estimate
+                failures += 1
+                _reset_estimator(est, theta, pos, J_good)
+                est_k = 0
+            if ok and not _same(locked_tl[k], locked):
+                code = _RANK_CHECK
+                break
+        else:  # the rank check passed: DMFFTCController._set_locked
+            locked[:] = locked_tl[k]
+            C, d, H = _fault_rows(locked, m)
+        if ok:
+            assemble_qp(Jh[0], dummy, locked, P[k], Vd[k], pos, theta, mu1, beta, *limits,
+                        limit_tl[k], C, d, lo, hi)  # fmt: skip
+            problem = check_problem_kernel(C, d, lo, hi)
+            if problem != PROBLEM_OK:
+                code = _BAD_PROBLEM
+                break
+            p = C.shape[0]
+            if ipar[3] == _LVI:  # LVISolver.solve: keep x, restart u when p changes
+                if sol[0] != n:
+                    ybuf[: n + p] = 0.0
+                elif sol[1] != p:
+                    ybuf[n : n + p] = 0.0
+                sol[0], sol[1] = n, p
+                y = ybuf[: n + p]
+                _, last_res, finite = lvi_kernel(C, d, lo, hi, y, ipar[4], tol, work)
+                if not finite:
+                    y[:] = 0.0
+                    for j in range(n):
+                        y[j] = min(max(0.0, lo[j]), hi[j])
+                    last_res = kkt_residual_kernel(C, d, lo, hi, y[:n], y[n:])
+                x[:] = y[:n]
+            else:  # ExactSolver.solve: warm start unless n, p changed or the last call failed
+                if sol[0] != n or sol[1] != p:
+                    ybuf[:p] = 0.0
+                    sol[0], sol[1] = n, p
+                _, last_res, status = exact_kernel(C, d, lo, hi, ybuf[:p], x, ipar[4], tol, work, H)
+                if status != EXACT_CONVERGED:
+                    sol[0] = -1
+            for j in range(n):
+                if locked[j]:
+                    x[j] = 0.0
+        if not (ok and _finite(x)):
+            x[:] = 0.0
+        _copy(x, command[k])
+        residual[k] = last_res
+        _copy(Jh[0], J_est[k + 1])
+        _plant_step(x, plant, dh, plant_k, dt, taylor_zhang, v)
+        plant_k += 1
+        k += 1
+    istate[_PLANT_K], istate[_EST_K], istate[_RESTART] = plant_k, est_k, 1 if restart else 0
+    istate[_REJECTED], istate[_EST_FAILURES] = rejected, failures
+    fstate[0] = last_res
+    return code, k, problem
+
+
+@functools.cache
+def _refresh_cache() -> None:
+    """Flush numba's cache of the fused kernels if a module compiled into them has changed.
+
+    The sources of :data:`_KERNEL_MODULES` are hashed into a stamp kept beside each cached
+    kernel (``<kernel>.py3X.deps``); a different stamp empties that kernel's cache index, so
+    the kernel is compiled again (about 10 s) instead of running stale code. Done once per
+    process, before the first call.
+    """
+    digest = hashlib.sha256()
+    for name in _KERNEL_MODULES:
+        digest.update(Path(sys.modules[name].__file__ or "").read_bytes())
+    stamp = digest.hexdigest()
+    tag = f"py{sys.version_info.major}{sys.version_info.minor}"
+    for name, kernel in (("_plant_step", _plant_step), ("_episode_kernel", _episode_kernel)):
+        cache: Any = getattr(kernel, "_cache", None)  # numba's FunctionCache of the dispatcher
+        if cache is None or cache.cache_path is None:
+            continue
+        sidecar = Path(cache.cache_path) / f"engine.{name}.{tag}.deps"
+        try:
+            if not sidecar.is_file() or sidecar.read_text() != stamp:
+                cache.flush()
+                sidecar.write_text(stamp)
+        except OSError:  # a read-only cache: numba then recompiles in every process anyway
+            pass
+
+
+class _RecordingPlant(KinematicPlant):
+    """The kinematic plant, remembering the angles it went through (to hand its state over)."""
+
+    def reset(self, theta0: np.ndarray) -> Measurement:
+        meas = super().reset(theta0)
+        self.thetas = [meas.theta]
+        return meas
+
+    def step(self, command: np.ndarray, dt: float) -> Measurement:
+        meas = super().step(command, dt)
+        self.thetas.append(meas.theta)
+        return meas
+
+    def history(self) -> tuple[np.ndarray, int]:
+        """``(θ_{k−1}; θ_{k−2})`` [rad] as a (2, n) array and the steps ``k`` since the reset."""
+        th, k = self.thetas, len(self.thetas) - 1
+        return np.array([th[max(k - 1, 0)], th[max(k - 2, 0)]]), k
+
+
+def unsupported_reason(config: ScenarioConfig) -> str | None:
+    """Why :func:`simulate_fast` cannot run ``config``, or ``None`` if it can.
+
+    Args:
+        config: A scenario.
+
+    Returns:
+        A one-line message naming the unsupported component, or ``None``.
+    """
+    solver, kind = config.controller.solver, config.estimator.kind
+    hint = "; run this scenario with dmfftc.simulate"
+    ctrl_kind = config.controller.kind
+    if ctrl_kind != "model-free":
+        return f"the fast engine runs the model-free controller only, not {ctrl_kind!r}{hint}"
+    if config.plant.kind != "kinematic":
+        return f"the fast engine runs the kinematic plant only, not {config.plant.kind!r}{hint}"
+    if not config.sensors.ideal:
+        return f"the fast engine runs ideal sensors only (no noise, no camera model){hint}"
+    if config.task != "position":
+        return f"the fast engine runs the position task only, not {config.task!r}{hint}"
+    if config.detect:
+        return f"the fast engine runs the known fault timeline only, not detect = true{hint}"
+    if SOLVERS.get(solver) is not _SOLVERS.get(solver, False):
+        return f"the fast engine supports the solvers {', '.join(_SOLVERS)}, not {solver!r}{hint}"
+    if kind not in _ESTIMATORS:
+        names = ", ".join(_ESTIMATORS)
+        return f"the fast engine supports the estimators {names}, not {kind!r}{hint}"
+    if config.integrator not in INTEGRATORS:
+        names = ", ".join(INTEGRATORS)
+        return f"the fast engine supports the integrators {names}, not {config.integrator!r}"
+    return None
+
+
+def supports(config: ScenarioConfig) -> bool:
+    """Whether :func:`simulate_fast` can run ``config`` (see :func:`unsupported_reason`)."""
+    return unsupported_reason(config) is None
+
+
+@functools.lru_cache(maxsize=4)
+def _cached_path(traj: Trajectory, dt: float, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """``traj.sample`` at ``arange(steps + 1) φ`` (read-only arrays, kept for reuse)."""
+    P, V = traj.sample(np.arange(steps + 1) * dt)
+    P.flags.writeable = V.flags.writeable = False
+    return P, V
+
+
+def _desired(traj: Trajectory, times: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """``r_d`` [m] and ``ṙ_d`` [m/s] at ``times = arange(N+1) φ`` as fresh (N+1, 3) arrays."""
+    if type(traj) in _CACHED_PATHS:
+        try:
+            P, V = _cached_path(traj, dt, len(times) - 1)
+        except TypeError:  # an unhashable field value
+            return traj.sample(times)
+        return P.copy(), V.copy()
+    return traj.sample(times)
+
+
+def _solver_settings(controller: DMFFTCController) -> tuple[int, int, float]:
+    """``(kind, iterations, tol)`` of the controller's solver, or ConfigError if not mirrored."""
+    solver = controller.solver
+    if type(controller) is not DMFFTCController or controller.position_model is not None:
+        raise ConfigError("the fast engine mirrors DMFFTCController only; use dmfftc.simulate")
+    if type(controller.estimator) is not ZeroingEstimator:
+        raise ConfigError("the fast engine mirrors ZeroingEstimator only; use dmfftc.simulate")
+    if type(solver) is LVISolver and solver.warm_start:
+        return _LVI, solver.iterations_per_call, solver.tol
+    if type(solver) is ExactSolver and not solver.strict:
+        return _EXACT, solver.max_iterations, solver.tol
+    raise ConfigError("the fast engine mirrors the warm-started LVISolver and the non-strict "
+                      "ExactSolver only; use dmfftc.simulate")  # fmt: skip
+
+
+def simulate_fast(config: ScenarioConfig) -> Result:
+    """Run ``config`` as :func:`dmfftc.simulation.simulate` does, the loop compiled.
+
+    Args:
+        config: A scenario made of supported components (see :func:`unsupported_reason`).
+
+    Returns:
+        The :class:`~dmfftc.result.Result` of the run. ``loop_seconds`` [s] is the wall time
+        of the compiled loop, with the Python rank checks at changes of the locked set and
+        without numba's compilation (or loading from its cache) of the kernel.
+
+    Raises:
+        ConfigError: A component is not supported by the engine, or a setting is invalid
+            (the readable path's checks).
+        InfeasibleError: The faults leave a task the free joints cannot serve (the
+            controller's check and message).
+        ValueError: A QP became malformed (non-finite estimate), as the solvers raise it.
+    """
+    reason = unsupported_reason(config)
+    if reason is not None:
+        raise ConfigError(reason)
+    robot = config.robot
+    plant = _RecordingPlant(robot, config.integrator)
+    n, m = plant.n_joints, plant.task_dim
+    dt, N = config.dt, config.steps
+    times = np.arange(N + 1) * dt
+    locked_tl, limit_tl, gain_tl = config.schedule().timeline(times)
+    condition = np.hstack([locked_tl, limit_tl, gain_tl])  # as simulate(): where it changes
+    changes = np.concatenate([[True], np.any(condition[1:] != condition[:-1], axis=1)])
+    meas = plant.reset(np.array(config.theta0))
+    est = config.estimator
+    vmax = np.array(robot.velocity_limit)
+    J0, meas = motor_babbling(plant, meas, dt, est.babble_step, vmax, est.babble_scheme)
+    traj = config.trajectory
+    P, V = _desired(traj.anchored(meas.position) if config.anchor_at_start else traj, times, dt)
+    controller = build_controller(config, n, m)
+    controller.reset(meas, J0)
+    kind, iterations, tol = _solver_settings(controller)
+    estimator = controller.estimator
+    assert isinstance(estimator, ZeroingEstimator)  # checked by _solver_settings
+
+    hist, plant_k = plant.history()
+    theta_p, pos = meas.theta.copy(), meas.position.copy()
+    Jh = np.empty((3, m, n))
+    Jh[:] = J0
+    istate = np.array([plant_k, 0, 0, 0, -1, 0, 0], dtype=np.int64)
+    theta, r_e, J_est = np.empty((N + 1, n)), np.empty((N + 1, m)), np.empty((N + 1, m, n))
+    command, residual = np.zeros((N + 1, n)), np.zeros(N + 1)
+    J_est[0] = J0
+    tz = config.integrator == "taylor-zhang"
+    args = (
+        robot.dh_arrays,
+        (P, V, locked_tl, limit_tl, gain_tl, changes),
+        (controller.theta_lo, controller.theta_hi, controller.vmax),
+        np.array([dt, controller.mu1, controller.beta, estimator.mu2, estimator.min_speed, tol]),
+        np.array([estimator.order, estimator.feedforward, tz, kind, iterations], dtype=np.int64),
+        (theta_p, hist, pos, np.zeros(n, bool), np.full(n, np.inf), np.ones(n)),
+        (theta_p.copy(), pos.copy(), np.zeros((3, n)), np.zeros((3, m)), Jh),
+        (np.zeros(n, bool), np.zeros(2 * n + m), istate, np.array([np.nan]), J0.copy()),
+        (theta, r_e, command, J_est, residual),
+    )
+    _refresh_cache()
+    # A no-op call (step N only records the current measurement, rewritten at the end) so that
+    # compiling the kernel or loading it from numba's cache is not counted in loop_seconds.
+    _episode_kernel(*args, N, False)
+    k, resume = 0, False
+    start = time.perf_counter()
+    while True:
+        code, k, problem = _episode_kernel(*args, k, resume)
+        if code == _DONE:
+            break
+        if code == _BAD_PROBLEM:
+            raise_for_problem_code(int(problem))
+        # DMFFTCController._check_rank, on the estimate of step k (this controller is idle).
+        estimator.reset(Jh[0], theta_p, pos)
+        controller._check_rank(locked_tl[k].copy())
+        resume = True
+    loop_seconds = time.perf_counter() - start
+    return Result(config=config, t=times, theta=theta, command=command, r_d=P, rd_dot=V, r_e=r_e,
+                  J_est=J_est, J0=J0, residual=residual, locked=locked_tl, speed_limit=limit_tl,
+                  loop_seconds=loop_seconds, rejected_measurements=int(istate[_REJECTED]),
+                  estimator_failures=int(istate[_EST_FAILURES]), theta_measured=theta,
+                  r_measured=r_e)  # fmt: skip

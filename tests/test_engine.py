@@ -1,0 +1,211 @@
+"""The fast engine (:mod:`dmfftc.engine`) against the readable loop (:func:`dmfftc.simulate`).
+
+Timing is never asserted here: ``benchmarks/run.py`` measures it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from dmfftc import ConfigError, InfeasibleError, simulate
+from dmfftc.engine import simulate_fast, supports, unsupported_reason
+from dmfftc.estimator import available_estimators
+from dmfftc.faults import Fault
+from dmfftc.result import Result
+from dmfftc.scenario import SCENARIOS, ScenarioConfig, get_scenario
+
+TOL = 1e-9
+SOLVERS = [("lvi", 50), ("exact", None)]
+ESTIMATORS = ["ds1", "ds2"]
+
+
+def early_faults(name: str, scale: float, duration: float) -> ScenarioConfig:
+    """Scenario ``name`` with its fault times multiplied by ``scale``, run for ``duration`` [s]."""
+    config = get_scenario(name)
+    faults = tuple(
+        dataclasses.replace(f, start=f.start * scale, end=f.end * scale) for f in config.faults
+    )
+    return dataclasses.replace(config, faults=faults, duration=duration)
+
+
+CASES = {
+    "paper-A": lambda: get_scenario("paper-A").with_overrides(duration=3.0),
+    "paper-B": lambda: get_scenario("paper-B").with_overrides(duration=3.0),
+    # Changes at 1 s (θ3 locked) and 2 s (θ3 free, θ4 and θ5 locked) instead of 10 s and 20 s.
+    "paper-E": lambda: early_faults("paper-E", 0.1, 3.0),
+    # θ3 speed-limited until 1.5 s, then locked (instead of 15 s).
+    "paper-F": lambda: early_faults("paper-F", 0.1, 3.0),
+}
+
+
+def assert_same(fast: Result, ref: Result) -> None:
+    """The two results agree to ``TOL`` (arrays) or exactly (inputs, counts)."""
+    assert isinstance(fast, Result)
+    for name in ("theta", "command", "r_e", "J_est", "r_d", "rd_dot", "J0"):
+        a, b = getattr(fast, name), getattr(ref, name)
+        assert a.shape == b.shape, name
+        diff = float(np.max(np.abs(a - b)))
+        assert diff <= TOL, f"{name}: max |fast - readable| = {diff:.3g}"
+    np.testing.assert_allclose(fast.residual, ref.residual, rtol=0, atol=TOL, equal_nan=True)
+    np.testing.assert_array_equal(fast.t, ref.t)
+    np.testing.assert_array_equal(fast.locked, ref.locked)
+    np.testing.assert_array_equal(fast.speed_limit, ref.speed_limit)
+    assert fast.rejected_measurements == ref.rejected_measurements
+    assert fast.estimator_failures == ref.estimator_failures
+    np.testing.assert_array_equal(fast.theta_measured, fast.theta)  # ideal sensors
+    np.testing.assert_array_equal(fast.r_measured, fast.r_e)
+    assert fast.config is ref.config
+    assert fast.loop_seconds > 0.0
+
+
+@pytest.mark.parametrize("estimator", ESTIMATORS)
+@pytest.mark.parametrize(("solver", "iterations"), SOLVERS)
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_matches_readable_path(case: str, solver: str, iterations: int | None, estimator: str):
+    config = CASES[case]().with_overrides(solver=solver, iterations=iterations, estimator=estimator)
+    assert supports(config)
+    assert_same(simulate_fast(config), simulate(config))
+
+
+def test_matches_on_the_real_paper_e_transition():
+    """paper-E as it is, past its first fault change at 10 s."""
+    config = get_scenario("paper-E").with_overrides(duration=10.5, estimator="ds2")
+    assert_same(simulate_fast(config), simulate(config))
+
+
+def test_lvi_keeps_its_multipliers_when_p_is_unchanged():
+    """paper-G swaps θ3 for θ4 at once (same number of rows): lvi keeps all of y."""
+    config = early_faults("paper-G", 0.1, 2.0).with_overrides(solver="lvi", iterations=20)
+    assert_same(simulate_fast(config), simulate(config))
+
+
+@pytest.mark.parametrize(("solver", "iterations"), SOLVERS)
+def test_taylor_zhang_central_babbling_effectiveness_and_tol(solver: str, iterations: int | None):
+    base = get_scenario("paper-A")
+    faults = (
+        Fault("degrade", (2,), 0.0, 1.0, effectiveness=0.5),
+        Fault("degrade", (1, 4), 0.5, 1.5, speed_limit=0.05, effectiveness=0.8),
+        Fault("lock", (5,), 1.2),
+    )
+    config = dataclasses.replace(
+        base,
+        integrator="taylor-zhang",
+        faults=faults,
+        duration=2.0,
+        estimator=dataclasses.replace(base.estimator, kind="ds1", babble_scheme="central"),
+        controller=dataclasses.replace(base.controller, solver=solver, tol=1e-7),
+    ).with_overrides(iterations=iterations)
+    assert_same(simulate_fast(config), simulate(config))
+
+
+@pytest.mark.parametrize(("solver", "iterations"), SOLVERS)
+def test_infeasible_qps_and_the_exact_solver_reset(solver: str, iterations: int | None):
+    """Speed limits no velocity can meet: the solvers fail (exact restarts from u = 0)."""
+    faults = (
+        Fault("lock", (3,)),
+        Fault("degrade", (1, 2, 4, 5), 0.2, 0.6, speed_limit=1e-3),
+    )
+    config = dataclasses.replace(
+        get_scenario("paper-A").with_overrides(duration=1.0, solver=solver, iterations=iterations),
+        faults=faults,
+    )
+    fast, ref = simulate_fast(config), simulate(config)
+    assert np.nanmax(ref.residual) > 1e-3  # the failure path was taken
+    assert_same(fast, ref)
+
+
+def test_fall_back_to_the_last_finite_estimate():
+    """Taylor–Zhang plant, DS-II without a dead band: the estimate overflows and is reset."""
+    base = get_scenario("paper-A")
+    config = dataclasses.replace(
+        base,
+        integrator="taylor-zhang",
+        duration=2.0,
+        estimator=dataclasses.replace(base.estimator, kind="ds2", min_speed=0.0),
+    ).with_overrides(solver="lvi", iterations=50)
+    fast, ref = simulate_fast(config), simulate(config)
+    assert ref.estimator_failures > 0  # the fall-back was taken
+    assert fast.estimator_failures == ref.estimator_failures
+    for name in ("theta", "command", "r_e"):
+        np.testing.assert_allclose(getattr(fast, name), getattr(ref, name), rtol=0, atol=TOL)
+    np.testing.assert_allclose(fast.J_est, ref.J_est, rtol=1e-12, atol=TOL)  # up to 1e293
+
+
+@pytest.mark.parametrize("start", [0.0, 0.3])
+@pytest.mark.parametrize(("solver", "iterations"), SOLVERS)
+def test_rank_deficient_lock_raises_the_controllers_error(
+    start: float, solver: str, iterations: int | None
+):
+    """θ1-θ3 locked: joint 6 does not move the end-effector, so rank(Ĵ_free) < 3."""
+    base = get_scenario("paper-A").with_overrides(
+        duration=0.5, solver=solver, iterations=iterations
+    )
+    config = dataclasses.replace(base, faults=(Fault("lock", (1, 2, 3), start),))
+    with pytest.raises(InfeasibleError) as ref:
+        simulate(config)
+    with pytest.raises(InfeasibleError) as fast:
+        simulate_fast(config)
+    assert str(fast.value) == str(ref.value)
+    assert "joints 1, 2, 3 are locked" in str(fast.value)
+
+
+def test_unsupported_solver_is_a_clear_config_error():
+    config = get_scenario("paper-B").with_overrides(solver="qpsolvers:daqp")
+    assert not supports(config)
+    reason = unsupported_reason(config)
+    assert reason is not None and "qpsolvers:daqp" in reason and "dmfftc.simulate" in reason
+    with pytest.raises(ConfigError, match="fast engine supports the solvers"):
+        simulate_fast(config)
+
+
+def test_unsupported_estimators_are_refused():
+    others = [k for k in available_estimators() if k not in ESTIMATORS] + ["no-such-estimator"]
+    for kind in others:
+        config = get_scenario("paper-B").with_overrides(estimator=kind)
+        assert not supports(config), kind
+        with pytest.raises(ConfigError, match=f"not '{kind}'"):
+            simulate_fast(config)
+
+
+@pytest.mark.parametrize("name", ["paper-A", "paper-B", "paper-C", "paper-E", "paper-F", "paper-G"])
+def test_the_papers_model_free_scenarios_are_supported(name: str):
+    assert supports(get_scenario(name))
+    assert unsupported_reason(get_scenario(name)) is None
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIOS))
+def test_every_built_in_scenario_is_run_or_refused_with_a_reason(name: str):
+    config = get_scenario(name).with_overrides(duration=0.05)
+    reason = unsupported_reason(config)
+    if reason is None:
+        assert_same(simulate_fast(config), simulate(config))
+    else:
+        assert "fast engine" in reason
+        with pytest.raises(ConfigError, match="fast engine"):
+            simulate_fast(config)
+
+
+def test_unsupported_controller_plant_and_sensors():
+    base = get_scenario("paper-B")
+    for config in (
+        base.with_overrides(controller="model-based"),
+        base.with_overrides(joint_noise=1e-4),
+        dataclasses.replace(base, plant=dataclasses.replace(base.plant, kind="mujoco")),
+        dataclasses.replace(base, detect=True),
+    ):
+        assert not supports(config)
+        with pytest.raises(ConfigError, match="fast engine runs"):
+            simulate_fast(config)
+
+
+def test_results_do_not_share_the_cached_path():
+    config = CASES["paper-B"]().with_overrides(duration=0.2)
+    first = simulate_fast(config)
+    first.r_d[:] = 0.0
+    first.rd_dot[:] = 0.0
+    second = simulate_fast(config)
+    assert_same(second, simulate(config))
+    assert second.r_d.flags.writeable
