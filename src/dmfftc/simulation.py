@@ -149,19 +149,18 @@ def simulate(config: ScenarioConfig, plant: Plant | None = None) -> Result:
         believed = np.zeros((N + 1, n), dtype=bool)
         vmax = np.array(robot.velocity_limit)
 
+    r_d, rd_dot = traj.sample(times)  # the whole path once (vectorised for the paper's)
     theta = np.empty((N + 1, n))
     r_e = np.empty((N + 1, m))
     theta_meas = np.empty((N + 1, n)) if sensed is not None else theta
     r_meas = np.empty((N + 1, m)) if sensed is not None else r_e
-    r_d = np.empty((N + 1, m))
-    rd_dot = np.empty((N + 1, m))
     command = np.zeros((N + 1, n))
     J_est = np.empty((N + 1, m, n))
     residual = np.zeros(N + 1)
     J_est[0] = J0
     start = time.perf_counter()
     for k in range(N + 1):
-        pd, vd = traj.evaluate(times[k])
+        pd, vd = r_d[k], rd_dot[k]
         if sensed is not None:  # log the truth and what the controller saw
             truth = sensed.true_measurement
             assert truth is not None
@@ -169,8 +168,6 @@ def simulate(config: ScenarioConfig, plant: Plant | None = None) -> Result:
             r_e[k] = truth.position
         theta_meas[k] = meas.theta
         r_meas[k] = meas.position
-        r_d[k] = pd
-        rd_dot[k] = vd
         if k == N:
             break
         if changes[k]:

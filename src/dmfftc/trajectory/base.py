@@ -49,11 +49,14 @@ def _flag(name: str, value: Any) -> bool:
     return bool(value)
 
 
-def _warp(t: float, period: float) -> tuple[float, float, float]:
-    """The paper's time warp s(t) = sin(0.5*pi*t/period)^2 and its two derivatives."""
+def _warp(t: Any, period: float, xp: Any = math) -> tuple[Any, Any, Any]:
+    """The paper's time warp s(t) = sin(0.5*pi*t/period)^2 and its two derivatives.
+
+    ``xp`` is :mod:`math` for a scalar ``t`` or :mod:`numpy` for an array.
+    """
     w = math.pi / period
-    sh = math.sin(0.5 * w * t)
-    return sh * sh, 0.5 * w * math.sin(w * t), 0.5 * w * w * math.cos(w * t)
+    sh = xp.sin(0.5 * w * t)
+    return sh * sh, 0.5 * w * xp.sin(w * t), 0.5 * w * w * xp.cos(w * t)
 
 
 @dataclass(frozen=True)

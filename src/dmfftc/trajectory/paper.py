@@ -5,7 +5,9 @@ from __future__ import annotations
 import abc
 import math
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
+
+import numpy as np
 
 from dmfftc.errors import ConfigError
 from dmfftc.trajectory.base import _TAU, Vec3, _Analytic, _scalar, _warp
@@ -33,15 +35,28 @@ class _PaperLoop(_Analytic):
         return self.origin
 
     @abc.abstractmethod
-    def _shape(self, u: float) -> tuple[float, ...]:
-        """f(u), f'(u), f''(u) for r = 1: (fx, fy, fz, gx, gy, gz, hx, hy, hz)."""
+    def _shape(self, u: Any, xp: Any = math) -> tuple[Any, ...]:
+        """f(u), f'(u), f''(u) for r = 1: (fx, fy, fz, gx, gy, gz, hx, hy, hz).
 
-    def _kin(self, t: float) -> tuple[float, ...]:
+        ``xp`` is :mod:`math` for a scalar ``u`` or :mod:`numpy` for an array.
+        """
+
+    def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Vectorised :meth:`Trajectory.sample` (the same formulas on arrays)."""
+        t = np.atleast_1d(np.asarray(times, dtype=float))
+        if t.ndim != 1:
+            raise ValueError(f"times must be 1-D, got shape {t.shape}")
+        k = self._kin(t, np)
+        P = np.stack(k[0:3], axis=1)
+        V = np.stack(k[3:6], axis=1)
+        return P, V
+
+    def _kin(self, t: Any, xp: Any = math) -> tuple[Any, ...]:
         r, (x0, y0, z0) = self.r, self._offset()
-        s, ds, dds = _warp(t, self.T_d)
+        s, ds, dds = _warp(t, self.T_d, xp)
         du, ddu = _TAU * ds, _TAU * dds
         du2 = du * du
-        fx, fy, fz, gx, gy, gz, hx, hy, hz = self._shape(_TAU * s)
+        fx, fy, fz, gx, gy, gz, hx, hy, hz = self._shape(_TAU * s, xp)
         return (
             r * fx + x0, r * fy + y0, r * fz + z0,
             r * gx * du, r * gy * du, r * gz * du,
@@ -66,9 +81,9 @@ class Paper67(_PaperLoop):
     r: float = 0.03
     T_d: float = 20.0
 
-    def _shape(self, u: float) -> tuple[float, ...]:
-        c1, s1, c2, s2 = math.cos(u), math.sin(u), math.cos(2 * u), math.sin(2 * u)
-        c3, s3 = math.cos(3 * u), math.sin(3 * u)
+    def _shape(self, u: Any, xp: Any = math) -> tuple[Any, ...]:
+        c1, s1, c2, s2 = xp.cos(u), xp.sin(u), xp.cos(2 * u), xp.sin(2 * u)
+        c3, s3 = xp.cos(3 * u), xp.sin(3 * u)
         return (
             3 * c1 + c3 - 4, 3 * s1 + s3, -2 * s1 - s2,
             -3 * s1 - 3 * s3, 3 * c1 + 3 * c3, -2 * c1 - 2 * c2,
@@ -110,8 +125,8 @@ class Paper68(_PaperLoop):
             return (x0 + 4 * self.r, y0 + 3 * self.r, z0)
         return (x0, y0, z0)
 
-    def _shape(self, u: float) -> tuple[float, ...]:
-        c2, s2, c3, s3 = math.cos(2 * u), math.sin(2 * u), math.cos(3 * u), math.sin(3 * u)
+    def _shape(self, u: Any, xp: Any = math) -> tuple[Any, ...]:
+        c2, s2, c3, s3 = xp.cos(2 * u), xp.sin(2 * u), xp.cos(3 * u), xp.sin(3 * u)
         return (
             2 * s3 - s2 - 4, -2 * c3 - c2, (2 * c3 + c2) / 3 - 1,
             6 * c3 - 2 * c2, 6 * s3 + 2 * s2, -2 * s3 - 2 * s2 / 3,
