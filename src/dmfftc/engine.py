@@ -172,7 +172,7 @@ def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, k0, res
     """Steps ``k0..N`` of :func:`~dmfftc.simulation.simulate`, all state updated in place.
 
     Args:
-        dh: The plant robot's DH table ``(a, alpha, d, offset, sign)`` [m, rad], (n,) each.
+        dh: The plant robot's ``DHRobot.dh_arrays``: ``(a, [cos α; sin α], d, offset, sign)``.
         path: ``(r_d, ṙ_d, locked, speed_limit, effectiveness, changes)``: the desired path
             [m], [m/s] (N+1, m), the known joint condition (N+1, n) and where it changes.
         limits: The controller's ``(θ⁻, θ⁺, θ̇⁺)`` [rad, rad, rad/s], (n,) each.

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from dataclasses import dataclass, field
@@ -79,7 +80,7 @@ class Result:
         """Number of control steps."""
         return len(self.t) - 1
 
-    @property
+    @functools.cached_property
     def error_mm(self) -> np.ndarray:
         """Position tracking error ‖p_d − p_e‖ [mm] at each sample."""
         return 1e3 * np.linalg.norm(self.r_d[:, :3] - self.r_e[:, :3], axis=1)

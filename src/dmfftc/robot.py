@@ -48,7 +48,7 @@ __all__ = [
 def dh_frames(
     q: FloatArray,
     a: FloatArray,
-    alpha: FloatArray,
+    twist: FloatArray,
     d: FloatArray,
     offset: FloatArray,
     sign: FloatArray,
@@ -58,7 +58,8 @@ def dh_frames(
 
     Args:
         q: joint coordinates [rad], shape (n,).
-        a, alpha, d, offset, sign: DH table, shape (n,) each ([m], [rad], [m], [rad], [-]).
+        a, d, offset, sign: DH table, shape (n,) each ([m], [m], [rad], [-]).
+        twist: ``[cos α_i; sin α_i]``, shape (2, n) (the link twists' trig, precomputed).
         frames: output, shape (n + 1, 4, 4).
     """
     n = q.shape[0]
@@ -69,8 +70,8 @@ def dh_frames(
         th = sign[i] * q[i] + offset[i]
         ct = math.cos(th)
         st = math.sin(th)
-        ca = math.cos(alpha[i])
-        sa = math.sin(alpha[i])
+        ca = twist[0, i]
+        sa = twist[1, i]
         # A_i = [[ct, -st ca,  st sa, a ct], [st, ct ca, -ct sa, a st], [0, sa, ca, d], [0,0,0,1]]
         for r in range(3):
             p0 = frames[i, r, 0]
@@ -90,7 +91,7 @@ def dh_frames(
 def dh_position(
     q: FloatArray,
     a: FloatArray,
-    alpha: FloatArray,
+    twist: FloatArray,
     d: FloatArray,
     offset: FloatArray,
     sign: FloatArray,
@@ -110,8 +111,8 @@ def dh_position(
         th = sign[i] * q[i] + offset[i]
         ct = math.cos(th)
         st = math.sin(th)
-        ca = math.cos(alpha[i])
-        sa = math.sin(alpha[i])
+        ca = twist[0, i]
+        sa = twist[1, i]
         # translation of A_i in the current frame: (a ct, a st, d)
         tx = a[i] * ct
         ty = a[i] * st
@@ -141,7 +142,7 @@ def dh_position(
 def dh_position_jacobian(
     q: FloatArray,
     a: FloatArray,
-    alpha: FloatArray,
+    twist: FloatArray,
     d: FloatArray,
     offset: FloatArray,
     sign: FloatArray,
@@ -154,7 +155,7 @@ def dh_position_jacobian(
     ``z_{i-1}``, ``p_{i-1}`` the axis and origin of frame i−1 and ``s_i`` the joint sign.
     """
     n = q.shape[0]
-    dh_frames(q, a, alpha, d, offset, sign, frames)
+    dh_frames(q, a, twist, d, offset, sign, frames)
     ex = frames[n, 0, 3]
     ey = frames[n, 1, 3]
     ez = frames[n, 2, 3]
@@ -245,7 +246,7 @@ class DHRobot:
             )
         arrays: DHArrays = (
             np.array(self.a),
-            np.array(self.alpha),
+            np.array([np.cos(self.alpha), np.sin(self.alpha)]),
             np.array(self.d),
             np.array(self.offset),
             np.array(self.sign),
@@ -259,7 +260,7 @@ class DHRobot:
 
     @property
     def dh_arrays(self) -> DHArrays:
-        """``(a, alpha, d, offset, sign)`` as float arrays (for compiled kernels)."""
+        """``(a, [cos α; sin α], d, offset, sign)`` as float arrays (for compiled kernels)."""
         return self._arrays
 
     def _q(self, q: Sequence[float] | np.ndarray) -> np.ndarray:
