@@ -229,10 +229,13 @@ def main(argv: list[str] | None = None) -> int:
     table.section(f"whole process, warm numba cache, median of {processes}")
     run_b = process_seconds([*dmfftc_command(), "run", "paper-B"], processes)
     table.row(
-        "`dmfftc run paper-B` (readable loop)",
+        "`dmfftc run paper-B` (the fast engine, as `--engine auto` picks it)",
         f"{run_b:.2f} s",
         table.verdict(run_b <= TARGET_PROCESS_S, f"target ≤ {TARGET_PROCESS_S} s"),
     )
+    slow_b = process_seconds([*dmfftc_command(), "run", "paper-B", "--engine", "readable"],
+                             processes)
+    table.row("`dmfftc run paper-B --engine readable`", f"{slow_b:.2f} s")
     fast_b = process_seconds([sys.executable, "-c", FAST_RUN], processes)
     table.row("the same run through `simulate_fast` (`python -c`, see docs)", f"{fast_b:.2f} s")
     imp = process_seconds([sys.executable, "-c", "import dmfftc"], processes)

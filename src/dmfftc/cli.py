@@ -16,6 +16,7 @@ import tempfile
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 from dmfftc.errors import ConfigError, DmfftcError
 from dmfftc.scenario.config import CONTROLLER_KINDS, PLANT_KINDS
@@ -89,6 +90,9 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="do not tell the controller about faults: detect them online (Sec. V)",
     )
+    run.add_argument("--engine", choices=("auto", "fast", "readable"), default="auto",
+                     help="control loop: the fused numba engine (fast), the readable "
+                          "Python loop, or fast when it supports the scenario (default)")
     run.add_argument("--json", action="store_true", help="print one JSON object")
     run.add_argument("--out", type=Path, help="save the time series, summary and figures here")
 
@@ -164,6 +168,22 @@ def _atomic_dir(target: Path, write: Callable[[Path], None]) -> None:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
+def _simulate(config: Any, engine: str) -> Any:
+    """Run ``config`` with the chosen control loop (results are identical)."""
+    from dmfftc.simulation import simulate
+
+    if engine == "readable":
+        return simulate(config)
+    from dmfftc.engine import simulate_fast, unsupported_reason
+
+    reason = unsupported_reason(config)
+    if reason is None:
+        return simulate_fast(config)
+    if engine == "fast":
+        raise ConfigError(f"--engine fast: {reason}")
+    return simulate(config)
+
+
 def _cmd_list() -> int:
     from dmfftc.estimator import available_estimators
     from dmfftc.robot import available_robots
@@ -183,7 +203,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from dmfftc.estimator import available_estimators
     from dmfftc.result import _jsonable
     from dmfftc.scenario import load_scenario
-    from dmfftc.simulation import simulate
     from dmfftc.solver import make_solver
 
     config = load_scenario(args.scenario).with_overrides(
@@ -204,7 +223,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         from dmfftc.estimator import make_estimator
 
         make_estimator(config.estimator.kind, config.dt)
-    result = simulate(config)
+    result = _simulate(config, args.engine)
     if args.out is not None:
 
         def write(tmp: Path) -> None:

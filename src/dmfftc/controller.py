@@ -149,6 +149,8 @@ class DMFFTCController:
         self.rank_tol = rank_tol
         self.position_model = position_model
         self._locked = np.zeros(n_joints, dtype=bool)
+        self._locked_idx = np.zeros(0, dtype=np.int64)
+        self._locked_key = self._locked.tobytes()
         self._C = np.zeros((task_dim, n_joints))
         self._d = np.zeros(task_dim)
         self._lo = np.zeros(n_joints)
@@ -190,6 +192,8 @@ class DMFFTCController:
         self._C = C
         self._d = np.zeros(self.m + len(idx))
         self._locked = locked
+        self._locked_idx = idx
+        self._locked_key = locked.tobytes()
 
     def feasible(self, locked: np.ndarray) -> bool:
         """Whether the task can be served with ``locked`` joints (from the estimate Ĵ)."""
@@ -237,7 +241,8 @@ class DMFFTCController:
         """
         theta = measurement.theta
         r_e = measurement.position
-        if not (np.isfinite(theta).all() and np.isfinite(r_e).all()):
+        # a sum is finite iff every entry is (or it overflows: garbage all the same)
+        if not math.isfinite(theta.sum() + r_e.sum()):
             self.rejected_measurements += 1
             self._restart = True
             return np.zeros(self.n)
@@ -247,7 +252,7 @@ class DMFFTCController:
             J = self.estimator.J
         else:
             J = self.estimator.update(theta, r_e)
-        if not np.isfinite(J).all():
+        if not math.isfinite(J.sum()):
             # the estimate blew up (e.g. differentiated sensor noise): fall back to the
             # last finite estimate and restart its differences; never solve with NaN
             self.estimator_failures += 1
@@ -255,7 +260,7 @@ class DMFFTCController:
             J = self.estimator.J
         else:
             self._J_good[:] = J
-        if not np.array_equal(locked, self._locked):
+        if locked.tobytes() != self._locked_key:
             self._set_locked(locked)
         if self.position_model is not None:
             r_e = self.position_model(theta)
@@ -279,8 +284,9 @@ class DMFFTCController:
             self._hi,
         )
         x = self._solve()
-        x[self._locked] = 0.0
-        if not np.isfinite(x).all():  # never reached with the built-in solvers
+        if self._locked_idx.size:
+            x[self._locked_idx] = 0.0
+        if not math.isfinite(x.sum()):  # never reached with the built-in solvers
             return np.zeros(self.n)
         return x
 

@@ -361,6 +361,8 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
         return f"the fast engine runs the known fault timeline only, not detect = true{hint}"
     if SOLVERS.get(solver) is not _SOLVERS.get(solver, False):
         return f"the fast engine supports the solvers {', '.join(_SOLVERS)}, not {solver!r}{hint}"
+    if config.estimator.filter_tau > 0:
+        return f"the fast engine runs the estimators without a prefilter (filter_tau = 0){hint}"
     if kind not in _ESTIMATORS:
         names = ", ".join(_ESTIMATORS)
         return f"the fast engine supports the estimators {names}, not {kind!r}{hint}"
