@@ -111,3 +111,20 @@ def test_reproduce_writes_a_report(tmp_path, monkeypatch, capsys):
     assert "| paper-B |" in text and "lvi×5" in text and "exact" in text
     assert (out / "paper-B" / "error.png").stat().st_size > 1000
     assert not [p for p in Path(tmp_path).iterdir() if p.name.startswith(".rep")]
+
+
+def test_reproduce_skips_a_scenario_whose_extra_is_missing(tmp_path, monkeypatch):
+    import dmfftc.report as report
+    from dmfftc.errors import BackendNotInstalledError
+
+    def no_mujoco(cfg):
+        raise BackendNotInstalledError(
+            "the MuJoCo plant needs 'mujoco': pip install 'dmfftc[mujoco]'"
+        )
+
+    monkeypatch.setattr(report, "simulate", no_mujoco)
+    rows = report.reproduce(tmp_path, scenarios=("paper-exp-drawing",), figures=False)
+    (row,) = rows
+    assert "pip install" in row.skipped and row.passed is None
+    text = report.write_report(rows, tmp_path, 50).read_text()
+    assert "| paper-exp-drawing |" in text and "skipped:" in text

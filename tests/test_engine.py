@@ -178,7 +178,7 @@ def test_the_papers_model_free_scenarios_are_supported(name: str):
 
 @pytest.mark.parametrize("name", sorted(SCENARIOS))
 def test_every_built_in_scenario_is_run_or_refused_with_a_reason(name: str):
-    config = get_scenario(name).with_overrides(duration=0.05)
+    config = get_scenario(name).with_overrides(duration=max(0.05, get_scenario(name).dt))
     reason = unsupported_reason(config)
     if reason is None:
         assert_same(simulate_fast(config), simulate(config))

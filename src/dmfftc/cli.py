@@ -90,10 +90,20 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="do not tell the controller about faults: detect them online (Sec. V)",
     )
-    run.add_argument("--engine", choices=("auto", "fast", "readable"), default="auto",
-                     help="control loop: the fused numba engine (fast), the readable "
-                          "Python loop, or fast when it supports the scenario (default)")
+    run.add_argument(
+        "--engine",
+        choices=("auto", "fast", "readable"),
+        default="auto",
+        help="control loop: the fused numba engine (fast), the readable "
+        "Python loop, or fast when it supports the scenario (default)",
+    )
     run.add_argument("--json", action="store_true", help="print one JSON object")
+    run.add_argument(
+        "--video",
+        type=Path,
+        metavar="FILE",
+        help="write a video of the run (.mp4 with ffmpeg, else .gif)",
+    )
     run.add_argument("--out", type=Path, help="save the time series, summary and figures here")
 
     cmp_ = sub.add_parser(
@@ -227,16 +237,26 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.out is not None:
 
         def write(tmp: Path) -> None:
+            from dmfftc.animation import plot_stroboscopic
+
             result.save(tmp)
             result.plot(tmp)
+            plot_stroboscopic(result).savefig(tmp / "stroboscopic.png", dpi=110)
 
         _atomic_dir(args.out, write)
+    video = None
+    if args.video is not None:
+        from dmfftc.animation import save_video
+
+        video = save_video(result, args.video)
     if args.json:
         print(json.dumps(_jsonable(result.to_dict())))
     else:
         print(result.summary())
         if args.out is not None:
             print(f"  saved to {args.out}")
+    if video is not None:
+        print(f"  video: {video}", file=sys.stderr if args.json else sys.stdout)
     return 0
 
 
@@ -325,6 +345,9 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from dmfftc.report import Row, reproduce, write_report
 
     def progress(row: Row) -> None:
+        if row.skipped:
+            print(f"  {row.scenario:8s} skipped: {row.skipped}", flush=True)
+            return
         print(
             f"  {row.scenario:8s} {row.solver:8s} RMSE {row.rmse_mm:.2g} mm "
             f"(paper {row.paper_rmse_mm if row.paper_rmse_mm is not None else '–'}), "

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from dmfftc.errors import BackendNotInstalledError
 from dmfftc.result import Result
 from dmfftc.scenario import get_scenario
 from dmfftc.simulation import simulate
@@ -24,6 +25,10 @@ REPRODUCED = (
     "paper-F",
     "paper-G",
     "paper-H",
+    "paper-exp-drawing",
+    "paper-exp-drawing-3",
+    "paper-exp-drawing-35",
+    "paper-exp-accuracy",
 )
 
 #: The acceptance factor: our RMSE must be within this factor of the paper's.
@@ -45,6 +50,7 @@ class Row:
     estimator: str
     figures: dict[str, Path]
     detections: str = ""
+    skipped: str = ""
 
     @property
     def target_mm(self) -> float | None:
@@ -55,7 +61,7 @@ class Row:
     def passed(self) -> bool | None:
         """Whether the RMSE meets the target (None when the paper gives none)."""
         t = self.target_mm
-        return None if t is None else self.rmse_mm <= t
+        return None if t is None or self.skipped else self.rmse_mm <= t
 
 
 def _row(result: Result, figures: dict[str, Path]) -> Row:
@@ -90,13 +96,36 @@ def reproduce(
     """Run each scenario with ``lvi`` (``lvi_iterations`` per step) and the exact solver.
 
     Figures are drawn for the ``lvi`` run (the paper's solver) into ``out/<scenario>/``.
+    A scenario whose plant needs an extra that is not installed (MuJoCo) gives one row
+    with ``skipped`` set to the install hint instead.
     """
     rows = []
     for name in REPRODUCED if scenarios is None else scenarios:
         base = get_scenario(name)
         for solver in ("lvi", "exact"):
             cfg = base.with_overrides(solver=solver, iterations=lvi_iterations)
-            result = simulate(cfg)
+            try:
+                result = simulate(cfg)
+            except BackendNotInstalledError as exc:
+                nan = math.nan
+                rows.append(
+                    Row(
+                        name,
+                        base.description,
+                        "–",
+                        base.paper_rmse_mm,
+                        nan,
+                        nan,
+                        None,
+                        nan,
+                        base.estimator.kind,
+                        {},
+                        skipped=str(exc),
+                    )
+                )
+                if progress is not None:
+                    progress(rows[-1])
+                break
             figs: dict[str, Path] = {}
             if figures and solver == "lvi":
                 figs = result.plot(out / name)
@@ -128,6 +157,11 @@ def write_report(
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
+        if r.skipped:
+            lines.append(
+                f"| {r.scenario} | {r.description} | skipped: {r.skipped} | | | | | | | | |"
+            )
+            continue
         ok = {True: "yes", False: "**no**", None: "–"}[r.passed]
         lines.append(
             f"| {r.scenario} | {r.description} | {r.solver} | {_fmt(r.paper_rmse_mm, 'g')} | "

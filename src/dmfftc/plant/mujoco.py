@@ -77,6 +77,11 @@ def _mujoco() -> Any:
         raise BackendNotInstalledError(
             f"the MuJoCo plant needs the 'mujoco' package: {INSTALL_HINT}"
         ) from None
+    except Exception as exc:  # e.g. a MUJOCO_GL naming a backend this machine lacks
+        raise BackendNotInstalledError(
+            f"mujoco failed to import ({type(exc).__name__}: {exc}); check MUJOCO_GL "
+            f"(unset it, or use egl/osmesa where installed)"
+        ) from None
     return mujoco
 
 

@@ -8,6 +8,7 @@ from types import MappingProxyType
 
 from dmfftc.errors import UnknownNameError
 from dmfftc.scenario.config import ControllerConfig, EstimatorConfig, ScenarioConfig
+from dmfftc.scenario.experiments import EXPERIMENT_SCENARIOS
 from dmfftc.scenario.extra import EXTRA_SCENARIOS
 from dmfftc.scenario.loader import load_scenario_file, scenario_from_dict
 from dmfftc.scenario.paper import PAPER_SCENARIOS
@@ -25,7 +26,7 @@ __all__ = [
 ]
 
 SCENARIOS: Mapping[str, Callable[[], ScenarioConfig]] = MappingProxyType(
-    {**PAPER_SCENARIOS, **EXTRA_SCENARIOS}
+    {**PAPER_SCENARIOS, **EXTRA_SCENARIOS, **EXPERIMENT_SCENARIOS}
 )
 
 

@@ -5,10 +5,26 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from types import MappingProxyType
 from typing import Any
 
 from dmfftc.errors import ConfigError
+
+
+class FrozenParams(dict[str, Any]):
+    """A read-only, hashable, picklable dict (an estimator's ``params``)."""
+
+    def __hash__(self) -> int:  # type: ignore[override]
+        return hash(tuple(sorted(self.items())))
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (FrozenParams, (dict(self),))
+
+    def _read_only(self, *args: Any, **kwargs: Any) -> Any:
+        raise TypeError("estimator.params is read-only; use dataclasses.replace")
+
+    __setitem__ = __delitem__ = _read_only
+    clear = pop = popitem = setdefault = update = _read_only
+
 
 __all__ = [
     "CONTROLLER_KINDS",
@@ -137,7 +153,7 @@ class EstimatorConfig:
         object.__setattr__(self, "filter_tau", ft)
         if not isinstance(self.params, Mapping):
             raise ConfigError(f"estimator.params must be a table, got {self.params!r}")
-        object.__setattr__(self, "params", MappingProxyType(dict(self.params)))
+        object.__setattr__(self, "params", FrozenParams(self.params))
         mu2 = float(self.mu2)
         if not (math.isfinite(mu2) and mu2 >= 0):
             raise ConfigError(f"estimator.mu2 must be a finite number >= 0 [1/s], got {self.mu2}")

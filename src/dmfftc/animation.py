@@ -1,0 +1,525 @@
+"""Pictures and videos of a run: the stroboscopic arm and replayed frames.
+
+* :func:`plot_stroboscopic`: the arm drawn at sampled instants as line segments
+  through the DH frame origins, with the desired (dashed) and actual (solid)
+  end-effector paths and the locked joints circled in red, as in the paper's
+  Fig. 3 and Fig. 11 (matplotlib object API only, no pyplot).
+* :func:`render_frames`: offscreen MuJoCo frames of a MuJoCo run, replayed from the
+  recorded joint angles ``result.theta`` on the model built as ``make_plant`` builds it.
+* :func:`draw_frames`: the same frames drawn with matplotlib (any plant).
+* :func:`save_video`: MP4 when an ``ffmpeg`` executable is found (on ``PATH`` or from
+  ``imageio-ffmpeg``), else GIF through Pillow.
+
+MuJoCo rendering needs an OpenGL backend. ``MUJOCO_GL`` selects it (``egl``,
+``osmesa``, ``glfw``); unset, ``egl`` and then ``osmesa`` are tried, each probed
+once in a subprocess (a broken driver cannot take this process down).
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib
+import itertools
+import math
+import os
+import shutil
+import subprocess
+import sys
+import warnings
+from collections.abc import Iterator
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+from dmfftc.errors import BackendNotInstalledError, ConfigError
+from dmfftc.robot import DHRobot
+
+if TYPE_CHECKING:
+    from dmfftc.result import Result
+
+__all__ = [
+    "GL_HINT",
+    "MAX_VIDEO_FRAMES",
+    "draw_frames",
+    "ffmpeg_executable",
+    "frame_indices",
+    "gl_backend",
+    "plot_stroboscopic",
+    "render_frames",
+    "run_robot",
+    "save_video",
+]
+
+#: Largest number of frames :func:`save_video` makes by default (longer runs play faster).
+MAX_VIDEO_FRAMES = 300
+#: How to enable offscreen rendering (the end of the no-backend error messages).
+GL_HINT = "set MUJOCO_GL=egl (needs libEGL) or MUJOCO_GL=osmesa (apt install libosmesa6)"
+_LINK_COLORS = ("tab:blue", "tab:green", "tab:cyan", "tab:purple", "tab:olive", "tab:brown")
+_LOCK_MARKERS = ("o", "s", "D", "^", "v", "p", "h", "*")
+_MAX_PATH_POINTS = 4000
+_PROBE = (  # argv[1]: egl, osmesa or glfw
+    "import importlib, sys, mujoco; g = importlib.import_module('mujoco.' + sys.argv[1])"
+    ".GLContext(16, 16); g.make_current(); mujoco.MjrContext(mujoco.MjModel.from_xml_string("
+    "'<mujoco/>'), mujoco.mjtFontScale.mjFONTSCALE_100).free(); g.free()"
+)
+
+
+def run_robot(result: Result) -> DHRobot:
+    """The DH robot in the joint coordinates of ``result.theta``.
+
+    For dm-control's Jaco this is :func:`~dmfftc.plant.mjcf.dm_control_jaco_robot`
+    with the run's tool length (the model's qpos are Kinova's physical angles);
+    otherwise the scenario's ``robot``.
+    """
+    plant = result.config.plant
+    if plant.kind == "mujoco" and plant.model == "dm-control-jaco":
+        from dmfftc.plant.mjcf import dm_control_jaco_robot
+
+        return dm_control_jaco_robot(plant.tool_length)
+    return result.config.robot
+
+
+def frame_indices(t: np.ndarray, every: float) -> np.ndarray:
+    """Sample indices of the instants 0, every, 2·every, … ≤ t[-1] (uniform samples).
+
+    Args:
+        t: sample times [s], ``t_k = k φ``.
+        every: spacing of the instants [s] (> 0; less than φ gives one per sample).
+
+    Raises:
+        ConfigError: ``every`` is not a finite number > 0.
+    """
+    if not (math.isfinite(every) and every > 0):
+        raise ConfigError(f"every must be a finite number > 0 [s], got {every}")
+    N = len(t) - 1
+    if N == 0:
+        return np.zeros(1, dtype=np.intp)
+    dt = float(t[1] - t[0])
+    every = max(every, dt)
+    count = math.floor(float(t[-1] - t[0]) / every + 1e-9) + 1
+    return np.minimum(np.rint(np.arange(count) * every / dt).astype(np.intp), N)
+
+
+def _poses(robot: DHRobot, theta: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """DH frame origins (K, n + 1, 3) [m] at the samples ``idx``."""
+    if robot.n != theta.shape[1]:
+        raise ConfigError(f"robot has {robot.n} joints, the run {theta.shape[1]}")
+    return np.stack([robot.joint_positions(theta[k]) for k in idx])
+
+
+def _equal_limits(ax: Any, points: np.ndarray) -> None:
+    """Cube limits around ``points`` (·, 3) and an equal box aspect."""
+    lo, hi = np.nanmin(points, axis=0), np.nanmax(points, axis=0)
+    centre, half = (lo + hi) / 2, max(float(np.max(hi - lo)) / 2, 1e-3) * 1.05
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] - half, centre[1] + half)
+    ax.set_zlim(centre[2] - half, centre[2] + half)
+    ax.set_box_aspect((1.0, 1.0, 1.0))
+    ax.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]")
+
+
+def _paths(ax: Any, result: Result) -> None:
+    """Desired path dashed, actual end-effector path solid."""
+    step = max(1, math.ceil(len(result.t) / _MAX_PATH_POINTS))
+    rd, re = result.r_d[::step], result.r_e[::step]
+    ax.plot(rd[:, 0], rd[:, 1], rd[:, 2], "k--", lw=1.0, label="desired $r_d$")
+    ax.plot(re[:, 0], re[:, 1], re[:, 2], color="tab:orange", lw=1.2, label="actual $r_e$")
+
+
+def plot_stroboscopic(result: Result, every: float = 1.0, robot: DHRobot | None = None) -> Figure:
+    """The arm at the instants 0, every, 2·every, … (the paper's Fig. 3 and Fig. 11).
+
+    Each pose is drawn as line segments through the DH frame origins
+    (:meth:`~dmfftc.robot.DHRobot.joint_positions`), link i in the same colour at
+    every instant. A joint locked at a drawn instant gets a red marker at its
+    position (one marker shape per joint, labelled ``θj locked``, 1-based).
+
+    Args:
+        result: the run.
+        every: time between drawn poses [s].
+        robot: the robot in the joint coordinates of ``result.theta`` (default
+            :func:`run_robot`: the scenario's robot, or dm-control's Jaco table).
+
+    Returns:
+        A figure with one 3-D axes in metres, equal aspect. Its arm collection has
+        ``gid = "arm-poses"`` and ``K·n`` segments for K instants.
+    """
+    robot = robot if robot is not None else run_robot(result)
+    idx = frame_indices(result.t, every)
+    P = _poses(robot, result.theta, idx)
+    n = robot.n
+    fig = Figure(figsize=(7.0, 6.2), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax: Any = fig.add_subplot(projection="3d")
+    segments = [P[k, i : i + 2] for k in range(len(idx)) for i in range(n)]
+    colors = [_LINK_COLORS[i % len(_LINK_COLORS)] for _ in range(len(idx)) for i in range(n)]
+    arm = Line3DCollection(segments, colors=colors, linewidths=1.2, alpha=0.55)
+    arm.set_gid("arm-poses")
+    arm.set_label(f"arm every {every:g} s ({len(idx)} poses)")
+    ax.add_collection3d(arm)
+    flat = P[:, 1:-1].reshape(-1, 3)
+    ax.plot(flat[:, 0], flat[:, 1], flat[:, 2], "k.", ms=2.5)
+    _paths(ax, result)
+    locked = np.asarray(result.locked, dtype=bool)[idx]
+    for count, j in enumerate(np.flatnonzero(locked.any(axis=0))):
+        pts = P[locked[:, j], j]  # joint j + 1 turns about z_j through the origin of frame j
+        marker = _LOCK_MARKERS[count % len(_LOCK_MARKERS)]
+        (line,) = ax.plot(
+            pts[:, 0], pts[:, 1], pts[:, 2], ls="none", marker=marker, ms=7, mfc="none",
+            mec="red", mew=1.5, label=f"θ{j + 1} locked",
+        )  # fmt: skip
+        line.set_gid(f"locked-{j + 1}")
+    _equal_limits(ax, np.vstack([P.reshape(-1, 3), result.r_d, result.r_e]))
+    ax.set_title(f"{result.name}: arm every {every:g} s")
+    ax.legend(loc="upper left", fontsize=8)
+    return fig
+
+
+def draw_frames(
+    result: Result,
+    width: int = 640,
+    height: int = 480,
+    every: float | None = None,
+    robot: DHRobot | None = None,
+) -> Iterator[np.ndarray]:
+    """Frames of the run drawn with matplotlib (any plant), one per instant.
+
+    Each frame shows the desired path (dashed), the actual path so far (solid), the
+    arm at that instant and its locked joints (red), and the time.
+
+    Args:
+        result: the run.
+        width, height: frame size [pixels].
+        every: time between frames [s] (default: 1/30 s, at most
+            :data:`MAX_VIDEO_FRAMES` frames).
+        robot: as for :func:`plot_stroboscopic`.
+
+    Yields:
+        RGB frames, ``uint8`` arrays of shape (height, width, 3).
+    """
+    robot = robot if robot is not None else run_robot(result)
+    idx = frame_indices(result.t, _every(result, width, height, every, 30.0))
+    P = _poses(robot, result.theta, idx)
+    fig = Figure(figsize=(width / 100, height / 100), dpi=100)
+    canvas = FigureCanvasAgg(fig)
+    ax: Any = fig.add_subplot(projection="3d")
+    fig.subplots_adjust(left=0, right=1, bottom=0.02, top=0.92)
+    rd = result.r_d
+    ax.plot(rd[:, 0], rd[:, 1], rd[:, 2], "k--", lw=0.8)
+    (trail,) = ax.plot([], [], [], color="tab:orange", lw=1.2)
+    (arm,) = ax.plot([], [], [], "-o", color="tab:blue", lw=2.5, ms=4)
+    (lock,) = ax.plot([], [], [], ls="none", marker="o", ms=10, mfc="none", mec="red", mew=2)
+    _equal_limits(ax, np.vstack([P.reshape(-1, 3), rd, result.r_e]))
+    title = ax.set_title("")
+    locked = np.asarray(result.locked, dtype=bool)
+    for K, k in enumerate(idx):
+        re = result.r_e[: k + 1]
+        trail.set_data_3d(re[:, 0], re[:, 1], re[:, 2])
+        arm.set_data_3d(P[K, :, 0], P[K, :, 1], P[K, :, 2])
+        joints = np.flatnonzero(locked[k])
+        pts = P[K, joints]
+        lock.set_data_3d(pts[:, 0], pts[:, 1], pts[:, 2])
+        title.set_text(_caption(result, int(k)))
+        canvas.draw()
+        yield np.asarray(canvas.buffer_rgba())[:, :, :3].copy()
+
+
+def _caption(result: Result, k: int) -> str:
+    joints = np.flatnonzero(np.asarray(result.locked[k], dtype=bool))
+    text = f"{result.name}   t = {float(result.t[k]):.2f} s"
+    if joints.size:
+        text += "   " + ", ".join(f"θ{j + 1}" for j in joints) + " locked"
+    return text
+
+
+def _every(result: Result, width: int, height: int, every: float | None, fps: float) -> float:
+    """Check a frame size [pixels]; the frame spacing [s]: ``every`` or the default.
+
+    The default is real time (1/fps) unless that gives more than
+    :data:`MAX_VIDEO_FRAMES` frames.
+    """
+    for v, name in ((width, "width"), (height, "height")):
+        if isinstance(v, bool) or not isinstance(v, int) or not 16 <= v <= 8192:
+            raise ConfigError(f"video {name} must be an integer in [16, 8192] pixels, got {v!r}")
+    if every is not None:
+        return every
+    return max(1.0 / fps, float(result.t[-1] - result.t[0]) / (MAX_VIDEO_FRAMES - 1))
+
+
+# ---------------------------------------------------------------- MuJoCo rendering
+def _gl_candidates() -> list[str]:
+    env = os.environ.get("MUJOCO_GL", "").strip().lower()
+    if env in ("disable", "disabled", "off", "false", "0"):
+        return []
+    if env in ("egl", "osmesa"):
+        return [env]
+    return ["glfw"] if env else ["egl", "osmesa"]
+
+
+@functools.cache
+def gl_backend() -> str | None:
+    """The first OpenGL backend (``egl``, ``osmesa``, ``glfw``) that renders here, or None.
+
+    ``MUJOCO_GL`` names the only candidate when set; unset, ``egl`` then ``osmesa``.
+    Each is probed in a subprocess (a fraction of a second; once per process).
+    """
+    for name in _gl_candidates():
+        env = dict(os.environ, MUJOCO_GL=name)
+        if name in ("egl", "osmesa"):
+            env.setdefault("PYOPENGL_PLATFORM", name)
+        try:
+            done = subprocess.run(
+                [sys.executable, "-c", _PROBE, name], env=env, capture_output=True, timeout=120
+            )
+        except (OSError, subprocess.TimeoutExpired):
+            continue
+        if done.returncode == 0:
+            return name
+    return None
+
+
+def _gl_context(width: int, height: int) -> Any:
+    name = gl_backend()
+    if name is None:
+        raise BackendNotInstalledError(f"MuJoCo rendering needs an OpenGL backend: {GL_HINT}")
+    try:  # fails e.g. when PYOPENGL_PLATFORM names another platform
+        ctx = importlib.import_module(f"mujoco.{name}").GLContext(width, height)
+        ctx.make_current()
+    except Exception as exc:  # driver errors come in many types
+        raise BackendNotInstalledError(
+            f"cannot create a {name} OpenGL context ({exc}): {GL_HINT}"
+        ) from None
+    return ctx
+
+
+def _mujoco_plant(result: Result) -> tuple[Any, Any]:
+    """``mujoco`` and the run's plant, built as :func:`~dmfftc.simulation.make_plant` does."""
+    from dmfftc.sensors import SensedPlant
+    from dmfftc.simulation import make_plant
+
+    if result.config.plant.kind != "mujoco":
+        raise ConfigError(
+            f"render_frames needs a MuJoCo run (plant.kind = 'mujoco'), got "
+            f"'{result.config.plant.kind}'; draw_frames or save_video draw any run"
+        )
+    try:
+        import mujoco
+    except ImportError:
+        raise BackendNotInstalledError(
+            "rendering needs 'mujoco': pip install 'dmfftc[mujoco]'"
+        ) from None
+    except Exception as exc:  # e.g. MUJOCO_GL names a backend whose library is missing
+        gl = os.environ.get("MUJOCO_GL")
+        raise BackendNotInstalledError(
+            f"mujoco fails to import with MUJOCO_GL={gl} ({exc}): {GL_HINT}"
+        ) from None
+    plant = make_plant(result.config)
+    return mujoco, plant.plant if isinstance(plant, SensedPlant) else plant
+
+
+def _camera(mj: Any, points: np.ndarray) -> Any:
+    cam, lo, hi = mj.MjvCamera(), points.min(axis=0), points.max(axis=0)
+    cam.lookat[:], cam.distance = (lo + hi) / 2, 1.7 * float(np.max(hi - lo)) + 0.3
+    cam.azimuth, cam.elevation = 135.0, -20.0
+    return cam
+
+
+def _add(mj: Any, scene: Any, kind: Any, size: float, a: Any, rgba: Any, b: Any = None) -> None:
+    """Append a decoration geom: at ``a``, or from ``a`` to ``b`` (a connector)."""
+    if scene.ngeom >= scene.maxgeom:
+        return
+    g = scene.geoms[scene.ngeom]
+    pos, col = np.asarray(a, float), np.asarray(rgba, np.float32)
+    mj.mjv_initGeom(g, kind, np.array([size, size, size]), pos, np.eye(3).ravel(), col)
+    if b is not None:
+        mj.mjv_connector(g, kind, size, pos, np.asarray(b, float))
+    scene.ngeom += 1
+
+
+def _mujoco_frames(result: Result, width: int, height: int, every: float) -> Iterator[np.ndarray]:
+    mj, plant = _mujoco_plant(result)
+    model, data = plant.model, mj.MjData(plant.model)
+    jids = [mj.mj_name2id(model, mj.mjtObj.mjOBJ_JOINT, j) for j in plant.joints]
+    qadr = np.array([model.jnt_qposadr[i] for i in jids])
+    site = mj.mj_name2id(model, mj.mjtObj.mjOBJ_SITE, plant.site)
+    wrist = mj.mj_name2id(model, mj.mjtObj.mjOBJ_SITE, "wristsite")
+    idx = frame_indices(result.t, every)
+    vis = model.vis
+    vis.global_.offwidth = max(width, int(vis.global_.offwidth))
+    vis.global_.offheight = max(height, int(vis.global_.offheight))
+    vis.headlight.ambient[:], vis.headlight.diffuse[:] = 0.45, 0.75
+    ctx = _gl_context(width, height)
+    step = max(1, math.ceil(len(result.t) / 250))
+    con = None
+    try:
+        scene = mj.MjvScene(model, maxgeom=model.ngeom + 700)
+        con = mj.MjrContext(model, mj.mjtFontScale.mjFONTSCALE_150)
+        mj.mjr_setBuffer(mj.mjtFramebuffer.mjFB_OFFSCREEN, con)
+        opt, view = mj.MjvOption(), mj.MjrRect(0, 0, width, height)
+        arm = _poses(run_robot(result), result.theta, idx).reshape(-1, 3)
+        cam = _camera(mj, np.vstack([arm, result.r_d, np.zeros((1, 3))]))
+        rgb = np.empty((height, width, 3), dtype=np.uint8)
+        locked = np.asarray(result.locked, dtype=bool)
+        floor = (0.0, 0.0, min(0.0, float(result.r_d[:, 2].min())) - 0.03)
+        for k in idx:
+            data.qpos[qadr] = result.theta[k]
+            mj.mj_forward(model, data)
+            mj.mjv_updateScene(model, data, opt, None, cam, mj.mjtCatBit.mjCAT_ALL, scene)
+            G = mj.mjtGeom
+            _add(mj, scene, G.mjGEOM_PLANE, 1.0, floor, (0.55, 0.55, 0.6, 1))
+            for pts, color in ((result.r_d[::step], (0.1, 0.1, 0.1, 1)),
+                               (result.r_e[: k + 1 : step], (1, 0.5, 0, 1))):  # fmt: skip
+                for a, b in itertools.pairwise(pts):
+                    _add(mj, scene, G.mjGEOM_LINE, 2.0, a, color, b)
+            if wrist >= 0 and wrist != site:  # the pen of dm-control's Jaco
+                pen = (data.site_xpos[wrist], (0.95, 0.95, 0.9, 1), data.site_xpos[site])
+                _add(mj, scene, G.mjGEOM_CAPSULE, 0.006, *pen)
+            for j in np.flatnonzero(locked[k]):
+                _add(mj, scene, G.mjGEOM_SPHERE, 0.05, data.xanchor[jids[j]], (1, 0, 0, 0.45))
+            mj.mjr_render(view, scene, con)
+            text = _caption(result, int(k)).replace("θ", "joint ")  # the MuJoCo font is ASCII
+            mj.mjr_overlay(mj.mjtFont.mjFONT_NORMAL, mj.mjtGridPos.mjGRID_TOPLEFT, view, text,
+                           None, con)  # fmt: skip
+            mj.mjr_readPixels(rgb, None, view, con)
+            yield np.flipud(rgb).copy()
+    finally:
+        if con is not None:
+            con.free()
+        ctx.free()
+
+
+def render_frames(
+    result: Result, width: int = 640, height: int = 480, every: float | None = None
+) -> list[np.ndarray]:
+    """Offscreen MuJoCo frames of a MuJoCo run, replayed from ``result.theta``.
+
+    The model is built from ``result.config`` as the run built it; each frame sets
+    the arm's qpos, and shows the desired path (dark), the path so far (orange), the
+    pen, the locked joints (red spheres) and the time.
+
+    Args:
+        result: a run with ``plant.kind = "mujoco"``.
+        width, height: frame size [pixels].
+        every: time between frames [s] (default: 1/30 s, at most
+            :data:`MAX_VIDEO_FRAMES` frames).
+
+    Returns:
+        RGB frames, ``uint8`` arrays of shape (height, width, 3).
+
+    Raises:
+        ConfigError: not a MuJoCo run, or a bad size.
+        BackendNotInstalledError: no OpenGL backend works here (the message says how
+            to enable one).
+    """
+    return list(_mujoco_frames(result, width, height, _every(result, width, height, every, 30.0)))
+
+
+def ffmpeg_executable() -> str | None:
+    """An ``ffmpeg`` executable: on ``PATH``, else the one bundled by ``imageio-ffmpeg``."""
+    try:
+        return shutil.which("ffmpeg") or importlib.import_module("imageio_ffmpeg").get_ffmpeg_exe()
+    except Exception:  # not installed, or no binary for this platform
+        return None
+
+
+def _write_mp4(frames: Iterator[np.ndarray], path: Path, fps: float, exe: str) -> None:
+    first = next(frames)
+    h, w = first.shape[:2]
+    cmd = [
+        exe, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24",
+        "-s", f"{w}x{h}", "-r", f"{fps:g}", "-i", "-", "-an", "-vcodec", "libx264",
+        "-pix_fmt", "yuv420p", "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2", "-f", "mp4", str(path),
+    ]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert proc.stdin is not None
+    try:
+        for frame in (first, *frames):
+            proc.stdin.write(np.ascontiguousarray(frame, dtype=np.uint8).tobytes())
+    finally:
+        proc.stdin.close()
+        err = proc.stderr.read().decode(errors="replace") if proc.stderr else ""
+        proc.wait()
+    if proc.returncode != 0:
+        raise ConfigError(f"ffmpeg failed writing {path}: {err.strip().splitlines()[-1:]}")
+
+
+def _write_gif(frames: Iterator[np.ndarray], path: Path, fps: float) -> None:
+    from PIL import Image
+
+    images = [Image.fromarray(f).convert("P", palette=Image.Palette.ADAPTIVE) for f in frames]
+    images[0].save(
+        path, format="GIF", save_all=True, append_images=images[1:],
+        duration=max(10, round(1000 / fps)), loop=0,
+    )  # fmt: skip
+
+
+def save_video(
+    result: Result,
+    path: str | Path,
+    fps: float = 30,
+    *,
+    every: float | None = None,
+    width: int = 640,
+    height: int = 480,
+    renderer: str = "auto",
+) -> Path:
+    """Write a video of the run: MP4 (``.mp4``, needs ffmpeg) or GIF (``.gif``).
+
+    Args:
+        result: the run.
+        path: output file, ``.mp4`` or ``.gif``. Without an ffmpeg executable an
+            ``.mp4`` request is written as GIF next to it (``.gif``), with a warning.
+        fps: frames per second of the video.
+        every: simulated time between frames [s] (default: real time, 1/fps, unless
+            that gives more than :data:`MAX_VIDEO_FRAMES` frames).
+        width, height: frame size [pixels].
+        renderer: ``mujoco`` (offscreen MuJoCo, MuJoCo runs only), ``matplotlib``
+            (:func:`draw_frames`, any run) or ``auto``: MuJoCo for a MuJoCo run when an
+            OpenGL backend works, else matplotlib (with a warning for a MuJoCo run).
+
+    Returns:
+        The file written (written to a temporary name and moved into place).
+
+    Raises:
+        ConfigError: bad suffix, fps, size or renderer; ``mujoco`` for a kinematic run.
+        BackendNotInstalledError: ``renderer="mujoco"`` without an OpenGL backend.
+    """
+    out = Path(path)
+    suffix = out.suffix.lower()
+    for bad, what in (
+        (suffix not in (".mp4", ".gif"), f"video path must end in .mp4 or .gif, got '{out}'"),
+        (not (math.isfinite(fps) and fps > 0), f"video fps must be a number > 0, got {fps}"),
+        (renderer not in ("auto", "mujoco", "matplotlib"), f"unknown renderer {renderer!r}"),
+    ):
+        if bad:
+            raise ConfigError(what)
+    every = _every(result, width, height, every, fps)
+    on_mujoco = result.config.plant.kind == "mujoco"
+    if renderer == "auto":
+        renderer = "mujoco" if on_mujoco and gl_backend() is not None else "matplotlib"
+        if on_mujoco and renderer == "matplotlib":
+            warnings.warn(f"no OpenGL backend ({GL_HINT}); drawing with matplotlib", stacklevel=2)
+    frames = (
+        _mujoco_frames(result, width, height, every)
+        if renderer == "mujoco"
+        else draw_frames(result, width, height, every)
+    )
+    exe = ffmpeg_executable() if suffix == ".mp4" else None
+    if suffix == ".mp4" and exe is None:
+        warnings.warn(f"no ffmpeg found: writing {out.with_suffix('.gif')} instead", stacklevel=2)
+        out = out.with_suffix(".gif")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.stem}.partial{out.suffix}")
+    try:
+        if exe is not None:
+            _write_mp4(iter(frames), tmp, fps, exe)
+        else:
+            _write_gif(iter(frames), tmp, fps)
+        os.replace(tmp, out)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return out
