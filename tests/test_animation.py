@@ -10,17 +10,17 @@ import pytest
 from matplotlib.figure import Figure
 from PIL import Image
 
-from dmfftc import animation
+from dmfftc import animation, render
 from dmfftc.animation import (
     draw_frames,
     frame_indices,
     plot_stroboscopic,
-    render_frames,
     run_robot,
     save_video,
 )
 from dmfftc.errors import BackendNotInstalledError, ConfigError
 from dmfftc.plant.mjcf import dm_control_jaco_robot
+from dmfftc.render import render_frames
 from dmfftc.scenario import get_scenario
 from dmfftc.scenario.config import PlantConfig
 from dmfftc.simulation import simulate
@@ -53,7 +53,7 @@ def jaco_run():
 def gl():
     if not HAS_MUJOCO:
         pytest.skip("needs mujoco")
-    name = animation.gl_backend()
+    name = render.gl_backend()
     if name is None:
         pytest.skip(f"no OpenGL backend for offscreen MuJoCo rendering: {animation.GL_HINT}")
     return name
@@ -138,7 +138,7 @@ def test_bad_video_requests(kin_run, tmp_path):
 
 
 def test_without_gl_mujoco_rendering_says_how_to_enable_it(kin_run, tmp_path, monkeypatch):
-    monkeypatch.setattr(animation, "gl_backend", lambda: None)
+    monkeypatch.setattr(render, "gl_backend", lambda: None)
     cfg = dataclasses.replace(kin_run.config, plant=PlantConfig(kind="mujoco"))
     fake_mujoco_run = dataclasses.replace(kin_run, config=cfg)
     match = "MUJOCO_GL=egl" if HAS_MUJOCO else "mujoco"
