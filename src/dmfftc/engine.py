@@ -76,6 +76,7 @@ _KERNEL_MODULES = (
     "dmfftc.solver.base",
     "dmfftc.solver.lvi",
     "dmfftc.solver.exact",
+    "dmfftc.solver.exact_kernel",
 )
 #: Path types whose samples are cached (frozen dataclasses compared by value).
 _CACHED_PATHS = (Paper67, Paper68, Circle, Lissajous, Polyline)
