@@ -535,9 +535,12 @@ def test_qpsolvers_backend_missing_package(monkeypatch: pytest.MonkeyPatch) -> N
 
 
 @pytest.mark.parametrize("backend", ["osqp", "proxqp"])
-def test_qpsolvers_backend_not_installed(backend: str) -> None:
-    if backend_available(backend):
-        pytest.skip(f"{backend} is installed")
+def test_qpsolvers_backend_not_installed(backend: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    qpsolvers = pytest.importorskip("qpsolvers")
+    # the test extra installs every backend: hide this one as if it were missing
+    others = [b for b in qpsolvers.available_solvers if b != backend]
+    monkeypatch.setattr(qpsolvers, "available_solvers", others)
+    assert not backend_available(backend)
     with pytest.raises(BackendNotInstalledError, match=r"pip install 'dmfftc\[qp\]'"):
         make_solver(f"qpsolvers:{backend}")
 
