@@ -249,8 +249,11 @@ def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, k0, res
         if ok:
             assemble_qp(Jh[0], dummy, locked, P[k], Vd[k], pos, theta, mu1, beta, *limits,
                         limit_tl[k], C, d, lo, hi)  # fmt: skip
-            problem = check_problem_kernel(C, d, lo, hi)
-            if problem != PROBLEM_OK:
+            # C, d, ξ± are finite and ordered by construction here (validated scenario, the
+            # finite-estimate fall-back and assemble_qp), so the wrappers' check_problem_kernel
+            # is not repeated; only a non-finite right-hand side is caught
+            if not _finite(d):
+                problem = check_problem_kernel(C, d, lo, hi)
                 code = _BAD_PROBLEM
                 break
             p = C.shape[0]

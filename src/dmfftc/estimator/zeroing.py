@@ -126,8 +126,9 @@ def zeroing_update(
                 new = 1.5 * Jh[0, i, j] - Jh[1, i, j] + 0.5 * Jh[2, i, j] + dt * jdot  # Eq. (50)
             else:
                 new = Jh[0, i, j] + dt * jdot  # Eq. (42) / (49)
-            Jh[2, i, j] = Jh[1, i, j]
-            Jh[1, i, j] = Jh[0, i, j]
+            if order == 2:  # DS-II keeps J_{k-1}, J_{k-2} for Eq. (50)
+                Jh[2, i, j] = Jh[1, i, j]
+                Jh[1, i, j] = Jh[0, i, j]
             Jh[0, i, j] = new
     return k
 
