@@ -145,8 +145,12 @@ def _dual_point(
     x: FloatArray,
     F: FloatArray,
     xa: FloatArray,
+    want_su: bool = True,
 ) -> tuple[float, float, float]:
     """``v = Cᵀu``, ``x = clip(v)``, ``F = Cx − d`` (``xa`` is scratch of length ``n``).
+
+    ``want_su = False`` skips the scale ``s_u`` (returned as 0): it is only needed when a
+    step stalls, and the kernel then evaluates it again at the same point.
 
     Returns:
         ``(‖F‖_∞, s_x, s_u)``: the residual (inf if not finite) and two scales of its rounding
@@ -158,12 +162,18 @@ def _dual_point(
     for i in range(n):
         v[i] = 0.0
         xa[i] = 0.0
-    for j in range(p):
-        uj = u[j]
-        for i in range(n):
-            t = C[j, i] * uj
-            v[i] += t
-            xa[i] += abs(t)
+    if want_su:
+        for j in range(p):
+            uj = u[j]
+            for i in range(n):
+                t = C[j, i] * uj
+                v[i] += t
+                xa[i] += abs(t)
+    else:
+        for j in range(p):
+            uj = u[j]
+            for i in range(n):
+                v[i] += C[j, i] * uj
     for i in range(n):
         vi = v[i]
         if lower[i] < vi < upper[i]:
@@ -183,10 +193,11 @@ def _dual_point(
             t = c * x[i]
             s += t
             mx += abs(t)
-            mu += abs(c) * xa[i]
+            if want_su:
+                mu += abs(c) * xa[i]
         F[j] = s
         sx = max(sx, mx)
-        su = max(su, mx + mu)
+        su = max(su, mx + mu) if want_su else 0.0
         a = abs(s)
         if not a <= fmax:  # also catches NaN
             fmax = a if math.isfinite(a) else math.inf
@@ -221,7 +232,7 @@ def _trial(
     p, n = C.shape
     for j in range(p):
         ut[j] = u[j] + t * step[j]
-    ft, sx, su = _dual_point(C, d, lower, upper, ut, vt, xt, Ft, xa)
+    ft, sx, su = _dual_point(C, d, lower, upper, ut, vt, xt, Ft, xa, False)
     dphi = 0.0
     for i in range(n):
         dphi += _clip_integral(v[i], vt[i], lower[i], upper[i])
@@ -407,7 +418,7 @@ def exact_kernel(
     step = work[7 * n + 2 * p : 7 * n + 3 * p]
     ut = work[7 * n + 3 * p : 7 * n + 4 * p]
 
-    fmax, sx, su = _dual_point(C, d, lower, upper, u, v, x, F, xa)
+    fmax, sx, su = _dual_point(C, d, lower, upper, u, v, x, F, xa, False)
     status = EXACT_MAX_ITERATIONS
     k = 0
     while True:
@@ -469,6 +480,8 @@ def exact_kernel(
         if not accepted:
             # No decrease of φ is possible: converged if F is at the level of the rounding
             # error of x = clip(Cᵀu) (capped: at most 10⁴ times the plain scale).
+            # s_u at the current point (skipped on the hot path): same v, x, F again
+            _, _, su = _dual_point(C, d, lower, upper, u, v, x, F, xa, True)
             if fmax <= tol * min(su, _STALL_SCALE_CAP * sx):
                 status = EXACT_CONVERGED
             else:
