@@ -43,6 +43,15 @@ FloatArray = npt.NDArray[np.float64]
 
 
 @njit(cache=True)
+def all_finite(a: FloatArray) -> bool:
+    """Whether every entry of ``a`` (any shape) is finite (one compiled pass, no warnings)."""
+    for v in a.flat:  # noqa: SIM110 (a generator in all() does not compile in numba)
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+@njit(cache=True)
 def assemble_qp(
     J: FloatArray,
     free_rows: npt.NDArray[np.int64],
@@ -205,16 +214,20 @@ class DMFFTCController:
 
     def _check_rank(self, locked: np.ndarray) -> None:
         free = ~locked
-        names = ", ".join(str(j + 1) for j in np.flatnonzero(locked)) or "none"
+        idx = np.flatnonzero(locked)
+        names = ("joints " if len(idx) > 1 else "joint ") + (
+            ", ".join(str(j + 1) for j in idx) or "none"
+        )
+        verb = "are" if len(idx) > 1 else "is"
         if int(free.sum()) < self.m:
             raise InfeasibleError(
-                f"joints {names} are locked: {int(free.sum())} free joint(s) cannot serve a "
+                f"{names} {verb} locked: {int(free.sum())} free joint(s) cannot serve a "
                 f"{self.m}-dimensional task"
             )
         s = np.linalg.svd(self.estimator.J[:, free], compute_uv=False)
         if not (s[-1] > self.rank_tol * max(s[0], 1e-300)):
             raise InfeasibleError(
-                f"joints {names} are locked: the free joints' estimated Jacobian has rank "
+                f"{names} {verb} locked: the free joints' estimated Jacobian has rank "
                 f"< {self.m} (singular values {np.array2string(s, precision=3)}), so the "
                 f"task cannot be tracked; unlock a joint or reduce the task"
             )
@@ -241,8 +254,7 @@ class DMFFTCController:
         """
         theta = measurement.theta
         r_e = measurement.position
-        # a sum is finite iff every entry is (or it overflows: garbage all the same)
-        if not math.isfinite(theta.sum() + r_e.sum()):
+        if not (all_finite(theta) and all_finite(r_e)):
             self.rejected_measurements += 1
             self._restart = True
             return np.zeros(self.n)
@@ -252,7 +264,7 @@ class DMFFTCController:
             J = self.estimator.J
         else:
             J = self.estimator.update(theta, r_e)
-        if not math.isfinite(J.sum()):
+        if not all_finite(J):
             # the estimate blew up (e.g. differentiated sensor noise): fall back to the
             # last finite estimate and restart its differences; never solve with NaN
             self.estimator_failures += 1
@@ -286,7 +298,7 @@ class DMFFTCController:
         x = self._solve()
         if self._locked_idx.size:
             x[self._locked_idx] = 0.0
-        if not math.isfinite(x.sum()):  # never reached with the built-in solvers
+        if not all_finite(x):  # never reached with the built-in solvers
             return np.zeros(self.n)
         return x
 
