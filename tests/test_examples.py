@@ -42,3 +42,14 @@ def test_estimator_study_runs_every_combination():
     assert rmse < 0.05 and resets == 0
     rmse, _ = module["run"]("paper-B", "ds1", 0.0, duration=1.0)
     assert rmse < 0.001
+
+
+def test_sweep_example_is_the_issues_campaign(tmp_path):
+    from dmfftc.campaign import episodes, load_sweep_spec, run_campaign
+
+    spec = load_sweep_spec(EXAMPLES / "sweep.toml")
+    eps = episodes(spec)
+    # the 21 one- and two-joint lock subsets of the Jaco2 x 50 start poses
+    assert len(eps) == 1050 and len({e.faults for e in eps}) == 21
+    rows = run_campaign(spec, tmp_path, workers=1, progress=False, limit=2)
+    assert len(rows) == 2 and all(r["error"] == "" for r in rows)
