@@ -41,8 +41,7 @@ def _step(  # type: ignore[no-untyped-def]
     else:
         _reset_estimator(est, theta, r_e, J_good)
         state[0] = 0
-    dummy = np.zeros(1, dtype=np.int64)
-    assemble_qp(Jh[0], dummy, locked, r_d, rd_dot, r_e, theta, fpar[1], fpar[2], lim_lo, lim_hi,
+    assemble_qp(Jh[0], locked, r_d, rd_dot, r_e, theta, fpar[1], fpar[2], lim_lo, lim_hi,
                 vmax, speed_limit, C, d, lo, hi)  # fmt: skip
     if not state[2]:
         u[:] = 0.0

@@ -115,7 +115,6 @@ def rebuild_qps(result: Result) -> list[tuple[np.ndarray, np.ndarray, np.ndarray
         d, lo, hi = np.zeros(C.shape[0]), np.empty(robot.n), np.empty(robot.n)
         assemble_qp(
             result.J_est[k + 1],
-            np.zeros(1, np.int64),
             locked,
             result.r_d[k],
             result.rd_dot[k],
@@ -233,8 +232,9 @@ def main(argv: list[str] | None = None) -> int:
         f"{run_b:.2f} s",
         table.verdict(run_b <= TARGET_PROCESS_S, f"target ≤ {TARGET_PROCESS_S} s"),
     )
-    slow_b = process_seconds([*dmfftc_command(), "run", "paper-B", "--engine", "readable"],
-                             processes)
+    slow_b = process_seconds(
+        [*dmfftc_command(), "run", "paper-B", "--engine", "readable"], processes
+    )
     table.row("`dmfftc run paper-B --engine readable`", f"{slow_b:.2f} s")
     fast_b = process_seconds([sys.executable, "-c", FAST_RUN], processes)
     table.row("the same run through `simulate_fast` (`python -c`, see docs)", f"{fast_b:.2f} s")

@@ -34,7 +34,6 @@ def problems(every: int) -> list[tuple[np.ndarray, ...]]:
         lo, hi = np.zeros(robot.n), np.zeros(robot.n)
         assemble_qp(
             res.J_est[k + 1],
-            np.zeros(1, dtype=np.int64),
             locked,
             res.r_d[k],
             res.rd_dot[k],

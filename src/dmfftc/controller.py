@@ -54,7 +54,6 @@ def all_finite(a: FloatArray) -> bool:
 @njit(cache=True)
 def assemble_qp(
     J: FloatArray,
-    free_rows: npt.NDArray[np.int64],
     locked: npt.NDArray[np.bool_],
     r_d: FloatArray,
     rd_dot: FloatArray,
@@ -74,8 +73,7 @@ def assemble_qp(
     """Fill QP2's ``C``, ``d`` (Eqs. (13), (14), (19)) and ``ξ±`` (Eqs. (15), (17)) in place.
 
     Rows ``0..m−1`` of ``C`` are ``Ĵ``; the unit rows of ``A`` (already in place
-    below them) are not touched. ``free_rows`` is unused padding for a stable
-    signature. Locked joints keep 0 inside their bounds so that ``A θ̇ = 0`` is
+    below them) are not touched. Locked joints keep 0 inside their bounds so that ``A θ̇ = 0`` is
     feasible even at a joint limit.
     """
     m = J.shape[0]
@@ -164,7 +162,6 @@ class DMFFTCController:
         self._d = np.zeros(task_dim)
         self._lo = np.zeros(n_joints)
         self._hi = np.zeros(n_joints)
-        self._dummy = np.zeros(1, dtype=np.int64)
         self._restart = False
         self.rejected_measurements = 0
         self.estimator_failures = 0
@@ -278,7 +275,6 @@ class DMFFTCController:
             r_e = self.position_model(theta)
         assemble_qp(
             J,
-            self._dummy,
             self._locked,
             r_d,
             rd_dot,

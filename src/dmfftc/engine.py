@@ -210,7 +210,6 @@ def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, k0, res
     last_res = fstate[0]
     C, d, H = _fault_rows(locked, m)
     lo, hi, x, v = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-    dummy = np.zeros(1, dtype=np.int64)
     work = np.empty(7 * n + 4 * (m + n))  # enough for either solver
     code, problem, k = _DONE, PROBLEM_OK, k0
     while True:
@@ -247,7 +246,7 @@ def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, k0, res
             locked[:] = locked_tl[k]
             C, d, H = _fault_rows(locked, m)
         if ok:
-            assemble_qp(Jh[0], dummy, locked, P[k], Vd[k], pos, theta, mu1, beta, *limits,
+            assemble_qp(Jh[0], locked, P[k], Vd[k], pos, theta, mu1, beta, *limits,
                         limit_tl[k], C, d, lo, hi)  # fmt: skip
             # C, d, ξ± are finite and ordered by construction here (validated scenario, the
             # finite-estimate fall-back and assemble_qp), so the wrappers' check_problem_kernel
