@@ -43,7 +43,7 @@ class Result:
             joint conditions σ̂, distance variables ỹ_r and diag(Λ̃) at each sample.
         believed_locked: for ``detect`` runs, the joints the detector believed locked.
         detections: for ``detect`` runs, the detector's
-            :class:`~dmfftc.observer.DetectionEvent` list (onsets from the schedule).
+            :class:`~dmfftc.detector.DetectionEvent` list (onsets from the schedule).
     """
 
     config: ScenarioConfig

@@ -225,7 +225,7 @@ class ObserverConfig:
     fast_samples: int = 1
 
     def build(self, n_joints: int, dt: float, noise_std: float) -> Any:
-        """A :class:`~dmfftc.observer.FaultDetector` driving a fresh observer."""
+        """A :class:`~dmfftc.detector.FaultDetector` driving a fresh observer."""
         from dmfftc.detector import FaultDetector
         from dmfftc.observer import JointStateObserver
 
