@@ -263,7 +263,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     traj = config.trajectory.anchored(exact.r_e[0])
     sample = median_seconds(lambda: traj.sample(exact.t), 3)
-    table.row("path sampling in Python (done once per path, then cached)", f"{1e3 * sample:.0f} ms")
+    table.row("path sampling (Eq. 67, 20 001 instants, once per run)", f"{1e3 * sample:.0f} ms")
 
     if not quick:
         table.section("cold start: first call with an empty numba cache (NUMBA_CACHE_DIR)")

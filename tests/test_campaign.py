@@ -174,3 +174,24 @@ def test_fault_joint_outside_range_and_cli_exit_code(tmp_path, capsys):
         episodes(load_sweep_spec(p))
     assert main(["sweep", str(p), "--out", str(tmp_path / "x")]) == 2
     assert "joint 7 is outside 1..6" in capsys.readouterr().err
+
+
+def test_detect_campaign_records_the_detection_latency(tmp_path):
+    spec = SweepSpec(
+        name="d",
+        base="paper-B",
+        duration=4.0,
+        min_faults=1,
+        max_faults=1,
+        fault_joints=(3,),
+        poses=1,
+        min_sigma=0.02,
+        fault_start=2.0,
+        detect=True,
+    )
+    (row,) = run_campaign(spec, tmp_path, workers=1, progress=False)
+    # the controller was not told: the observer found θ3 within a few samples
+    assert 0 < float(row["detection_latency_s"]) <= 0.005
+    healthy = SweepSpec(**{**SMALL, "max_faults": 1, "fault_joints": (3,), "poses": 1})
+    (row,) = run_campaign(healthy, tmp_path / "told", workers=1, progress=False)
+    assert row["detection_latency_s"] == ""  # told, nothing to detect

@@ -16,7 +16,6 @@ import tempfile
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
 
 from dmfftc.errors import ConfigError, DmfftcError
 from dmfftc.scenario.config import CONTROLLER_KINDS, PLANT_KINDS
@@ -178,22 +177,6 @@ def _atomic_dir(target: Path, write: Callable[[Path], None]) -> None:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def _simulate(config: Any, engine: str) -> Any:
-    """Run ``config`` with the chosen control loop (results are identical)."""
-    from dmfftc.simulation import simulate
-
-    if engine == "readable":
-        return simulate(config)
-    from dmfftc.engine import simulate_fast, unsupported_reason
-
-    reason = unsupported_reason(config)
-    if reason is None:
-        return simulate_fast(config)
-    if engine == "fast":
-        raise ConfigError(f"--engine fast: {reason}")
-    return simulate(config)
-
-
 def _cmd_list() -> int:
     from dmfftc.estimator import available_estimators
     from dmfftc.robot import available_robots
@@ -210,10 +193,11 @@ def _cmd_list() -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from dmfftc.estimator import available_estimators
+    from dmfftc.engine import run
     from dmfftc.result import _jsonable
     from dmfftc.scenario import load_scenario
-    from dmfftc.solver import make_solver
+    from dmfftc.simulation import build_controller
+    from dmfftc.task import task_dim
 
     config = load_scenario(args.scenario).with_overrides(
         controller=args.controller,
@@ -227,13 +211,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         seed=args.seed,
         detect=True if args.detect else None,
     )
-    # fail on unknown names before the run, not after it
-    make_solver(config.controller.solver, **config.controller.solver_options())
-    if config.estimator.kind not in available_estimators():
-        from dmfftc.estimator import make_estimator
-
-        make_estimator(config.estimator.kind, config.dt)
-    result = _simulate(config, args.engine)
+    # fail on unknown names and options before the run, not after it
+    build_controller(config, config.robot.n, task_dim(config.task))
+    result = run(config, args.engine)
     if args.out is not None:
 
         def write(tmp: Path) -> None:

@@ -93,13 +93,12 @@ def compare(
     progress: Callable[[CompareRow], None] | None = None,
 ) -> tuple[list[CompareRow], list[Result]]:
     """Run every combination (unknown names fail before anything runs)."""
-    from dmfftc.estimator import make_estimator
-    from dmfftc.solver import make_solver
+    from dmfftc.simulation import build_controller
+    from dmfftc.task import task_dim
 
     combos = _configs(base, controllers, estimators, solvers)
-    for _, c in combos:  # validate the names up front
-        make_solver(c.controller.solver, **c.controller.solver_options())
-        make_estimator(c.estimator.kind, c.dt, **c.estimator.options())
+    for _, c in combos:  # validate every name and option up front
+        build_controller(c, c.robot.n, task_dim(c.task))
     rows, results = [], []
     for label, c in combos:
         res = simulate(c)

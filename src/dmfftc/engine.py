@@ -53,9 +53,8 @@ from dmfftc.solver.base import (
 )
 from dmfftc.solver.exact import EXACT_CONVERGED, ExactSolver, exact_kernel
 from dmfftc.solver.lvi import LVISolver, lvi_kernel
-from dmfftc.trajectory import Circle, Lissajous, Paper67, Paper68, Polyline, Trajectory
 
-__all__ = ["simulate_fast", "supports", "unsupported_reason"]
+__all__ = ["ENGINES", "run", "simulate_fast", "supports", "unsupported_reason"]
 
 #: Solver names the engine mirrors, with the class each must be registered as.
 _SOLVERS = {"exact": ExactSolver, "lvi": LVISolver}
@@ -78,8 +77,6 @@ _KERNEL_MODULES = (
     "dmfftc.solver.exact",
     "dmfftc.solver.exact_kernel",
 )
-#: Path types whose samples are cached (frozen dataclasses compared by value).
-_CACHED_PATHS = (Paper67, Paper68, Circle, Lissajous, Polyline)
 
 
 @njit(cache=True)
@@ -380,25 +377,6 @@ def supports(config: ScenarioConfig) -> bool:
     return unsupported_reason(config) is None
 
 
-@functools.lru_cache(maxsize=4)
-def _cached_path(traj: Trajectory, dt: float, steps: int) -> tuple[np.ndarray, np.ndarray]:
-    """``traj.sample`` at ``arange(steps + 1) φ`` (read-only arrays, kept for reuse)."""
-    P, V = traj.sample(np.arange(steps + 1) * dt)
-    P.flags.writeable = V.flags.writeable = False
-    return P, V
-
-
-def _desired(traj: Trajectory, times: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """``r_d`` [m] and ``ṙ_d`` [m/s] at ``times = arange(N+1) φ`` as fresh (N+1, 3) arrays."""
-    if type(traj) in _CACHED_PATHS:
-        try:
-            P, V = _cached_path(traj, dt, len(times) - 1)
-        except TypeError:  # an unhashable field value
-            return traj.sample(times)
-        return P.copy(), V.copy()
-    return traj.sample(times)
-
-
 def _solver_settings(controller: DMFFTCController) -> tuple[int, int, float]:
     """``(kind, iterations, tol)`` of the controller's solver, or ConfigError if not mirrored."""
     solver = controller.solver
@@ -448,7 +426,7 @@ def simulate_fast(config: ScenarioConfig) -> Result:
     vmax = np.array(robot.velocity_limit)
     J0, meas = motor_babbling(plant, meas, dt, est.babble_step, vmax, est.babble_scheme)
     traj = config.trajectory
-    P, V = _desired(traj.anchored(meas.position) if config.anchor_at_start else traj, times, dt)
+    P, V = (traj.anchored(meas.position) if config.anchor_at_start else traj).sample(times)
     controller = build_controller(config, n, m)
     controller.reset(meas, J0)
     kind, iterations, tol = _solver_settings(controller)
@@ -497,3 +475,29 @@ def simulate_fast(config: ScenarioConfig) -> Result:
                   loop_seconds=loop_seconds, rejected_measurements=int(istate[_REJECTED]),
                   estimator_failures=int(istate[_EST_FAILURES]), theta_measured=theta,
                   r_measured=r_e)  # fmt: skip
+
+
+ENGINES = ("auto", "fast", "readable")
+
+
+def run(config: ScenarioConfig, engine: str = "auto") -> Result:
+    """Run ``config`` with the chosen control loop (the results are identical).
+
+    Args:
+        config: the scenario.
+        engine: ``fast`` (:func:`simulate_fast`; ConfigError if it cannot run the
+            scenario), ``readable`` (:func:`dmfftc.simulation.simulate`) or ``auto``
+            (fast when :func:`supports` says so, else readable).
+    """
+    from dmfftc.simulation import simulate
+
+    if engine not in ENGINES:
+        raise ConfigError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    if engine == "readable":
+        return simulate(config)
+    reason = unsupported_reason(config)
+    if reason is None:
+        return simulate_fast(config)
+    if engine == "fast":
+        raise ConfigError(f"engine 'fast': {reason}")
+    return simulate(config)

@@ -15,13 +15,14 @@ import math
 import os
 import sys
 import time
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
 from dmfftc.campaign.spec import Episode, SweepSpec, episodes
 from dmfftc.errors import BackendNotInstalledError, DmfftcError
+from dmfftc.scenario.config import ScenarioConfig
 
 __all__ = ["FIELDS", "read_rows", "run_campaign", "run_episode"]
 
@@ -46,11 +47,14 @@ FIELDS = (
 )
 
 
-def run_episode(ep: Episode, spec: SweepSpec) -> dict[str, Any]:
-    """Run one episode and return its row (errors become a failed row, not an exception)."""
+def run_episode(ep: Episode, spec: SweepSpec, base: ScenarioConfig | None = None) -> dict[str, Any]:
+    """Run one episode and return its row (errors become a failed row, not an exception).
+
+    ``base`` is ``spec.base_config()``, passed in to build it once per chunk.
+    """
     from dataclasses import replace
 
-    from dmfftc.simulation import simulate
+    from dmfftc.engine import run
 
     t0 = time.perf_counter()
     row: dict[str, Any] = {
@@ -72,10 +76,17 @@ def run_episode(ep: Episode, spec: SweepSpec) -> dict[str, Any]:
         "error": "",
     }
     try:
-        cfg = ep.config(spec.base_config(), spec)
+        cfg = ep.config(spec.base_config() if base is None else base, spec)
         if ep.noise > 0:
             cfg = replace(cfg, sensors=replace(cfg.sensors, joint_noise=ep.noise), seed=ep.seed)
-        res = _fast_or_readable(cfg, simulate)
+        res = run(cfg)
+        found = [
+            e.latency_s
+            for e in res.detections
+            if e.kind == "locked" and e.joint in ep.faults and e.latency_s is not None
+        ]
+        if found:
+            row["detection_latency_s"] = max(found)  # the last of the locked joints found
         row["rmse_mm"] = res.rmse_mm
         row["max_error_mm"] = res.max_error_mm
         row["success"] = bool(math.isfinite(res.rmse_mm) and res.rmse_mm <= spec.success_rmse_mm)
@@ -85,16 +96,9 @@ def run_episode(ep: Episode, spec: SweepSpec) -> dict[str, Any]:
     return row
 
 
-def _fast_or_readable(cfg: Any, simulate: Callable[[Any], Any]) -> Any:
-    try:
-        from dmfftc.engine import simulate_fast, supports
-    except ImportError:  # pragma: no cover - the engine ships with the package
-        return simulate(cfg)
-    return simulate_fast(cfg) if supports(cfg) else simulate(cfg)
-
-
 def _run_chunk(chunk: Sequence[Episode], spec: SweepSpec) -> list[dict[str, Any]]:
-    return [run_episode(ep, spec) for ep in chunk]
+    base = spec.base_config()
+    return [run_episode(ep, spec, base) for ep in chunk]
 
 
 def read_rows(path: Path) -> list[dict[str, str]]:

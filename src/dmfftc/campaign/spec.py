@@ -52,6 +52,8 @@ class SweepSpec:
         noise: joint-encoder noise levels [rad] (0: none).
         controllers, solvers, estimators: as ``dmfftc compare`` (``lvi:N`` for N iterations).
         success_rmse_mm: an episode succeeds when it runs through below this RMSE [mm].
+        detect: the controller is not told of the faults: the observer finds them
+            (Sec. V), and each row records the detection latency.
         seed: base seed of the noise of every episode.
     """
 
@@ -75,6 +77,7 @@ class SweepSpec:
     estimators: tuple[str, ...] = ("ds1",)
     success_rmse_mm: float = 0.01
     seed: int = 0
+    detect: bool = False
 
     def __post_init__(self) -> None:
         for name in ("robots", "trajectories", "fault_joints"):
@@ -86,6 +89,8 @@ class SweepSpec:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise ConfigError(f"sweep.{name} must be an integer >= 0, got {v!r}")
+        if not isinstance(self.detect, bool):
+            raise ConfigError(f"sweep.detect must be true or false, got {self.detect!r}")
         if self.poses < 1:
             raise ConfigError("sweep.poses must be >= 1")
         if self.min_faults > self.max_faults:
@@ -166,6 +171,7 @@ class Episode:
             solver=solver,
             iterations=iterations,
             estimator=self.estimator,
+            detect=spec.detect,
         )
 
 
