@@ -53,3 +53,11 @@ def test_sweep_example_is_the_issues_campaign(tmp_path):
     assert len(eps) == 1050 and len({e.faults for e in eps}) == 21
     rows = run_campaign(spec, tmp_path, workers=1, progress=False, limit=2)
     assert len(rows) == 2 and all(r["error"] == "" for r in rows)
+
+
+def test_estimator_sweep_example_validates():
+    from dmfftc.campaign import episodes, load_sweep_spec
+
+    eps = episodes(load_sweep_spec(EXAMPLES / "sweep_estimators.toml"))
+    assert len(eps) == 40 and {e.estimator for e in eps} == {"ds1", "kalman"}
+    assert {e.faults for e in eps} == {(6,)}
