@@ -18,8 +18,11 @@ def test_biased_model_moves_the_end_effector_as_noted():
     # NOTES.md: the Sec. VI-D bias moves the modelled end-effector by about
     # [-0.0076, 0.0020, -0.0008] m at θ(0)
     true = get_scenario("paper-A").robot
-    np.testing.assert_allclose(biased_jaco2().position(THETA0) - true.position(THETA0),
-                               [-0.0076, 0.0020, -0.0008], atol=1e-4)
+    np.testing.assert_allclose(
+        biased_jaco2().position(THETA0) - true.position(THETA0),
+        [-0.0076, 0.0020, -0.0008],
+        atol=1e-4,
+    )
 
 
 def test_model_based_with_a_perfect_model_tracks_like_the_model_free():
@@ -49,7 +52,8 @@ def test_open_loop_model_based_error_is_the_model_offset():
 
 def test_pseudoinverse_keeps_locked_joints_still_and_tracks_with_a_true_model():
     cfg = replace(get_scenario("paper-C"), model=None).with_overrides(
-        controller="pseudoinverse", duration=5.0)
+        controller="pseudoinverse", duration=5.0
+    )
     res = simulate(cfg)
     assert np.all(res.command[:, [2, 4]] == 0.0)
     assert res.rmse_mm < 0.001
@@ -59,12 +63,22 @@ def test_pseudoinverse_keeps_locked_joints_still_and_tracks_with_a_true_model():
 
 def test_compare_runs_every_combination():
     cfg = get_scenario("paper-B").with_overrides(duration=1.0)
-    rows, results = compare(cfg, controllers=["model-free", "model-based"],
-                            estimators=["ds1", "ds2"], solvers=["exact", "lvi:5"])
+    rows, results = compare(
+        cfg,
+        controllers=["model-free", "model-based"],
+        estimators=["ds1", "ds2"],
+        solvers=["exact", "lvi:5"],
+    )
     labels = [r.label for r in rows]
     # model-free: 2 estimators × 2 solvers; model-based: 2 solvers (no estimator)
-    assert labels == ["ds1/exact", "ds1/lvi×5", "ds2/exact", "ds2/lvi×5",
-                      "model-based/exact", "model-based/lvi×5"]
+    assert labels == [
+        "ds1/exact",
+        "ds1/lvi×5",
+        "ds2/exact",
+        "ds2/lvi×5",
+        "model-based/exact",
+        "model-based/lvi×5",
+    ]
     assert results[1].config.controller.iterations == 5
     assert all(np.isfinite(r.rmse_mm) and r.step_us > 0 for r in rows)
 
@@ -79,8 +93,20 @@ def test_compare_names_fail_before_running():
 
 def test_compare_cli_writes_table_and_figure(tmp_path, capsys):
     out = tmp_path / "cmp"
-    code = main(["compare", "paper-D", "--duration", "0.5", "--controllers",
-                 "model-free,model-based,pseudoinverse", "--solvers", "exact", "--out", str(out)])
+    code = main(
+        [
+            "compare",
+            "paper-D",
+            "--duration",
+            "0.5",
+            "--controllers",
+            "model-free,model-based,pseudoinverse",
+            "--solvers",
+            "exact",
+            "--out",
+            str(out),
+        ]
+    )
     assert code == 0
     table = capsys.readouterr().out
     assert "| ds1/exact |" in table and "| pseudoinverse |" in table

@@ -62,9 +62,20 @@ def test_controller_never_receives_the_robot():
     import inspect
 
     params = set(inspect.signature(DMFFTCController).parameters)
-    assert params == {"n_joints", "task_dim", "dt", "mu1", "beta", "joint_lower",
-                      "joint_upper", "velocity_limit", "solver", "estimator", "rank_tol",
-                      "position_model"}
+    assert params == {
+        "n_joints",
+        "task_dim",
+        "dt",
+        "mu1",
+        "beta",
+        "joint_lower",
+        "joint_upper",
+        "velocity_limit",
+        "solver",
+        "estimator",
+        "rank_tol",
+        "position_model",
+    }
     # position_model is the model-based baseline's hook; the model-free build leaves it unset
     from dmfftc.simulation import build_controller
 

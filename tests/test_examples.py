@@ -18,8 +18,12 @@ def test_quickstart_runs_and_both_solvers_track():
 
 
 def test_quickstart_as_a_script():
-    p = subprocess.run([sys.executable, str(EXAMPLES / "quickstart.py"), "--duration", "0.5"],
-                       capture_output=True, text=True, timeout=300)
+    p = subprocess.run(
+        [sys.executable, str(EXAMPLES / "quickstart.py"), "--duration", "0.5"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert p.returncode == 0, p.stderr
     assert p.stdout.count("paper-B") == 2
 
