@@ -418,9 +418,7 @@ def simulate_fast(config: ScenarioConfig) -> Result:
     n, m = plant.n_joints, plant.task_dim
     dt, N = config.dt, config.steps
     times = np.arange(N + 1) * dt
-    locked_tl, limit_tl, gain_tl = config.schedule().timeline(times)
-    condition = np.hstack([locked_tl, limit_tl, gain_tl])  # as simulate(): where it changes
-    changes = np.concatenate([[True], np.any(condition[1:] != condition[:-1], axis=1)])
+    locked_tl, limit_tl, gain_tl, changes = config.schedule().timeline_changes(times)
     meas = plant.reset(np.array(config.theta0))
     est = config.estimator
     vmax = np.array(robot.velocity_limit)

@@ -197,6 +197,22 @@ class FaultSchedule:
                     gain[on, j - 1] = np.minimum(gain[on, j - 1], f.effectiveness)
         return locked, limit, gain
 
+    def timeline_changes(
+        self, times: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`timeline` plus a mask (N,) of the instants where the condition changes.
+
+        The first instant always counts as a change (the plant is set up there).
+        """
+        locked, limit, gain = self.timeline(times)
+        changes = np.ones(len(times), dtype=bool)
+        changes[1:] = (
+            np.any(locked[1:] != locked[:-1], axis=1)
+            | np.any(limit[1:] != limit[:-1], axis=1)
+            | np.any(gain[1:] != gain[:-1], axis=1)
+        )
+        return locked, limit, gain, changes
+
     def check_task(self, task_dim: int, duration: float) -> None:
         """Fail early when a lock leaves fewer free joints than the task's dimension.
 

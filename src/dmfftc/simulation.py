@@ -121,13 +121,7 @@ def simulate(config: ScenarioConfig, plant: Plant | None = None) -> Result:
     dt, N = config.dt, config.steps
     times = np.arange(N + 1) * dt
     schedule = config.schedule()
-    locked_tl, limit_tl, gain_tl = schedule.timeline(times)
-    changes = np.ones(N + 1, dtype=bool)
-    changes[1:] = (
-        np.any(locked_tl[1:] != locked_tl[:-1], axis=1)
-        | np.any(limit_tl[1:] != limit_tl[:-1], axis=1)
-        | np.any(gain_tl[1:] != gain_tl[:-1], axis=1)
-    )
+    locked_tl, limit_tl, gain_tl, changes = schedule.timeline_changes(times)
 
     meas = plant.reset(np.array(config.theta0))
     est = config.estimator
