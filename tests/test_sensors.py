@@ -138,3 +138,18 @@ def test_config_is_frozen():
     cfg = SensorConfig()
     with pytest.raises(AttributeError):
         cfg.joint_noise = 1.0  # type: ignore[misc]
+
+
+def test_measurements_carry_their_sample_times():
+    """``t`` is the control time; ``position_t`` the time the delivered frame was taken."""
+    cfg = SensorConfig(camera_rate=50.0, camera_latency=0.04)  # frames 20 ms apart, 2 late
+    plant = SensedPlant(KinematicPlant(jaco2()), cfg)
+    m = plant.reset(THETA0)
+    assert m.t == 0.0 and m.position_t == 0.0
+    for k in range(1, 301):
+        m = plant.step(U, DT)
+        assert m.t == pytest.approx(k * DT, abs=1e-12)
+        frame_ms = max(math.floor(k / 20) * 20 - 40, 0)
+        assert m.position_t == pytest.approx(frame_ms * 1e-3, abs=1e-9)
+    ideal = KinematicPlant(jaco2()).reset(THETA0)
+    assert ideal.t is None and ideal.position_t is None  # no clock: the reader's own

@@ -123,6 +123,7 @@ class SensedPlant(Plant):
         self.true_measurement: Measurement | None = None
         self._rng_joint, self._rng_camera = self._streams()
         self._held = np.zeros(plant.task_dim)
+        self._held_t = 0.0
         self._pending: deque[tuple[float, np.ndarray]] = deque()
         self._next_sample = 0  # index j of the next nominal camera time j / rate
 
@@ -172,18 +173,20 @@ class SensedPlant(Plant):
         k = self.config.camera_latency_samples
         if k > 0:
             while len(self._pending) > k:
-                self._held = self._pending.popleft()[1]
+                self._held_t, self._held = self._pending.popleft()
             return
         latency = self.config.camera_latency
         while self._pending and self._pending[0][0] + latency <= self.time + _TIME_TOL:
-            self._held = self._pending.popleft()[1]
+            self._held_t, self._held = self._pending.popleft()
 
     def _sense(self, true: Measurement) -> Measurement:
         self.true_measurement = true
         if self._camera_due():
             self._take_sample(true.position)
         self._deliver()
-        return Measurement(self._encoders(true.theta), self._held.copy())
+        return Measurement(
+            self._encoders(true.theta), self._held.copy(), t=self.time, position_t=self._held_t
+        )
 
     # ------------------------------------------------------------------ Plant
     def reset(self, theta0: np.ndarray) -> Measurement:
@@ -194,9 +197,10 @@ class SensedPlant(Plant):
         self._pending.clear()
         # the robot stood still at θ0 before: a start-pose sample is already delivered
         self._held = self._camera_sample(true.position)
+        self._held_t = 0.0  # the pose of any instant before the reset
         k = self.config.camera_latency_samples
         for _ in range(k):  # and k older ones are in the pipeline
-            self._pending.append((-math.inf, self._held.copy()))
+            self._pending.append((0.0, self._held.copy()))
         return self._sense(true)
 
     def step(self, command: np.ndarray, dt: float) -> Measurement:

@@ -23,10 +23,17 @@ class Measurement:
     Attributes:
         theta: measured joint angles θ_r [rad], shape (n,).
         position: measured end-effector position r_e [m], shape (m,).
+        t: time the joint angles were sampled [s] (``None``: the reader's clock, one
+            sampling gap after the previous measurement).
+        position_t: time the end-effector sample was taken [s]; earlier than ``t`` for a
+            late camera, and unchanged while a slow camera holds its last sample
+            (``None``: taken with the joint angles).
     """
 
     theta: np.ndarray
     position: np.ndarray
+    t: float | None = None
+    position_t: float | None = None
 
 
 class Plant(abc.ABC):
