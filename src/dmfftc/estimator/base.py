@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import abc
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from dmfftc.plant.base import Measurement
 
 __all__ = ["Estimator"]
 
@@ -36,3 +39,22 @@ class Estimator(abc.ABC):
     @abc.abstractmethod
     def J(self) -> np.ndarray:
         """The current estimate (m×n)."""
+
+    def observe(self, measurement: Measurement) -> np.ndarray:
+        """Take one measurement with its time stamps and return the current estimate.
+
+        The controller calls this once per sampling gap. The default ignores the stamps
+        and calls :meth:`update`; an estimator that uses them (a late or slow camera, see
+        :class:`~dmfftc.plant.base.Measurement`) overrides it.
+        """
+        return self.update(measurement.theta, measurement.position)
+
+    @property
+    def position(self) -> np.ndarray | None:
+        """The estimator's own estimate of the end-effector position now [m], or ``None``.
+
+        ``None`` (the default): the controller uses the measured ``r_e``. An estimator that
+        fuses the end-effector samples with the encoders returns its fused estimate, which
+        the controller then tracks instead of the raw sample.
+        """
+        return None
