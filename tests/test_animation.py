@@ -160,3 +160,22 @@ def test_mujoco_frames_of_a_jaco_run(jaco_run, gl, tmp_path):
     out = save_video(jaco_run, tmp_path / "jaco.gif", every=0.1, width=160, height=120)
     with Image.open(out) as im:
         assert im.n_frames == 3
+
+
+def test_stroboscopic_legend_swatch_matches_the_links_and_r_d_is_on_top(kin_run):
+    from matplotlib.colors import to_rgba
+    from matplotlib.lines import Line2D
+
+    fig = plot_stroboscopic(kin_run, every=0.25)
+    (ax,) = fig.axes
+    (arm,) = [c for c in ax.collections if c.get_gid() == "arm-poses"]
+    n = kin_run.config.robot.n
+    link_colors = [tuple(c[:3]) for c in arm.get_colors()[:n]]  # first pose: links 1..n
+    legend = ax.get_legend()
+    assert legend.get_texts()[0].get_text().endswith(f"links 1–{n}")
+    # the swatch of the arm entry (drawn first) is one short line per link, in their colours
+    drawn = [tuple(to_rgba(ln.get_color())[:3]) for ln in legend.findobj(Line2D)[:n]]
+    np.testing.assert_allclose(drawn, link_colors, atol=1e-6)
+    rd = next(ln for ln in ax.lines if ln.get_label() == "desired $r_d$")
+    re = next(ln for ln in ax.lines if ln.get_label() == "actual $r_e$")
+    assert not ax.computed_zorder and rd.get_zorder() > re.get_zorder()

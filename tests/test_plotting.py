@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -122,8 +123,7 @@ def test_jacobian_column_rejects_out_of_range(run: FakeRun, joint: int) -> None:
 def test_jacobian_column_accepts_precomputed(run: FakeRun) -> None:
     fig = plot_jacobian_column(run, 3, true_jacobian=run.J_true)
     assert run.calls == []
-    labels = [p.get_label() for p in fig.axes[0].patches]
-    assert labels == ["θ3 locked"]
+    assert [p.get_gid() for p in fig.axes[0].patches] == ["fault:3:locked:1.5"]
 
 
 def _labels(fig_axes: object) -> list[str]:
@@ -146,9 +146,10 @@ def test_error_figure_labels_one_based_joints(run: FakeRun) -> None:
 
 def test_joint_figures_labels(run: FakeRun) -> None:
     angles = plot_joint_angles(run)
-    assert [ln.get_label() for ln in angles.axes[0].lines] == [f"θ{i}" for i in range(1, 7)]
+    drawn = [ln.get_label() for ln in angles.axes[0].lines if not ln.get_label().startswith("_")]
+    assert drawn == [f"θ{i}" for i in range(1, 7)]
     vel = plot_joint_velocities(run)
-    names = [ln.get_label() for ln in vel.axes[0].lines]
+    names = [str(ln.get_label()) for ln in vel.axes[0].lines]
     assert "θ5 speed limit" in names
     assert sum("speed limit" in s for s in names) == 1
 
@@ -160,3 +161,124 @@ def test_long_run_is_subsampled(tmp_path: Path) -> None:
     assert len(x) <= 4100
     assert x[0] == long_run.t[0]
     assert x[-1] == long_run.t[-1]
+
+
+def _bands(ax: object) -> dict[str, tuple[float, float, float, float]]:
+    """gid -> (x0, x1, y0, y1) of every fault band; x in data [s], y in axes fraction."""
+    out = {}
+    for p in ax.patches:  # type: ignore[attr-defined]
+        gid = p.get_gid()
+        if gid and gid.startswith("fault:"):
+            xy = np.asarray(p.get_xy() if hasattr(p, "get_xy") else p.get_path().vertices)
+            if xy.ndim == 1:  # a Rectangle: (x, y) corner plus width and height
+                x0, y0 = p.get_x(), p.get_y()
+                out[gid] = (x0, x0 + p.get_width(), y0, y0 + p.get_height())
+            else:
+                out[gid] = (xy[:, 0].min(), xy[:, 0].max(), xy[:, 1].min(), xy[:, 1].max())
+    return out
+
+
+def _paper_e_like() -> FakeRun:
+    """θ3 locked on [1, 2) s, θ4 and θ5 locked from 2 s to the end (3 s), like paper-E."""
+    r = make_run(n_steps=300)
+    r.locked[:] = False
+    r.locked[(r.t >= 1.0) & (r.t < 2.0), 2] = True
+    r.locked[r.t >= 2.0, 3:5] = True
+    r.speed_limit[:] = np.inf
+    return r
+
+
+@pytest.mark.parametrize("make", [plot_error, plot_joint_angles])
+def test_one_band_per_joint_and_window_labelled_in_plot(make: object) -> None:
+    fig = make(_paper_e_like())  # type: ignore[operator]
+    for ax in fig.axes:
+        bands = _bands(ax)
+        assert set(bands) == {"fault:3:locked:1", "fault:4:locked:2", "fault:5:locked:2"}
+        x = {g: (b[0], b[1]) for g, b in bands.items()}
+        assert x["fault:3:locked:1"] == pytest.approx((1.0, 2.0), abs=1e-9)
+        assert x["fault:4:locked:2"] == pytest.approx((2.0, 3.0), abs=1e-9)
+        assert x["fault:5:locked:2"] == pytest.approx((2.0, 3.0), abs=1e-9)
+        # each joint has its own lane: the θ4 and θ5 bands do not overlap vertically
+        lanes = sorted((b[2], b[3]) for b in bands.values())
+        for (_, top_low), (bottom_high, _) in itertools.pairwise(lanes):
+            assert top_low <= bottom_high + 1e-12
+        texts = {t.get_gid(): t.get_text().strip() for t in ax.texts if t.get_gid()}
+        assert texts == {
+            "fault-label:3:locked:1": "θ3 locked [1, 2) s",
+            "fault-label:4:locked:2": "θ4 locked [2, ∞) s",
+            "fault-label:5:locked:2": "θ5 locked [2, ∞) s",
+        }
+        # no band is listed in (or hidden under) a legend; the legend sits outside the axes
+        legend = ax.get_legend()
+        if legend is not None:
+            assert not any("locked" in t.get_text() for t in legend.get_texts())
+            fig.draw_without_rendering()
+            box = legend.get_window_extent()
+            assert box.x0 >= ax.get_window_extent().x1 - 1e-6
+
+
+def test_no_data_under_the_lanes() -> None:
+    r = _paper_e_like()
+    fig = plot_joint_angles(r)
+    ax = fig.axes[0]
+    y0, y1 = ax.get_ylim()
+    lowest_band = min(b[2] for b in _bands(ax).values())  # axes fraction
+    data_top = max(float(np.max(ln.get_ydata())) for ln in ax.lines if ln.get_label()[0] != "_")
+    assert (data_top - y0) / (y1 - y0) < lowest_band
+
+
+def test_jacobian_column_shows_only_its_joint() -> None:
+    fig = plot_jacobian_column(_paper_e_like(), 4)
+    assert set(_bands(fig.axes[0])) == {"fault:4:locked:2"}
+
+
+def test_speed_limit_windows_get_their_own_lane(run: FakeRun) -> None:
+    bands = _bands(plot_error(run).axes[0])
+    assert set(bands) == {"fault:3:locked:1.5", "fault:5:speed-limited:2"}
+    assert bands["fault:5:speed-limited:2"][:2] == pytest.approx((2.0, 5.0), abs=1e-9)
+
+
+def _observer_run(y_scale: float) -> FakeRun:
+    from types import SimpleNamespace
+
+    r = _paper_e_like()
+    rng = np.random.default_rng(1)
+    r.y_tilde = y_scale * rng.standard_normal(r.theta.shape)  # type: ignore[attr-defined]
+    r.lambda_tilde = np.where(r.locked, 1.0, 0.0)  # type: ignore[attr-defined]
+    r.detections = [  # type: ignore[attr-defined]
+        SimpleNamespace(joint=3, kind="locked", detected_s=1.01)
+    ]
+    return r
+
+
+def test_observer_roundoff_panel_says_so_and_legends_stay_outside() -> None:
+    from dmfftc.plotting import plot_observer
+
+    fig = plot_observer(_observer_run(1e-16))
+    fig.draw_without_rendering()
+    ax1 = fig.axes[1]
+    assert ax1.get_yscale() == "log"
+    notes = [t.get_text() for t in ax1.texts if "round-off" in t.get_text()]
+    assert len(notes) == 1
+    # at round-off one envelope line is drawn, not one noisy line per joint
+    drawn = [str(ln.get_label()) for ln in ax1.lines if not str(ln.get_label()).startswith("_")]
+    assert not any(s in drawn for s in ("θ1", "θ6"))
+    for ax in fig.axes:
+        assert set(_bands(ax)) == {"fault:3:locked:1", "fault:4:locked:2", "fault:5:locked:2"}
+        legend = ax.get_legend()
+        assert legend is not None
+        assert legend.get_window_extent().x0 >= ax.get_window_extent().x1 - 1e-6
+        assert any(t.get_text() == "θ3 detected locked at 1.01 s" for t in legend.get_texts())
+
+
+def test_observer_panel_plots_each_joint_when_above_roundoff() -> None:
+    from dmfftc.plotting import plot_observer
+
+    fig = plot_observer(_observer_run(1e-6))
+    ax1 = fig.axes[1]
+    assert not [t for t in ax1.texts if "round-off," in t.get_text()]
+    labels = [str(ln.get_label()) for ln in ax1.lines]
+    assert all(f"θ{i}" in labels for i in range(1, 7))
+    y = np.asarray(ax1.lines[0].get_ydata(), dtype=float)
+    ref = np.abs(_observer_run(1e-6).y_tilde[:, 0])  # type: ignore[attr-defined]
+    np.testing.assert_allclose(y, np.where(ref > 0, ref, np.nan), rtol=1e-12)

@@ -30,6 +30,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.legend_handler import HandlerTuple
+from matplotlib.lines import Line2D
 from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
 from dmfftc.errors import ConfigError
@@ -116,8 +118,10 @@ def _paths(ax: Any, result: Result) -> None:
     """Desired path dashed, actual end-effector path solid."""
     step = max(1, math.ceil(len(result.t) / _MAX_PATH_POINTS))
     rd, re = result.r_d[::step], result.r_e[::step]
-    ax.plot(rd[:, 0], rd[:, 1], rd[:, 2], "k--", lw=1.0, label="desired $r_d$")
-    ax.plot(re[:, 0], re[:, 1], re[:, 2], color="tab:orange", lw=1.2, label="actual $r_e$")
+    # r_e underneath (wide, translucent), r_d dashed on top: visible where they coincide
+    ax.plot(re[:, 0], re[:, 1], re[:, 2], color="tab:orange", lw=2.4, alpha=0.6,
+            label="actual $r_e$", zorder=3)  # fmt: skip
+    ax.plot(rd[:, 0], rd[:, 1], rd[:, 2], "k--", lw=1.0, label="desired $r_d$", zorder=4)
 
 
 def plot_stroboscopic(result: Result, every: float = 1.0, robot: DHRobot | None = None) -> Figure:
@@ -144,13 +148,17 @@ def plot_stroboscopic(result: Result, every: float = 1.0, robot: DHRobot | None 
     n = robot.n
     fig = Figure(figsize=(7.0, 6.2), layout="constrained")
     FigureCanvasAgg(fig)
-    ax: Any = fig.add_subplot(projection="3d")
+    ax: Any = fig.add_subplot(projection="3d", computed_zorder=False)
     segments = [P[k, i : i + 2] for k in range(len(idx)) for i in range(n)]
     colors = [_LINK_COLORS[i % len(_LINK_COLORS)] for _ in range(len(idx)) for i in range(n)]
     arm = Line3DCollection(segments, colors=colors, linewidths=1.2, alpha=0.55)
     arm.set_gid("arm-poses")
-    arm.set_label(f"arm every {every:g} s ({len(idx)} poses)")
     ax.add_collection3d(arm)
+    # the legend swatch shows the link colours as drawn (one short line per link)
+    swatch = tuple(
+        Line2D([], [], color=_LINK_COLORS[i % len(_LINK_COLORS)], lw=1.6, alpha=0.8)
+        for i in range(n)
+    )
     flat = P[:, 1:-1].reshape(-1, 3)
     ax.plot(flat[:, 0], flat[:, 1], flat[:, 2], "k.", ms=2.5)
     _paths(ax, result)
@@ -165,7 +173,12 @@ def plot_stroboscopic(result: Result, every: float = 1.0, robot: DHRobot | None 
         line.set_gid(f"locked-{j + 1}")
     _equal_limits(ax, np.vstack([P.reshape(-1, 3), result.r_d, result.r_e]))
     ax.set_title(f"{result.name}: arm every {every:g} s")
-    ax.legend(loc="upper left", fontsize=8)
+    handles, labels = ax.get_legend_handles_labels()
+    ax.legend(
+        [swatch, *handles], [f"arm every {every:g} s ({len(idx)} poses), links 1–{n}", *labels],
+        handler_map={tuple: HandlerTuple(ndivide=None, pad=0.0)}, loc="upper left",
+        bbox_to_anchor=(0.0, 1.0), fontsize=8, handlelength=4.0,
+    )  # fmt: skip
     return fig
 
 

@@ -95,7 +95,8 @@ class Fault:
     def describe(self) -> str:
         """Human-readable one-liner, 1-based joints."""
         js = "+".join(f"θ{j}" for j in self.joints)
-        window = f"[{self.start:g}, {self.end:g}) s"
+        end = f"{self.end:g}" if math.isfinite(self.end) else "∞"
+        window = f"[{self.start:g}, {end}) s"  # half-open, as everywhere a user reads one
         if self.kind == "lock":
             return f"{js} locked on {window}"
         parts = []

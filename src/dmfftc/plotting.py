@@ -8,6 +8,9 @@ with array index 2 is shown as ``θ3``.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -21,6 +24,8 @@ MAX_POINTS = 4000
 _LOCK_COLOR = "tab:red"
 _LIMIT_COLOR = "tab:orange"
 _AXES = ("x", "y", "z")
+_ROUNDOFF = float(np.finfo(float).eps)
+_ROUNDOFF_FACTOR = 1e3  # |ỹ| below 1000 ε·max|θ| is reported as round-off
 
 
 class RunLike(Protocol):
@@ -92,37 +97,121 @@ def _jlabel(j: int) -> str:
     return f"θ{j + 1}"
 
 
-def _shade(
-    ax: Axes, t: np.ndarray, masks: np.ndarray, what: str, color: str, joint: int = 0
-) -> None:
-    """Shade the spans where any column of ``masks`` (N+1, n) is True and label the joints.
+def interval_text(start: float, end: float, t_end: float | None = None) -> str:
+    """A time window in the notation used everywhere a user reads one: ``[a, b) s``.
 
-    Each span is labelled with the joints (1-based) that are affected somewhere in it,
-    e.g. ``"θ3 locked"``; the label goes on the patch (legend) and as text at the top.
-    A 1-D ``masks`` is the single column of the joint with array index ``joint``.
+    Windows are half-open (the joint is faulty from ``a`` up to, not including, ``b``);
+    a window still open at the end of the run (``end >= t_end``) or never closing
+    (``end = inf``) reads ``[a, ∞) s``.
     """
-    y = 0.98 if what == "locked" else 0.88  # keep the two kinds of text apart
-    masks = np.asarray(masks, dtype=bool)
-    cols = np.arange(masks.shape[1]) if masks.ndim == 2 else np.array([joint])
-    masks = masks.reshape(len(t), -1)
-    any_mask = np.asarray(masks.any(axis=1))
-    for start, end in fault_spans(any_mask, t):
-        inside = (t >= start) & (t <= end) & any_mask
-        joints = cols[masks[inside].any(axis=0)]
-        label = ", ".join(_jlabel(int(j)) for j in joints) + f" {what}"
-        ax.axvspan(start, end, color=color, alpha=0.15, lw=0, label=label)
-        ax.text(
-            start, y, f" {label}", transform=ax.get_xaxis_transform(), va="top",
-            ha="left", fontsize=7, color=color, clip_on=True,
+    if not math.isfinite(end) or (t_end is not None and end >= t_end):
+        return f"[{start:g}, ∞) s"
+    return f"[{start:g}, {end:g}) s"
+
+
+@dataclass(frozen=True)
+class FaultWindow:
+    """One contiguous fault window of one joint, as drawn in the figures.
+
+    Attributes:
+        joint: joint number, 1-based.
+        kind: ``"locked"`` or ``"speed-limited"``.
+        start, end: the half-open window ``[start, end)`` [s] (``end`` is ``t[-1]`` when
+            the fault lasts to the end of the run).
+        open_end: the fault still holds at the last sample.
+    """
+
+    joint: int
+    kind: str
+    start: float
+    end: float
+    open_end: bool
+
+    @property
+    def label(self) -> str:
+        """The text drawn in the lane, e.g. ``"θ3 locked [10, 20) s"``."""
+        window = f"[{self.start:g}, ∞) s" if self.open_end else f"[{self.start:g}, {self.end:g}) s"
+        return f"θ{self.joint} {self.kind} {window}"
+
+
+def fault_windows(res: RunLike, joints: Sequence[int] | None = None) -> list[FaultWindow]:
+    """Every lock and speed-limit window of every joint (or of ``joints``, 0-based).
+
+    Ordered by joint, then kind (locked first), then start time.
+    """
+    t = np.asarray(res.t, dtype=float)
+    locked = np.asarray(res.locked, dtype=bool).reshape(len(t), -1)
+    limited = np.isfinite(np.asarray(res.speed_limit, dtype=float)).reshape(len(t), -1)
+    cols = range(locked.shape[1]) if joints is None else joints
+    out = []
+    for j in cols:
+        for kind, masks in (("locked", locked), ("speed-limited", limited)):
+            for start, end in fault_spans(masks[:, j], t):
+                out.append(FaultWindow(j + 1, kind, start, end, bool(masks[-1, j])))
+    return out
+
+
+_LANE_HEIGHT = 0.075
+"""Height of one fault lane [fraction of the axes height]."""
+
+
+def _shade(ax: Axes, res: RunLike, joints: Sequence[int] | None = None) -> list[FaultWindow]:
+    """Draw one lane per faulty joint and kind at the top of ``ax``, one band per window.
+
+    Each (joint, kind) that is ever faulty gets its own horizontal lane (a strip of
+    :data:`_LANE_HEIGHT` of the axes height, from the top down); each window is a band
+    in that lane, labelled in the plot with the joint (1-based), the kind and the
+    window (``"θ3 locked [10, 20) s"``), and its edges are marked by thin vertical
+    lines through the data. The y-limits are widened so that no data lies under the
+    lanes, and no legend is placed inside the axes, so nothing hides the labels.
+
+    Bands have ``gid = "fault:<joint>:<kind>:<start>"``; the label texts ``gid =
+    "fault-label:<joint>:<kind>:<start>"``.
+
+    Returns:
+        The windows drawn.
+    """
+    windows = fault_windows(res, joints)
+    if not windows:
+        return windows
+    lanes = list(dict.fromkeys((w.joint, w.kind) for w in windows))
+    h = min(_LANE_HEIGHT, 0.4 / len(lanes))
+    y0, y1 = ax.get_ylim()
+    free = 1.0 - len(lanes) * h - 0.02
+    if ax.get_yscale() == "log":
+        ax.set_ylim(y0, y0 * (y1 / y0) ** (1.0 / free))
+    else:
+        ax.set_ylim(y0, y0 + (y1 - y0) / free)
+    for w in windows:
+        lane = lanes.index((w.joint, w.kind))
+        top = 1.0 - lane * h
+        color = _LOCK_COLOR if w.kind == "locked" else _LIMIT_COLOR
+        key = f"{w.joint}:{w.kind}:{w.start:g}"
+        band = ax.axvspan(
+            w.start, w.end, ymin=top - 0.92 * h, ymax=top, color=color, alpha=0.3, lw=0
+        )
+        band.set_gid(f"fault:{key}")
+        band.set_label(f"_{w.label}")  # labelled in the plot, kept out of legends
+        for x in (w.start, *(() if w.open_end else (w.end,))):
+            ax.axvline(x, color=color, lw=0.6, ls=":", alpha=0.8, label="_fault edge")
+        text = ax.text(
+            w.start, top - 0.46 * h, f" {w.label}", transform=ax.get_xaxis_transform(),
+            va="center", ha="left", fontsize=7, color="black", clip_on=True,
         )  # fmt: skip
+        text.set_gid(f"fault-label:{key}")
+    return windows
 
 
 def _legend(ax: Axes, **kwargs: Any) -> None:
-    """Legend without duplicated labels (several spans may share one label)."""
+    """Legend of the labelled lines, outside the axes on the right (never over data)."""
     handles, labels = ax.get_legend_handles_labels()
     unique = dict(zip(labels, handles, strict=True))
     if unique:
-        ax.legend(list(unique.values()), list(unique.keys()), **kwargs)
+        kwargs.setdefault("fontsize", 8)
+        ax.legend(
+            list(unique.values()), list(unique.keys()), loc="upper left",
+            bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, **kwargs,
+        )  # fmt: skip
 
 
 def _time_axes(title: str) -> tuple[Figure, Axes]:
@@ -148,9 +237,11 @@ def plot_path(res: RunLike) -> Figure:
     rd = 1e3 * np.asarray(res.r_d)[idx, :3]
     re = 1e3 * np.asarray(res.r_e)[idx, :3]
     fig = Figure(figsize=(6.4, 5.6))
-    ax = fig.add_subplot(projection="3d")
-    ax.plot(rd[:, 0], rd[:, 1], rd[:, 2], "k--", lw=1.2, label="desired $r_d$")
-    ax.plot(re[:, 0], re[:, 1], re[:, 2], color="tab:blue", lw=1.0, label="actual $r_e$")
+    ax = fig.add_subplot(projection="3d", computed_zorder=False)
+    # r_e underneath (wide, translucent), r_d dashed on top: both visible where they coincide
+    ax.plot(re[:, 0], re[:, 1], re[:, 2], color="tab:blue", lw=2.4, alpha=0.5,
+            label="actual $r_e$", zorder=1)  # fmt: skip
+    ax.plot(rd[:, 0], rd[:, 1], rd[:, 2], "k--", lw=1.0, label="desired $r_d$", zorder=2)
     both = np.vstack([rd, re])
     lo, hi = np.nanmin(both, axis=0), np.nanmax(both, axis=0)
     center, half = (lo + hi) / 2, max(float(np.max(hi - lo)) / 2, 1.0)
@@ -185,13 +276,12 @@ def plot_error(res: RunLike) -> Figure:
     for k, c in enumerate(("tab:blue", "tab:green", "tab:purple")):
         ax1.plot(t[idx], err[:, k], color=c, lw=1.0, label=f"$e_{_AXES[k]}$")
     for ax in (ax0, ax1):
-        _shade(ax, t, res.locked, "locked", _LOCK_COLOR)
-        _shade(ax, t, np.isfinite(res.speed_limit), "speed-limited", _LIMIT_COLOR)
+        _shade(ax, res)
         ax.grid(True, alpha=0.3)
     ax0.set(ylabel="tracking error [mm]", title=f"{res.name}: tracking error")
     ax1.set(ylabel="axis error $r_d - r_e$ [mm]", xlabel="t [s]")
-    _legend(ax0, loc="upper right", fontsize=8)
-    ax1.legend(handles=ax1.get_lines(), loc="upper right", fontsize=8, ncols=3)
+    _legend(ax0)
+    _legend(ax1)
     return fig
 
 
@@ -210,9 +300,9 @@ def plot_joint_angles(res: RunLike) -> Figure:
     fig, ax = _time_axes(f"{res.name}: joint angles")
     for j in range(theta.shape[1]):
         ax.plot(t[idx], theta[:, j], lw=1.0, label=_jlabel(j))
-    _shade(ax, t, res.locked, "locked", _LOCK_COLOR)
+    _shade(ax, res)
     ax.set_ylabel("joint angle [rad]")
-    _legend(ax, loc="upper right", fontsize=8, ncols=2)
+    _legend(ax)
     return fig
 
 
@@ -245,7 +335,7 @@ def plot_joint_velocities(res: RunLike) -> Figure:
             ax.plot(t, bound, label=f"{_jlabel(j)} speed limit", **kw)
             ax.plot(t, -bound, **kw)
     ax.set_ylabel("commanded joint velocity [rad/s]")
-    _legend(ax, loc="upper right", fontsize=8, ncols=2)
+    _legend(ax)
     return fig
 
 
@@ -284,9 +374,9 @@ def plot_jacobian_column(
         name = f"$J_{{{_AXES[k]},{j + 1}}}$"
         ax.plot(t[idx], J_est[idx, k, j], color=c, lw=1.2, label=f"{name} estimated")
         ax.plot(t[idx], J_true[idx, k, j], color=c, lw=1.2, ls="--", label=f"{name} true")
-    _shade(ax, t, np.asarray(res.locked)[:, j], "locked", _LOCK_COLOR, joint=j)
+    _shade(ax, res, joints=[j])
     ax.set_ylabel(f"Jacobian column {j + 1} [m/rad]")
-    _legend(ax, loc="upper right", fontsize=8, ncols=3)
+    _legend(ax)
     return fig
 
 
@@ -309,18 +399,39 @@ def plot_observer(res: Any) -> Figure:
     ax0.plot(t[idx], np.asarray(res.error_mm)[idx], color="k", lw=1.0)
     ax0.set(ylabel="tracking error [mm]", title=f"{res.name}: joint-state observer")
     n = np.asarray(res.theta).shape[1]
+    y = np.abs(np.asarray(res.y_tilde, dtype=float))[idx]
+    floor = _ROUNDOFF * max(float(np.abs(np.asarray(res.theta)).max()), 1.0)
+    at_roundoff = float(y.max(initial=0.0)) <= _ROUNDOFF_FACTOR * floor
+    if at_roundoff:  # six lines of noise say less than their envelope
+        top = y.max(axis=1)
+        ax1.semilogy(t[idx], np.where(top > 0, top, np.nan), color="0.2", lw=0.8,
+                     label=r"$\max_j |\tilde y_{r,j}|$")  # fmt: skip
     for j in range(n):
-        ax1.plot(t[idx], 1e3 * np.asarray(res.y_tilde)[idx, j], lw=1.0, label=_jlabel(j))
+        if not at_roundoff:
+            line = np.where(y[:, j] > 0, y[:, j], np.nan)
+            ax1.semilogy(t[idx], line, lw=1.0, label=_jlabel(j))
         ax2.plot(t[idx], np.asarray(res.lambda_tilde)[idx, j], lw=1.0, label=_jlabel(j))
-    ax1.set(ylabel=r"$\tilde y_r$ [mrad]")
+    ax1.axhline(floor, color="0.4", lw=0.8, ls="--", label="round-off of θ (ε·max|θ|)")
+    positive = y[y > 0]
+    low = min(floor, float(np.percentile(positive, 1)) if positive.size else floor)
+    ax1.set_ylim(low / 30, max(float(y.max(initial=0.0)), floor) * 30)
+    if at_roundoff:
+        ax1.text(
+            0.01, 0.05, f"|ỹ_r| ≤ {float(y.max(initial=0.0)):.1g} rad: round-off, the observer's "
+            "θ̂ equals θ_r (ideal encoders)", transform=ax1.transAxes, fontsize=8,
+            ha="left", va="bottom", bbox={"facecolor": "white", "alpha": 0.85, "lw": 0},
+        )  # fmt: skip
+    ax1.set(ylabel=r"$|\tilde y_r|$ [rad] (log)")
     ax2.set(ylabel=r"diag $\tilde\Lambda$ = 1 − σ̂", xlabel="t [s]")
     for ax in (ax0, ax1, ax2):
-        _shade(ax, t, res.locked, "locked", _LOCK_COLOR)
+        _shade(ax, res)
         for ev in res.detections:
-            ax.axvline(ev.detected_s, color="tab:red", lw=0.8, ls=":")
+            ax.axvline(
+                ev.detected_s, color="k", lw=0.9, ls="--",
+                label=f"θ{ev.joint} detected {ev.kind} at {ev.detected_s:g} s",
+            )  # fmt: skip
         ax.grid(True, alpha=0.3)
-    ax1.legend(loc="upper right", fontsize=7, ncols=n)
-    ax2.legend(loc="upper right", fontsize=7, ncols=n)
+        _legend(ax)
     return fig
 
 
