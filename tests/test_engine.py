@@ -10,12 +10,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from dmfftc import ConfigError, InfeasibleError, simulate
+from dmfftc import ConfigError, InfeasibleError
 from dmfftc.engine import simulate_fast, supports, unsupported_reason
 from dmfftc.estimator import available_estimators
 from dmfftc.faults import Fault
 from dmfftc.result import Result
 from dmfftc.scenario import SCENARIOS, ScenarioConfig, get_scenario
+from dmfftc.simulation import simulate  # the readable loop (dmfftc.simulate picks the fast one)
 
 TOL = 1e-9
 SOLVERS = [("lvi", 50), ("exact", None)]

@@ -8,10 +8,12 @@ simulations as named scenarios.
 Quick start::
 
     import dmfftc
-    result = dmfftc.simulate(dmfftc.get_scenario("paper-B"))
+    result = dmfftc.simulate(dmfftc.get_scenario("paper-B"))  # the loop `dmfftc run` uses
     print(result.summary())
+    result.plot("out/")  # the figures of `dmfftc run --out out/`
 """
 
+from dmfftc.api import simulate
 from dmfftc.errors import (
     BackendNotInstalledError,
     ConfigError,
@@ -30,7 +32,6 @@ from dmfftc.scenario import (
     get_scenario,
     load_scenario,
 )
-from dmfftc.simulation import simulate
 
 __version__ = "0.1.0"
 

@@ -111,9 +111,9 @@ def _parser() -> argparse.ArgumentParser:
     cmp_.add_argument("scenario", help="scenario name or .toml file")
     cmp_.add_argument(
         "--controllers",
-        default="model-free",
+        default=None,
         help="comma-separated: model-free, model-based, model-based-open, "
-        "pseudoinverse, pseudoinverse-open (default: model-free)",
+        "pseudoinverse, pseudoinverse-open (default: the scenario's)",
     )
     cmp_.add_argument(
         "--estimators",
@@ -217,11 +217,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.out is not None:
 
         def write(tmp: Path) -> None:
-            from dmfftc.animation import plot_stroboscopic
-
             result.save(tmp)
-            result.plot(tmp)
-            plot_stroboscopic(result).savefig(tmp / "stroboscopic.png", dpi=110)
+            result.plot(tmp)  # every figure, as dmfftc.simulate(...).plot(dir) writes them
 
         _atomic_dir(args.out, write)
     video = None
@@ -246,7 +243,14 @@ def _split(text: str | None, default: str) -> list[str]:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from dmfftc.compare import CompareRow, compare, markdown_table, plot_overlay, write_table
+    from dmfftc.compare import (
+        CompareRow,
+        compare,
+        markdown_table,
+        own_controller,
+        plot_overlay,
+        write_table,
+    )
     from dmfftc.scenario import load_scenario
 
     base = load_scenario(args.scenario).with_overrides(duration=args.duration)
@@ -266,7 +270,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
     rows, results = compare(
         base,
-        controllers=_split(args.controllers, "model-free"),
+        controllers=_split(args.controllers, own_controller(base)),
         estimators=_split(args.estimators, base.estimator.kind),
         solvers=_split(args.solvers, default_solver),
         progress=progress,

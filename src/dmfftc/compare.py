@@ -17,11 +17,18 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from dmfftc.errors import ConfigError
-from dmfftc.result import Result
+from dmfftc.result import Result, controller_name
 from dmfftc.scenario.config import CONTROLLER_KINDS, ScenarioConfig
-from dmfftc.simulation import simulate
 
-__all__ = ["CONTROLLERS", "CompareRow", "compare", "parse_solver", "plot_overlay", "write_table"]
+__all__ = [
+    "CONTROLLERS",
+    "CompareRow",
+    "compare",
+    "own_controller",
+    "parse_solver",
+    "plot_overlay",
+    "write_table",
+]
 
 #: Controller names accepted by ``compare``: the kinds, and the model-based ones
 #: without end-effector feedback (``-open``).
@@ -41,6 +48,12 @@ class CompareRow:
     step_us: float
     residual_median: float
     residual_max: float
+
+
+def own_controller(config: ScenarioConfig) -> str:
+    """The scenario's own controller as a ``compare`` name (``model-based-open`` for a
+    model-based kind with ``feedback = "model"``)."""
+    return controller_name(config)
 
 
 def parse_solver(spec: str) -> tuple[str, int | None]:
@@ -87,15 +100,31 @@ def _configs(
 
 def compare(
     base: ScenarioConfig,
-    controllers: Sequence[str] = ("model-free",),
+    controllers: Sequence[str] | None = None,
     estimators: Sequence[str] = ("ds1",),
     solvers: Sequence[str] = ("exact",),
     progress: Callable[[CompareRow], None] | None = None,
 ) -> tuple[list[CompareRow], list[Result]]:
-    """Run every combination (unknown names fail before anything runs)."""
+    """Run every combination (unknown names fail before anything runs).
+
+    Args:
+        base: the scenario; every run shares its plant, start pose, path and faults.
+        controllers: :data:`CONTROLLERS` names (default: the scenario's own controller,
+            :func:`own_controller`).
+        estimators: estimator names for the model-free controller (the baselines use
+            their model's Jacobian).
+        solvers: QP solver names, ``lvi:N`` for N iterations.
+        progress: called with each row as it is done.
+
+    Each run takes the loop :func:`dmfftc.simulate` picks (the fast engine when it
+    supports the combination).
+    """
+    from dmfftc.api import simulate
     from dmfftc.simulation import build_controller
     from dmfftc.task import task_dim
 
+    if controllers is None:
+        controllers = (own_controller(base),)
     combos = _configs(base, controllers, estimators, solvers)
     for _, c in combos:  # validate every name and option up front
         build_controller(c, c.robot.n, task_dim(c.task))
@@ -105,8 +134,8 @@ def compare(
         d = res.to_dict()
         row = CompareRow(
             label,
-            c.controller.kind,
-            c.estimator.kind,
+            d["controller"],
+            d["estimator"],
             c.controller.label(),
             res.rmse_mm,
             res.max_error_mm,
@@ -149,7 +178,7 @@ def markdown_table(rows: Sequence[CompareRow]) -> str:
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        est = r.estimator if r.controller == "model-free" else "(model)"
+        est = r.estimator if r.estimator != "model" else "(model)"
         lines.append(
             f"| {r.label} | {r.controller} | {est} | {r.solver} | {_g(r.rmse_mm)} | "
             f"{_g(r.max_error_mm)} | {r.step_us:.1f} | {_g(r.residual_median)} | "

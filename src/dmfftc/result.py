@@ -14,7 +14,7 @@ import numpy as np
 if TYPE_CHECKING:
     from dmfftc.scenario.config import ScenarioConfig
 
-__all__ = ["Result"]
+__all__ = ["Result", "controller_name"]
 
 
 @dataclass
@@ -74,6 +74,21 @@ class Result:
     def name(self) -> str:
         """Scenario name."""
         return self.config.name
+
+    @property
+    def controller_name(self) -> str:
+        """The controller that ran: ``model-free``, ``model-based``, ``pseudoinverse``, or a
+        model-based kind with ``-open`` when it used the model's position (feedback =
+        ``model``) instead of the measured one (the names of ``dmfftc compare``)."""
+        return controller_name(self.config)
+
+    @property
+    def jacobian_source(self) -> str:
+        """Where the controller's Jacobian came from: the estimator's name for the
+        model-free controller, ``model`` for the baselines (a DH model's Jacobian)."""
+        if self.config.controller.kind == "model-free":
+            return self.config.estimator.kind
+        return "model"
 
     @property
     def steps(self) -> int:
@@ -173,7 +188,8 @@ class Result:
             "robot": cfg.robot.name,
             "solver": cfg.controller.solver,
             "iterations": cfg.controller.iterations if cfg.controller.solver == "lvi" else None,
-            "estimator": cfg.estimator.kind,
+            "controller": self.controller_name,
+            "estimator": self.jacobian_source,
             "dt": cfg.dt,
             "duration": cfg.duration,
             "steps": self.steps,
@@ -210,12 +226,22 @@ class Result:
     def summary(self) -> str:
         """A few human-readable lines."""
         d = self.to_dict()
-        solver = self.config.controller.label()
+        ctrl = self.config.controller
+        if ctrl.kind == "pseudoinverse":  # no QP: the label is the controller
+            how = f"controller {ctrl.label()}"
+        else:
+            solver = f"lvi×{ctrl.iterations}" if ctrl.solver == "lvi" else ctrl.solver
+            how = f"controller {d['controller']}, solver {solver}"
+        jac = "model Jacobian" if d["estimator"] == "model" else f"estimator {d['estimator']}"
+        paper = d["paper_rmse_mm"]
+        nominal = float(self.config.trajectory.nominal_duration)
+        if paper is not None and abs(self.config.duration - nominal) > 0.5 * self.config.dt:
+            paper = None  # the paper's figure is over the whole task, not comparable
         lines = [
             f"{d['scenario']}: {self.steps} steps of {self.config.dt:g} s on {d['robot']}, "
-            f"solver {solver}, estimator {d['estimator']}",
+            f"{how}, {jac}",
             f"  RMSE {d['rmse_mm']:.3g} mm"
-            + (f" (paper {d['paper_rmse_mm']:g} mm)" if d["paper_rmse_mm"] is not None else "")
+            + (f" (paper {paper:g} mm)" if paper is not None else "")
             + f", max error {d['max_error_mm']:.3g} mm, loop {d['loop_seconds']:.3f} s",
             f"  solver residual median {d['residual_median']:.2g}, max {d['residual_max']:.2g}",
         ]
@@ -228,8 +254,9 @@ class Result:
         for f in d["faults"]:
             lines.append(f"  fault: {f}")
         for lm in d["locked_joints"]:
+            end = "∞" if lm["end_s"] >= float(self.t[-1]) else f"{lm['end_s']:g}"
             lines.append(
-                f"  θ{lm['joint']} locked [{lm['start_s']:g}, {lm['end_s']:g}] s: "
+                f"  θ{lm['joint']} locked [{lm['start_s']:g}, {end}) s: "
                 f"moved {lm['max_motion_rad']:.3g} rad"
             )
         for sl in d["speed_limits"]:
@@ -271,12 +298,32 @@ class Result:
         return {"timeseries": npz, "summary": js}
 
     def plot(self, directory: str | Path, jacobian_joint: int | None = None) -> dict[str, Path]:
-        """Write the PNG figures into ``directory`` (see :mod:`dmfftc.plotting`)."""
+        """Write the PNG figures of ``dmfftc run --out`` into ``directory``.
+
+        The figures of :func:`dmfftc.plotting.save_figures` (path, error, joint angles and
+        velocities, a Jacobian column, and the observer for a ``detect`` run) and
+        ``stroboscopic.png`` (:func:`dmfftc.animation.plot_stroboscopic`, the arm every 1 s).
+
+        Returns:
+            Figure name → file written.
+        """
+        from dmfftc.animation import plot_stroboscopic
         from dmfftc.plotting import save_figures
 
         directory = Path(directory)
         directory.mkdir(parents=True, exist_ok=True)
-        return save_figures(self, directory, jacobian_joint=jacobian_joint)
+        out = save_figures(self, directory, jacobian_joint=jacobian_joint)
+        out["stroboscopic"] = directory / "stroboscopic.png"
+        plot_stroboscopic(self).savefig(out["stroboscopic"], dpi=110)
+        return out
+
+
+def controller_name(config: ScenarioConfig) -> str:
+    """The controller of ``config`` by its ``dmfftc compare`` name: the kind, with
+    ``-open`` for a baseline that uses its model's position (``feedback = "model"``)."""
+    ctrl = config.controller
+    open_loop = ctrl.kind != "model-free" and ctrl.feedback == "model"
+    return f"{ctrl.kind}-open" if open_loop else ctrl.kind
 
 
 def _jsonable(obj: Any) -> Any:
