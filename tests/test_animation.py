@@ -2,8 +2,6 @@
 
 import dataclasses
 import importlib.util
-import stat
-import sys
 
 import numpy as np
 import pytest
@@ -105,10 +103,15 @@ def test_draw_frames_gives_rgb_frames(kin_run):
     assert not np.array_equal(frames[0], frames[1])  # the caption's time changes
 
 
-def test_gif_fallback_writes_every_frame(kin_run, tmp_path, monkeypatch):
+def test_mp4_without_imageio_ffmpeg_fails_before_writing(kin_run, tmp_path, monkeypatch):
     monkeypatch.setattr(animation, "ffmpeg_executable", lambda: None)
-    with pytest.warns(UserWarning, match="no ffmpeg"):
-        out = save_video(kin_run, tmp_path / "run.mp4", fps=10, every=0.1, width=160, height=120)
+    with pytest.raises(BackendNotInstalledError, match=r"imageio-ffmpeg: pip install"):
+        save_video(kin_run, tmp_path / "run.mp4", fps=10, every=0.1, width=160, height=120)
+    assert list(tmp_path.iterdir()) == []  # no GIF instead, no partial file
+
+
+def test_gif_writes_every_frame(kin_run, tmp_path):
+    out = save_video(kin_run, tmp_path / "run.gif", fps=10, every=0.1, width=160, height=120)
     assert out == tmp_path / "run.gif"
     assert out.read_bytes()[:4] == b"GIF8"
     with Image.open(out) as im:
@@ -116,16 +119,18 @@ def test_gif_fallback_writes_every_frame(kin_run, tmp_path, monkeypatch):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run.gif"]  # no partial file
 
 
-def test_mp4_is_piped_to_ffmpeg(kin_run, tmp_path, monkeypatch):
-    fake = tmp_path / "ffmpeg"  # stores the raw frames it is sent in the output file
-    fake.write_text(
-        f"#!{sys.executable}\nimport sys\nopen(sys.argv[-1], 'wb').write(sys.stdin.buffer.read())\n"
-    )
-    fake.chmod(fake.stat().st_mode | stat.S_IEXEC)
-    monkeypatch.setattr(animation, "ffmpeg_executable", lambda: str(fake))
-    out = save_video(kin_run, tmp_path / "run.mp4", every=0.5, width=160, height=120)
+@pytest.mark.skipif(animation.ffmpeg_executable() is None, reason="needs imageio-ffmpeg")
+def test_mp4_is_written_through_imageio(kin_run, tmp_path, recwarn):
+    import imageio.v2 as iio
+
+    out = save_video(kin_run, tmp_path / "run.mp4", fps=10, every=0.5, width=161, height=121)
     assert out == tmp_path / "run.mp4"
-    assert out.stat().st_size == 3 * 160 * 120 * 3
+    with iio.get_reader(out, format="FFMPEG") as reader:
+        frames = [np.asarray(f) for f in reader]
+    assert len(frames) == 3  # t = 0, 0.5, 1 s
+    assert frames[0].shape == (122, 162, 3)  # padded to even sizes for yuv420p, not rescaled
+    assert not [w for w in recwarn if issubclass(w.category, UserWarning)]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.mp4"]
 
 
 def test_bad_video_requests(kin_run, tmp_path):
@@ -179,3 +184,27 @@ def test_stroboscopic_legend_swatch_matches_the_links_and_r_d_is_on_top(kin_run)
     rd = next(ln for ln in ax.lines if ln.get_label() == "desired $r_d$")
     re = next(ln for ln in ax.lines if ln.get_label() == "actual $r_e$")
     assert not ax.computed_zorder and rd.get_zorder() > re.get_zorder()
+
+
+@pytest.mark.skipif(animation.ffmpeg_executable() is None, reason="needs imageio-ffmpeg")
+def test_cli_video_mp4_is_an_mp4_and_warns_in_one_line(tmp_path, capsys):
+    from dmfftc.cli import main
+
+    out = tmp_path / "acc.mp4"
+    assert main(["run", "paper-B", "--duration", "0.3", "--video", str(out)]) == 0
+    assert out.read_bytes()[4:8] == b"ftyp"  # an MP4 container, not a GIF
+    assert not (tmp_path / "acc.gif").exists()
+    err = capsys.readouterr().err
+    assert "UserWarning" not in err and "warnings.warn" not in err
+
+
+def test_cli_video_problems_fail_before_the_run(tmp_path, capsys, monkeypatch):
+    from dmfftc.cli import main
+
+    assert main(["run", "paper-B", "--video", str(tmp_path / "v.avi")]) == 2
+    monkeypatch.setattr(animation, "ffmpeg_executable", lambda: None)
+    assert main(["run", "paper-B", "--video", str(tmp_path / "v.mp4")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(line.startswith("dmfftc: error: ") for line in err)
+    assert "imageio-ffmpeg" in err[1]
+    assert list(tmp_path.iterdir()) == []

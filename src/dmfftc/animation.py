@@ -7,12 +7,10 @@
 * :func:`dmfftc.render.render_frames`: offscreen MuJoCo frames of a MuJoCo run,
   replayed from ``result.theta`` on the model built as ``make_plant`` builds it.
 * :func:`draw_frames`: the same frames drawn with matplotlib (any plant).
-* :func:`save_video`: MP4 when an ``ffmpeg`` executable is found (on ``PATH`` or from
-  ``imageio-ffmpeg``), else GIF through Pillow.
+* :func:`save_video`: MP4 through :mod:`imageio` (its ``imageio-ffmpeg`` binary), or GIF
+  through Pillow.
 
-MuJoCo rendering needs an OpenGL backend. ``MUJOCO_GL`` selects it (``egl``,
-``osmesa``, ``glfw``); unset, ``egl`` and then ``osmesa`` are tried, each probed
-once in a subprocess (a broken driver cannot take this process down).
+MuJoCo rendering needs an OpenGL backend (see :mod:`dmfftc.render`).
 """
 
 from __future__ import annotations
@@ -20,8 +18,6 @@ from __future__ import annotations
 import importlib
 import math
 import os
-import shutil
-import subprocess
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
@@ -34,7 +30,7 @@ from matplotlib.legend_handler import HandlerTuple
 from matplotlib.lines import Line2D
 from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
-from dmfftc.errors import ConfigError
+from dmfftc.errors import BackendNotInstalledError, ConfigError
 from dmfftc.robot import DHRobot
 
 if TYPE_CHECKING:
@@ -43,6 +39,7 @@ if TYPE_CHECKING:
 __all__ = [
     "GL_HINT",
     "MAX_VIDEO_FRAMES",
+    "check_video_path",
     "draw_frames",
     "ffmpeg_executable",
     "frame_indices",
@@ -255,32 +252,48 @@ def _every(result: Result, width: int, height: int, every: float | None, fps: fl
 
 # ---------------------------------------------------------------- video files
 def ffmpeg_executable() -> str | None:
-    """An ``ffmpeg`` executable: on ``PATH``, else the one bundled by ``imageio-ffmpeg``."""
+    """The ``ffmpeg`` that :mod:`imageio` writes MP4 with (bundled by ``imageio-ffmpeg``),
+    or None when ``imageio``/``imageio-ffmpeg`` are not installed or have no binary here."""
     try:
-        return shutil.which("ffmpeg") or importlib.import_module("imageio_ffmpeg").get_ffmpeg_exe()
+        importlib.import_module("imageio")
+        return str(importlib.import_module("imageio_ffmpeg").get_ffmpeg_exe())
     except Exception:  # not installed, or no binary for this platform
         return None
 
 
-def _write_mp4(frames: Iterator[np.ndarray], path: Path, fps: float, exe: str) -> None:
-    first = next(frames)
-    h, w = first.shape[:2]
-    cmd = [
-        exe, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24",
-        "-s", f"{w}x{h}", "-r", f"{fps:g}", "-i", "-", "-an", "-vcodec", "libx264",
-        "-pix_fmt", "yuv420p", "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2", "-f", "mp4", str(path),
-    ]  # fmt: skip
-    proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
-    assert proc.stdin is not None
+def check_video_path(path: str | Path) -> Path:
+    """Check a video request before anything runs: ``.gif``, or ``.mp4`` with its writer.
+
+    Raises:
+        ConfigError: the suffix is neither ``.mp4`` nor ``.gif``.
+        BackendNotInstalledError: ``.mp4`` without ``imageio`` and ``imageio-ffmpeg``.
+    """
+    out = Path(path)
+    suffix = out.suffix.lower()
+    if suffix not in (".mp4", ".gif"):
+        raise ConfigError(f"video path must end in .mp4 or .gif, got '{out}'")
+    if suffix == ".mp4" and ffmpeg_executable() is None:
+        raise BackendNotInstalledError(
+            f"writing '{out}' needs imageio and imageio-ffmpeg: pip install 'dmfftc[mujoco]' "
+            "(or ask for a .gif)"
+        )
+    return out
+
+
+def _write_mp4(frames: Iterator[np.ndarray], path: Path, fps: float) -> None:
+    """H.264 MP4 through imageio's FFMPEG plugin (imageio-ffmpeg's own ffmpeg binary)."""
+    import imageio.v2 as iio
+
+    writer = iio.get_writer(
+        path, format="FFMPEG", mode="I", fps=fps, codec="libx264", pixelformat="yuv420p",
+        macro_block_size=1, ffmpeg_log_level="error",
+        output_params=["-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2"],  # yuv420p needs even sizes
+    )  # fmt: skip
     try:
-        for frame in (first, *frames):
-            proc.stdin.write(np.ascontiguousarray(frame, dtype=np.uint8).tobytes())
+        for frame in frames:
+            writer.append_data(np.ascontiguousarray(frame, dtype=np.uint8))
     finally:
-        proc.stdin.close()
-        err = proc.stderr.read().decode(errors="replace") if proc.stderr else ""
-        proc.wait()
-    if proc.returncode != 0:
-        raise ConfigError(f"ffmpeg failed writing {path}: {err.strip().splitlines()[-1:]}")
+        writer.close()
 
 
 def _write_gif(frames: Iterator[np.ndarray], path: Path, fps: float) -> None:
@@ -303,12 +316,12 @@ def save_video(
     height: int = 480,
     renderer: str = "auto",
 ) -> Path:
-    """Write a video of the run: MP4 (``.mp4``, needs ffmpeg) or GIF (``.gif``).
+    """Write a video of the run: MP4 (``.mp4``, through imageio) or GIF (``.gif``, Pillow).
 
     Args:
         result: the run.
-        path: output file, ``.mp4`` or ``.gif``. Without an ffmpeg executable an
-            ``.mp4`` request is written as GIF next to it (``.gif``), with a warning.
+        path: output file, ``.mp4`` (needs ``imageio`` and ``imageio-ffmpeg``, the
+            ``mujoco`` extra) or ``.gif``.
         fps: frames per second of the video.
         every: simulated time between frames [s] (default: real time, 1/fps, unless
             that gives more than :data:`MAX_VIDEO_FRAMES` frames).
@@ -322,12 +335,12 @@ def save_video(
 
     Raises:
         ConfigError: bad suffix, fps, size or renderer; ``mujoco`` for a kinematic run.
-        BackendNotInstalledError: ``renderer="mujoco"`` without an OpenGL backend.
+        BackendNotInstalledError: ``renderer="mujoco"`` without an OpenGL backend, or
+            ``.mp4`` without imageio-ffmpeg (see :func:`check_video_path`).
     """
-    out = Path(path)
+    out = check_video_path(path)
     suffix = out.suffix.lower()
     for bad, what in (
-        (suffix not in (".mp4", ".gif"), f"video path must end in .mp4 or .gif, got '{out}'"),
         (not (math.isfinite(fps) and fps > 0), f"video fps must be a number > 0, got {fps}"),
         (renderer not in ("auto", "mujoco", "matplotlib"), f"unknown renderer {renderer!r}"),
     ):
@@ -346,15 +359,11 @@ def save_video(
         if renderer == "mujoco"
         else draw_frames(result, width, height, every)
     )
-    exe = ffmpeg_executable() if suffix == ".mp4" else None
-    if suffix == ".mp4" and exe is None:
-        warnings.warn(f"no ffmpeg found: writing {out.with_suffix('.gif')} instead", stacklevel=2)
-        out = out.with_suffix(".gif")
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.stem}.partial{out.suffix}")
     try:
-        if exe is not None:
-            _write_mp4(iter(frames), tmp, fps, exe)
+        if suffix == ".mp4":
+            _write_mp4(iter(frames), tmp, fps)
         else:
             _write_gif(iter(frames), tmp, fps)
         os.replace(tmp, out)

@@ -14,6 +14,7 @@ import shutil
 import sys
 import tempfile
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -101,7 +102,7 @@ def _parser() -> argparse.ArgumentParser:
         "--video",
         type=Path,
         metavar="FILE",
-        help="write a video of the run (.mp4 with ffmpeg, else .gif)",
+        help="write a video of the run (.mp4 through imageio-ffmpeg, or .gif)",
     )
     run.add_argument("--out", type=Path, help="save the time series, summary and figures here")
 
@@ -213,6 +214,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     )
     # fail on unknown names and options before the run, not after it
     build_controller(config, config.robot.n, task_dim(config.task))
+    if args.video is not None:
+        _prepare_video(args.video, config.plant.kind)
     result = run(config, args.engine)
     if args.out is not None:
 
@@ -225,7 +228,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.video is not None:
         from dmfftc.animation import save_video
 
-        video = save_video(result, args.video)
+        with warnings.catch_warnings(record=True) as caught:  # one line each, no source line
+            warnings.simplefilter("always")
+            video = save_video(result, args.video)
+        for w in caught:
+            print(f"dmfftc: warning: {w.message}", file=sys.stderr)
     if args.json:
         print(json.dumps(_jsonable(result.to_dict())))
     else:
@@ -235,6 +242,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if video is not None:
         print(f"  video: {video}", file=sys.stderr if args.json else sys.stdout)
     return 0
+
+
+def _prepare_video(path: Path, plant_kind: str) -> None:
+    """Check ``--video`` before the run; for a MuJoCo run, pick the OpenGL backend while
+    ``mujoco`` is not imported yet (it fixes the backend of ``mujoco.Renderer``)."""
+    from dmfftc.animation import check_video_path
+
+    check_video_path(path)
+    if plant_kind == "mujoco":
+        from dmfftc.render import prepare_gl
+
+        prepare_gl()
 
 
 def _split(text: str | None, default: str) -> list[str]:

@@ -1,15 +1,17 @@
 """Offscreen MuJoCo frames of a run, replayed from its recorded joint angles.
 
-MuJoCo rendering needs an OpenGL backend. ``MUJOCO_GL`` selects it (``egl``,
-``osmesa``, ``glfw``); unset, ``egl`` and then ``osmesa`` are tried, each probed
-once in a subprocess (a broken driver cannot take this process down). Videos and
-the matplotlib drawings are in :mod:`dmfftc.animation`.
+Frames are drawn by :class:`mujoco.Renderer`, which owns its OpenGL context. MuJoCo
+picks that context's backend from ``MUJOCO_GL`` (``egl``, ``osmesa``, ``glfw``) when
+``mujoco`` is first imported; unset, :func:`prepare_gl` (called by ``dmfftc run
+--video`` before the run) probes ``egl`` and then ``osmesa``, each once in a
+subprocess (a broken driver cannot take this process down), and sets ``MUJOCO_GL``
+to the first that renders. Videos and the matplotlib drawings are in
+:mod:`dmfftc.animation`.
 """
 
 from __future__ import annotations
 
 import functools
-import importlib
 import itertools
 import math
 import os
@@ -26,7 +28,7 @@ from dmfftc.errors import BackendNotInstalledError, ConfigError
 if TYPE_CHECKING:
     from dmfftc.result import Result
 
-__all__ = ["gl_backend", "render_frames"]
+__all__ = ["gl_backend", "prepare_gl", "render_frames"]
 
 _PROBE = (  # argv[1]: egl, osmesa or glfw
     "import importlib, sys, mujoco; g = importlib.import_module('mujoco.' + sys.argv[1])"
@@ -66,18 +68,38 @@ def gl_backend() -> str | None:
     return None
 
 
-def _gl_context(width: int, height: int) -> Any:
+def prepare_gl() -> str | None:
+    """Choose MuJoCo's OpenGL backend before ``mujoco`` is imported.
+
+    With ``MUJOCO_GL`` unset and ``mujoco`` not imported yet, sets ``MUJOCO_GL`` (and
+    ``PYOPENGL_PLATFORM``) to :func:`gl_backend`'s choice, so that
+    :class:`mujoco.Renderer` creates a context that works here. Once ``mujoco`` is
+    imported its backend is fixed; this then changes nothing.
+
+    Returns:
+        The backend that renders here (``egl``, ``osmesa``, ``glfw``), or None.
+    """
+    name = gl_backend()
+    if name is not None and not os.environ.get("MUJOCO_GL") and "mujoco" not in sys.modules:
+        os.environ["MUJOCO_GL"] = name
+        if name in ("egl", "osmesa"):
+            os.environ.setdefault("PYOPENGL_PLATFORM", name)
+    return name
+
+
+def _renderer(mj: Any, model: Any, width: int, height: int, max_geom: int) -> Any:
+    """A :class:`mujoco.Renderer` (BackendNotInstalledError when no context can be made)."""
     name = gl_backend()
     if name is None:
         raise BackendNotInstalledError(f"MuJoCo rendering needs an OpenGL backend: {GL_HINT}")
-    try:  # fails e.g. when PYOPENGL_PLATFORM names another platform
-        ctx = importlib.import_module(f"mujoco.{name}").GLContext(width, height)
-        ctx.make_current()
+    try:  # fails e.g. when mujoco was imported with MUJOCO_GL unset on a headless machine
+        return mj.Renderer(model, height=height, width=width, max_geom=max_geom)
     except Exception as exc:  # driver errors come in many types
+        first = str(exc).strip().splitlines()[:1]
         raise BackendNotInstalledError(
-            f"cannot create a {name} OpenGL context ({exc}): {GL_HINT}"
+            f"cannot create a MuJoCo OpenGL context ({first[0] if first else type(exc).__name__}"
+            f"); {name} works here: set MUJOCO_GL={name} before mujoco is imported"
         ) from None
-    return ctx
 
 
 def _mujoco_plant(result: Result) -> tuple[Any, Any]:
@@ -124,6 +146,18 @@ def _add(mj: Any, scene: Any, kind: Any, size: float, a: Any, rgba: Any, b: Any 
     scene.ngeom += 1
 
 
+def _caption_onto(frame: np.ndarray, text: str) -> np.ndarray:
+    """Write ``text`` in the top-left corner of an RGB frame (Pillow's default font)."""
+    from PIL import Image, ImageDraw
+
+    image = Image.fromarray(frame)
+    draw = ImageDraw.Draw(image)
+    box = draw.textbbox((6, 4), text)
+    draw.rectangle((box[0] - 3, box[1] - 2, box[2] + 3, box[3] + 2), fill=(0, 0, 0))
+    draw.text((6, 4), text, fill=(255, 255, 255))
+    return np.asarray(image)
+
+
 def _mujoco_frames(result: Result, width: int, height: int, every: float) -> Iterator[np.ndarray]:
     mj, plant = _mujoco_plant(result)
     model, data = plant.model, mj.MjData(plant.model)
@@ -136,24 +170,19 @@ def _mujoco_frames(result: Result, width: int, height: int, every: float) -> Ite
     vis.global_.offwidth = max(width, int(vis.global_.offwidth))
     vis.global_.offheight = max(height, int(vis.global_.offheight))
     vis.headlight.ambient[:], vis.headlight.diffuse[:] = 0.45, 0.75
-    ctx = _gl_context(width, height)
     step = max(1, math.ceil(len(result.t) / 250))
-    con = None
+    renderer = _renderer(mj, model, width, height, max_geom=model.ngeom + 700)
     try:
-        scene = mj.MjvScene(model, maxgeom=model.ngeom + 700)
-        con = mj.MjrContext(model, mj.mjtFontScale.mjFONTSCALE_150)
-        mj.mjr_setBuffer(mj.mjtFramebuffer.mjFB_OFFSCREEN, con)
-        opt, view = mj.MjvOption(), mj.MjrRect(0, 0, width, height)
+        scene = renderer.scene
         arm = _poses(run_robot(result), result.theta, idx).reshape(-1, 3)
         cam = _camera(mj, np.vstack([arm, result.r_d, np.zeros((1, 3))]))
-        rgb = np.empty((height, width, 3), dtype=np.uint8)
         locked = np.asarray(result.locked, dtype=bool)
         floor = (0.0, 0.0, min(0.0, float(result.r_d[:, 2].min())) - 0.03)
+        G = mj.mjtGeom
         for k in idx:
             data.qpos[qadr] = result.theta[k]
             mj.mj_forward(model, data)
-            mj.mjv_updateScene(model, data, opt, None, cam, mj.mjtCatBit.mjCAT_ALL, scene)
-            G = mj.mjtGeom
+            renderer.update_scene(data, camera=cam)
             _add(mj, scene, G.mjGEOM_PLANE, 1.0, floor, (0.55, 0.55, 0.6, 1))
             for pts, color in ((result.r_d[::step], (0.1, 0.1, 0.1, 1)),
                                (result.r_e[: k + 1 : step], (1, 0.5, 0, 1))):  # fmt: skip
@@ -164,16 +193,10 @@ def _mujoco_frames(result: Result, width: int, height: int, every: float) -> Ite
                 _add(mj, scene, G.mjGEOM_CAPSULE, 0.006, *pen)
             for j in np.flatnonzero(locked[k]):
                 _add(mj, scene, G.mjGEOM_SPHERE, 0.05, data.xanchor[jids[j]], (1, 0, 0, 0.45))
-            mj.mjr_render(view, scene, con)
-            text = _caption(result, int(k)).replace("θ", "joint ")  # the MuJoCo font is ASCII
-            mj.mjr_overlay(mj.mjtFont.mjFONT_NORMAL, mj.mjtGridPos.mjGRID_TOPLEFT, view, text,
-                           None, con)  # fmt: skip
-            mj.mjr_readPixels(rgb, None, view, con)
-            yield np.flipud(rgb).copy()
+            text = _caption(result, int(k)).replace("θ", "joint ")  # the default font is ASCII
+            yield _caption_onto(renderer.render(), text)
     finally:
-        if con is not None:
-            con.free()
-        ctx.free()
+        renderer.close()
 
 
 def render_frames(
