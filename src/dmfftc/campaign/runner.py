@@ -20,6 +20,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
+from dmfftc.campaign.progress import Progress
 from dmfftc.campaign.spec import Episode, SweepSpec, episodes
 from dmfftc.errors import BackendNotInstalledError, DmfftcError
 from dmfftc.scenario.config import ScenarioConfig
@@ -126,32 +127,6 @@ def _chunks(items: Sequence[Episode], size: int) -> Iterator[list[Episode]]:
         yield list(items[i : i + size])
 
 
-class _Progress:
-    def __init__(self, total: int, done: int, stream: Any) -> None:
-        self.total, self.done, self.stream = total, done, stream
-        self.start = time.perf_counter()
-        self.new = 0
-        self.last = 0.0
-
-    def update(self, n: int) -> None:
-        self.done += n
-        self.new += n
-        now = time.perf_counter()
-        if now - self.last < 0.5 and self.done < self.total:
-            return
-        self.last = now
-        rate = self.new / max(now - self.start, 1e-9)
-        eta = (self.total - self.done) / rate if rate > 0 else math.inf
-        width = 30
-        fill = int(width * self.done / max(self.total, 1))
-        bar = "#" * fill + "." * (width - fill)
-        end = "\n" if self.done >= self.total else ""
-        self.stream.write(
-            f"\r[{bar}] {self.done}/{self.total} episodes, {rate:.1f}/s, ETA {eta:.0f} s{end}"
-        )
-        self.stream.flush()
-
-
 def _executor_map(
     chunks: list[list[Episode]],
     spec: SweepSpec,
@@ -226,17 +201,21 @@ def run_campaign(
     todo = [ep for ep in episodes(spec) if ep.key not in seen]
     if limit is not None:
         todo = todo[:limit]
-    bar = _Progress(len(seen) + len(todo), len(seen), sys.stderr) if progress else None
+    bar = Progress(len(seen) + len(todo), len(seen), sys.stderr) if progress else None
     with path.open("a", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=FIELDS)
-        for rows in _executor_map(
-            list(_chunks(todo, chunk_size)), spec, workers, scheduler, dask_workers
-        ):
-            buf = io.StringIO()
-            csv.DictWriter(buf, fieldnames=FIELDS).writerows(rows)
-            fh.write(buf.getvalue())  # one write per chunk
-            fh.flush()
+        try:
+            for rows in _executor_map(
+                list(_chunks(todo, chunk_size)), spec, workers, scheduler, dask_workers
+            ):
+                buf = io.StringIO()
+                csv.DictWriter(buf, fieldnames=FIELDS).writerows(rows)
+                fh.write(buf.getvalue())  # one write per chunk
+                fh.flush()
+                if bar is not None:
+                    bar.update(len(rows))
+        finally:
             if bar is not None:
-                bar.update(len(rows))
+                bar.close()
         del writer
     return read_rows(path)
