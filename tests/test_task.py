@@ -91,3 +91,34 @@ path = { kind = "circle", radius = 0.02, period = 4.0 }
 """)
     res = simulate(load_scenario(p))
     assert res.rmse_mm < 0.01 and math.isfinite(res.to_dict()["orientation_rmse_deg"])
+
+
+def test_per_step_rotation_maps_agree_with_scipy():
+    from scipy.spatial.transform import Rotation
+
+    from dmfftc.task import matrix_from_rotvec, rotation_angle, rotvec_from_matrix
+
+    rng = np.random.default_rng(12)
+    axes = rng.standard_normal((200, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    angles = np.concatenate([rng.uniform(0, np.pi - 1e-3, 190), [0, 1e-9, 1e-7, 5e-7, 1e-5]])
+    angles = np.concatenate([angles, np.pi - np.array([2e-3, 1e-2, 0.1, 0.5, 1.0])])
+    vecs = axes * angles[:, None]
+    ref = Rotation.from_rotvec(vecs)
+    for v, R_ref, v_ref in zip(vecs, ref.as_matrix(), ref.as_rotvec(), strict=True):
+        np.testing.assert_allclose(matrix_from_rotvec(v), R_ref, atol=1e-12)
+        np.testing.assert_allclose(rotvec_from_matrix(R_ref), v_ref, atol=1e-9)
+    for a, b in zip(vecs[:-1], vecs[1:], strict=True):
+        expected = (Rotation.from_rotvec(a) * Rotation.from_rotvec(b).inv()).magnitude()
+        assert rotation_angle(a, b) == pytest.approx(expected, abs=1e-7)
+
+
+def test_batch_orientation_error_matches_the_per_step_angle():
+    from dmfftc.task import rotation_angle
+
+    res = simulate(get_scenario("iiwa-pose").with_overrides(duration=0.3))
+    per_step = np.degrees(
+        [rotation_angle(a, b) for a, b in zip(res.r_d[:, 3:], res.r_e[:, 3:], strict=True)]
+    )
+    np.testing.assert_allclose(res.orientation_error_deg, per_step, rtol=1e-7, atol=1e-12)
+    assert res.orientation_error_deg.max() > 0  # not a vacuous comparison of zeros

@@ -105,11 +105,12 @@ class Result:
         """For the pose task: the angle of ``R_d R_eᵀ`` [deg] at each sample."""
         if self.r_d.shape[1] != 6:
             return None
-        from dmfftc.task import rotation_angle
+        from scipy.spatial.transform import Rotation
 
-        return np.degrees(
-            [rotation_angle(a, b) for a, b in zip(self.r_d[:, 3:], self.r_e[:, 3:], strict=True)]
+        relative = (
+            Rotation.from_rotvec(self.r_d[:, 3:]) * Rotation.from_rotvec(self.r_e[:, 3:]).inv()
         )
+        return np.degrees(relative.magnitude())
 
     @property
     def rmse_mm(self) -> float:

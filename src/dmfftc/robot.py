@@ -44,6 +44,8 @@ __all__ = [
 ]
 
 
+# The DH kernels stay hand-written on purpose (issue 12): they run inside compiled (numba)
+# loops, at every control step, where no Python library can be called.
 @njit(cache=True)
 def dh_frames(
     q: FloatArray,

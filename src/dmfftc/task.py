@@ -40,6 +40,10 @@ def task_dim(task: str) -> int:
     return 3 if task == "position" else 6
 
 
+# The two maps below run once per control step in the plant (``KinematicPlant``), where a
+# scipy Rotation per call costs ~30x more (3.5 µs vs 100 µs, loaded machine); batch metrics
+# over a whole run use scipy.spatial.transform (Result.orientation_error_deg). test_task.py
+# cross-checks these against scipy.
 def rotvec_from_matrix(R: np.ndarray) -> np.ndarray:
     """The rotation vector (axis × angle, angle in [0, π)) of a rotation matrix [rad]."""
     c = max(-1.0, min(1.0, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)))
@@ -68,9 +72,11 @@ def matrix_from_rotvec(v: np.ndarray) -> np.ndarray:
 
 def rotation_angle(o_a: np.ndarray, o_b: np.ndarray) -> float:
     """Angle [rad] of ``R_a R_bᵀ`` for two orientations given as rotation vectors."""
-    Ra, Rb = matrix_from_rotvec(o_a), matrix_from_rotvec(o_b)
-    c = max(-1.0, min(1.0, 0.5 * (float(np.trace(Ra @ Rb.T)) - 1.0)))
-    return math.acos(c)
+    R = matrix_from_rotvec(o_a) @ matrix_from_rotvec(o_b).T
+    # atan2(sin, cos) keeps full precision near 0 and π (acos of the trace alone resolves
+    # no angle below √(2ε) ≈ 2e-8 rad)
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    return math.atan2(0.5 * float(np.linalg.norm(w)), 0.5 * (float(np.trace(R)) - 1.0))
 
 
 @dataclass(frozen=True)

@@ -57,6 +57,8 @@ __all__ = [
 ]
 
 
+# Hand-written on purpose (issue 12): this update runs inside compiled (numba) loops (the
+# fast engine, once per control step), where scipy or filterpy cannot be called.
 @njit(cache=True)
 def secant_pair(
     theta: np.ndarray,

@@ -60,6 +60,8 @@ from dmfftc.estimator.broyden import SecantEstimator, as_number, secant_pair
 __all__ = ["KalmanEstimator", "block_measurement_update", "cap_trace", "kalman_update"]
 
 
+# Hand-written on purpose (issue 12): this update runs inside compiled (numba) loops (the
+# fast engine, once per control step), where scipy or filterpy cannot be called.
 @njit(cache=True)
 def block_measurement_update(
     J: np.ndarray, P: np.ndarray, h: np.ndarray, dr: np.ndarray, Ph: np.ndarray, s0: float

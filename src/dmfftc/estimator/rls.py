@@ -56,6 +56,8 @@ from dmfftc.estimator.kalman import block_measurement_update, cap_trace
 __all__ = ["RLSEstimator", "rls_update"]
 
 
+# Hand-written on purpose (issue 12): this update runs inside compiled (numba) loops (the
+# fast engine, once per control step), where scipy or filterpy cannot be called.
 @njit(cache=True)
 def rls_update(
     theta: np.ndarray,

@@ -50,6 +50,8 @@ __all__ = ["ZeroingEstimator", "zeroing_update"]
 FloatArray = npt.NDArray[np.float64]
 
 
+# Hand-written on purpose (issue 12): this update runs inside compiled (numba) loops (the
+# fast engine, once per control step), where scipy or filterpy cannot be called.
 @njit(cache=True)
 def zeroing_update(
     theta: FloatArray,

@@ -42,6 +42,8 @@ _PIVOT_RTOL = 1e-13
 _LEVENBERG_RTOL = 1e-10
 
 
+# Hand-written on purpose (issue 12): the exact QP runs inside the compiled (numba)
+# control loop, where no library solver (scipy, qpsolvers) can be called.
 @njit(cache=True)
 def make_exact_workspace(n: int, p: int) -> tuple[FloatArray, FloatArray]:
     """Workspace of :func:`exact_kernel`.
