@@ -1,5 +1,6 @@
 """The full-pose task (m = 6): rotation charts, pose paths, a 7-joint arm with a locked joint."""
 
+import itertools
 import math
 from dataclasses import replace
 
@@ -108,7 +109,7 @@ def test_per_step_rotation_maps_agree_with_scipy():
     for v, R_ref, v_ref in zip(vecs, ref.as_matrix(), ref.as_rotvec(), strict=True):
         np.testing.assert_allclose(matrix_from_rotvec(v), R_ref, atol=1e-12)
         np.testing.assert_allclose(rotvec_from_matrix(R_ref), v_ref, atol=1e-9)
-    for a, b in zip(vecs[:-1], vecs[1:], strict=True):
+    for a, b in itertools.pairwise(vecs):
         expected = (Rotation.from_rotvec(a) * Rotation.from_rotvec(b).inv()).magnitude()
         assert rotation_angle(a, b) == pytest.approx(expected, abs=1e-7)
 
