@@ -100,3 +100,23 @@ def test_short_run_does_not_quote_the_papers_rmse():
     short = dmfftc.simulate(get_scenario("paper-B").with_overrides(duration=0.5))
     assert "paper" not in short.summary().splitlines()[1]
     assert short.to_dict()["paper_rmse_mm"] == 0.0002  # the JSON key keeps its value
+
+
+def test_compare_overlay_marks_coinciding_runs_and_leaves_zero_out():
+    from dmfftc.compare import plot_overlay
+
+    cfg = get_scenario("paper-D").with_overrides(duration=0.2)
+    rows, results = compare(cfg, controllers=["model-free", "model-based", "pseudoinverse"])
+    fig = plot_overlay(results, [r.label for r in rows])
+    fig.draw_without_rendering()
+    ax = fig.axes[0]
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    # with no bound active the model-based QP and the pseudoinverse give the same motion
+    a, b = results[1].error_mm, results[2].error_mm
+    assert np.max(np.abs(a - b)) <= 0.01 * np.max(a)
+    assert labels[2] == "pseudoinverse (≈ model-based/exact)"
+    assert labels[0] == "ds1/exact"  # the model-free run differs from both
+    first = np.asarray(ax.get_lines()[0].get_ydata(), dtype=float)
+    assert np.isnan(first[0]) and results[0].error_mm[0] == 0.0  # t = 0 left out, not 1e-9
+    assert {p.get_gid() for p in ax.patches} == {"fault:3:locked:0"}
+    assert ax.get_legend().get_window_extent().x0 >= ax.get_window_extent().x1 - 1e-6

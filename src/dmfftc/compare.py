@@ -188,16 +188,37 @@ def markdown_table(rows: Sequence[CompareRow]) -> str:
 
 
 def plot_overlay(results: Sequence[Result], labels: Sequence[str]) -> Figure:
-    """Tracking error ‖r_d − r_e‖ [mm] of every run, log scale."""
-    fig = Figure(figsize=(9, 4.5))
+    """Tracking error ‖r_d − r_e‖ [mm] of every run, log scale, faults in lanes on top.
+
+    Runs that coincide (e.g. a model-based QP and the pseudoinverse when no bound is
+    active) stay visible: each run has its own dash pattern and width, drawn widest
+    first. Exactly zero errors (t = 0) are left out rather than clamped. The legend
+    sits outside the axes.
+    """
+    from dmfftc.plotting import _legend, _shade
+
+    fig = Figure(figsize=(9.5, 4.5), layout="constrained")
     ax = fig.add_subplot()
-    for res, label in zip(results, labels, strict=True):
+    styles = ("-", "--", "-.", ":", (0, (5, 1, 1, 1)), (0, (3, 1, 1, 1, 1, 1)))
+    for i, (res, label) in enumerate(zip(results, labels, strict=True)):
         step = max(1, len(res.t) // 4000)
-        ax.semilogy(res.t[::step], np.maximum(res.error_mm[::step], 1e-9), label=label, lw=1)
+        err = np.asarray(res.error_mm[::step], dtype=float)
+        for j in range(i):  # say so when this curve hides under an earlier one (within 1 %)
+            other = np.asarray(results[j].error_mm, dtype=float)
+            mine = np.asarray(res.error_mm, dtype=float)
+            if other.shape == mine.shape and np.max(np.abs(mine - other)) <= 0.01 * np.max(other):
+                label = f"{label} (≈ {labels[j]})"
+                break
+        width = 1.0 + 1.2 * (len(results) - 1 - i) / max(len(results) - 1, 1)
+        ax.semilogy(
+            res.t[::step], np.where(err > 0, err, np.nan), label=label,
+            lw=width, ls=styles[i % len(styles)], alpha=0.9,
+        )  # fmt: skip
     ax.set_xlabel("t [s]")
     ax.set_ylabel("‖r_d − r_e‖ [mm]")
     ax.set_title(f"{results[0].name}: tracking error" if results else "tracking error")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
+    if results:
+        _shade(ax, results[0])  # every run shares the scenario's faults
+    _legend(ax)
     return fig

@@ -307,7 +307,8 @@ def plot_joint_angles(res: RunLike) -> Figure:
 
 
 def plot_joint_velocities(res: RunLike) -> Figure:
-    """Commanded joint velocities θ̇1..θ̇n over time, finite speed limits as dotted ±lines.
+    """Commanded joint velocities θ̇1..θ̇n over time, finite speed limits as dotted ±lines
+    and the fault windows in lanes at the top (as in :func:`plot_error`).
 
     The last sample (a zero placeholder, no command is issued there) shows the previous
     command, consistent with the zero-order hold of the commands.
@@ -334,6 +335,7 @@ def plot_joint_velocities(res: RunLike) -> Figure:
             kw: dict[str, Any] = {"color": line.get_color(), "ls": ":", "lw": 1.2}
             ax.plot(t, bound, label=f"{_jlabel(j)} speed limit", **kw)
             ax.plot(t, -bound, **kw)
+    _shade(ax, res)
     ax.set_ylabel("commanded joint velocity [rad/s]")
     _legend(ax)
     return fig
