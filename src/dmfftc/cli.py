@@ -375,10 +375,10 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
     def progress(row: Row) -> None:
         if row.skipped:
-            print(f"  {row.scenario:8s} skipped: {row.skipped}", flush=True)
+            print(f"  {row.scenario:20s} skipped: {row.skipped}", flush=True)
             return
         print(
-            f"  {row.scenario:8s} {row.solver:8s} RMSE {row.rmse_mm:.2g} mm "
+            f"  {row.scenario:20s} {row.solver:18s} RMSE {row.rmse_mm:.2g} mm "
             f"(paper {row.paper_rmse_mm if row.paper_rmse_mm is not None else '–'}), "
             f"max {row.max_error_mm:.2g} mm, loop {row.loop_seconds:.2f} s",
             flush=True,
