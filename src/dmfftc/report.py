@@ -76,7 +76,7 @@ def _row(result: Result, figures: dict[str, Path]) -> Row:
         result.max_error_mm,
         max(motions) if motions else None,
         result.loop_seconds,
-        cfg.estimator.kind,
+        result.jacobian_source,  # "model" for the model-based baselines
         figures,
         "; ".join(
             f"θ{e.joint} {e.kind}"
