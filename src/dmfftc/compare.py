@@ -195,7 +195,7 @@ def plot_overlay(results: Sequence[Result], labels: Sequence[str]) -> Figure:
     first. Exactly zero errors (t = 0) are left out rather than clamped. The legend
     sits outside the axes.
     """
-    from dmfftc.plotting import _legend, _shade
+    from dmfftc.fault_lanes import draw_fault_lanes, outside_legend
 
     fig = Figure(figsize=(9.5, 4.5), layout="constrained")
     ax = fig.add_subplot()
@@ -219,6 +219,6 @@ def plot_overlay(results: Sequence[Result], labels: Sequence[str]) -> Figure:
     ax.set_title(f"{results[0].name}: tracking error" if results else "tracking error")
     ax.grid(True, which="both", alpha=0.3)
     if results:
-        _shade(ax, results[0])  # every run shares the scenario's faults
-    _legend(ax)
+        draw_fault_lanes(ax, results[0])  # every run shares the scenario's faults
+    outside_legend(ax)
     return fig
