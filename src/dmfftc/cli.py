@@ -181,41 +181,9 @@ def _atomic_dir(target: Path, write: Callable[[Path], None]) -> None:
 
 
 def _cmd_list() -> int:
-    import importlib.util
+    from dmfftc.catalog import catalog_lines
 
-    from dmfftc.compare import CONTROLLERS
-    from dmfftc.estimator import available_estimators
-    from dmfftc.robot import available_robots
-    from dmfftc.scenario import SCENARIOS
-    from dmfftc.solver import SOLVERS, available_solvers
-
-    width = max(len(name) for name in SCENARIOS) + 2
-    print("scenarios:")
-    for name, make in SCENARIOS.items():
-        print(f"  {name:{width}s}{make().description}")
-    ready = available_solvers()
-    missing = sorted(set(SOLVERS) - set(ready))
-    has_mujoco = importlib.util.find_spec("mujoco") is not None
-    plants = ", ".join(PLANT_KINDS) + (
-        "" if has_mujoco else " (mujoco: pip install 'dmfftc[mujoco]')"
-    )
-    rows = [
-        ("controllers", ", ".join(CONTROLLER_KINDS)),
-        (
-            "  compare",
-            "also "
-            + ", ".join(c for c in CONTROLLERS if c.endswith("-open"))
-            + " (the model's position instead of the measured r_e)",
-        ),
-        ("solvers", ", ".join(ready)),
-        *([("  missing", ", ".join(missing) + " (pip install 'dmfftc[qp]')")] if missing else []),
-        ("estimators", ", ".join(available_estimators())),
-        ("plants", plants),
-        ("robots", ", ".join(available_robots())),
-    ]
-    label = max(len(k) for k, _ in rows) + 2
-    for key, value in rows:
-        print(f"{key + ':':{label}s}{value}")
+    print("\n".join(catalog_lines()))
     return 0
 
 
