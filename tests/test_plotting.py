@@ -268,7 +268,9 @@ def test_observer_roundoff_panel_says_so_and_legends_stay_outside() -> None:
         legend = ax.get_legend()
         assert legend is not None
         assert legend.get_window_extent().x0 >= ax.get_window_extent().x1 - 1e-6
-        assert any(t.get_text() == "θ3 detected locked at 1.01 s" for t in legend.get_texts())
+        detected = [t for t in legend.get_texts() if t.get_text() == "θ3 detected locked at 1.01 s"]
+        assert len(detected) == (1 if ax is fig.axes[0] else 0)  # listed once, on top
+        assert 1.01 in [ln.get_xdata()[0] for ln in ax.lines if ln.get_linestyle() == "--"]
 
 
 def test_observer_panel_plots_each_joint_when_above_roundoff() -> None:
@@ -282,3 +284,23 @@ def test_observer_panel_plots_each_joint_when_above_roundoff() -> None:
     y = np.asarray(ax1.lines[0].get_ydata(), dtype=float)
     ref = np.abs(_observer_run(1e-6).y_tilde[:, 0])  # type: ignore[attr-defined]
     np.testing.assert_allclose(y, np.where(ref > 0, ref, np.nan), rtol=1e-12)
+
+
+def test_detect_runs_show_the_believed_locks_in_their_own_lanes() -> None:
+    r = _paper_e_like()
+    believed = np.zeros_like(r.locked)
+    believed[(r.t >= 1.01) & (r.t < 2.0), 2] = True  # θ3 found 10 ms late
+    for k in range(10):  # θ1: ten short false alarms
+        believed[(r.t >= 0.1 * k) & (r.t < 0.1 * k + 0.03), 0] = True
+    r.believed_locked = believed  # type: ignore[attr-defined]
+    ax = plot_joint_angles(r).axes[0]
+    bands = _bands(ax)
+    assert bands["fault:3:believed locked:1.01"][:2] == pytest.approx((1.01, 2.0), abs=1e-9)
+    assert sum(g.startswith("fault:1:believed locked:") for g in bands) == 10
+    assert {b[2:] for g, b in bands.items() if g.startswith("fault:1:")} != {
+        b[2:] for g, b in bands.items() if g.startswith("fault:3:locked")
+    }  # a lane of its own
+    texts = [t.get_text().strip() for t in ax.texts if (t.get_gid() or "").startswith("fault")]
+    assert "θ3 believed locked [1.01, 2) s" in texts
+    assert "θ1 believed locked: 10 windows" in texts  # one label for a crowded lane
+    assert sum("θ1 believed" in s for s in texts) == 1

@@ -99,15 +99,22 @@ class FaultWindow:
 def fault_windows(res: Any, joints: Sequence[int] | None = None) -> list[FaultWindow]:
     """Every lock and speed-limit window of every joint (or of ``joints``, 0-based).
 
-    Ordered by joint, then kind (locked first), then start time.
+    For a ``detect`` run (``res.believed_locked`` set) also the windows where the
+    detector believed the joint locked (kind ``"believed locked"``): the controller acted
+    on those, not on the true schedule. Ordered by joint, then kind (locked,
+    speed-limited, believed locked), then start time.
     """
     t = np.asarray(res.t, dtype=float)
     locked = np.asarray(res.locked, dtype=bool).reshape(len(t), -1)
     limited = np.isfinite(np.asarray(res.speed_limit, dtype=float)).reshape(len(t), -1)
+    kinds = [("locked", locked), ("speed-limited", limited)]
+    believed = getattr(res, "believed_locked", None)
+    if believed is not None:
+        kinds.append(("believed locked", np.asarray(believed, dtype=bool).reshape(len(t), -1)))
     cols = range(locked.shape[1]) if joints is None else joints
     out = []
     for j in cols:
-        for kind, masks in (("locked", locked), ("speed-limited", limited)):
+        for kind, masks in kinds:
             for start, end in fault_spans(masks[:, j], t):
                 out.append(FaultWindow(j + 1, kind, start, end, bool(masks[-1, j])))
     return out
@@ -115,6 +122,9 @@ def fault_windows(res: Any, joints: Sequence[int] | None = None) -> list[FaultWi
 
 _LANE_HEIGHT = 0.075
 """Height of one fault lane [fraction of the axes height]."""
+_MAX_LABELS = 6
+"""A lane with more windows than this labels only its first one, with the count."""
+_COLORS = {"locked": LOCK_COLOR, "speed-limited": LIMIT_COLOR, "believed locked": "tab:purple"}
 
 
 def draw_fault_lanes(ax: Axes, res: Any, joints: Sequence[int] | None = None) -> list[FaultWindow]:
@@ -127,7 +137,9 @@ def draw_fault_lanes(ax: Axes, res: Any, joints: Sequence[int] | None = None) ->
     lines through the data. The y-limits are widened so that no data lies under the
     lanes, and no legend is placed inside the axes, so nothing hides the labels.
 
-    Bands have ``gid = "fault:<joint>:<kind>:<start>"``; the label texts ``gid =
+    A ``detect`` run also gets a lane per joint the detector believed locked (purple).
+    A lane with more than :data:`_MAX_LABELS` windows labels only its first, with the
+    count. Bands have ``gid = "fault:<joint>:<kind>:<start>"``; the label texts ``gid =
     "fault-label:<joint>:<kind>:<start>"``.
 
     Returns:
@@ -144,20 +156,28 @@ def draw_fault_lanes(ax: Axes, res: Any, joints: Sequence[int] | None = None) ->
         ax.set_ylim(y0, y0 * (y1 / y0) ** (1.0 / free))
     else:
         ax.set_ylim(y0, y0 + (y1 - y0) / free)
+    count = {lane: sum((w.joint, w.kind) == lane for w in windows) for lane in lanes}
+    first: set[tuple[int, str]] = set()
     for w in windows:
         lane = lanes.index((w.joint, w.kind))
         top = 1.0 - lane * h
-        color = LOCK_COLOR if w.kind == "locked" else LIMIT_COLOR
+        color = _COLORS[w.kind]
         key = f"{w.joint}:{w.kind}:{w.start:g}"
         band = ax.axvspan(
             w.start, w.end, ymin=top - 0.92 * h, ymax=top, color=color, alpha=0.3, lw=0
         )
         band.set_gid(f"fault:{key}")
         band.set_label(f"_{w.label}")  # labelled in the plot, kept out of legends
-        for x in (w.start, *(() if w.open_end else (w.end,))):
-            ax.axvline(x, color=color, lw=0.6, ls=":", alpha=0.8, label="_fault edge")
+        if w.kind != "believed locked":  # the true faults' edges, through the data
+            for x in (w.start, *(() if w.open_end else (w.end,))):
+                ax.axvline(x, color=color, lw=0.6, ls=":", alpha=0.8, label="_fault edge")
+        crowded = count[(w.joint, w.kind)] > _MAX_LABELS
+        if crowded and (w.joint, w.kind) in first:
+            continue
+        first.add((w.joint, w.kind))
+        label = f"θ{w.joint} {w.kind}: {count[(w.joint, w.kind)]} windows" if crowded else w.label
         text = ax.text(
-            w.start, top - 0.46 * h, f" {w.label}", transform=ax.get_xaxis_transform(),
+            w.start, top - 0.46 * h, f" {label}", transform=ax.get_xaxis_transform(),
             va="center", ha="left", fontsize=7, color="black", clip_on=True,
         )  # fmt: skip
         text.set_gid(f"fault-label:{key}")

@@ -282,10 +282,10 @@ def plot_observer(res: Any) -> Figure:
     ax2.set(ylabel=r"diag $\tilde\Lambda$ = 1 − σ̂", xlabel="t [s]")
     for ax in (ax0, ax1, ax2):
         _shade(ax, res)
-        for ev in res.detections:
+        for ev in res.detections:  # listed once, in the top legend
+            text = f"θ{ev.joint} detected {ev.kind} at {ev.detected_s:g} s"
             ax.axvline(
-                ev.detected_s, color="k", lw=0.9, ls="--",
-                label=f"θ{ev.joint} detected {ev.kind} at {ev.detected_s:g} s",
+                ev.detected_s, color="k", lw=0.9, ls="--", label=text if ax is ax0 else "_",
             )  # fmt: skip
         ax.grid(True, alpha=0.3)
         _legend(ax)
