@@ -24,29 +24,20 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
-
 import numpy as np
+from pydantic.dataclasses import dataclass
 
 from dmfftc.errors import ConfigError
 from dmfftc.plant.base import Measurement, Plant
+from dmfftc.validation import STRICT, NonNegative, NonNegativeInt, Positive, config_errors
 
 __all__ = ["SensedPlant", "SensorConfig"]
 
 _TIME_TOL = 1e-9  # [s] slack for comparing accumulated control times
 
 
-def _nonnegative(value: float, name: str, unit: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"sensors.{name} must be a number >= 0 [{unit}], got {value!r}") from None
-    if not (math.isfinite(v) and v >= 0):
-        raise ConfigError(f"sensors.{name} must be a finite number >= 0 [{unit}], got {value}")
-    return v
-
-
-@dataclass(frozen=True)
+@config_errors("sensors")
+@dataclass(frozen=True, config=STRICT)
 class SensorConfig:
     """What the robot's sensors deliver (frozen, validated; all zero = ideal sensors).
 
@@ -59,28 +50,14 @@ class SensorConfig:
             at most one of the two latencies may be non-zero.
     """
 
-    joint_noise: float = 0.0
-    position_noise: float = 0.0
-    camera_rate: float | None = None
-    camera_latency: float = 0.0
-    camera_latency_samples: int = 0
+    joint_noise: NonNegative = 0.0
+    position_noise: NonNegative = 0.0
+    camera_rate: Positive | None = None
+    camera_latency: NonNegative = 0.0
+    camera_latency_samples: NonNegativeInt = 0
 
     def __post_init__(self) -> None:
-        fix = object.__setattr__
-        fix(self, "joint_noise", _nonnegative(self.joint_noise, "joint_noise", "rad"))
-        fix(self, "position_noise", _nonnegative(self.position_noise, "position_noise", "m"))
-        fix(self, "camera_latency", _nonnegative(self.camera_latency, "camera_latency", "s"))
-        if self.camera_rate is not None:
-            rate = _nonnegative(self.camera_rate, "camera_rate", "Hz")
-            if rate == 0:
-                raise ConfigError(
-                    "sensors.camera_rate must be > 0 [Hz] (or absent for a "
-                    "sample at every control step), got 0"
-                )
-            fix(self, "camera_rate", rate)
         k = self.camera_latency_samples
-        if isinstance(k, bool) or not isinstance(k, int) or k < 0:
-            raise ConfigError(f"sensors.camera_latency_samples must be an integer >= 0, got {k!r}")
         if k > 0 and self.camera_latency > 0:
             raise ConfigError(
                 "sensors: give camera_latency [s] or camera_latency_samples, not both"

@@ -4,10 +4,23 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import field
+from pathlib import Path
+from typing import Annotated, Any, Literal, get_args
+
+from pydantic import AfterValidator, Field
+from pydantic.dataclasses import dataclass
 
 from dmfftc.errors import ConfigError
+from dmfftc.validation import (
+    STRICT,
+    Finite,
+    NonNegative,
+    Positive,
+    PositiveInt,
+    config_errors,
+    tuple_of,
+)
 
 
 class FrozenParams(dict[str, Any]):
@@ -35,7 +48,8 @@ __all__ = [
     "PlantConfig",
 ]
 
-CONTROLLER_KINDS = ("model-free", "model-based", "pseudoinverse")
+ControllerKind = Literal["model-free", "model-based", "pseudoinverse"]
+CONTROLLER_KINDS: tuple[str, ...] = get_args(ControllerKind)
 
 
 def _positive(value: float, name: str, unit: str) -> float:
@@ -45,7 +59,24 @@ def _positive(value: float, name: str, unit: str) -> float:
     return v
 
 
-@dataclass(frozen=True)
+def _solver_name(name: str) -> str:
+    from dmfftc.solver import SOLVERS
+
+    if name not in SOLVERS:
+        raise ValueError(f"must be one of {', '.join(sorted(SOLVERS))}")
+    return name
+
+
+def _estimator_name(name: str) -> str:
+    from dmfftc.estimator import available_estimators
+
+    if name not in available_estimators():
+        raise ValueError(f"must be one of {', '.join(available_estimators())}")
+    return name
+
+
+@config_errors("controller")
+@dataclass(frozen=True, config=STRICT)
 class ControllerConfig:
     """Settings of the QP and its solver (Sec. III).
 
@@ -64,46 +95,14 @@ class ControllerConfig:
         damping: ``pseudoinverse`` damping λ [m].
     """
 
-    kind: str = "model-free"
-    mu1: float = 100.0
-    beta: float = 10.0
-    solver: str = "exact"
-    iterations: int = 50
-    tol: float = 0.0
-    feedback: str = "measured"
-    damping: float = 0.0
-
-    def __post_init__(self) -> None:
-        if self.kind not in CONTROLLER_KINDS:
-            raise ConfigError(
-                f"controller.kind must be one of {', '.join(CONTROLLER_KINDS)}, got {self.kind!r}"
-            )
-        if self.feedback not in ("measured", "model"):
-            raise ConfigError(
-                f"controller.feedback must be 'measured' or 'model', got {self.feedback!r}"
-            )
-        damping = float(self.damping)
-        if not (math.isfinite(damping) and damping >= 0):
-            raise ConfigError(
-                f"controller.damping must be a finite number >= 0 [m], got {self.damping}"
-            )
-        object.__setattr__(self, "damping", damping)
-        object.__setattr__(self, "mu1", _positive(self.mu1, "controller.mu1", "1/s"))
-        object.__setattr__(self, "beta", _positive(self.beta, "controller.beta", "1/s"))
-        if not isinstance(self.solver, str) or not self.solver:
-            raise ConfigError(f"controller.solver must be a solver name, got {self.solver!r}")
-        if (
-            isinstance(self.iterations, bool)
-            or not isinstance(self.iterations, int)
-            or self.iterations < 1
-        ):
-            raise ConfigError(
-                f"controller.iterations must be an integer >= 1, got {self.iterations!r}"
-            )
-        tol = float(self.tol)
-        if not (math.isfinite(tol) and tol >= 0):
-            raise ConfigError(f"controller.tol must be a finite number >= 0, got {self.tol}")
-        object.__setattr__(self, "tol", tol)
+    kind: ControllerKind = "model-free"
+    mu1: Positive = 100.0
+    beta: Positive = 10.0
+    solver: Annotated[str, AfterValidator(_solver_name)] = "exact"
+    iterations: PositiveInt = 50
+    tol: NonNegative = 0.0
+    feedback: Literal["measured", "model"] = "measured"
+    damping: NonNegative = 0.0
 
     def solver_options(self) -> dict[str, Any]:
         """Keyword options for :func:`dmfftc.solver.make_solver` of this solver."""
@@ -121,7 +120,8 @@ class ControllerConfig:
         return solver
 
 
-@dataclass(frozen=True)
+@config_errors("estimator")
+@dataclass(frozen=True, config=STRICT)
 class EstimatorConfig:
     """Settings of the Jacobian estimator (Sec. IV).
 
@@ -138,38 +138,16 @@ class EstimatorConfig:
             :class:`~dmfftc.estimator.filtered.FilteredEstimator`).
     """
 
-    kind: str = "ds1"
-    mu2: float = 100.0
-    min_speed: float = 1e-5
-    babble_step: float = 1e-3
-    babble_scheme: str = "forward"
+    kind: Annotated[str, AfterValidator(_estimator_name)] = "ds1"
+    mu2: NonNegative = 100.0
+    min_speed: NonNegative = 1e-5
+    babble_step: Annotated[float, Field(gt=0, le=math.pi, allow_inf_nan=False)] = 1e-3
+    babble_scheme: Literal["forward", "central"] = "forward"
     params: Mapping[str, Any] = field(default_factory=dict)
-    filter_tau: float = 0.0
+    filter_tau: NonNegative = 0.0
 
     def __post_init__(self) -> None:
-        ft = float(self.filter_tau)
-        if not (math.isfinite(ft) and ft >= 0):
-            raise ConfigError(f"estimator.filter_tau must be >= 0 [s], got {self.filter_tau}")
-        object.__setattr__(self, "filter_tau", ft)
-        if not isinstance(self.params, Mapping):
-            raise ConfigError(f"estimator.params must be a table, got {self.params!r}")
         object.__setattr__(self, "params", FrozenParams(self.params))
-        mu2 = float(self.mu2)
-        if not (math.isfinite(mu2) and mu2 >= 0):
-            raise ConfigError(f"estimator.mu2 must be a finite number >= 0 [1/s], got {self.mu2}")
-        object.__setattr__(self, "mu2", mu2)
-        ms = float(self.min_speed)
-        if not (math.isfinite(ms) and ms >= 0):
-            raise ConfigError(f"estimator.min_speed must be >= 0 [rad/s], got {self.min_speed}")
-        object.__setattr__(self, "min_speed", ms)
-        object.__setattr__(
-            self, "babble_step", _positive(self.babble_step, "estimator.babble_step", "rad")
-        )
-        if self.babble_scheme not in ("forward", "central"):
-            raise ConfigError(
-                f"estimator.babble_scheme must be 'forward' or 'central', "
-                f"got {self.babble_scheme!r}"
-            )
 
     def options(self) -> dict[str, Any]:
         """Keyword options for :func:`dmfftc.estimator.make_estimator`.
@@ -185,7 +163,8 @@ class EstimatorConfig:
         return out
 
 
-@dataclass(frozen=True)
+@config_errors("observer")
+@dataclass(frozen=True, config=STRICT)
 class ObserverConfig:
     """The joint-state observer (Sec. V) and its detector, for ``detect`` runs.
 
@@ -204,25 +183,25 @@ class ObserverConfig:
     See docs/observer.md for the reading of Sec. V and the decision rule.
     """
 
-    mu3: float = 100.0
-    k1: float = 200.0
-    k2: float = 100.0
-    order: int = 2
-    min_command: float | None = None
-    lock_level: float = 0.2
-    lock_release: float = 0.35
-    degrade_level: float = 0.8
-    recover_level: float = 0.9
-    lock_persistence: float = 0.002
-    degrade_persistence: float = 0.1
-    recover_persistence: float = 0.02
-    probe_speed: float | None = None
-    probe_period: float = 1.0
-    probe_duration: float = 0.1
+    mu3: Positive = 100.0
+    k1: Positive = 200.0
+    k2: Positive = 100.0
+    order: Literal[1, 2] = 2
+    min_command: NonNegative | None = None
+    lock_level: Finite = 0.2
+    lock_release: Finite = 0.35
+    degrade_level: Finite = 0.8
+    recover_level: Finite = 0.9
+    lock_persistence: NonNegative = 0.002
+    degrade_persistence: NonNegative = 0.1
+    recover_persistence: NonNegative = 0.02
+    probe_speed: Positive | None = None
+    probe_period: Positive = 1.0
+    probe_duration: NonNegative = 0.1
     fast_lock: bool = True
-    fast_ratio: float = 0.1
-    fast_sigmas: float = 8.0
-    fast_samples: int = 1
+    fast_ratio: NonNegative = 0.1
+    fast_sigmas: NonNegative = 8.0
+    fast_samples: PositiveInt = 1
 
     def build(self, n_joints: int, dt: float, noise_std: float) -> Any:
         """A :class:`~dmfftc.detector.FaultDetector` driving a fresh observer."""
@@ -261,10 +240,28 @@ class ObserverConfig:
         return FaultDetector(obs, **det)
 
 
-PLANT_KINDS = ("kinematic", "mujoco")
+PlantKind = Literal["kinematic", "mujoco"]
+PLANT_KINDS: tuple[str, ...] = get_args(PlantKind)
 
 
-@dataclass(frozen=True)
+def _model_name(model: str) -> str:
+    """``dh``, ``dm-control-jaco`` or an MJCF file that exists and is XML."""
+    if model in ("dh", "dm-control-jaco"):
+        return model
+    path = Path(model)
+    if not path.is_file():
+        raise ValueError("must be 'dh', 'dm-control-jaco' or the path of an MJCF (.xml) file")
+    try:
+        head = path.read_bytes()[:4096].lstrip()
+    except OSError as exc:
+        raise ValueError(f"cannot be read ({exc.strerror})") from None
+    if not head.startswith(b"<"):
+        raise ValueError("is not an MJCF (XML) file")
+    return model
+
+
+@config_errors("plant")
+@dataclass(frozen=True, config=STRICT)
 class PlantConfig:
     """Which simulated robot runs the scenario.
 
@@ -282,27 +279,11 @@ class PlantConfig:
         lock_damping: joint damping that makes a locked joint stand still [N·m·s/rad].
     """
 
-    kind: str = "kinematic"
-    model: str = "dh"
-    joints: tuple[str, ...] = ()
+    kind: PlantKind = "kinematic"
+    model: Annotated[str, AfterValidator(_model_name)] = "dh"
+    joints: tuple_of(str) = ()  # type: ignore[valid-type]
     site: str = "ee"
-    tool_length: float = 0.0
-    timestep: float = 5e-4
-    servo_time_constant: float = 1e-4
-    lock_damping: float = 1e9
-
-    def __post_init__(self) -> None:
-        if self.kind not in PLANT_KINDS:
-            raise ConfigError(
-                f"plant.kind must be one of {', '.join(PLANT_KINDS)}, got {self.kind!r}"
-            )
-        object.__setattr__(self, "joints", tuple(str(j) for j in self.joints))
-        for name, unit in (
-            ("timestep", "s"),
-            ("servo_time_constant", "s"),
-            ("lock_damping", "N·m·s/rad"),
-        ):
-            _positive(getattr(self, name), f"plant.{name}", unit)
-        tl = float(self.tool_length)
-        if not (math.isfinite(tl) and tl >= 0):
-            raise ConfigError(f"plant.tool_length must be >= 0 [m], got {self.tool_length}")
+    tool_length: NonNegative = 0.0
+    timestep: Positive = 5e-4
+    servo_time_constant: Positive = 1e-4
+    lock_damping: Positive = 1e9

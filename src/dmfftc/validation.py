@@ -1,0 +1,235 @@
+"""Declared validation of configuration (pydantic v2): strict types, unknown keys refused.
+
+The configuration dataclasses (``ControllerConfig``, ``SensorConfig``, ...) are
+``pydantic.dataclasses.dataclass(frozen=True, config=STRICT)`` with their constraints
+declared as ``Annotated[..., Field(...)]``. Strict mode refuses ``"1"`` or ``true``
+where a number is expected and ``3.5`` where an integer is expected; an integer is
+accepted where a float is expected (TOML's ``dt = 1`` is 1.0 s).
+
+:func:`config_errors` makes a class raise :class:`~dmfftc.errors.ConfigError` with one
+line (the key path, the value, and what is allowed) instead of pydantic's
+multi-line :class:`pydantic.ValidationError`; :func:`format_error` is that line.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import typing
+from collections.abc import Callable, Mapping, Sequence
+from typing import Annotated, Any, TypeVar
+
+from pydantic import BeforeValidator, ConfigDict, Field, ValidationError
+
+from dmfftc.errors import ConfigError
+
+__all__ = [
+    "STRICT",
+    "Finite",
+    "NonNegative",
+    "NonNegativeInt",
+    "Positive",
+    "PositiveInt",
+    "config_errors",
+    "format_error",
+    "one_line",
+    "tuple_of",
+]
+
+#: The configuration of every declared config class: strict types, unknown keys refused.
+STRICT = ConfigDict(strict=True, extra="forbid")
+
+
+def _as_tuple(value: Any) -> Any:
+    """TOML arrays arrive as lists; the frozen configs keep tuples."""
+    if isinstance(value, list):
+        return tuple(_as_tuple(v) for v in value)
+    return value
+
+
+T = TypeVar("T")
+
+#: A finite number.
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+#: A finite number > 0.
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+#: A finite number >= 0.
+NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+#: An integer >= 1.
+PositiveInt = Annotated[int, Field(ge=1)]
+#: An integer >= 0.
+NonNegativeInt = Annotated[int, Field(ge=0)]
+
+
+def tuple_of(item: Any) -> Any:
+    """``tuple[item, ...]`` that also takes a list (a TOML array)."""
+    return Annotated[tuple[item, ...], BeforeValidator(_as_tuple)]
+
+
+def one_line(text: str) -> str:
+    """``text`` with line breaks and other control characters escaped (one line)."""
+    out = []
+    for ch in text:
+        if ch == "\n":
+            out.append("\\n")
+        elif ch == "\r":
+            out.append("\\r")
+        elif ch == "\t" or ch.isprintable():
+            out.append(ch)
+        else:
+            out.append(ch.encode("unicode_escape").decode("ascii"))
+    return "".join(out)
+
+
+def _show(value: Any) -> str:
+    text = repr(value)
+    if isinstance(value, bool):
+        text = "true" if value else "false"
+    if len(text) > 60:
+        text = text[:57] + "..."
+    return one_line(text)
+
+
+def _fields_of(tp: Any) -> dict[str, Any] | None:
+    """Field name -> type of a dataclass or pydantic model ``tp`` (None if neither)."""
+    tp = _strip(tp)
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
+        try:
+            hints = typing.get_type_hints(tp, include_extras=True)
+        except Exception:  # noqa: BLE001 - unresolvable hints: no list of keys
+            hints = {}
+        return {f.name: hints.get(f.name, Any) for f in dataclasses.fields(tp) if f.init}
+    model_fields = getattr(tp, "model_fields", None)
+    if isinstance(model_fields, Mapping):
+        return {k: f.annotation for k, f in model_fields.items()}
+    return None
+
+
+def _strip(tp: Any) -> Any:
+    while typing.get_origin(tp) is Annotated:
+        tp = typing.get_args(tp)[0]
+    return tp
+
+
+def _child(tp: Any, key: Any, value: Any) -> Any:
+    """The declared type under ``key`` of ``tp`` (best effort; Any when unknown)."""
+    tp = _strip(tp)
+    origin = typing.get_origin(tp)
+    if origin in (list, tuple, Sequence) and isinstance(key, int):
+        args = [a for a in typing.get_args(tp) if a is not Ellipsis]
+        return args[0] if args else Any
+    if origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
+        kind = value.get("kind") if isinstance(value, Mapping) else None
+        for arg in typing.get_args(tp):
+            fields = _fields_of(arg)
+            if fields is None:
+                continue
+            literal = typing.get_args(_strip(fields.get("kind", Any)))
+            if kind is None or kind in literal:
+                return fields.get(key, Any)
+        return Any
+    fields = _fields_of(tp)
+    return fields.get(key, Any) if fields else Any
+
+
+def format_error(exc: ValidationError, where: str = "", root: Any = None) -> str:
+    """One line for the first error of ``exc``: key path, value given, what is allowed.
+
+    Args:
+        exc: the pydantic error.
+        where: prefix of the key path (``controller``, ``sweep``, ...).
+        root: the validated type, to list the allowed keys of a table.
+    """
+    errors = exc.errors()
+    err = errors[0]
+    loc = list(err["loc"])
+    data: Any = getattr(exc, "_dmfftc_input", None)
+    parts: list[str] = [where] if where else []
+    tp, cur = root, data
+    path_types: list[Any] = [tp]
+    for i, x in enumerate(loc):
+        last = i == len(loc) - 1
+        if isinstance(x, int):
+            parts.append(f"entry {x + 1}" if parts else f"entry {x + 1}")
+            tp = _child(tp, x, cur)
+            cur = cur[x] if isinstance(cur, Sequence) and x < len(cur) else None
+        elif isinstance(cur, Mapping) and x not in cur and not last:
+            continue  # a union member's tag, not a key of the file
+        else:
+            parts.append(str(x))
+            tp = _child(tp, x, cur)
+            cur = cur.get(x) if isinstance(cur, Mapping) else None
+        path_types.append(tp)
+    path = ".".join(parts).replace(".entry ", " entry ")
+    kind = err["type"]
+    more = f" (and {len(errors) - 1} more problems)" if len(errors) > 1 else ""
+    if kind in ("extra_forbidden", "unexpected_keyword_argument"):
+        parent = ".".join(parts[:-1]).replace(".entry ", " entry ") or "scenario file"
+        allowed = _fields_of(path_types[-2]) if len(path_types) >= 2 else None
+        names = f"; allowed: {', '.join(allowed)}" if allowed else ""
+        return f"{parent}: unknown key '{one_line(str(loc[-1]))}'{names}{more}"
+    if kind in ("missing", "missing_keyword_argument", "missing_argument"):
+        return f"{path} is required{more}"
+    if kind == "value_error":
+        cause = err.get("ctx", {}).get("error")
+        if isinstance(cause, ConfigError):
+            return one_line(str(cause))
+        return f"{path} {one_line(str(cause))}, got {_show(err['input'])}{more}"
+    if kind == "union_tag_invalid":
+        ctx = err.get("ctx", {})
+        return (
+            f"{path}.{ctx.get('discriminator', 'kind').strip(chr(39))} must be one of "
+            f"{ctx.get('expected_tags')}, got {_show(ctx.get('tag'))}{more}"
+        )
+    if kind == "union_tag_not_found":
+        ctx = err.get("ctx", {})
+        return f"{path}.{ctx.get('discriminator', 'kind').strip(chr(39))} is required{more}"
+    msg = err["msg"]
+    for prefix in ("Input should be ", "Value should be "):
+        if msg.startswith(prefix):
+            msg = "must be " + msg[len(prefix) :]
+    if kind == "float_type":
+        msg = "must be a number"
+    elif kind == "int_type":
+        msg = "must be an integer"
+    elif kind == "bool_type":
+        msg = "must be true or false"
+    elif kind in ("tuple_type", "list_type"):
+        msg = "must be an array"
+    elif kind in ("dataclass_type", "model_type", "dict_type", "model_attributes_type"):
+        msg = "must be a table"
+    return f"{path or 'value'} {msg}, got {_show(err['input'])}{more}"
+
+
+def raise_config_error(exc: ValidationError, data: Any, where: str, root: Any) -> typing.NoReturn:
+    """Raise the :class:`ConfigError` of ``exc`` (validating ``data`` against ``root``)."""
+    exc._dmfftc_input = data  # type: ignore[attr-defined]
+    raise ConfigError(format_error(exc, where, root)) from None
+
+
+C = TypeVar("C", bound=type)
+
+
+def config_errors(where: str) -> Callable[[C], C]:
+    """Make a pydantic dataclass raise a one-line :class:`ConfigError` (key path ``where``)."""
+
+    def deco(cls: C) -> C:
+        init = cls.__init__
+
+        @functools.wraps(init)
+        def __init__(self: Any, *args: Any, **kwargs: Any) -> None:
+            try:
+                init(self, *args, **kwargs)
+            except ValidationError as exc:
+                raise_config_error(exc, kwargs, where, cls)
+
+        cls.__init__ = __init__  # type: ignore[misc]
+        return cls
+
+    return deco
+
+
+def finite_or_inf(value: float) -> bool:
+    """True unless ``value`` is nan."""
+    return not math.isnan(value)
