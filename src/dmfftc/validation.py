@@ -20,20 +20,23 @@ import typing
 from collections.abc import Callable, Mapping, Sequence
 from typing import Annotated, Any, TypeVar
 
-from pydantic import BeforeValidator, ConfigDict, Field, ValidationError
+from pydantic import BeforeValidator, ConfigDict, Field, Strict, ValidationError
 
 from dmfftc.errors import ConfigError
 
 __all__ = [
     "STRICT",
     "Finite",
+    "Flag",
     "NonNegative",
     "NonNegativeInt",
     "Positive",
     "PositiveInt",
+    "Text",
     "config_errors",
     "format_error",
     "one_line",
+    "table",
     "tuple_of",
 ]
 
@@ -51,20 +54,37 @@ def _as_tuple(value: Any) -> Any:
 T = TypeVar("T")
 
 #: A finite number.
-Finite = Annotated[float, Field(allow_inf_nan=False)]
+Finite = Annotated[float, Strict(), Field(allow_inf_nan=False)]
 #: A finite number > 0.
-Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+Positive = Annotated[float, Strict(), Field(gt=0, allow_inf_nan=False)]
 #: A finite number >= 0.
-NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+NonNegative = Annotated[float, Strict(), Field(ge=0, allow_inf_nan=False)]
 #: An integer >= 1.
-PositiveInt = Annotated[int, Field(ge=1)]
+PositiveInt = Annotated[int, Strict(), Field(ge=1)]
 #: An integer >= 0.
-NonNegativeInt = Annotated[int, Field(ge=0)]
+NonNegativeInt = Annotated[int, Strict(), Field(ge=0)]
+#: A string (never a number).
+Text = Annotated[str, Strict()]
+#: ``true`` or ``false`` (never a number).
+Flag = Annotated[bool, Strict()]
 
 
 def tuple_of(item: Any) -> Any:
     """``tuple[item, ...]`` that also takes a list (a TOML array)."""
     return Annotated[tuple[item, ...], BeforeValidator(_as_tuple)]
+
+
+def table(cls: type) -> Any:
+    """``cls`` (a strict config dataclass) that is also built from a TOML table (a dict).
+
+    A strict pydantic dataclass nested in another model takes only instances; this
+    builds the instance from a table first, through ``cls``'s own validation.
+    """
+
+    def build(value: Any) -> Any:
+        return cls(**value) if isinstance(value, dict) else value
+
+    return Annotated[cls, BeforeValidator(build)]
 
 
 def one_line(text: str) -> str:
@@ -154,7 +174,7 @@ def format_error(exc: ValidationError, where: str = "", root: Any = None) -> str
             parts.append(f"entry {x + 1}" if parts else f"entry {x + 1}")
             tp = _child(tp, x, cur)
             cur = cur[x] if isinstance(cur, Sequence) and x < len(cur) else None
-        elif isinstance(cur, Mapping) and x not in cur and not last:
+        elif not (isinstance(cur, Mapping) and x in cur) and not last:
             continue  # a union member's tag, not a key of the file
         else:
             parts.append(str(x))
@@ -163,14 +183,17 @@ def format_error(exc: ValidationError, where: str = "", root: Any = None) -> str
         path_types.append(tp)
     path = ".".join(parts).replace(".entry ", " entry ")
     kind = err["type"]
-    more = f" (and {len(errors) - 1} more problems)" if len(errors) > 1 else ""
+    more = ""
     if kind in ("extra_forbidden", "unexpected_keyword_argument"):
         parent = ".".join(parts[:-1]).replace(".entry ", " entry ") or "scenario file"
         allowed = _fields_of(path_types[-2]) if len(path_types) >= 2 else None
         names = f"; allowed: {', '.join(allowed)}" if allowed else ""
         return f"{parent}: unknown key '{one_line(str(loc[-1]))}'{names}{more}"
+    if kind == "missing" and isinstance(loc[-1], int):
+        return f"{path.rsplit(' entry ', 1)[0]} is too short: entry {loc[-1] + 1} is missing"
     if kind in ("missing", "missing_keyword_argument", "missing_argument"):
-        return f"{path} is required{more}"
+        parent = ".".join(parts[:-1]).replace(".entry ", " entry ") or "scenario file"
+        return f"{parent}: '{one_line(str(loc[-1]))}' is required{more}"
     if kind == "value_error":
         cause = err.get("ctx", {}).get("error")
         if isinstance(cause, ConfigError):
@@ -197,8 +220,19 @@ def format_error(exc: ValidationError, where: str = "", root: Any = None) -> str
         msg = "must be true or false"
     elif kind in ("tuple_type", "list_type"):
         msg = "must be an array"
-    elif kind in ("dataclass_type", "model_type", "dict_type", "model_attributes_type"):
+    elif kind == "string_pattern_mismatch":
+        msg = "must be one line (no line breaks or control characters)"
+    elif kind in (
+        "dataclass_type",
+        "dataclass_exact_type",
+        "is_instance_of",
+        "model_type",
+        "dict_type",
+        "model_attributes_type",
+    ):
         msg = "must be a table"
+    if not msg.startswith("must"):
+        msg = "is invalid: " + msg[:1].lower() + msg[1:]
     return f"{path or 'value'} {msg}, got {_show(err['input'])}{more}"
 
 

@@ -9,25 +9,18 @@ from __future__ import annotations
 import math
 import tomllib
 from collections.abc import Mapping
-from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
 from dmfftc.errors import ConfigError
+from dmfftc.validation import one_line
 from dmfftc.faults import FaultSchedule
 from dmfftc.robot import DHRobot, make_robot
-from dmfftc.scenario.config import (
-    ControllerConfig,
-    EstimatorConfig,
-    ObserverConfig,
-    PlantConfig,
-    ScenarioConfig,
-)
-from dmfftc.sensors import SensorConfig
+from dmfftc.scenario.config import ScenarioConfig
 from dmfftc.task import pose_from_config
 from dmfftc.trajectory import Trajectory, trajectory_from_config
 
-__all__ = ["load_scenario_file", "scenario_from_dict"]
+__all__ = ["load_scenario_file", "read_toml", "scenario_from_dict"]
 
 _TOP = (
     "name",
@@ -89,27 +82,44 @@ def _robot(table: Mapping[str, Any], where: str = "robot") -> DHRobot:
     return DHRobot(**kwargs)
 
 
-def _table(cls: type, table: Any, where: str) -> Any:
-    allowed = tuple(f.name for f in fields(cls))
-    return cls(**_check_keys(table, allowed, where))
+def _trajectory(table: Mapping[str, Any], base_dir: Path | None) -> Trajectory:
+    try:
+        if table.get("kind") == "pose":
+            return pose_from_config(dict(table))
+        return trajectory_from_config(table, base_dir)
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, ConfigError):
+            raise
+        raise ConfigError(f"trajectory: {exc}") from None
 
 
 def scenario_from_dict(
     data: Mapping[str, Any], base_dir: Path | None = None, default_name: str = "scenario"
 ) -> ScenarioConfig:
-    """A :class:`ScenarioConfig` from the parsed TOML document ``data``."""
+    """A :class:`ScenarioConfig` from the parsed TOML document ``data``.
+
+    The document is checked against the declared schema
+    (:class:`~dmfftc.scenario.schema.ScenarioFile`) first.
+    """
+    from dmfftc.scenario.schema import validate_document
+
     _check_keys(data, _TOP, "scenario file")
     _finite_tree({k: v for k, v in data.items() if k not in ("robot", "faults")}, "")
     for key in ("robot", "trajectory", "theta0"):
         if key not in data:
             raise ConfigError(f"scenario file: '{key}' is required")
+    data = dict(data)
+    plant_table = data.get("plant")
+    if isinstance(plant_table, Mapping) and isinstance(plant_table.get("model"), str):
+        model = Path(plant_table["model"])  # an MJCF path is relative to the file
+        if base_dir is not None and plant_table["model"] not in ("dh", "dm-control-jaco"):
+            if not model.is_file() and (base_dir / model).is_file():
+                data["plant"] = {**plant_table, "model": str(base_dir / model)}
+    doc = validate_document(data)
     robot = _robot(data["robot"])
     traj_table = dict(_check_keys(data["trajectory"], tuple(data["trajectory"]), "trajectory"))
     origin = traj_table.pop("origin", None)
-    if traj_table.get("kind") == "pose":
-        trajectory: Trajectory = pose_from_config(traj_table)
-    else:
-        trajectory = trajectory_from_config(traj_table, base_dir)
+    trajectory = _trajectory(traj_table, base_dir)
     if origin is not None:
         trajectory = trajectory.anchored(tuple(float(v) for v in origin))
     faults_data = data.get("faults", [])
@@ -122,8 +132,8 @@ def scenario_from_dict(
         theta0=tuple(data["theta0"]),
         trajectory=trajectory,
         faults=schedule.faults,
-        controller=_table(ControllerConfig, data.get("controller", {}), "controller"),
-        estimator=_table(EstimatorConfig, data.get("estimator", {}), "estimator"),
+        controller=doc.controller,
+        estimator=doc.estimator,
         dt=data.get("dt", 1e-3),
         duration=data.get("duration", 20.0),
         integrator=data.get("integrator", "euler"),
@@ -131,27 +141,55 @@ def scenario_from_dict(
         description=str(data.get("description", "")),
         paper_rmse_mm=data.get("paper_rmse_mm"),
         model=_robot(data["model"], "model") if "model" in data else None,
-        plant=_table(PlantConfig, data.get("plant", {}), "plant"),
-        sensors=_table(SensorConfig, data.get("sensors", {}), "sensors"),
+        plant=doc.plant,
+        sensors=doc.sensors,
         seed=data.get("seed", 0),
         detect=data.get("detect", False),
-        observer=_table(ObserverConfig, data.get("observer", {}), "observer"),
+        observer=doc.observer,
         task=str(data.get("task", "position")),
     )
+
+
+#: Largest TOML file read [bytes] (a scenario or sweep spec is a few kB).
+MAX_FILE_BYTES = 10 * 2**20
+
+
+def read_toml(path: Path, what: str) -> dict[str, Any]:
+    """The parsed TOML document at ``path``; every failure is a one-line ConfigError."""
+    shown = one_line(str(path))
+    try:
+        if path.is_dir():
+            raise ConfigError(f"{what} {shown} is a folder; give a .toml file")
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise ConfigError(
+                f"{what} {shown} is {size} bytes; at most {MAX_FILE_BYTES} are read"
+            )
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"cannot read {what} {shown}: {exc.strerror}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"{shown}: not a text file (not UTF-8 at byte {exc.start}); "
+            f"a {what} is TOML text"
+        ) from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{shown}: not valid TOML: {one_line(str(exc))}") from None
+    except RecursionError:
+        raise ConfigError(f"{shown}: not valid TOML: arrays or tables nested too deeply") from None
 
 
 def load_scenario_file(path: str | Path) -> ScenarioConfig:
     """Read and validate a TOML scenario file."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ConfigError(f"cannot read scenario file {path}: {exc.strerror}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    data = read_toml(path, "scenario file")
     try:
         return scenario_from_dict(data, base_dir=path.parent, default_name=path.stem)
-    except TypeError as exc:  # a wrong value type that slipped past the checks
-        raise ConfigError(f"{path}: {exc}") from None
+    except (TypeError, ValueError) as exc:  # a wrong value that slipped past the checks
+        if isinstance(exc, ConfigError):
+            raise
+        raise ConfigError(f"{one_line(str(path))}: {one_line(str(exc))}") from None

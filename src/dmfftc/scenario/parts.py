@@ -11,7 +11,7 @@ from typing import Annotated, Any, Literal, get_args
 from pydantic import AfterValidator, Field
 from pydantic.dataclasses import dataclass
 
-from dmfftc.errors import ConfigError
+from dmfftc.errors import ConfigError, UnknownNameError
 from dmfftc.validation import (
     STRICT,
     Finite,
@@ -19,6 +19,7 @@ from dmfftc.validation import (
     Positive,
     PositiveInt,
     config_errors,
+    one_line,
     tuple_of,
 )
 
@@ -63,7 +64,10 @@ def _solver_name(name: str) -> str:
     from dmfftc.solver import SOLVERS
 
     if name not in SOLVERS:
-        raise ValueError(f"must be one of {', '.join(sorted(SOLVERS))}")
+        raise UnknownNameError(
+            f"controller.solver: solver {one_line(repr(name))} is unknown; "
+            f"valid: {', '.join(sorted(SOLVERS))}"
+        )
     return name
 
 
@@ -71,7 +75,10 @@ def _estimator_name(name: str) -> str:
     from dmfftc.estimator import available_estimators
 
     if name not in available_estimators():
-        raise ValueError(f"must be one of {', '.join(available_estimators())}")
+        raise UnknownNameError(
+            f"estimator.kind: estimator {one_line(repr(name))} is unknown; "
+            f"valid: {', '.join(available_estimators())}"
+        )
     return name
 
 
