@@ -162,7 +162,9 @@ def test_unsupported_solver_is_a_clear_config_error():
 
 
 def test_unsupported_estimators_are_refused():
-    others = [k for k in available_estimators() if k not in ESTIMATORS] + ["no-such-estimator"]
+    others = [k for k in available_estimators() if k not in ESTIMATORS]
+    with pytest.raises(ConfigError, match="estimator 'no-such-estimator' is unknown"):
+        get_scenario("paper-B").with_overrides(estimator="no-such-estimator")  # refused up front
     for kind in others:
         config = get_scenario("paper-B").with_overrides(estimator=kind)
         assert not supports(config), kind

@@ -21,6 +21,7 @@ from dmfftc.scenario.parts import (
 from dmfftc.sensors import SensorConfig
 from dmfftc.task import PoseTrajectory, task_dim
 from dmfftc.trajectory import Trajectory
+from dmfftc.validation import one_line
 
 __all__ = [
     "CONTROLLER_KINDS",
@@ -87,12 +88,24 @@ class ScenarioConfig:
     task: str = "position"
 
     def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not one_line(self.name) == self.name:
+            raise ConfigError(
+                f"name must be one line of text (no line breaks), got {one_line(repr(self.name))}"
+            )
         if not isinstance(self.detect, bool):
             raise ConfigError(f"detect must be true or false, got {self.detect!r}")
         if self.detect:  # validate the observer settings now, not mid-run
             self.observer.build(self.robot.n, float(self.dt), self.sensors.joint_noise)
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
-            raise ConfigError(f"seed must be an integer, got {self.seed!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ConfigError(f"seed must be an integer >= 0, got {self.seed!r}")
+        if self.paper_rmse_mm is not None and (
+            isinstance(self.paper_rmse_mm, bool)
+            or not isinstance(self.paper_rmse_mm, int | float)
+            or not (math.isfinite(self.paper_rmse_mm) and self.paper_rmse_mm > 0)
+        ):
+            raise ConfigError(
+                f"paper_rmse_mm must be a number > 0 [mm] or absent, got {self.paper_rmse_mm!r}"
+            )
         if self.model is not None and self.model.n != self.robot.n:
             raise ConfigError(
                 f"model must have as many joints as the robot ({self.robot.n}), got {self.model.n}"
@@ -101,6 +114,10 @@ class ScenarioConfig:
         object.__setattr__(self, "duration", _positive(self.duration, "duration", "s"))
         if self.duration < self.dt:
             raise ConfigError(f"duration ({self.duration} s) must be >= dt ({self.dt} s)")
+        if isinstance(self.theta0, str | bytes) or any(
+            isinstance(v, bool | str | bytes) for v in self.theta0
+        ):
+            raise ConfigError(f"theta0 must be a list of numbers [rad], got {self.theta0!r}")
         try:
             theta0 = tuple(float(v) for v in self.theta0)
         except (TypeError, ValueError):
@@ -116,6 +133,11 @@ class ScenarioConfig:
         object.__setattr__(self, "theta0", theta0)
         object.__setattr__(self, "faults", tuple(self.faults))
         m = task_dim(self.task)
+        if self.robot.n < m:
+            raise ConfigError(
+                f"robot: a {self.robot.n}-joint robot cannot track the {m}-dimensional "
+                f"{self.task} task; it needs at least {m} joints (more to tolerate a fault)"
+            )
         if (m == 6) != isinstance(self.trajectory, PoseTrajectory):
             raise ConfigError(
                 'task = "pose" needs a trajectory of kind "pose" (and a pose '
@@ -138,6 +160,9 @@ class ScenarioConfig:
             raise ConfigError(
                 f"integrator must be one of {', '.join(INTEGRATORS)}, got {self.integrator!r}"
             )
+        from dmfftc.limits import check_resources
+
+        check_resources(self)
 
     @property
     def steps(self) -> int:
@@ -172,6 +197,7 @@ class ScenarioConfig:
         }
         if changes:
             ctrl = replace(ctrl, **changes)
+
         est = self.estimator
         if estimator is not None and estimator != est.kind:  # another estimator: its defaults
             est = replace(est, kind=estimator, params={})

@@ -90,7 +90,7 @@ class PoseTable(BaseModel):
     model_config = STRICT
     kind: Literal["pose"]
     path: PathTable
-    amplitude: tuple[Finite, Finite, Finite] = (0.0, 0.0, 0.0)
+    amplitude: Annotated[tuple[Finite, Finite, Finite], BeforeValidator(_tupled)] = (0.0, 0.0, 0.0)
     period: Positive = 10.0
 
 
