@@ -11,16 +11,44 @@ import argparse
 import json
 import os
 import shutil
+import signal
 import sys
 import tempfile
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any, NoReturn
 
 from dmfftc.errors import ConfigError, DmfftcError
 from dmfftc.scenario.config import CONTROLLER_KINDS, PLANT_KINDS
+from dmfftc.validation import one_line
 
 __all__ = ["main"]
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``dmfftc: error: ...; see dmfftc run --help``."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog.split()[0]}: error: {one_line(message)}; see {self.prog} --help\n")
+
+
+def _nonnegative_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got '{text}'") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {v}")
+    return v
+
+
+def _path(text: str) -> Path:
+    if not text.strip():
+        raise argparse.ArgumentTypeError("must be a path, got an empty string")
+    if "\0" in text:
+        raise argparse.ArgumentTypeError("must be a path without NUL characters")
+    return Path(text)
 
 
 def _positive_int(text: str) -> int:
@@ -54,7 +82,7 @@ def _nonnegative_float(text: str) -> float:
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="dmfftc",
         description="Model-free fault-tolerant tracking control of redundant manipulators.",
     )
@@ -83,7 +111,7 @@ def _parser() -> argparse.ArgumentParser:
         metavar="M",
         help="end-effector measurement noise σ [m] (Gaussian, seeded)",
     )
-    run.add_argument("--seed", type=int, help="seed of the sensor noise")
+    run.add_argument("--seed", type=_nonnegative_int, help="seed of the sensor noise (>= 0)")
     run.add_argument(
         "--detect",
         action="store_true",
@@ -99,11 +127,11 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--json", action="store_true", help="print one JSON object")
     run.add_argument(
         "--video",
-        type=Path,
+        type=_path,
         metavar="FILE",
         help="write a video of the run (.mp4 with ffmpeg, else .gif)",
     )
-    run.add_argument("--out", type=Path, help="save the time series, summary and figures here")
+    run.add_argument("--out", type=_path, help="save the time series, summary and figures here")
 
     cmp_ = sub.add_parser(
         "compare", help="one scenario under several controllers/estimators/solvers"
@@ -126,11 +154,11 @@ def _parser() -> argparse.ArgumentParser:
         help="comma-separated solver names; lvi:N for N iterations (default: the scenario's)",
     )
     cmp_.add_argument("--duration", type=_positive_float, help="task duration [s]")
-    cmp_.add_argument("--out", type=Path, help="save compare.csv, compare.md, errors.png here")
+    cmp_.add_argument("--out", type=_path, help="save compare.csv, compare.md, errors.png here")
 
     sw = sub.add_parser("sweep", help="a fault campaign from a spec file (resumable)")
-    sw.add_argument("spec", type=Path, help="campaign spec (.toml)")
-    sw.add_argument("--out", type=Path, help="results folder (default: ./<spec name>)")
+    sw.add_argument("spec", type=_path, help="campaign spec (.toml)")
+    sw.add_argument("--out", type=_path, help="results folder (default: ./<spec name>)")
     sw.add_argument("--jobs", type=_positive_int, help="local processes (default: one per core)")
     sw.add_argument(
         "--workers", type=_positive_int, help="start a local Dask cluster with this many workers"
@@ -148,7 +176,7 @@ def _parser() -> argparse.ArgumentParser:
     rep = sub.add_parser("reproduce", help="run every paper scenario and write a report")
     rep.add_argument(
         "--out",
-        type=Path,
+        type=_path,
         default=Path("dmfftc-report"),
         help="report folder (default: ./dmfftc-report)",
     )
@@ -156,7 +184,60 @@ def _parser() -> argparse.ArgumentParser:
         "--iterations", type=_positive_int, default=50, help="lvi iterations per step (default: 50)"
     )
     rep.add_argument("--no-figures", action="store_true", help="skip the figures")
+
+    sch = sub.add_parser("schema", help="print the JSON Schema of scenario files (or sweep specs)")
+    sch.add_argument(
+        "kind", nargs="?", choices=("scenario", "sweep"), default="scenario", help="which file"
+    )
+    sch.add_argument(
+        "--markdown", action="store_true", help="print the key reference (docs/scenario-keys.md)"
+    )
     return p
+
+
+def check_output(path: Path, flag: str, *, file: bool = False) -> None:
+    """Refuse an output path that cannot be written, before any work is done.
+
+    Args:
+        path: the folder (or, with ``file``, the file) to write.
+        flag: the option that named it (``--out``), for the message.
+        file: ``path`` is a file (``--video``) rather than a folder.
+
+    Raises:
+        ConfigError: an existing file where a folder goes (or a folder where a file
+            goes), a file on the way, a name too long, or a folder not writable.
+    """
+    shown = one_line(str(path))
+    if not str(path).strip():
+        raise ConfigError(f"{flag} must be a path, got an empty string")
+    if len(shown) > 80:
+        shown = shown[:77] + "..."
+    target = path.absolute()
+    for part in target.parts:
+        # the atomic write uses a hidden ".<name>.xxxxxxxx" folder beside the target
+        if len(os.fsencode(part)) + (10 if part == target.name else 0) > 255:
+            raise ConfigError(
+                f"{flag}: the name {one_line(part[:30])}... is {len(part)} characters; "
+                f"at most 245 are allowed"
+            )
+    if file and target.is_dir():
+        raise ConfigError(f"{flag} {shown} is a folder; give a file name")
+    if not file and target.exists() and not target.is_dir():
+        raise ConfigError(f"{flag} {shown} is an existing file; give a folder")
+    existing = target if (not file and target.is_dir()) else target.parent
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise ConfigError(f"{flag} {shown}: {one_line(str(existing))} is a file, not a folder")
+    try:  # the only sure test (root passes os.access; read-only mounts do not)
+        fd, probe = tempfile.mkstemp(prefix=".dmfftc-probe.", dir=existing)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ConfigError(
+            f"{flag} {shown}: the folder {one_line(str(existing))} is not writable "
+            f"({exc.strerror}); choose another place"
+        ) from None
 
 
 def _atomic_dir(target: Path, write: Callable[[Path], None]) -> None:
@@ -199,6 +280,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from dmfftc.simulation import build_controller
     from dmfftc.task import task_dim
 
+    if args.out is not None:
+        check_output(args.out, "--out")
+    if args.video is not None:
+        check_output(args.video, "--video", file=True)
     config = load_scenario(args.scenario).with_overrides(
         controller=args.controller,
         solver=args.solver,
@@ -211,6 +296,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
         seed=args.seed,
         detect=True if args.detect else None,
     )
+    if args.iterations is not None and config.controller.solver != "lvi":
+        raise ConfigError(
+            f"--iterations applies to the lvi solver only, and the solver is "
+            f"{config.controller.solver!r}: add --solver lvi"
+        )
     # fail on unknown names and options before the run, not after it
     build_controller(config, config.robot.n, task_dim(config.task))
     result = run(config, args.engine)
@@ -219,7 +309,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         def write(tmp: Path) -> None:
             from dmfftc.animation import plot_stroboscopic
 
+            from dmfftc.scenario.dump import write_config
+
             result.save(tmp)
+            write_config(config, tmp)
             result.plot(tmp)
             plot_stroboscopic(result).savefig(tmp / "stroboscopic.png", dpi=110)
 
@@ -230,7 +323,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
         video = save_video(result, args.video)
     if args.json:
-        print(json.dumps(_jsonable(result.to_dict())))
+        from dmfftc.scenario.dump import scenario_to_dict
+
+        print(json.dumps(_jsonable({**result.to_dict(), "config": scenario_to_dict(config)})))
     else:
         print(result.summary())
         if args.out is not None:
@@ -249,6 +344,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from dmfftc.compare import CompareRow, compare, markdown_table, plot_overlay, write_table
     from dmfftc.scenario import load_scenario
 
+    if args.out is not None:
+        check_output(args.out, "--out")
     base = load_scenario(args.scenario).with_overrides(duration=args.duration)
     default_solver = (
         f"lvi:{base.controller.iterations}"
@@ -275,7 +372,10 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     if args.out is not None:
 
         def write(tmp: Path) -> None:
+            from dmfftc.scenario.dump import write_config
+
             write_table(rows, tmp, base.name)
+            write_config(base, tmp)
             plot_overlay(results, [r.label for r in rows]).savefig(tmp / "errors.png", dpi=110)
 
         _atomic_dir(args.out, write)
@@ -297,6 +397,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         raise ConfigError("give --scheduler (join a cluster) or --workers (start one), not both")
     total = len(episodes(spec))  # validates the whole campaign before anything runs
     out: Path = args.out if args.out is not None else Path(spec.name)
+    check_output(out, "--out")
     print(f"{spec.name}: {total} episodes -> {out / 'episodes.csv'}", file=sys.stderr)
     start = time.perf_counter()
     rows = run_campaign(
@@ -336,6 +437,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         )
 
     out: Path = args.out
+    check_output(out, "--out")
 
     def write(tmp: Path) -> None:
         rows = reproduce(
@@ -354,12 +456,34 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_schema(args: argparse.Namespace) -> int:
+    from dmfftc.scenario.schema import json_schema, markdown_reference
+
+    if args.markdown:
+        sys.stdout.write(markdown_reference())
+    else:
+        print(json.dumps(json_schema(args.kind), indent=2, ensure_ascii=False))
+    return 0
+
+
+def _terminated(signum: int, frame: Any) -> NoReturn:
+    """SIGTERM: unwind like Ctrl-C, so temporary folders are removed."""
+    raise KeyboardInterrupt
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``dmfftc`` command."""
     args = _parser().parse_args(argv)
+    previous = None
+    try:
+        previous = signal.signal(signal.SIGTERM, _terminated)
+    except ValueError:  # not the main thread: leave the handler alone
+        pass
     try:
         if args.command == "list":
             return _cmd_list()
+        if args.command == "schema":
+            return _cmd_schema(args)
         if args.command == "run":
             return _cmd_run(args)
         if args.command == "compare":
@@ -368,14 +492,21 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_sweep(args)
         return _cmd_reproduce(args)
     except DmfftcError as exc:
-        print(f"dmfftc: error: {exc}", file=sys.stderr)
+        print(f"dmfftc: error: {one_line(str(exc))}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # `dmfftc run ... | head`
         sys.stderr.close()
         return 0
+    except OSError as exc:  # an output that failed while writing (disk full, ...)
+        where = f" {one_line(str(exc.filename))}" if exc.filename else ""
+        print(f"dmfftc: error: cannot write{where}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("dmfftc: interrupted", file=sys.stderr)
         return 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":
