@@ -11,17 +11,20 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 import os
 import sys
+import threading
 import time
 from collections.abc import Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
-from dmfftc.campaign.spec import Episode, SweepSpec, episodes
-from dmfftc.errors import BackendNotInstalledError, DmfftcError
+from dmfftc.campaign.spec import Episode, SweepSpec, episodes, spec_digest
+from dmfftc.errors import BackendNotInstalledError, ConfigError, DmfftcError
+from dmfftc.validation import one_line
 from dmfftc.scenario.config import ScenarioConfig
 
 __all__ = ["FIELDS", "read_rows", "run_campaign", "run_episode"]
@@ -52,8 +55,6 @@ def run_episode(ep: Episode, spec: SweepSpec, base: ScenarioConfig | None = None
 
     ``base`` is ``spec.base_config()``, passed in to build it once per chunk.
     """
-    from dataclasses import replace
-
     from dmfftc.engine import run
 
     t0 = time.perf_counter()
@@ -77,8 +78,6 @@ def run_episode(ep: Episode, spec: SweepSpec, base: ScenarioConfig | None = None
     }
     try:
         cfg = ep.config(spec.base_config() if base is None else base, spec)
-        if ep.noise > 0:
-            cfg = replace(cfg, sensors=replace(cfg.sensors, joint_noise=ep.noise), seed=ep.seed)
         res = run(cfg)
         found = [
             e.latency_s
@@ -152,6 +151,77 @@ class _Progress:
         self.stream.flush()
 
 
+def _die_with_parent(parent: int) -> None:
+    """Pool-worker initializer: exit when the main process dies (even by SIGKILL).
+
+    Linux: ``prctl(PR_SET_PDEATHSIG, SIGKILL)``; everywhere: a thread that watches
+    the parent's pid.
+    """
+    try:
+        import ctypes
+        import signal
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != parent:  # already orphaned
+        os._exit(1)
+
+    def watch() -> None:
+        while True:
+            time.sleep(0.5)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
+def _check_executor(scheduler: str | None, dask_workers: int | None) -> None:
+    """Fail on a missing Dask before anything is written."""
+    if scheduler is not None or dask_workers is not None:
+        try:
+            import distributed  # noqa: F401
+        except ImportError:
+            raise BackendNotInstalledError(
+                "the Dask executor needs dask.distributed: pip install 'dmfftc[dask]' "
+                "(or run without --workers/--scheduler)"
+            ) from None
+
+
+SPEC_FILE = "sweep.json"
+
+
+def _check_resume(spec: SweepSpec, out: Path) -> dict[str, object]:
+    """Refuse to resume into ``out`` a campaign of another spec (never mix their rows)."""
+    current = spec_digest(spec)
+    current["spec"].pop("name", None)  # type: ignore[attr-defined]
+    record = out / SPEC_FILE
+    rows = read_rows(out / "episodes.csv")
+    if not rows:
+        return current
+    shown = one_line(str(out))
+    if not record.is_file():
+        raise ConfigError(
+            f"{shown} holds episodes.csv of an unknown spec (no {SPEC_FILE}; an older dmfftc "
+            f"or another tool); use another --out, or delete {shown}"
+        )
+    try:
+        stored = json.loads(record.read_text())
+    except (OSError, ValueError):
+        stored = {}
+    if stored != current:
+        old = stored.get("spec", {}) if isinstance(stored, dict) else {}
+        changed = sorted(k for k, v in current["spec"].items() if old.get(k) != v)  # type: ignore[attr-defined]
+        if stored.get("base_config") != current["base_config"]:
+            changed.append("the base scenario's settings")
+        raise ConfigError(
+            f"{shown} holds a campaign of another spec (changed: {', '.join(changed) or '?'}); "
+            f"a resumed campaign must have the same spec: use another --out, or delete {shown}"
+        )
+    return current
+
+
 def _executor_map(
     chunks: list[list[Episode]],
     spec: SweepSpec,
@@ -189,7 +259,9 @@ def _executor_map(
         for c in chunks:
             yield _run_chunk(c, spec)
         return
-    with ProcessPoolExecutor(max_workers=n) as pool:
+    with ProcessPoolExecutor(
+        max_workers=n, initializer=_die_with_parent, initargs=(os.getpid(),)
+    ) as pool:
         futs = [pool.submit(_run_chunk, c, spec) for c in chunks]
         for f in as_completed(futs):
             yield f.result()
@@ -218,12 +290,21 @@ def run_campaign(
         progress: draw a progress bar on stderr.
         limit: run at most this many new episodes (for tests and trials).
     """
+    _check_executor(scheduler, dask_workers)
+    todo_all = episodes(spec)  # every name and setting checked before anything is written
+    record = _check_resume(spec, out)
     out.mkdir(parents=True, exist_ok=True)
+    tmp = out / f".{SPEC_FILE}.tmp"
+    tmp.write_text(json.dumps(record, indent=1, sort_keys=True))
+    os.replace(tmp, out / SPEC_FILE)
+    from dmfftc.scenario.dump import write_config
+
+    write_config(spec.base_config(), out)
     path = out / "episodes.csv"
     done = read_rows(path)
     seen = {r["key"] for r in done}
     _rewrite(path, done)  # drop a torn line and normalise before appending
-    todo = [ep for ep in episodes(spec) if ep.key not in seen]
+    todo = [ep for ep in todo_all if ep.key not in seen]
     if limit is not None:
         todo = todo[:limit]
     bar = _Progress(len(seen) + len(todo), len(seen), sys.stderr) if progress else None

@@ -2,35 +2,73 @@
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import itertools
+import json
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal
 
 import numpy as np
+from pydantic import Field
+from pydantic.dataclasses import dataclass as config_dataclass
 
 from dmfftc.errors import ConfigError
 from dmfftc.faults import Fault
 from dmfftc.robot import DHRobot, make_robot
 from dmfftc.scenario import load_scenario
-from dmfftc.scenario.config import CONTROLLER_KINDS, ScenarioConfig
+from dmfftc.scenario.config import ScenarioConfig
+from dmfftc.scenario.parts import ControllerKind
 from dmfftc.trajectory import trajectory_from_config
+from dmfftc.validation import (
+    STRICT,
+    NonNegative,
+    NonNegativeInt,
+    Positive,
+    PositiveInt,
+    config_errors,
+    one_line,
+    tuple_of,
+)
 
-__all__ = ["Episode", "SweepSpec", "episodes", "load_sweep_spec", "start_poses"]
+__all__ = ["Episode", "SweepSpec", "episodes", "load_sweep_spec", "spec_digest", "start_poses"]
+
+_Names = Annotated[tuple_of(str), Field(min_length=1)]  # type: ignore[valid-type]
 
 
-def _tuple(v: Any, name: str) -> tuple[Any, ...]:
-    if isinstance(v, str) or not isinstance(v, list | tuple):
-        raise ConfigError(f"sweep.{name} must be a list, got {v!r}")
-    if not v:
-        raise ConfigError(f"sweep.{name} must not be empty")
-    return tuple(v)
+def _check_names(spec: SweepSpec) -> None:
+    """Every solver, estimator, robot and trajectory of ``spec`` exists (before any episode)."""
+    from dmfftc.compare import parse_solver
+    from dmfftc.estimator import available_estimators
+    from dmfftc.solver import SOLVERS
+
+    for name in spec.solvers:
+        solver, _ = parse_solver(name)
+        if solver not in SOLVERS:
+            raise ConfigError(
+                f"sweep.solvers: solver {one_line(repr(name))} is unknown; valid: "
+                f"{', '.join(sorted(SOLVERS))} (lvi:N for N iterations)"
+            )
+    for name in spec.estimators:
+        if name not in available_estimators():
+            raise ConfigError(
+                f"sweep.estimators: estimator {one_line(repr(name))} is unknown; valid: "
+                f"{', '.join(available_estimators())}"
+            )
+    for name in spec.robots:
+        make_robot(name)
+    for i, table in enumerate(spec.trajectories):
+        try:
+            trajectory_from_config(table)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"sweep.trajectories entry {i + 1}: {one_line(str(exc))}") from None
 
 
-@dataclass(frozen=True)
+@config_errors("sweep")
+@config_dataclass(frozen=True, config=STRICT)
 class SweepSpec:
     """What a campaign runs: every combination of the lists below.
 
@@ -57,63 +95,34 @@ class SweepSpec:
         seed: base seed of the noise of every episode.
     """
 
-    name: str = "sweep"
+    name: Annotated[str, Field(pattern=r"^[^\x00-\x1f\x7f/\\]+$", max_length=200)] = "sweep"
     base: str = "paper-A"
-    duration: float | None = None
-    robots: tuple[str, ...] = ()
-    trajectories: tuple[Mapping[str, Any], ...] = ()
-    min_faults: int = 1
-    max_faults: int = 2
-    fault_joints: tuple[int, ...] = ()
-    fault_kind: str = "lock"
-    fault_start: float = 0.0
-    poses: int = 50
-    pose_seed: int = 0
-    pose_margin: float = 0.2
-    min_sigma: float = 0.01
-    noise: tuple[float, ...] = (0.0,)
-    controllers: tuple[str, ...] = ("model-free",)
-    solvers: tuple[str, ...] = ("exact",)
-    estimators: tuple[str, ...] = ("ds1",)
-    success_rmse_mm: float = 0.01
-    seed: int = 0
+    duration: Positive | None = None
+    robots: tuple_of(str) = ()  # type: ignore[valid-type]
+    trajectories: tuple_of(dict[str, Any]) = ()  # type: ignore[valid-type]
+    min_faults: NonNegativeInt = 1
+    max_faults: NonNegativeInt = 2
+    fault_joints: tuple_of(int) = ()  # type: ignore[valid-type]
+    fault_kind: Literal["lock"] = "lock"
+    fault_start: NonNegative = 0.0
+    poses: PositiveInt = 50
+    pose_seed: NonNegativeInt = 0
+    pose_margin: NonNegative = 0.2
+    min_sigma: NonNegative = 0.01
+    noise: Annotated[tuple_of(NonNegative), Field(min_length=1)] = (0.0,)  # type: ignore[valid-type]
+    controllers: Annotated[tuple_of(ControllerKind), Field(min_length=1)] = ("model-free",)  # type: ignore[valid-type]
+    solvers: _Names = ("exact",)
+    estimators: _Names = ("ds1",)
+    success_rmse_mm: NonNegative = 0.01
+    seed: NonNegativeInt = 0
     detect: bool = False
 
     def __post_init__(self) -> None:
-        for name in ("robots", "trajectories", "fault_joints"):
-            v = getattr(self, name)
-            object.__setattr__(self, name, tuple(v) if v else ())
-        for name in ("noise", "controllers", "solvers", "estimators"):
-            object.__setattr__(self, name, _tuple(getattr(self, name), name))
-        for name in ("min_faults", "max_faults", "poses", "pose_seed", "seed"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-                raise ConfigError(f"sweep.{name} must be an integer >= 0, got {v!r}")
-        if not isinstance(self.detect, bool):
-            raise ConfigError(f"sweep.detect must be true or false, got {self.detect!r}")
-        if self.poses < 1:
-            raise ConfigError("sweep.poses must be >= 1")
         if self.min_faults > self.max_faults:
             raise ConfigError(
                 f"sweep.min_faults ({self.min_faults}) must be <= max_faults ({self.max_faults})"
             )
-        if self.fault_kind != "lock":
-            raise ConfigError(f"sweep.fault_kind must be 'lock', got {self.fault_kind!r}")
-        for name in ("fault_start", "pose_margin", "min_sigma", "success_rmse_mm"):
-            v = float(getattr(self, name))
-            if not (math.isfinite(v) and v >= 0):
-                raise ConfigError(f"sweep.{name} must be a finite number >= 0, got {v}")
-            object.__setattr__(self, name, v)
-        if self.duration is not None and not (math.isfinite(self.duration) and self.duration > 0):
-            raise ConfigError(f"sweep.duration must be > 0 [s], got {self.duration}")
-        for v in self.noise:
-            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
-                raise ConfigError(f"sweep.noise entries must be numbers >= 0 [rad], got {v!r}")
-        for c in self.controllers:
-            if c not in CONTROLLER_KINDS:
-                raise ConfigError(
-                    f"sweep.controllers: '{c}' is unknown; valid: {', '.join(CONTROLLER_KINDS)}"
-                )
+        _check_names(self)
 
     def base_config(self) -> ScenarioConfig:
         """The scenario the episodes are built from."""
@@ -135,15 +144,25 @@ class Episode:
     solver: str
     estimator: str
     seed: int
+    digest: str = ""
 
     @property
-    def key(self) -> str:
-        """A stable identifier: the same inputs give the same key in every run."""
+    def label(self) -> str:
+        """A readable name: robot, trajectory, fault subset, pose, noise, controller, ..."""
         faults = "+".join(str(j) for j in self.faults) or "none"
         return (
             f"{self.robot}|t{self.trajectory}|f{faults}|p{self.pose}|n{self.noise:g}|"
             f"{self.controller}|{self.solver}|{self.estimator}"
         )
+
+    @property
+    def key(self) -> str:
+        """The hash of the resolved episode config (set by :func:`episodes`), else the label.
+
+        Every setting that changes a result changes the key (duration, base scenario,
+        start pose, gains, ...), so a resumed campaign never reuses a row of another.
+        """
+        return self.digest or self.label
 
     def config(self, base: ScenarioConfig, spec: SweepSpec) -> ScenarioConfig:
         """The scenario of this episode."""
@@ -163,16 +182,19 @@ class Episode:
             trajectory=traj,
             faults=faults,
             theta0=self.theta0,
-            name=self.key,
+            name=self.label,
             model=None,
         )
-        return cfg.with_overrides(
+        cfg = cfg.with_overrides(
             controller=self.controller,
             solver=solver,
             iterations=iterations,
             estimator=self.estimator,
             detect=spec.detect,
         )
+        if self.noise > 0:
+            cfg = replace(cfg, sensors=replace(cfg.sensors, joint_noise=self.noise), seed=self.seed)
+        return cfg
 
 
 def start_poses(
@@ -243,8 +265,34 @@ def episodes(spec: SweepSpec) -> list[Episode]:
             spec.estimators,
         ):
             ep = Episode(robot_name, t, s, p, q0, float(noise), ctrl, sol, est, 0)
-            out.append(replace(ep, seed=_seed(spec.seed, ep.key)))
+            ep = replace(ep, seed=_seed(spec.seed, ep.label))
+            out.append(replace(ep, digest=_episode_digest(ep, base, spec)))
     return out
+
+
+def _result_settings(spec: SweepSpec) -> dict[str, Any]:
+    """Spec settings that change a row beyond the episode's config."""
+    return {"success_rmse_mm": spec.success_rmse_mm}
+
+
+def _episode_digest(ep: Episode, base: ScenarioConfig, spec: SweepSpec) -> str:
+    """The hash of the resolved config of ``ep`` (or of its inputs, if it cannot be built)."""
+    from dmfftc.scenario.dump import config_digest
+
+    try:
+        cfg = ep.config(base, spec)
+    except ConfigError:  # e.g. too many locked joints: the episode runs, and fails, as a row
+        fields_ = {k: v for k, v in dataclasses.asdict(ep).items() if k != "digest"}
+        return config_digest(base, {"episode": fields_, **_result_settings(spec)})
+    return config_digest(cfg, _result_settings(spec))
+
+
+def spec_digest(spec: SweepSpec) -> dict[str, Any]:
+    """What a campaign folder records of its spec: the settings and the base config's hash."""
+    from dmfftc.scenario.dump import config_digest
+
+    settings = json.loads(json.dumps(dataclasses.asdict(spec), default=str))
+    return {"spec": settings, "base_config": config_digest(spec.base_config())}
 
 
 def _rank_ok(robot: DHRobot, subset: tuple[int, ...]) -> bool:
@@ -261,29 +309,23 @@ def _rank_ok(robot: DHRobot, subset: tuple[int, ...]) -> bool:
 
 def _seed(base: int, key: str) -> int:
     """A seed derived from the episode's key (stable across runs and machines)."""
-    import hashlib
-
     digest = hashlib.sha256(f"{base}:{key}".encode()).digest()
     return int.from_bytes(digest[:4], "little")
 
 
 def load_sweep_spec(path: str | Path) -> SweepSpec:
     """Read a campaign file; every key is checked."""
+    from dmfftc.scenario.loader import read_toml
+
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise ConfigError(f"cannot read sweep spec {path}: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    data = read_toml(path, "sweep spec")
     allowed = [f.name for f in fields(SweepSpec)]
     for key in data:
         if key not in allowed:
             raise ConfigError(f"sweep spec: unknown key '{key}'; allowed: {', '.join(allowed)}")
-    if "base" in data and str(data["base"]).endswith(".toml"):
+    if isinstance(data.get("base"), str) and data["base"].endswith(".toml"):
         base = Path(str(data["base"]))
         data["base"] = str(base if base.is_absolute() else path.parent / base)
-    try:
-        return SweepSpec(**data)
-    except TypeError as exc:
-        raise ConfigError(f"{path}: {exc}") from None
+    spec = SweepSpec(**data)
+    spec.base_config()  # the base scenario exists and is valid
+    return spec
