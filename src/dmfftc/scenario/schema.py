@@ -222,16 +222,44 @@ def _type_text(prop: dict[str, Any], defs: dict[str, Any]) -> str:
     return t + (f" ({', '.join(bounds)})" if bounds else "")
 
 
+def _arg_docs(doc: str) -> dict[str, str]:
+    """``name: text`` entries of a docstring's ``Args:`` section (``a, b: text`` too)."""
+    out: dict[str, str] = {}
+    if "Args:" not in doc:
+        return out
+    current: list[str] = []
+    for line in doc.split("Args:", 1)[1].split("\n"):
+        text = line.strip()
+        if not text or (not line.startswith(" ") and text.endswith(":")):
+            if not text:
+                continue
+            break
+        head, sep, rest = text.partition(": ")
+        names = [n.strip() for n in head.split(",")]
+        if sep and line.startswith("    ") and not line.startswith("        ") and all(
+            n.isidentifier() for n in names
+        ):
+            current = names
+            for n in names:
+                out[n] = rest
+        elif current:
+            for n in current:
+                out[n] += " " + text
+    return out
+
+
 def _table_md(title: str, schema: dict[str, Any], defs: dict[str, Any]) -> list[str]:
     lines = [f"### {title}", ""]
-    doc = (schema.get("description") or "").strip().split("\n\n")[0].replace("\n", " ")
+    full = schema.get("description") or ""
+    args = _arg_docs(full)
+    doc = full.strip().split("\n\n")[0].replace("\n", " ")
     if doc:
         lines += [doc, ""]
     lines += ["| key | type | default | required |", "|---|---|---|---|"]
     required = set(schema.get("required", []))
     for key, prop in schema.get("properties", {}).items():
         default = json.dumps(prop["default"]) if "default" in prop else ""
-        desc = prop.get("description", "")
+        desc = (prop.get("description") or args.get(key, "")).replace("|", "\\|")
         type_text = _type_text(prop, defs) + (f" — {desc}" if desc else "")
         lines.append(
             f"| `{key}` | {type_text} | {default} | {'yes' if key in required else ''} |"
