@@ -395,9 +395,13 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     spec = load_sweep_spec(args.spec)
     if args.scheduler is not None and args.workers is not None:
         raise ConfigError("give --scheduler (join a cluster) or --workers (start one), not both")
-    total = len(episodes(spec))  # validates the whole campaign before anything runs
+    from dmfftc.campaign.runner import _check_executor, _check_resume
+
     out: Path = args.out if args.out is not None else Path(spec.name)
     check_output(out, "--out")
+    _check_executor(args.scheduler, args.workers)
+    total = len(episodes(spec))  # validates the whole campaign before anything runs
+    _check_resume(spec, out)
     print(f"{spec.name}: {total} episodes -> {out / 'episodes.csv'}", file=sys.stderr)
     start = time.perf_counter()
     rows = run_campaign(

@@ -222,6 +222,15 @@ def format_error(exc: ValidationError, where: str = "", root: Any = None) -> str
         msg = "must be an array"
     elif kind == "string_pattern_mismatch":
         msg = "must be one line (no line breaks or control characters)"
+        if "/" in str(err.get("ctx", {}).get("pattern", "")):
+            msg = "must be a plain name (no '/', '\\', line breaks or control characters)"
+    elif kind == "too_short":
+        n = err.get("ctx", {}).get("min_length", 1)
+        msg = "must not be empty" if n == 1 else f"must have at least {n} entries"
+    elif kind == "too_long":
+        msg = f"must have at most {err.get('ctx', {}).get('max_length')} entries"
+        if isinstance(err["input"], str):
+            msg = f"must be at most {err.get('ctx', {}).get('max_length')} characters"
     elif kind in (
         "dataclass_type",
         "dataclass_exact_type",

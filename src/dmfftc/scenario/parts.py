@@ -8,7 +8,7 @@ from dataclasses import field
 from pathlib import Path
 from typing import Annotated, Any, Literal, get_args
 
-from pydantic import AfterValidator, Field
+from pydantic import AfterValidator, Field, Strict
 from pydantic.dataclasses import dataclass
 
 from dmfftc.errors import ConfigError, UnknownNameError
@@ -193,7 +193,7 @@ class ObserverConfig:
     mu3: Positive = 100.0
     k1: Positive = 200.0
     k2: Positive = 100.0
-    order: Literal[1, 2] = 2
+    order: Annotated[int, Strict(), Field(ge=1, le=2)] = 2
     min_command: NonNegative | None = None
     lock_level: Finite = 0.2
     lock_release: Finite = 0.35
