@@ -98,10 +98,16 @@ FILE_CASES += [
     ("preset-unknown", VALID.replace('"jaco2"', '"ur5"').encode()),
     ("preset-and-a", VALID.replace('preset = "jaco2"', 'preset = "jaco2"\na = [0.0]').encode()),
     ("robot-a-bool", VALID.replace('preset = "jaco2"', "a=[true]\nalpha=[0.0]\nd=[0.0]").encode()),
-    ("robot-1-joint", VALID.replace('preset = "jaco2"', "a=[0.5]\nalpha=[0.0]\nd=[0.0]")
-     .replace("[1.596, 2.341, 3.045, -2.498, -1.131, 0.77]", "[0.1]").encode()),
-    ("robot-sign-2", VALID.replace('preset = "jaco2"', "a=[0.0]\nalpha=[0.0]\nd=[0.0]\nsign=[2]")
-     .encode()),
+    (
+        "robot-1-joint",
+        VALID.replace('preset = "jaco2"', "a=[0.5]\nalpha=[0.0]\nd=[0.0]")
+        .replace("[1.596, 2.341, 3.045, -2.498, -1.131, 0.77]", "[0.1]")
+        .encode(),
+    ),
+    (
+        "robot-sign-2",
+        VALID.replace('preset = "jaco2"', "a=[0.0]\nalpha=[0.0]\nd=[0.0]\nsign=[2]").encode(),
+    ),
     ("traj-kind", VALID.replace('"paper67"', '"spiral"').encode()),
     ("traj-no-kind", VALID.replace('kind = "paper67"', "r = 0.03").encode()),
     ("traj-radius-str", VALID.replace('"paper67"', '"circle"\nradius = "x"').encode()),
@@ -109,8 +115,10 @@ FILE_CASES += [
     ("traj-normal-2", VALID.replace('"paper67"', '"circle"\nnormal = [0.0, 1.0]').encode()),
     ("traj-unknown-key", VALID.replace('"paper67"', '"paper67"\nradius = 1.0').encode()),
     ("traj-pose-no-path", VALID.replace('"paper67"', '"pose"').encode()),
-    ("traj-origin-bool", VALID.replace('"paper67"', '"paper67"\norigin = [true, 0.0, 0.0]')
-     .encode()),
+    (
+        "traj-origin-bool",
+        VALID.replace('"paper67"', '"paper67"\norigin = [true, 0.0, 0.0]').encode(),
+    ),
     ("traj-csv-missing", VALID.replace('"paper67"', '"polyline"\ncsv = "nope.csv"').encode()),
     ("fault-joint-3.5", (VALID + "[[faults]]\nkind = 'lock'\njoints = [3.5]\n").encode()),
     ("fault-joint-bool", (VALID + "[[faults]]\nkind = 'lock'\njoints = [true]\n").encode()),
@@ -119,14 +127,18 @@ FILE_CASES += [
     ("fault-too-many", (VALID + "[[faults]]\nkind = 'lock'\njoints = [1, 2, 3, 4]\n").encode()),
     ("fault-kind", (VALID + "[[faults]]\nkind = 'jam'\njoints = [3]\n").encode()),
     ("fault-no-joints", (VALID + "[[faults]]\nkind = 'lock'\n").encode()),
-    ("fault-start-neg", (VALID + "[[faults]]\nkind = 'lock'\njoints = [3]\nstart = -1.0\n")
-     .encode()),
+    (
+        "fault-start-neg",
+        (VALID + "[[faults]]\nkind = 'lock'\njoints = [3]\nstart = -1.0\n").encode(),
+    ),
     ("fault-unknown", (VALID + "[[faults]]\nkind = 'lock'\njoints = [3]\nwhen = 1.0\n").encode()),
     ("faults-not-array", ("faults = 3\n" + VALID).encode()),
     ("mu1-dt-unstable", (VALID + "[controller]\nmu1 = 5000.0\n").encode()),
     ("lvi-1e9", (VALID + "[controller]\nsolver = 'lvi'\niterations = 1000000000\n").encode()),
-    ("both-latencies", (VALID + "[sensors]\ncamera_latency = 0.1\ncamera_latency_samples = 1\n")
-     .encode()),
+    (
+        "both-latencies",
+        (VALID + "[sensors]\ncamera_latency = 0.1\ncamera_latency_samples = 1\n").encode(),
+    ),
     ("model-xml-not", b""),  # filled in by the test: plant.model = a non-XML file beside it
 ]
 

@@ -110,5 +110,6 @@ def test_compare_cli_writes_table_and_figure(tmp_path, capsys):
     assert code == 0
     table = capsys.readouterr().out
     assert "| ds1/exact |" in table and "| pseudoinverse |" in table
-    assert {p.name for p in out.iterdir()} == {"compare.csv", "compare.md", "errors.png"}
+    names = {p.name for p in out.iterdir()}
+    assert names == {"compare.csv", "compare.md", "errors.png", "config.toml"}
     assert main(["compare", "paper-D", "--solvers", "nope"]) == 2

@@ -8,6 +8,7 @@ complete, so a failed command leaves nothing half-written.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import shutil
@@ -30,7 +31,8 @@ class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors: ``dmfftc: error: ...; see dmfftc run --help``."""
 
     def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog.split()[0]}: error: {one_line(message)}; see {self.prog} --help\n")
+        prog = self.prog.split()[0]
+        self.exit(2, f"{prog}: error: {one_line(message)}; see {self.prog} --help\n")
 
 
 def _nonnegative_int(text: str) -> int:
@@ -308,7 +310,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
         def write(tmp: Path) -> None:
             from dmfftc.animation import plot_stroboscopic
-
             from dmfftc.scenario.dump import write_config
 
             result.save(tmp)
@@ -479,10 +480,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``dmfftc`` command."""
     args = _parser().parse_args(argv)
     previous = None
-    try:
+    with contextlib.suppress(ValueError):  # not the main thread: leave the handler alone
         previous = signal.signal(signal.SIGTERM, _terminated)
-    except ValueError:  # not the main thread: leave the handler alone
-        pass
     try:
         if args.command == "list":
             return _cmd_list()

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+
 import numpy as np
 from pydantic.dataclasses import dataclass
 

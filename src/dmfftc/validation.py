@@ -25,6 +25,7 @@ from pydantic import BeforeValidator, ConfigDict, Field, Strict, ValidationError
 from dmfftc.errors import ConfigError
 
 __all__ = [
+    "AS_TUPLE",
     "STRICT",
     "Finite",
     "Flag",
@@ -35,6 +36,7 @@ __all__ = [
     "Text",
     "config_errors",
     "format_error",
+    "member_of",
     "one_line",
     "table",
     "tuple_of",
@@ -69,9 +71,24 @@ Text = Annotated[str, Strict()]
 Flag = Annotated[bool, Strict()]
 
 
+def member_of(names: Sequence[str]) -> Callable[[str], str]:
+    """An ``AfterValidator`` function: the value must be one of ``names``."""
+
+    def check(value: str) -> str:
+        if value not in names:
+            raise ValueError(f"must be one of {', '.join(repr(n) for n in names)}")
+        return value
+
+    return check
+
+
+#: Put before a ``tuple[...]`` annotation: it also takes a list (a TOML array).
+AS_TUPLE = BeforeValidator(_as_tuple)
+
+
 def tuple_of(item: Any) -> Any:
-    """``tuple[item, ...]`` that also takes a list (a TOML array)."""
-    return Annotated[tuple[item, ...], BeforeValidator(_as_tuple)]
+    """``tuple[item, ...]`` that also takes a list (a TOML array), for dynamic types."""
+    return Annotated[tuple[item, ...], AS_TUPLE]
 
 
 def table(cls: type) -> Any:
@@ -117,7 +134,7 @@ def _fields_of(tp: Any) -> dict[str, Any] | None:
     if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         try:
             hints = typing.get_type_hints(tp, include_extras=True)
-        except Exception:  # noqa: BLE001 - unresolvable hints: no list of keys
+        except (NameError, TypeError):  # unresolvable hints: no list of keys
             hints = {}
         return {f.name: hints.get(f.name, Any) for f in dataclasses.fields(tp) if f.init}
     model_fields = getattr(tp, "model_fields", None)
@@ -171,7 +188,7 @@ def format_error(exc: ValidationError, where: str = "", root: Any = None) -> str
     for i, x in enumerate(loc):
         last = i == len(loc) - 1
         if isinstance(x, int):
-            parts.append(f"entry {x + 1}" if parts else f"entry {x + 1}")
+            parts.append(f"entry {x + 1}")
             tp = _child(tp, x, cur)
             cur = cur[x] if isinstance(cur, Sequence) and x < len(cur) else None
         elif not (isinstance(cur, Mapping) and x in cur) and not last:
@@ -258,16 +275,16 @@ def config_errors(where: str) -> Callable[[C], C]:
     """Make a pydantic dataclass raise a one-line :class:`ConfigError` (key path ``where``)."""
 
     def deco(cls: C) -> C:
-        init = cls.__init__
+        init = getattr(cls, "__init__")  # noqa: B009
 
         @functools.wraps(init)
-        def __init__(self: Any, *args: Any, **kwargs: Any) -> None:
+        def init_checked(self: Any, *args: Any, **kwargs: Any) -> None:
             try:
                 init(self, *args, **kwargs)
             except ValidationError as exc:
                 raise_config_error(exc, kwargs, where, cls)
 
-        cls.__init__ = __init__  # type: ignore[misc]
+        setattr(cls, "__init__", init_checked)  # noqa: B010
         return cls
 
     return deco

@@ -24,8 +24,8 @@ from typing import Any
 
 from dmfftc.campaign.spec import Episode, SweepSpec, episodes, spec_digest
 from dmfftc.errors import BackendNotInstalledError, ConfigError, DmfftcError
-from dmfftc.validation import one_line
 from dmfftc.scenario.config import ScenarioConfig
+from dmfftc.validation import one_line
 
 __all__ = ["FIELDS", "read_rows", "run_campaign", "run_episode"]
 
@@ -195,7 +195,7 @@ SPEC_FILE = "sweep.json"
 def _check_resume(spec: SweepSpec, out: Path) -> dict[str, object]:
     """Refuse to resume into ``out`` a campaign of another spec (never mix their rows)."""
     current = spec_digest(spec)
-    current["spec"].pop("name", None)  # type: ignore[attr-defined]
+    current["spec"].pop("name", None)
     record = out / SPEC_FILE
     rows = read_rows(out / "episodes.csv")
     if not rows:
@@ -212,7 +212,7 @@ def _check_resume(spec: SweepSpec, out: Path) -> dict[str, object]:
         stored = {}
     if stored != current:
         old = stored.get("spec", {}) if isinstance(stored, dict) else {}
-        changed = sorted(k for k, v in current["spec"].items() if old.get(k) != v)  # type: ignore[attr-defined]
+        changed = sorted(k for k, v in current["spec"].items() if old.get(k) != v)
         if stored.get("base_config") != current["base_config"]:
             changed.append("the base scenario's settings")
         raise ConfigError(

@@ -7,7 +7,6 @@ import hashlib
 import itertools
 import json
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -24,6 +23,7 @@ from dmfftc.scenario.config import ScenarioConfig
 from dmfftc.scenario.parts import ControllerKind
 from dmfftc.trajectory import trajectory_from_config
 from dmfftc.validation import (
+    AS_TUPLE,
     STRICT,
     NonNegative,
     NonNegativeInt,
@@ -31,12 +31,11 @@ from dmfftc.validation import (
     PositiveInt,
     config_errors,
     one_line,
-    tuple_of,
 )
 
 __all__ = ["Episode", "SweepSpec", "episodes", "load_sweep_spec", "spec_digest", "start_poses"]
 
-_Names = Annotated[tuple_of(str), Field(min_length=1)]  # type: ignore[valid-type]
+_Names = Annotated[tuple[str, ...], AS_TUPLE, Field(min_length=1)]
 
 
 def _check_names(spec: SweepSpec) -> None:
@@ -98,19 +97,21 @@ class SweepSpec:
     name: Annotated[str, Field(pattern=r"^[^\x00-\x1f\x7f/\\]+$", max_length=200)] = "sweep"
     base: str = "paper-A"
     duration: Positive | None = None
-    robots: tuple_of(str) = ()  # type: ignore[valid-type]
-    trajectories: tuple_of(dict[str, Any]) = ()  # type: ignore[valid-type]
+    robots: Annotated[tuple[str, ...], AS_TUPLE] = ()
+    trajectories: Annotated[tuple[dict[str, Any], ...], AS_TUPLE] = ()
     min_faults: NonNegativeInt = 1
     max_faults: NonNegativeInt = 2
-    fault_joints: tuple_of(int) = ()  # type: ignore[valid-type]
+    fault_joints: Annotated[tuple[int, ...], AS_TUPLE] = ()
     fault_kind: Literal["lock"] = "lock"
     fault_start: NonNegative = 0.0
     poses: PositiveInt = 50
     pose_seed: NonNegativeInt = 0
     pose_margin: NonNegative = 0.2
     min_sigma: NonNegative = 0.01
-    noise: Annotated[tuple_of(NonNegative), Field(min_length=1)] = (0.0,)  # type: ignore[valid-type]
-    controllers: Annotated[tuple_of(ControllerKind), Field(min_length=1)] = ("model-free",)  # type: ignore[valid-type]
+    noise: Annotated[tuple[NonNegative, ...], AS_TUPLE, Field(min_length=1)] = (0.0,)
+    controllers: Annotated[tuple[ControllerKind, ...], AS_TUPLE, Field(min_length=1)] = (
+        "model-free",
+    )
     solvers: _Names = ("exact",)
     estimators: _Names = ("ds1",)
     success_rmse_mm: NonNegative = 0.01

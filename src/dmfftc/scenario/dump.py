@@ -38,7 +38,7 @@ def _fields(obj: Any, skip: tuple[str, ...] = ()) -> dict[str, Any]:
         for f in dataclasses.fields(obj)
         if f.init and f.name not in skip and getattr(obj, f.name) is not None
     }
-    return _plain(out)  # type: ignore[no-any-return]
+    return _plain(out)
 
 
 def _robot(robot: DHRobot) -> dict[str, Any]:
@@ -46,8 +46,8 @@ def _robot(robot: DHRobot) -> dict[str, Any]:
 
 
 def _trajectory(traj: Trajectory, anchored: bool) -> dict[str, Any]:
-    out: dict[str, Any] = {"kind": traj.kind}  # type: ignore[attr-defined]
-    if traj.kind == "pose":  # type: ignore[attr-defined]
+    out: dict[str, Any] = {"kind": traj.kind}
+    if traj.kind == "pose":
         path = traj.path  # type: ignore[attr-defined]
         out["path"] = {"kind": path.kind, **_fields(path, ("origin",))}
         out["amplitude"] = _plain(traj.amplitude)  # type: ignore[attr-defined]

@@ -13,12 +13,12 @@ from pathlib import Path
 from typing import Any
 
 from dmfftc.errors import ConfigError
-from dmfftc.validation import one_line
 from dmfftc.faults import FaultSchedule
 from dmfftc.robot import DHRobot, make_robot
 from dmfftc.scenario.config import ScenarioConfig
 from dmfftc.task import pose_from_config
 from dmfftc.trajectory import Trajectory, trajectory_from_config
+from dmfftc.validation import one_line
 
 __all__ = ["load_scenario_file", "read_toml", "scenario_from_dict"]
 
@@ -112,9 +112,13 @@ def scenario_from_dict(
     plant_table = data.get("plant")
     if isinstance(plant_table, Mapping) and isinstance(plant_table.get("model"), str):
         model = Path(plant_table["model"])  # an MJCF path is relative to the file
-        if base_dir is not None and plant_table["model"] not in ("dh", "dm-control-jaco"):
-            if not model.is_file() and (base_dir / model).is_file():
-                data["plant"] = {**plant_table, "model": str(base_dir / model)}
+        if (
+            base_dir is not None
+            and plant_table["model"] not in ("dh", "dm-control-jaco")
+            and not model.is_file()
+            and (base_dir / model).is_file()
+        ):
+            data["plant"] = {**plant_table, "model": str(base_dir / model)}
     doc = validate_document(data)
     robot = _robot(data["robot"])
     traj_table = dict(_check_keys(data["trajectory"], tuple(data["trajectory"]), "trajectory"))
@@ -162,9 +166,7 @@ def read_toml(path: Path, what: str) -> dict[str, Any]:
             raise ConfigError(f"{what} {shown} is a folder; give a .toml file")
         size = path.stat().st_size
         if size > MAX_FILE_BYTES:
-            raise ConfigError(
-                f"{what} {shown} is {size} bytes; at most {MAX_FILE_BYTES} are read"
-            )
+            raise ConfigError(f"{what} {shown} is {size} bytes; at most {MAX_FILE_BYTES} are read")
         raw = path.read_bytes()
     except OSError as exc:
         raise ConfigError(f"cannot read {what} {shown}: {exc.strerror}") from None
@@ -172,8 +174,7 @@ def read_toml(path: Path, what: str) -> dict[str, Any]:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ConfigError(
-            f"{shown}: not a text file (not UTF-8 at byte {exc.start}); "
-            f"a {what} is TOML text"
+            f"{shown}: not a text file (not UTF-8 at byte {exc.start}); a {what} is TOML text"
         ) from None
     try:
         return tomllib.loads(text)

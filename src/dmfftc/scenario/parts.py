@@ -6,21 +6,22 @@ import math
 from collections.abc import Mapping
 from dataclasses import field
 from pathlib import Path
-from typing import Annotated, Any, Literal, get_args
+from typing import Annotated, Any, Literal
 
-from pydantic import AfterValidator, Field, Strict
+from pydantic import AfterValidator, Field, Strict, WithJsonSchema
 from pydantic.dataclasses import dataclass
 
 from dmfftc.errors import ConfigError, UnknownNameError
 from dmfftc.validation import (
+    AS_TUPLE,
     STRICT,
     Finite,
     NonNegative,
     Positive,
     PositiveInt,
     config_errors,
+    member_of,
     one_line,
-    tuple_of,
 )
 
 
@@ -49,8 +50,19 @@ __all__ = [
     "PlantConfig",
 ]
 
-ControllerKind = Literal["model-free", "model-based", "pseudoinverse"]
-CONTROLLER_KINDS: tuple[str, ...] = get_args(ControllerKind)
+CONTROLLER_KINDS: tuple[str, ...] = ("model-free", "model-based", "pseudoinverse")
+ControllerKind = Annotated[
+    str,
+    Strict(),
+    AfterValidator(member_of(CONTROLLER_KINDS)),
+    WithJsonSchema({"type": "string", "enum": list(CONTROLLER_KINDS)}),
+]
+Feedback = Annotated[
+    str,
+    Strict(),
+    AfterValidator(member_of(("measured", "model"))),
+    WithJsonSchema({"type": "string", "enum": ["measured", "model"]}),
+]
 
 
 def _positive(value: float, name: str, unit: str) -> float:
@@ -108,7 +120,7 @@ class ControllerConfig:
     solver: Annotated[str, AfterValidator(_solver_name)] = "exact"
     iterations: PositiveInt = 50
     tol: NonNegative = 0.0
-    feedback: Literal["measured", "model"] = "measured"
+    feedback: Feedback = "measured"
     damping: NonNegative = 0.0
 
     def solver_options(self) -> dict[str, Any]:
@@ -247,8 +259,13 @@ class ObserverConfig:
         return FaultDetector(obs, **det)
 
 
-PlantKind = Literal["kinematic", "mujoco"]
-PLANT_KINDS: tuple[str, ...] = get_args(PlantKind)
+PLANT_KINDS: tuple[str, ...] = ("kinematic", "mujoco")
+PlantKind = Annotated[
+    str,
+    Strict(),
+    AfterValidator(member_of(PLANT_KINDS)),
+    WithJsonSchema({"type": "string", "enum": list(PLANT_KINDS)}),
+]
 
 
 def _model_name(model: str) -> str:
@@ -288,7 +305,7 @@ class PlantConfig:
 
     kind: PlantKind = "kinematic"
     model: Annotated[str, AfterValidator(_model_name)] = "dh"
-    joints: tuple_of(str) = ()  # type: ignore[valid-type]
+    joints: Annotated[tuple[str, ...], AS_TUPLE] = ()
     site: str = "ee"
     tool_length: NonNegative = 0.0
     timestep: Positive = 5e-4

@@ -32,8 +32,8 @@ from dmfftc.trajectory import TRAJECTORIES
 from dmfftc.validation import (
     STRICT,
     Finite,
-    NonNegative,
     Flag,
+    NonNegative,
     NonNegativeInt,
     Positive,
     Text,
@@ -75,7 +75,7 @@ def _table_of(cls: type) -> type[BaseModel]:
         fields[f.name] = (tp, default)
     if cls.kind == "polyline":  # type: ignore[attr-defined]
         fields["csv"] = (str | None, None)
-    return create_model(  # type: ignore[call-overload, no-any-return]
+    return create_model(
         f"{cls.__name__}Table", __config__=STRICT, __doc__=(cls.__doc__ or "").strip(), **fields
     )
 
@@ -95,7 +95,7 @@ class PoseTable(BaseModel):
 
 
 TrajectoryTable = Annotated[
-    Union[(*_PATH_TABLES, PoseTable)],  # type: ignore[valid-type]  # noqa: UP007
+    Union[(*_PATH_TABLES, PoseTable)],  # type: ignore[valid-type]
     Field(discriminator="kind"),
 ]
 
@@ -236,8 +236,11 @@ def _arg_docs(doc: str) -> dict[str, str]:
             break
         head, sep, rest = text.partition(": ")
         names = [n.strip() for n in head.split(",")]
-        if sep and line.startswith("    ") and not line.startswith("        ") and all(
-            n.isidentifier() for n in names
+        if (
+            sep
+            and line.startswith("    ")
+            and not line.startswith("        ")
+            and all(n.isidentifier() for n in names)
         ):
             current = names
             for n in names:
@@ -261,9 +264,7 @@ def _table_md(title: str, schema: dict[str, Any], defs: dict[str, Any]) -> list[
         default = json.dumps(prop["default"]) if "default" in prop else ""
         desc = (prop.get("description") or args.get(key, "")).replace("|", "\\|")
         type_text = _type_text(prop, defs) + (f" — {desc}" if desc else "")
-        lines.append(
-            f"| `{key}` | {type_text} | {default} | {'yes' if key in required else ''} |"
-        )
+        lines.append(f"| `{key}` | {type_text} | {default} | {'yes' if key in required else ''} |")
     return [*lines, ""]
 
 
