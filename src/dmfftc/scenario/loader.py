@@ -101,7 +101,7 @@ def scenario_from_dict(
     The document is checked against the declared schema
     (:class:`~dmfftc.scenario.schema.ScenarioFile`) first.
     """
-    from dmfftc.scenario.schema import validate_document
+    from dmfftc.scenario.schema import ScenarioFile, validate_document
 
     _check_keys(data, _TOP, "scenario file")
     _finite_tree({k: v for k, v in data.items() if k not in ("robot", "faults")}, "")
@@ -119,7 +119,10 @@ def scenario_from_dict(
             and (base_dir / model).is_file()
         ):
             data["plant"] = {**plant_table, "model": str(base_dir / model)}
-    doc = validate_document(data)
+    # top-level keys the loader knows but the declared document does not (yet) are
+    # checked by their own code below, not refused
+    declared = ScenarioFile.model_fields
+    doc = validate_document({k: v for k, v in data.items() if k in declared or k not in _TOP})
     robot = _robot(data["robot"])
     traj_table = dict(_check_keys(data["trajectory"], tuple(data["trajectory"]), "trajectory"))
     origin = traj_table.pop("origin", None)

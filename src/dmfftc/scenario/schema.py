@@ -185,8 +185,9 @@ def json_schema(kind: str = "scenario") -> dict[str, Any]:
 
         schema = TypeAdapter(SweepSpec).json_schema()
         schema["title"] = "dmfftc sweep spec"
-        return schema
-    return ScenarioFile.model_json_schema()
+    else:
+        schema = ScenarioFile.model_json_schema()
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema", **schema}
 
 
 def _type_text(prop: dict[str, Any], defs: dict[str, Any]) -> str:
