@@ -110,3 +110,56 @@ def test_run_saves_config_toml_that_reproduces_the_run(tmp_path, capsys):
     assert again["max_error_mm"] == pytest.approx(first["max_error_mm"], abs=1e-12, rel=0)
     assert load_scenario(out / "config.toml") == load_scenario(out / "config.toml")
     assert scenario_to_dict(load_scenario(out / "config.toml"))["duration"] == 1.0
+
+
+def _jsonschema_errors(doc, kind="scenario"):
+    jsonschema = pytest.importorskip("jsonschema")
+    validator = jsonschema.Draft202012Validator(json_schema(kind))
+    return list(validator.iter_errors(doc))
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIOS))
+def test_an_independent_validator_accepts_every_resolved_config(name):
+    assert _jsonschema_errors(scenario_to_dict(SCENARIOS[name]())) == []
+
+
+def test_an_independent_validator_accepts_the_example_files():
+    for path in (ROOT / "examples").glob("*.toml"):
+        doc = tomllib.loads(path.read_text())
+        kind = "scenario" if "theta0" in doc else "sweep"
+        assert _jsonschema_errors(doc, kind) == [], path.name
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"dt": True},
+        {"dt": "1"},
+        {"dt": -1.0},
+        {"theta0": [True, 0.0]},
+        {"seed": 1.5},
+        {"seed": -1},
+        {"detect": 1},
+        {"colour": "red"},
+        {"integrator": "rk4"},
+        {"name": "a\nb"},
+        {"controller": {"mu1": True}},
+        {"controller": {"iterations": 2.5}},
+        {"controller": {"kind": "mpc"}},
+        {"controller": {"solvr": "lvi"}},
+        {"estimator": {"babble_scheme": "back"}},
+        {"sensors": {"camera_rate": 0.0}},
+        {"plant": {"kind": "gazebo"}},
+        {"faults": [{"kind": "lock", "joints": [3.5]}]},
+        {"faults": [{"kind": "jam", "joints": [3]}]},
+        {"trajectory": {"kind": "spiral"}},
+        {"trajectory": {"kind": "circle", "radius": "x"}},
+        {"trajectory": {"kind": "circle", "normal": [0.0, 1.0]}},
+        {"robot": {"a": [True]}},
+    ],
+)
+def test_the_json_schema_and_the_loader_refuse_the_same_documents(bad):
+    doc = {**BASE, **bad}
+    assert _jsonschema_errors(doc), bad  # an editor using the JSON Schema flags it ...
+    with pytest.raises(ConfigError):  # ... and so does the loader
+        scenario_from_dict(doc)
