@@ -192,7 +192,7 @@ def load_scenario_file(path: str | Path) -> ScenarioConfig:
     path = Path(path)
     data = read_toml(path, "scenario file")
     try:
-        return scenario_from_dict(data, base_dir=path.parent, default_name=path.stem)
+        return scenario_from_dict(data, base_dir=path.parent, default_name=one_line(path.stem))
     except (TypeError, ValueError) as exc:  # a wrong value that slipped past the checks
         if isinstance(exc, ConfigError):
             raise
