@@ -216,6 +216,10 @@ def _cli_cases(tmp: Path) -> list[list[str]]:
         ["compare", "paper-B", "--out", "/proc/dmfftc-cmp"],
         ["compare", "paper-B", "--duration", "0"],
         ["compare", "paper-Z"],
+        ["compare", "paper-B", "--controllers", "mpc"],
+        ["compare", "paper-B", "--estimators", "magic"],
+        ["compare", "paper-B", "--solvers", "lvi:0"],
+        ["compare", "paper-B", "--solvers", "cvxpy"],
         ["sweep", str(tmp / "missing.toml")],
         ["sweep", str(a_file)],
         ["sweep", "x.toml", "--chunk", "0"],
@@ -228,7 +232,7 @@ def _cli_cases(tmp: Path) -> list[list[str]]:
     ]
 
 
-CLI_COUNT = 55
+CLI_COUNT = 59
 
 
 @pytest.mark.parametrize("index", range(CLI_COUNT))
