@@ -111,6 +111,10 @@ def test_reproduce_writes_a_report(tmp_path, monkeypatch, capsys):
     assert "| paper-B |" in text and "lvi×5" in text and "exact" in text
     assert (out / "paper-B" / "error.png").stat().st_size > 1000
     assert not [p for p in Path(tmp_path).iterdir() if p.name.startswith(".rep")]
+    from dmfftc.scenario import load_scenario
+
+    rerun = load_scenario(out / "paper-B" / "config-lvi.toml")  # each run's resolved config
+    assert rerun.controller.solver == "lvi" and rerun.controller.iterations == 5
 
 
 def test_reproduce_skips_a_scenario_whose_extra_is_missing(tmp_path, monkeypatch):

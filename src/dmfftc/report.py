@@ -126,6 +126,10 @@ def reproduce(
                 if progress is not None:
                     progress(rows[-1])
                 break
+            from dmfftc.scenario.dump import scenario_to_toml
+
+            (out / name).mkdir(parents=True, exist_ok=True)  # the resolved config of the run
+            (out / name / f"config-{solver}.toml").write_text(scenario_to_toml(cfg), "utf-8")
             figs: dict[str, Path] = {}
             if figures and solver == "lvi":
                 figs = result.plot(out / name)
