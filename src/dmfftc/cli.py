@@ -357,7 +357,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     out: Path = args.out if args.out is not None else Path(spec.name)
     check_output(out, "--out")
     _check_executor(args.scheduler, args.workers)
-    total = len(episodes(spec))  # validates the whole campaign before anything runs
+    planned = episodes(spec)  # validates the whole campaign before anything runs
+    total = len(planned)
     _check_resume(spec, out)
     print(f"{spec.name}: {total} episodes -> {out / 'episodes.csv'}", file=sys.stderr)
     start = time.perf_counter()
@@ -370,6 +371,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         limit=args.limit,
         chunk_size=args.chunk,
+        planned=planned,
     )
     elapsed = time.perf_counter() - start
     summary = summarize(rows)

@@ -277,6 +277,7 @@ def run_campaign(
     chunk_size: int = 10,
     progress: bool = True,
     limit: int | None = None,
+    planned: list[Episode] | None = None,
 ) -> list[dict[str, str]]:
     """Run (or resume) ``spec`` into ``out/episodes.csv``; return all rows.
 
@@ -289,9 +290,11 @@ def run_campaign(
         chunk_size: episodes per task.
         progress: draw a progress bar on stderr.
         limit: run at most this many new episodes (for tests and trials).
+        planned: ``episodes(spec)`` if the caller has it already (it is not rebuilt).
     """
     _check_executor(scheduler, dask_workers)
-    todo_all = episodes(spec)  # every name and setting checked before anything is written
+    # every name and setting checked before anything is written
+    todo_all = episodes(spec) if planned is None else planned
     record = _check_resume(spec, out)
     out.mkdir(parents=True, exist_ok=True)
     tmp = out / f".{SPEC_FILE}.tmp"
