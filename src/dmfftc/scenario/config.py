@@ -197,7 +197,6 @@ class ScenarioConfig:
         }
         if changes:
             ctrl = replace(ctrl, **changes)
-
         est = self.estimator
         if estimator is not None and estimator != est.kind:  # another estimator: its defaults
             est = replace(est, kind=estimator, params={})
