@@ -10,18 +10,31 @@ Quick start::
     import dmfftc
     result = dmfftc.simulate(dmfftc.get_scenario("paper-B"))
     print(result.summary())
+
+In one's own loop (docs/runtime.md)::
+
+    ctrl = dmfftc.Controller(dmfftc.JointLimits(names, lower, upper, velocity), dt=1e-3)
+    ctrl.start(measurement)                      # babbles first, then tracks
+    cmd = ctrl.step(measurement, dmfftc.Target(r_d, rd_dot))
 """
 
 from dmfftc.errors import (
     BackendNotInstalledError,
     ConfigError,
     DmfftcError,
+    EstimatorDivergedError,
     InfeasibleError,
     MeasurementError,
     UnknownNameError,
 )
 from dmfftc.faults import Fault, FaultSchedule
+from dmfftc.plant.base import Measurement, Plant
+from dmfftc.plant.kinematic import KinematicPlant
 from dmfftc.robot import DHRobot, jaco2, make_robot
+from dmfftc.runtime.config import HealthConfig, JointLimits, SafetyConfig
+from dmfftc.runtime.controller import Controller
+from dmfftc.runtime.health import Health
+from dmfftc.runtime.target import Target
 from dmfftc.scenario import (
     ControllerConfig,
     EstimatorConfig,
@@ -30,6 +43,8 @@ from dmfftc.scenario import (
     get_scenario,
     load_scenario,
 )
+from dmfftc.scenario.parts import ObserverConfig
+from dmfftc.sensors import SensedPlant, SensorConfig
 from dmfftc.simulation import simulate
 
 __version__ = "0.1.0"
@@ -37,15 +52,28 @@ __version__ = "0.1.0"
 __all__ = [
     "BackendNotInstalledError",
     "ConfigError",
+    "Controller",
     "ControllerConfig",
     "DHRobot",
     "DmfftcError",
     "EstimatorConfig",
+    "EstimatorDivergedError",
     "Fault",
     "FaultSchedule",
+    "Health",
+    "HealthConfig",
     "InfeasibleError",
+    "JointLimits",
+    "KinematicPlant",
+    "Measurement",
     "MeasurementError",
+    "ObserverConfig",
+    "Plant",
+    "SafetyConfig",
     "ScenarioConfig",
+    "SensedPlant",
+    "SensorConfig",
+    "Target",
     "UnknownNameError",
     "__version__",
     "available_scenarios",

@@ -1,8 +1,10 @@
 """The ``dmfftc`` command line: ``list``, ``run``, ``reproduce``.
 
 Errors in the input print one line (``dmfftc: error: ...``) and exit with code 2;
-outputs are written to a temporary folder and moved into place only when
-complete, so a failed command leaves nothing half-written.
+``run`` exits with :data:`EXIT_NOT_OK` (3) when the run's status is not ``ok`` (the path
+was lost or the runtime aborted; every result is still written, and each warning is a
+``warning:`` line on stderr). Outputs are written to a temporary folder and moved into
+place only when complete, so a failed command leaves nothing half-written.
 """
 
 from __future__ import annotations
@@ -20,7 +22,21 @@ from pathlib import Path
 from dmfftc.errors import ConfigError, DmfftcError
 from dmfftc.scenario.config import CONTROLLER_KINDS, PLANT_KINDS
 
-__all__ = ["main"]
+__all__ = ["EXIT_NOT_OK", "main"]
+
+#: Exit code of ``dmfftc run`` when the run's status is not ``ok`` (2 stays "bad input").
+EXIT_NOT_OK = 3
+
+
+def _report_health(result: object) -> int:
+    """Print the run's warnings on stderr; the exit code for its status."""
+    health = result.health  # type: ignore[attr-defined]
+    for w in health.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    if health.status != "ok":
+        print(f"warning: status {health.status}: {health.reason}", file=sys.stderr)
+        return EXIT_NOT_OK
+    return 0
 
 
 def _positive_int(text: str) -> int:
@@ -237,7 +253,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             print(f"  saved to {args.out}")
     if video is not None:
         print(f"  video: {video}", file=sys.stderr if args.json else sys.stdout)
-    return 0
+    return _report_health(result)
 
 
 def _split(text: str | None, default: str) -> list[str]:

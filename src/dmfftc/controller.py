@@ -16,9 +16,14 @@ its Jacobian estimate, and solves
 (Eq. (7)) has one unit row per joint known to be locked; a joint known to be
 degraded has its ``ξ±`` tightened to ``±speed_limit`` (Sec. VI-F).
 
-Safety: a non-finite measurement is rejected (the command is zero and the
-estimator restarts its differences at the next good sample); a command is never
-non-finite; joints known to be locked are commanded exactly zero.
+Safety: measurements of the wrong shape or dtype raise
+:class:`~dmfftc.errors.MeasurementError` before any compiled kernel reads them; a
+non-finite measurement is rejected (the command is zero and the estimator restarts its
+differences at the next good sample); the command passes the safety clamp
+(:func:`~dmfftc.runtime.safety.clamp_command`: finite, within the speed and degraded
+limits, only back toward the range past an angle limit, exactly zero on locked joints).
+The streaming runtime :class:`dmfftc.Controller` adds the outlier gate and the health
+monitor around this class.
 """
 
 from __future__ import annotations
@@ -31,9 +36,11 @@ import numpy as np
 import numpy.typing as npt
 from numba import njit
 
-from dmfftc.errors import ConfigError, InfeasibleError
+from dmfftc.errors import ConfigError, EstimatorDivergedError, InfeasibleError, MeasurementError
 from dmfftc.estimator.base import Estimator
 from dmfftc.plant.base import Measurement
+from dmfftc.runtime.guard import as_vector
+from dmfftc.runtime.safety import clamp_kernel
 from dmfftc.solver.base import Solver
 from dmfftc.solver.exact import ExactSolver
 
@@ -166,6 +173,16 @@ class DMFFTCController:
         self.rejected_measurements = 0
         self.estimator_failures = 0
         self._J_good = np.zeros((task_dim, n_joints))
+        self._J0_norm = 0.0
+        #: An estimate with ‖Ĵ‖_F above this multiple of ‖J0‖_F has blown up.
+        self.blowup_ratio = 1e3
+        for name, a in (
+            ("limits.lower", self.theta_lo),
+            ("limits.upper", self.theta_hi),
+            ("limits.velocity", self.vmax),
+        ):
+            if a.shape != (n_joints,):
+                raise ConfigError(f"{name} must have {n_joints} entries, got shape {a.shape}")
 
     @property
     def J(self) -> np.ndarray:
@@ -179,8 +196,14 @@ class DMFFTCController:
 
     def reset(self, measurement: Measurement, J0: np.ndarray) -> None:
         """Start at ``measurement`` with the babbling estimate ``J0``."""
-        self.estimator.reset(J0, measurement.theta, measurement.position)
+        theta = as_vector(measurement.theta, self.n, "measurement.theta")
+        r_e = as_vector(measurement.position, self.m, "measurement.position")
+        J0 = np.asarray(J0, dtype=float)
+        if J0.shape != (self.m, self.n):
+            raise MeasurementError(f"J0 must be {self.m}×{self.n}, got shape {J0.shape}")
+        self.estimator.reset(J0, theta, r_e)
         self._J_good[:] = self.estimator.J
+        self._J0_norm = float(np.linalg.norm(J0))
         self.estimator_failures = 0
         self.solver.reset()
         self._set_locked(np.zeros(self.n, dtype=bool), check=False)
@@ -209,6 +232,10 @@ class DMFFTCController:
             return False
         return True
 
+    def reject(self) -> None:
+        """Skip this sample (the runtime's gate rejected it): restart the differences next time."""
+        self._restart = True
+
     def _check_rank(self, locked: np.ndarray) -> None:
         free = ~locked
         idx = np.flatnonzero(locked)
@@ -216,6 +243,15 @@ class DMFFTCController:
             ", ".join(str(j + 1) for j in idx) or "none"
         )
         verb = "are" if len(idx) > 1 else "is"
+        J = self.estimator.J
+        norm = float(np.sqrt(np.sum(J * J)))
+        if not norm <= self.blowup_ratio * max(self._J0_norm, 1e-12):
+            raise EstimatorDivergedError(
+                f"the Jacobian estimate blew up (‖Ĵ‖_F = {norm:.3g}, ‖J0‖_F = "
+                f"{self._J0_norm:.3g}) when the locked joints changed to {names}: the estimator "
+                f"diverged, the fault set is not the cause; use a filtering estimator on noisy "
+                f"sensors"
+            )
         if int(free.sum()) < self.m:
             raise InfeasibleError(
                 f"{names} {verb} locked: {int(free.sum())} free joint(s) cannot serve a "
@@ -249,8 +285,19 @@ class DMFFTCController:
             InfeasibleError: when the set of locked joints changes to one that
                 cannot serve the task (the robot is commanded to stop first).
         """
-        theta = measurement.theta
-        r_e = measurement.position
+        n, m = self.n, self.m
+        theta = as_vector(measurement.theta, n, "measurement.theta")
+        r_e = as_vector(measurement.position, m, "measurement.position")
+        r_d = as_vector(r_d, m, "r_d")
+        rd_dot = as_vector(rd_dot, m, "rd_dot")
+        speed_limit = as_vector(speed_limit, n, "speed_limit")
+        if not (type(locked) is np.ndarray and locked.dtype == np.bool_ and locked.shape == (n,)):
+            locked = np.asarray(locked)
+            if locked.shape != (n,) or locked.dtype.kind not in "bi":
+                raise MeasurementError(f"locked must be a mask of {n} bools, got {locked.shape}")
+            locked = locked.astype(bool)
+        if theta is not measurement.theta or r_e is not measurement.position:
+            measurement = Measurement(theta, r_e, measurement.t, measurement.position_t)
         if not (all_finite(theta) and all_finite(r_e)):
             self.rejected_measurements += 1
             self._restart = True
@@ -260,7 +307,7 @@ class DMFFTCController:
             self._restart = False
             J = self.estimator.J
         else:
-            J = self.estimator.update(theta, r_e)
+            J = self.estimator.observe(measurement)
         if not all_finite(J):
             # the estimate blew up (e.g. differentiated sensor noise): fall back to the
             # last finite estimate and restart its differences; never solve with NaN
@@ -271,6 +318,11 @@ class DMFFTCController:
             self._J_good[:] = J
         if locked.tobytes() != self._locked_key:
             self._set_locked(locked)
+        fused = self.estimator.position
+        # a fusing estimator's r̂ is tracked instead of the raw sample (ModelJacobian's
+        # ``position`` is its forward-kinematics method, not an estimate: skipped)
+        if isinstance(fused, np.ndarray):
+            r_e = fused
         if self.position_model is not None:
             r_e = self.position_model(theta)
         assemble_qp(
@@ -296,6 +348,9 @@ class DMFFTCController:
             x[self._locked_idx] = 0.0
         if not all_finite(x):  # never reached with the built-in solvers
             return np.zeros(self.n)
+        # the final safety clamp: a no-op on a well-posed QP (Eqs. (15), (17)), the guarantee
+        # when it is not (a glitch far past a limit)
+        clamp_kernel(x, theta, self.theta_lo, self.theta_hi, self.vmax, speed_limit, self._locked)
         return x
 
     def _solve(self) -> np.ndarray:

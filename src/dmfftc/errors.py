@@ -32,3 +32,7 @@ class InfeasibleError(DmfftcError):
 
 class MeasurementError(DmfftcError):
     """A measurement handed to the controller is not finite or has the wrong shape."""
+
+
+class EstimatorDivergedError(DmfftcError):
+    """The Jacobian estimate blew up (non-finite or implausibly large): not a fault-set problem."""

@@ -11,6 +11,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from dmfftc.runtime.health import Health
+
 if TYPE_CHECKING:
     from dmfftc.scenario.config import ScenarioConfig
 
@@ -44,6 +46,9 @@ class Result:
         believed_locked: for ``detect`` runs, the joints the detector believed locked.
         detections: for ``detect`` runs, the detector's
             :class:`~dmfftc.detector.DetectionEvent` list (onsets from the schedule).
+        outlier_measurements, stale_measurements: samples the runtime's gate rejected.
+        runtime_health: what the runtime reported in the loop (warnings, an abort);
+            :attr:`health` adds what the logged series show (the same rule for both engines).
     """
 
     config: ScenarioConfig
@@ -68,6 +73,9 @@ class Result:
     lambda_tilde: np.ndarray | None = None
     believed_locked: np.ndarray | None = None
     detections: list[Any] = field(default_factory=list)
+    outlier_measurements: int = 0
+    stale_measurements: int = 0
+    runtime_health: Health | None = None
     _J_true: np.ndarray | None = field(default=None, repr=False)
 
     @property
@@ -105,6 +113,86 @@ class Result:
     def max_error_mm(self) -> float:
         """Largest tracking error [mm]."""
         return float(self.error_mm.max())
+
+    @functools.cached_property
+    def health(self) -> Health:
+        """The run's :class:`~dmfftc.runtime.health.Health` (docs/runtime.md, "Health").
+
+        From the logged series, so the readable loop and the fast engine agree: the
+        measured error ``‖r_d − r_measured‖`` against the loss threshold of the default
+        :class:`~dmfftc.runtime.config.HealthConfig` (following the declared camera
+        noise), the Jacobian estimates against ``J0`` (blow-up), the rejection counters,
+        plus the runtime's own warnings and abort.
+        """
+        from dmfftc.runtime.config import HealthConfig
+        from dmfftc.runtime.core import config_warnings
+        from dmfftc.runtime.health import first_loss
+
+        cfg = self.config
+        hc = HealthConfig()
+        rt = self.runtime_health
+        warnings: list[str] = list(rt.warnings) if rt is not None else []
+        for w in config_warnings(
+            cfg.estimator, cfg.dt, cfg.sensors.joint_noise, cfg.sensors.position_noise
+        ):
+            if w not in warnings:
+                warnings.insert(0, w)
+        if rt is None:  # the fast engine: the counters the runtime would have turned into lines
+            if self.rejected_measurements:
+                warnings.append(f"rejected {self.rejected_measurements} non-finite samples")
+            if self.estimator_failures:
+                warnings.append(
+                    "the Jacobian estimate became non-finite and was reset to the last finite "
+                    "one (an estimate that blew up, e.g. on differenced sensor noise)"
+                )
+        norms = np.sqrt(np.sum(self.J_est**2, axis=(1, 2)))
+        j0 = max(float(np.linalg.norm(self.J0)), 1e-12)
+        blown = np.flatnonzero(~(norms <= hc.blowup_ratio * j0))
+        blow_note = ""
+        if blown.size:
+            k = int(blown[0])
+            blow_note = (
+                f"the Jacobian estimate blew up (‖Ĵ‖_F > {hc.blowup_ratio:g}·‖J0‖_F from "
+                f"t = {self.t[min(k, self.steps)]:.4g} s)"
+            )
+            warnings.append(blow_note)
+        if rt is not None and rt.status == "aborted":
+            return Health("aborted", rt.first_loss_s, rt.reason, tuple(warnings))
+        r_meas = self.r_measured if self.r_measured is not None else self.r_e
+        err = 1e3 * np.linalg.norm(self.r_d[:, :3] - r_meas[:, :3], axis=1)
+        thr = hc.threshold_mm(cfg.sensors.position_noise)
+        t0 = first_loss(self.t, err, thr, hc.loss_persistence, cfg.dt)
+        if t0 is None:
+            return Health("ok", None, "", tuple(warnings))
+        reason = (
+            f"measured tracking error above {thr:.3g} mm for {hc.loss_persistence:g} s "
+            f"from t = {t0:.4g} s (max {float(np.max(err)):.3g} mm)"
+        )
+        if blow_note:
+            reason += "; " + blow_note
+        elif self.estimator_failures:
+            reason += "; the Jacobian estimate became non-finite during the run"
+        return Health("tracking_lost", t0, reason, tuple(warnings))
+
+    @property
+    def status(self) -> str:
+        """``ok``, ``tracking_lost`` or ``aborted`` (see :attr:`health`)."""
+        return self.health.status
+
+    @property
+    def first_loss_s(self) -> float | None:
+        """Time of the first loss [s], or ``None``."""
+        return self.health.first_loss_s
+
+    @property
+    def reason(self) -> str:
+        """Why the status is not ``ok`` (``""`` when it is)."""
+        return self.health.reason
+
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        """Warnings of the run, one line each."""
+        return self.health.warnings
 
     def true_jacobian(self) -> np.ndarray:
         """The plant robot's position Jacobian along the run (evaluation only), (N+1, 3, n)."""
@@ -168,8 +256,13 @@ class Result:
         """The JSON summary (see the README for the fields)."""
         cfg = self.config
         res = self.residual[:-1] if self.steps else self.residual
+        h = self.health
         return {
             "scenario": cfg.name,
+            "status": h.status,
+            "first_loss_s": h.first_loss_s,
+            "reason": h.reason,
+            "warnings": list(h.warnings),
             "robot": cfg.robot.name,
             "solver": cfg.controller.solver,
             "iterations": cfg.controller.iterations if cfg.controller.solver == "lvi" else None,
@@ -188,6 +281,8 @@ class Result:
             "faults": [f.describe() for f in cfg.faults],
             "rejected_measurements": self.rejected_measurements,
             "estimator_failures": self.estimator_failures,
+            "outlier_measurements": self.outlier_measurements,
+            "stale_measurements": self.stale_measurements,
             "detect": cfg.detect,
             "task": cfg.task,
             "orientation_rmse_deg": None
@@ -218,6 +313,7 @@ class Result:
             + (f" (paper {d['paper_rmse_mm']:g} mm)" if d["paper_rmse_mm"] is not None else "")
             + f", max error {d['max_error_mm']:.3g} mm, loop {d['loop_seconds']:.3f} s",
             f"  solver residual median {d['residual_median']:.2g}, max {d['residual_max']:.2g}",
+            f"  status {d['status']}" + (f": {d['reason']}" if d["reason"] else ""),
         ]
         if d["orientation_rmse_deg"] is not None:
             lines.insert(

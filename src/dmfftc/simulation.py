@@ -7,54 +7,51 @@ from typing import Any
 
 import numpy as np
 
-from dmfftc.controller import DMFFTCController, PseudoinverseController
+from dmfftc.controller import DMFFTCController
 from dmfftc.errors import ConfigError
-from dmfftc.estimator import make_estimator, motor_babbling
-from dmfftc.estimator.filtered import FilteredEstimator
-from dmfftc.estimator.model import ModelJacobian
+from dmfftc.estimator.babbling import babble_samples, motor_babbling
 from dmfftc.plant.base import Plant
 from dmfftc.plant.kinematic import KinematicPlant
 from dmfftc.result import Result
+from dmfftc.runtime.config import JointLimits
+from dmfftc.runtime.controller import Controller
+from dmfftc.runtime.core import build_core
+from dmfftc.runtime.target import Target
 from dmfftc.scenario.config import ScenarioConfig
 from dmfftc.sensors import SensedPlant
-from dmfftc.solver import make_solver
 
-__all__ = ["build_controller", "simulate"]
+__all__ = ["build_controller", "build_runtime", "simulate"]
 
 
 def build_controller(config: ScenarioConfig, n_joints: int, task_dim: int) -> DMFFTCController:
-    """The DMFFTC controller of a scenario (solver and estimator by name).
+    """The DMFFTC controller core of a scenario (solver and estimator by name).
 
     The model-free controller is given the robot's datasheet limits only, never its DH
     table; the model-based baselines get ``config.model`` (default: the true table).
+    See :func:`dmfftc.runtime.core.build_core`.
     """
-    robot = config.robot
-    ctrl = config.controller
-    common: dict[str, Any] = dict(
-        n_joints=n_joints,
-        task_dim=task_dim,
-        dt=config.dt,
-        mu1=ctrl.mu1,
-        beta=ctrl.beta,
-        joint_lower=np.array(robot.lower),
-        joint_upper=np.array(robot.upper),
-        velocity_limit=np.array(robot.velocity_limit),
+    return build_core(
+        JointLimits.from_robot(config.robot),
+        config.dt,
+        task_dim,
+        config.controller,
+        config.estimator,
+        config.model if config.model is not None else config.robot,
     )
-    if ctrl.kind == "model-free":
-        estimator = make_estimator(config.estimator.kind, config.dt, **config.estimator.options())
-        if config.estimator.filter_tau > 0:
-            estimator = FilteredEstimator(estimator, config.dt, config.estimator.filter_tau)
-        return DMFFTCController(
-            solver=make_solver(ctrl.solver, **ctrl.solver_options()), estimator=estimator, **common
-        )
-    # the baselines are given a kinematic model (the paper's Sec. VI-D comparison)
-    model = ModelJacobian(config.model if config.model is not None else robot)
-    if ctrl.feedback == "model":
-        common["position_model"] = model.position
-    if ctrl.kind == "pseudoinverse":
-        return PseudoinverseController(damping=ctrl.damping, estimator=model, **common)
-    return DMFFTCController(
-        solver=make_solver(ctrl.solver, **ctrl.solver_options()), estimator=model, **common
+
+
+def build_runtime(config: ScenarioConfig, task_dim: int) -> Controller:
+    """The streaming runtime of a scenario: the one control path of :func:`simulate`."""
+    return Controller(
+        JointLimits.from_robot(config.robot),
+        config.dt,
+        task_dim,
+        controller=config.controller,
+        estimator=config.estimator,
+        observer=config.observer if config.detect else None,
+        joint_noise=config.sensors.joint_noise,
+        position_noise=config.sensors.position_noise,
+        model=config.model if config.model is not None else config.robot,
     )
 
 
@@ -97,15 +94,14 @@ def make_plant(config: ScenarioConfig) -> Plant:
 def simulate(config: ScenarioConfig, plant: Plant | None = None) -> Result:
     """Run ``config`` to the end and return its :class:`~dmfftc.result.Result`.
 
-    The loop at control instant ``t_k = k φ``: the joint condition of the fault
-    schedule at ``t_k`` is applied to the plant and, unless ``config.detect``, given to
-    the controller, which turns the measurement of ``t_k`` into the command for
-    ``[t_k, t_{k+1})``. With ``config.detect`` the controller is told nothing: the
-    joint-state observer (Sec. V) compares the command sent over the last gap with
-    the measured joint motion, and its detector's belief gives the locked joints
-    (rows of ``A``) and the tightened speed bounds; a joint believed degraded to an
-    effectiveness s gets its command divided by s (and a bound of s·θ̇⁺), and a joint
-    believed locked receives small recovery probes.
+    Motor babbling (:func:`~dmfftc.estimator.motor_babbling`) gives ``J0``; then, at each
+    control instant ``t_k = k φ``, the joint condition of the fault schedule at ``t_k`` is
+    applied to the plant and, unless ``config.detect``, told to the runtime
+    (:meth:`dmfftc.Controller.set_known_faults`), whose :meth:`~dmfftc.Controller.step`
+    turns the measurement of ``t_k`` into the command for ``[t_k, t_{k+1})``: the same
+    control path as on a real robot (gate, detection, QP, safety clamp, health monitor;
+    see docs/runtime.md). With ``config.detect`` the runtime is told nothing: its
+    joint-state observer (Sec. V) finds the faults online.
 
     Args:
         config: the scenario.
@@ -125,23 +121,23 @@ def simulate(config: ScenarioConfig, plant: Plant | None = None) -> Result:
 
     meas = plant.reset(np.array(config.theta0))
     est = config.estimator
+    samples = babble_samples(
+        est.babble_samples, config.sensors.joint_noise, config.sensors.position_noise
+    )
     J0, meas = motor_babbling(
-        plant, meas, dt, est.babble_step, np.array(robot.velocity_limit), est.babble_scheme
+        plant, meas, dt, est.babble_step, np.array(robot.velocity_limit), est.babble_scheme, samples
     )
     traj = (
         config.trajectory.anchored(meas.position) if config.anchor_at_start else config.trajectory
     )
-    controller = build_controller(config, n, m)
-    controller.reset(meas, J0)
-    detector = None
-    if config.detect:
-        detector = config.observer.build(n, dt, config.sensors.joint_noise)
-        detector.reset(meas.theta, t0=0.0)
+    runtime = build_runtime(config, m)
+    runtime.start(meas, J0)
+    detector = runtime.detector
+    if detector is not None:
         sigma = np.ones((N + 1, n))
         y_tilde = np.zeros((N + 1, n))
         lambda_tilde = np.zeros((N + 1, n))
         believed = np.zeros((N + 1, n), dtype=bool)
-        vmax = np.array(robot.velocity_limit)
 
     r_d, rd_dot = traj.sample(times)  # the whole path once (vectorised for the paper's)
     theta = np.empty((N + 1, n))
@@ -154,7 +150,6 @@ def simulate(config: ScenarioConfig, plant: Plant | None = None) -> Result:
     J_est[0] = J0
     start = time.perf_counter()
     for k in range(N + 1):
-        pd, vd = r_d[k], rd_dot[k]
         if sensed is not None:  # log the truth and what the controller saw
             truth = sensed.true_measurement
             assert truth is not None
@@ -166,34 +161,16 @@ def simulate(config: ScenarioConfig, plant: Plant | None = None) -> Result:
             break
         if changes[k]:
             plant.set_faults(locked_tl[k], limit_tl[k], gain_tl[k])
-        if detector is None:
-            cmd = controller.step(meas, pd, vd, locked_tl[k], limit_tl[k])
-        else:
-            if k > 0:  # θ_k against what the joints were sent over [t_{k-1}, t_k)
-                detector.update(meas.theta, command[k - 1], t=times[k])
+            if detector is None:  # the controller is told the faults unless it detects them
+                runtime.set_known_faults(locked_tl[k], limit_tl[k])
+        cmd = runtime.step(meas, Target(r_d[k], rd_dot[k]))
+        if detector is not None:
             obs = detector.observer
             sigma[k], y_tilde[k], lambda_tilde[k] = obs.sigma_hat, obs.y_tilde, obs.lambda_tilde
-            lock = detector.locked_mask()
-            if not np.array_equal(lock, believed[k - 1 if k else 0]) and not controller.feasible(
-                lock
-            ):  # a joint may have recovered unseen: give up the oldest lock beliefs
-                for j in np.argsort(detector.locked_since()):
-                    if lock[j]:
-                        detector.release(int(j) + 1, times[k])
-                        lock = detector.locked_mask()
-                        if controller.feasible(lock):
-                            break
-            believed[k] = lock
-            scale = detector.speed_scale()
-            degraded = (scale < 1.0) & ~lock
-            bound = np.where(degraded, scale * vmax, np.inf)
-            cmd = controller.step(meas, pd, vd, lock, bound)
-            if degraded.any():
-                cmd[degraded] /= scale[degraded]
-            cmd = cmd + detector.probe_command(times[k])
+            believed[k] = runtime.believed_locked
         command[k] = cmd
-        residual[k] = controller.residual
-        J_est[k + 1] = controller.J
+        residual[k] = runtime.residual
+        J_est[k + 1] = runtime.J
         meas = plant.step(cmd, dt)
     loop_seconds = time.perf_counter() - start
     detection: dict[str, Any] = {}
@@ -210,6 +187,7 @@ def simulate(config: ScenarioConfig, plant: Plant | None = None) -> Result:
                 e.with_onset(schedule.onset(e.joint, e.kind, e.detected_s)) for e in detector.events
             ],
         )
+    counts = runtime.counts
     return Result(
         config=config,
         t=times,
@@ -224,9 +202,12 @@ def simulate(config: ScenarioConfig, plant: Plant | None = None) -> Result:
         locked=locked_tl,
         speed_limit=limit_tl,
         loop_seconds=loop_seconds,
-        rejected_measurements=controller.rejected_measurements,
-        estimator_failures=controller.estimator_failures,
+        rejected_measurements=counts["nonfinite"],
+        estimator_failures=counts["estimator_failures"],
         theta_measured=theta_meas,
         r_measured=r_meas,
+        outlier_measurements=counts["outlier"],
+        stale_measurements=counts["stale"],
+        runtime_health=runtime.health,
         **detection,
     )

@@ -1,21 +1,167 @@
 """Motor babbling: the initial Jacobian ``J0`` from small probing moves (Sec. IV-B).
 
 Each joint i in turn is moved by a small ``Δθ_i`` and back, and the measured
-end-effector displacement gives column i: ``J0[:, i] = Δr_e / Δθ_i``. The
-moves go through the plant like any command (so they respect the joint-speed
-limits and work on a real robot) and use only measurements.
+end-effector displacement gives column i: ``J0[:, i] = Δr_e / Δθ_i`` (the paper's forward
+difference; ``central`` uses ±Δθ). The moves go through the robot like any command (so
+they respect the joint-speed limits and work on a real robot) and use only measurements.
+
+:class:`Babbling` is the schedule as a state machine: it emits one command per sampling
+gap and takes the measurement that answers it, so it runs inside any loop (the streaming
+:class:`dmfftc.Controller` in its ``babbling`` state); :func:`motor_babbling` drives it on a
+:class:`~dmfftc.plant.base.Plant`. When sensor noise is declared, ``samples > 1`` averages
+that many samples at each probe pose (the robot holds still for ``samples − 1`` gaps), which
+divides the noise of each column by √samples.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Generator
 
 import numpy as np
 
 from dmfftc.errors import ConfigError, MeasurementError
 from dmfftc.plant.base import Measurement, Plant
 
-__all__ = ["motor_babbling"]
+__all__ = ["Babbling", "babble_samples", "motor_babbling"]
+
+_Program = Generator[np.ndarray, Measurement, None]
+
+
+def babble_samples(samples: int, joint_noise: float, position_noise: float) -> int:
+    """Samples averaged per probe pose: ``samples`` if ≥ 1, else 1 (ideal sensors) or 10."""
+    if samples >= 1:
+        return samples
+    return 10 if (joint_noise > 0 or position_noise > 0) else 1
+
+
+class Babbling:
+    """The probe schedule and the ``J0`` it learns (Sec. IV-B).
+
+    Args:
+        n_joints, task_dim: n and m.
+        dt: sampling gap φ [s] of the probing commands.
+        step: probe size Δθ [rad].
+        velocity_limit: joint-speed limits [rad/s]; a probe is spread over as many gaps as
+            needed to stay below 0.9 of them.
+        scheme: ``"forward"`` (the paper's ``Δr_e/Δθ``) or ``"central"`` (second order).
+        samples: measurements averaged at each probe pose (1: the paper's single sample).
+
+    Use: ``cmd = b.begin(start)``; then, while ``cmd is not None``, apply ``cmd`` for one gap
+    and call ``cmd = b.send(measurement)``. Then :attr:`J0` holds the estimate.
+    """
+
+    def __init__(
+        self,
+        n_joints: int,
+        task_dim: int,
+        dt: float,
+        step: float = 1e-3,
+        velocity_limit: np.ndarray | None = None,
+        scheme: str = "forward",
+        samples: int = 1,
+    ) -> None:
+        if not (math.isfinite(step) and step > 0):
+            raise ConfigError(f"estimator.babble_step must be > 0 [rad], got {step}")
+        if scheme not in ("forward", "central"):
+            raise ConfigError(
+                f"estimator.babble_scheme must be 'forward' or 'central', got '{scheme}'"
+            )
+        if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
+            raise ConfigError(f"estimator.babble_samples must be an integer >= 1, got {samples!r}")
+        self.n, self.m, self.dt, self.step = n_joints, task_dim, float(dt), float(step)
+        self.vmax = (
+            np.full(n_joints, math.inf)
+            if velocity_limit is None
+            else np.asarray(velocity_limit, float)
+        )
+        self.scheme = scheme
+        self.samples = samples
+        self.J0 = np.zeros((task_dim, n_joints))
+        self.done = False
+        self._program: _Program | None = None
+
+    def steps(self) -> int:
+        """Number of commands (sampling gaps) the schedule emits."""
+        moves = (1.0, -1.0) if self.scheme == "forward" else (1.0, -2.0, 1.0)
+        hold = self.samples - 1
+        total = hold  # the start pose
+        for i in range(self.n):
+            for k, f in enumerate(moves):
+                total += self._gaps(i, f * self.step)
+                if k < len(moves) - 1:
+                    total += hold
+        return total
+
+    def _gaps(self, i: int, delta: float) -> int:
+        v = self.vmax[i]
+        return max(1, math.ceil(abs(delta) / (0.9 * v * self.dt))) if math.isfinite(v) else 1
+
+    def begin(self, start: Measurement) -> np.ndarray | None:
+        """Start at ``start`` (the measurement at the start pose); the first command."""
+        self._program = self._run(start)
+        self.done = False
+        return self._advance(None)
+
+    def send(self, measurement: Measurement) -> np.ndarray | None:
+        """The answer to the last command; the next command, or ``None`` when done."""
+        if self._program is None:
+            raise RuntimeError("Babbling.send before begin")
+        return self._advance(measurement)
+
+    def _advance(self, measurement: Measurement | None) -> np.ndarray | None:
+        assert self._program is not None
+        try:
+            if measurement is None:
+                return next(self._program)
+            return self._program.send(measurement)
+        except StopIteration:
+            self.done = True
+            return None
+
+    def _settle(self, last: Measurement) -> Generator[np.ndarray, Measurement, tuple]:
+        """Hold still for ``samples − 1`` gaps; the mean (θ, r) at this pose."""
+        if self.samples == 1:
+            return last.theta, last.position
+        theta = last.theta.astype(float)
+        r = last.position.astype(float)
+        zero = np.zeros(self.n)
+        for _ in range(self.samples - 1):
+            meas = yield zero
+            theta = theta + meas.theta
+            r = r + meas.position
+        return theta / self.samples, r / self.samples
+
+    def _move(self, i: int, delta: float) -> Generator[np.ndarray, Measurement, Measurement]:
+        gaps = self._gaps(i, delta)
+        cmd = np.zeros(self.n)
+        cmd[i] = delta / (gaps * self.dt)
+        meas: Measurement | None = None
+        for _ in range(gaps):
+            meas = yield cmd
+        assert meas is not None
+        return meas
+
+    def _run(self, start: Measurement) -> _Program:
+        step = self.step
+        q0, r0 = yield from self._settle(start)
+        for i in range(self.n):
+            if self.scheme == "forward":
+                m1 = yield from self._move(i, step)
+                q1, r1 = yield from self._settle(m1)
+                dq = q1[i] - q0[i]
+                dr = r1 - r0
+                yield from self._move(i, -step)
+            else:
+                m1 = yield from self._move(i, step)
+                q1, r1 = yield from self._settle(m1)
+                m2 = yield from self._move(i, -2 * step)
+                q2, r2 = yield from self._settle(m2)
+                dq = q1[i] - q2[i]
+                dr = r1 - r2
+                yield from self._move(i, step)
+            # measured joint displacement; a joint that did not move (locked) gives a zero column
+            self.J0[:, i] = dr / dq if abs(dq) > 0.5 * step else 0.0
 
 
 def motor_babbling(
@@ -25,54 +171,24 @@ def motor_babbling(
     step: float = 1e-3,
     velocity_limit: np.ndarray | None = None,
     scheme: str = "forward",
+    samples: int = 1,
 ) -> tuple[np.ndarray, Measurement]:
-    """Estimate ``J0`` by probing each joint, and return the robot to its start.
+    """Estimate ``J0`` by probing each joint of ``plant``, and return the robot to its start.
 
-    Args:
-        plant: the robot.
-        start: the measurement at the start pose.
-        dt: sampling gap φ [s] of the probing commands.
-        step: probe size Δθ [rad].
-        velocity_limit: joint-speed limits [rad/s]; a probe is spread over as many
-            gaps as needed to stay below them.
-        scheme: ``"forward"`` (the paper's ``Δr_e/Δθ``) or ``"central"``
-            (±Δθ, second-order accurate).
+    A thin driver of :class:`Babbling` (see it for the arguments).
 
     Returns:
         ``(J0, measurement back at the start pose)``.
-    """
-    if not (math.isfinite(step) and step > 0):
-        raise ConfigError(f"estimator.babble_step must be > 0 [rad], got {step}")
-    if scheme not in ("forward", "central"):
-        raise ConfigError(f"estimator.babble_scheme must be 'forward' or 'central', got '{scheme}'")
-    n = plant.n_joints
-    vmax = np.full(n, math.inf) if velocity_limit is None else np.asarray(velocity_limit, float)
-    J0 = np.zeros((plant.task_dim, n))
-    meas = start
 
-    def move(i: int, delta: float) -> Measurement:
-        nonlocal meas
-        gaps = max(1, math.ceil(abs(delta) / (0.9 * vmax[i] * dt))) if math.isfinite(vmax[i]) else 1
-        cmd = np.zeros(n)
-        cmd[i] = delta / (gaps * dt)
-        for _ in range(gaps):
-            meas = plant.step(cmd, dt)
+    Raises:
+        MeasurementError: the plant returned a non-finite measurement.
+    """
+    b = Babbling(plant.n_joints, plant.task_dim, dt, step, velocity_limit, scheme, samples)
+    meas = start
+    cmd = b.begin(start)
+    while cmd is not None:
+        meas = plant.step(cmd, dt)
         if not (np.all(np.isfinite(meas.theta)) and np.all(np.isfinite(meas.position))):
             raise MeasurementError("motor babbling: the plant returned a non-finite measurement")
-        return meas
-
-    for i in range(n):
-        if scheme == "forward":
-            m1 = move(i, step)
-            dq = m1.theta[i] - start.theta[i]
-            dr = m1.position - start.position
-            move(i, -step)
-        else:
-            m1 = move(i, step)
-            m2 = move(i, -2 * step)
-            dq = m1.theta[i] - m2.theta[i]
-            dr = m1.position - m2.position
-            move(i, step)
-        # measured joint displacement; a joint that did not move (locked) gives a zero column
-        J0[:, i] = dr / dq if abs(dq) > 0.5 * step else 0.0
-    return J0, meas
+        cmd = b.send(meas)
+    return b.J0, meas

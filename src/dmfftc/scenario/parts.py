@@ -131,6 +131,8 @@ class EstimatorConfig:
         min_speed: hold the estimate when ‖θ̇‖ is below this [rad/s].
         babble_step: motor-babbling probe Δθ [rad] (Sec. IV-B).
         babble_scheme: ``forward`` (paper) or ``central`` differences.
+        babble_samples: samples averaged at each babbling probe pose (0: automatic, 1 on
+            ideal sensors and 10 when sensor noise is declared).
         params: options of that estimator beyond ``mu2``/``min_speed`` (e.g. ``forgetting``
             for ``rls``, ``q`` and ``r`` for ``kalman``; see docs/estimators.md).
         filter_tau: time constant [s] of the second-order low-pass prefilter of the
@@ -143,6 +145,7 @@ class EstimatorConfig:
     min_speed: float = 1e-5
     babble_step: float = 1e-3
     babble_scheme: str = "forward"
+    babble_samples: int = 0
     params: Mapping[str, Any] = field(default_factory=dict)
     filter_tau: float = 0.0
 
@@ -165,6 +168,11 @@ class EstimatorConfig:
         object.__setattr__(
             self, "babble_step", _positive(self.babble_step, "estimator.babble_step", "rad")
         )
+        bs = self.babble_samples
+        if isinstance(bs, bool) or not isinstance(bs, int) or bs < 0:
+            raise ConfigError(
+                f"estimator.babble_samples must be an integer >= 0 (0: automatic), got {bs!r}"
+            )
         if self.babble_scheme not in ("forward", "central"):
             raise ConfigError(
                 f"estimator.babble_scheme must be 'forward' or 'central', "

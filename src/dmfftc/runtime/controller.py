@@ -1,0 +1,394 @@
+"""The streaming runtime: :class:`Controller`, one control path for simulation and hardware.
+
+A state machine (docs/runtime.md):
+
+- ``babbling``: after :meth:`Controller.start` without ``J0``, :meth:`Controller.step` emits
+  the probe commands of motor babbling (Sec. IV-B, :class:`~dmfftc.estimator.babbling.Babbling`)
+  and learns ``J0`` from the answers; then it tracks.
+- ``tracking``: each :meth:`Controller.step` gates the measurement
+  (:class:`~dmfftc.runtime.guard.MeasurementGate`), updates the detector (Sec. V, when an
+  observer is configured), solves QP2 (Eqs. (12)–(20)) on the learned Jacobian, passes the
+  command through the safety clamp (:mod:`dmfftc.runtime.safety`) and the health monitor
+  (:mod:`dmfftc.runtime.health`).
+- ``holding``: the command is zero (after the ``stop`` policy, an abort, or :meth:`hold`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from dmfftc.errors import ConfigError, EstimatorDivergedError, InfeasibleError, MeasurementError
+from dmfftc.estimator.babbling import Babbling, babble_samples
+from dmfftc.plant.base import Measurement
+from dmfftc.runtime.config import HealthConfig, JointLimits, SafetyConfig
+from dmfftc.runtime.core import build_core, config_warnings
+from dmfftc.runtime.guard import ACCEPTED, NONFINITE, OUTLIER, STALE, MeasurementGate, as_vector
+from dmfftc.runtime.health import Health, HealthMonitor
+from dmfftc.runtime.safety import clamp_command
+from dmfftc.runtime.target import Target
+from dmfftc.scenario.parts import ControllerConfig, EstimatorConfig, ObserverConfig
+
+__all__ = ["STATES", "Controller"]
+
+
+@njit(cache=True)
+def _distance3(a, b):  # type: ignore[no-untyped-def]
+    """‖a[:3] − b[:3]‖ (one compiled call: it runs every control step)."""
+    s = 0.0
+    for i in range(3):
+        d = a[i] - b[i]
+        s += d * d
+    return math.sqrt(s)
+
+
+#: States of the runtime (plus ``idle`` before :meth:`Controller.start`).
+STATES = ("babbling", "tracking", "holding")
+
+
+class Controller:
+    """The DMFFTC controller as a streaming runtime for one's own loop.
+
+    Args:
+        limits: the robot's joints and datasheet limits.
+        dt: sampling gap φ [s].
+        task_dim: m (3: position; 6: pose).
+        controller, estimator: QP/solver and Jacobian-estimator settings.
+        observer: joint-state observer settings: faults are then found online (Sec. V);
+            ``None``: the caller tells the known faults (:meth:`set_known_faults`).
+        safety: measurement gate settings.
+        health: loss threshold and the policy on loss (``continue``/``stop``).
+        joint_noise, position_noise: declared sensor noise σ_θ [rad], σ_r [m] (0: ideal).
+        model: for the model-based baselines only: the kinematic model (a ``DHRobot``).
+    """
+
+    def __init__(
+        self,
+        limits: JointLimits,
+        dt: float = 1e-3,
+        task_dim: int = 3,
+        controller: ControllerConfig | None = None,
+        estimator: EstimatorConfig | None = None,
+        observer: ObserverConfig | None = None,
+        safety: SafetyConfig | None = None,
+        health: HealthConfig | None = None,
+        *,
+        joint_noise: float = 0.0,
+        position_noise: float = 0.0,
+        model: Any = None,
+    ) -> None:
+        if not isinstance(limits, JointLimits):
+            raise ConfigError("limits must be a dmfftc.JointLimits(names, lower, upper, velocity)")
+        dt = float(dt)
+        if not (np.isfinite(dt) and dt > 0):
+            raise ConfigError(f"dt must be > 0 [s], got {dt}")
+        if task_dim not in (3, 6):
+            raise ConfigError(f"task_dim must be 3 (position) or 6 (pose), got {task_dim!r}")
+        for name, v in (("joint_noise", joint_noise), ("position_noise", position_noise)):
+            if not (np.isfinite(v) and v >= 0):
+                raise ConfigError(f"{name} must be >= 0, got {v}")
+        self.limits = limits
+        self.n, self.m, self.dt = limits.n, int(task_dim), dt
+        self.controller_config = controller or ControllerConfig()
+        self.estimator_config = estimator or EstimatorConfig()
+        self.safety = safety or SafetyConfig()
+        self.health_config = health or HealthConfig()
+        self.joint_noise, self.position_noise = float(joint_noise), float(position_noise)
+        self.core = build_core(
+            limits, dt, self.m, self.controller_config, self.estimator_config, model
+        )
+        self.detector = None if observer is None else observer.build(self.n, dt, self.joint_noise)
+        est = self.estimator_config
+        self._babbling = Babbling(
+            self.n,
+            self.m,
+            dt,
+            est.babble_step,
+            limits.velocity,
+            est.babble_scheme,
+            babble_samples(
+                getattr(est, "babble_samples", 0), self.joint_noise, self.position_noise
+            ),
+        )
+        self.state = "idle"
+        self._zero = np.zeros(self.n)
+        self._known_locked = np.zeros(self.n, dtype=bool)
+        self._known_limit = np.full(self.n, np.inf)
+        self._reset_loop()
+        self._config_warnings = config_warnings(est, dt, self.joint_noise, self.position_noise)
+
+    def _reset_loop(self) -> None:
+        self.gate = MeasurementGate(
+            self.dt, self.limits.velocity, self.joint_noise, self.position_noise, self.safety
+        )
+        self.monitor = HealthMonitor(
+            self.health_config.threshold_mm(self.position_noise),
+            self.health_config.loss_persistence,
+            self.dt,
+        )
+        self._k = 0
+        self._last = self._zero.copy()
+        self._theta_ref: np.ndarray | None = None
+        self._believed = np.zeros(self.n, dtype=bool)
+        self._failures = 0
+        self._J0_norm = 0.0
+        self._babble_begun = False
+
+    # ---- public state -------------------------------------------------------------
+    @property
+    def J(self) -> np.ndarray:
+        """The current Jacobian estimate Ĵ (m×n)."""
+        return self.core.J
+
+    @property
+    def residual(self) -> float:
+        """The solver's residual ‖e(y)‖ (Eq. (26)) at the last step."""
+        return self.core.residual
+
+    @property
+    def t(self) -> float:
+        """The runtime's clock [s]: k·dt after k tracking steps."""
+        return self._k * self.dt
+
+    @property
+    def health(self) -> Health:
+        """Status, first loss, reason and warnings so far."""
+        h = self.monitor.health()
+        warnings = list(self._config_warnings) + [w for w in h.warnings]
+        c = self.counts
+        for key, what in (
+            ("nonfinite", "non-finite samples"),
+            ("outlier", "outlier samples (inconsistent with the motion commanded)"),
+            ("stale", "stale samples (time stamp not advancing or a repeat)"),
+        ):
+            if c[key]:
+                warnings.append(f"rejected {c[key]} {what}")
+        if c["reacquired"]:
+            warnings.append(f"gate re-acquired the measurements {c['reacquired']} times")
+        return Health(h.status, h.first_loss_s, h.reason, tuple(warnings))
+
+    @property
+    def events(self) -> tuple[Any, ...]:
+        """The detector's :class:`~dmfftc.detector.DetectionEvent` list (1-based joints)."""
+        return () if self.detector is None else tuple(self.detector.events)
+
+    @property
+    def believed_locked(self) -> np.ndarray:
+        """Joints the detector believes locked at the last step (mask)."""
+        return self._believed.copy()
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Rejected samples by cause, and estimator resets."""
+        return {
+            "nonfinite": self.core.rejected_measurements,
+            "outlier": self.gate.counts[OUTLIER],
+            "stale": self.gate.counts[STALE],
+            "reacquired": self.gate.reacquired,
+            "estimator_failures": self.core.estimator_failures,
+        }
+
+    # ---- control --------------------------------------------------------------------
+    def start(self, measurement: Measurement, J0: np.ndarray | None = None) -> None:
+        """Start at ``measurement``: with ``J0`` [m×n] track at once, else babble first."""
+        theta, r = self._checked(measurement)
+        if not (np.isfinite(theta).all() and np.isfinite(r).all()):
+            raise MeasurementError("start: the first measurement must be finite")
+        self._reset_loop()
+        if self.detector is not None:
+            self.detector.reset(theta, t0=0.0)
+        if J0 is None:
+            self.state = "babbling"
+            self._babble_begun = False
+            return
+        J0 = np.asarray(J0, dtype=float)
+        if J0.shape != (self.m, self.n) or not np.isfinite(J0).all():
+            raise MeasurementError(
+                f"J0 must be a finite {self.m}×{self.n} matrix, got shape {J0.shape}"
+            )
+        self._begin_tracking(Measurement(theta, r, measurement.t, measurement.position_t), J0)
+
+    def _begin_tracking(self, meas: Measurement, J0: np.ndarray) -> None:
+        self.core.reset(meas, J0)
+        self.core.blowup_ratio = self.health_config.blowup_ratio
+        self._J0_norm = float(np.linalg.norm(J0))
+        self.gate.reset(meas.theta, meas.position, meas.t)
+        self._theta_ref = meas.theta.copy()
+        self.state = "tracking"
+        self.J0 = J0.copy()
+
+    def set_known_faults(
+        self,
+        locked: Sequence[int] | np.ndarray | None = None,
+        speed_limit: Mapping[int, float] | Sequence[float] | np.ndarray | None = None,
+    ) -> None:
+        """Tell the controller the faults the caller knows, from the next step on.
+
+        Args:
+            locked: a mask (n,) of bools, or the 1-based numbers of the locked joints.
+            speed_limit: (n,) degraded speed limits [rad/s] (inf: none), or a mapping
+                ``{joint (1-based): limit}``. ``None``: no change.
+        """
+        if locked is not None:
+            a = np.asarray(locked)
+            if a.dtype == bool:
+                if a.shape != (self.n,):
+                    raise ConfigError(f"locked must be a mask of {self.n} bools, got {a.shape}")
+                mask = a.copy()
+            else:
+                mask = np.zeros(self.n, dtype=bool)
+                for j in a.reshape(-1).tolist():
+                    if not (isinstance(j, int) and 1 <= j <= self.n):
+                        raise ConfigError(f"locked: joint numbers are 1..{self.n}, got {j!r}")
+                    mask[j - 1] = True
+            self._known_locked = mask
+        if speed_limit is not None:
+            if isinstance(speed_limit, Mapping):
+                lim = np.full(self.n, np.inf)
+                for j, v in speed_limit.items():
+                    if not (isinstance(j, int) and 1 <= j <= self.n):
+                        raise ConfigError(f"speed_limit: joint numbers are 1..{self.n}, got {j!r}")
+                    lim[j - 1] = float(v)
+            else:
+                lim = as_vector(speed_limit, self.n, "speed_limit", ConfigError).copy()
+            if np.isnan(lim).any() or (lim < 0).any():
+                raise ConfigError("speed_limit must be >= 0 [rad/s] (inf for none)")
+            self._known_limit = lim
+
+    def hold(self, reason: str = "hold requested") -> None:
+        """Go to ``holding``: every command is zero from now on."""
+        self.state = "holding"
+        self.monitor.warn(f"holding: {reason}")
+
+    def _checked(self, measurement: Measurement) -> tuple[np.ndarray, np.ndarray]:
+        if not isinstance(measurement, Measurement):
+            raise MeasurementError(
+                "measurement must be a dmfftc.Measurement(theta, position, t=None, position_t=None)"
+            )
+        return (
+            as_vector(measurement.theta, self.n, "measurement.theta"),
+            as_vector(measurement.position, self.m, "measurement.position"),
+        )
+
+    def step(self, measurement: Measurement, target: Target | None = None) -> np.ndarray:
+        """One control instant: the joint-velocity command (n,) [rad/s] for the coming gap.
+
+        ``target`` may be ``None`` while babbling (and gives a zero command otherwise).
+
+        Raises:
+            MeasurementError: a measurement of the wrong shape or dtype.
+            InfeasibleError: the known locked joints leave a task the free joints cannot
+                serve (the runtime is then holding).
+        """
+        if self.state == "idle":
+            raise MeasurementError("Controller.step before Controller.start(measurement)")
+        theta, r = self._checked(measurement)
+        if theta is not measurement.theta or r is not measurement.position:
+            measurement = Measurement(theta, r, measurement.t, measurement.position_t)
+        if self.state == "babbling":
+            return self._babble(measurement, target)
+        pd = vd = None
+        if target is not None:
+            pd = as_vector(target.position, self.m, "target.position")
+            vd = (
+                np.zeros(self.m)
+                if target.velocity is None
+                else as_vector(target.velocity, self.m, "target.velocity")
+            )
+        if self.state == "holding":
+            return self._send(self._zero.copy())
+        verdict = self.gate.check(theta, r, measurement.t)
+        if verdict in (OUTLIER, STALE) or (pd is None and verdict == ACCEPTED):
+            self.core.reject()
+            if verdict == ACCEPTED:
+                self._theta_ref = theta
+            return self._send(self._zero.copy())
+        if verdict == ACCEPTED:
+            self._theta_ref = theta
+        assert pd is not None and vd is not None
+        t = self._k * self.dt
+        try:
+            cmd = self._track(measurement, pd, vd, t, verdict == NONFINITE)
+        except EstimatorDivergedError as e:
+            self.monitor.abort(t, str(e))
+            self.state = "holding"
+            return self._send(self._zero.copy())
+        except InfeasibleError as e:
+            self.monitor.abort(t, str(e))
+            self.state = "holding"
+            raise
+        if self.core.estimator_failures != self._failures:
+            self._failures = self.core.estimator_failures
+            self.monitor.warn(
+                "the Jacobian estimate became non-finite and was reset to the last finite one "
+                "(an estimate that blew up, e.g. on differenced sensor noise)"
+            )
+        if verdict == ACCEPTED:
+            err = 1e3 * _distance3(pd, r)
+            if self.monitor.update(t, err) and self.health_config.on_loss == "stop":
+                self.state = "holding"
+                cmd = self._zero.copy()
+        return self._send(cmd)
+
+    def _track(
+        self, meas: Measurement, pd: np.ndarray, vd: np.ndarray, t: float, nonfinite: bool
+    ) -> np.ndarray:
+        det = self.detector
+        if det is None or nonfinite:
+            return self.core.step(meas, pd, vd, self._known_locked, self._known_limit)
+        if self._k > 0:  # θ_k against what the joints were sent over [t_{k-1}, t_k)
+            det.update(meas.theta, self._last, t=t)
+        lock = det.locked_mask()
+        if not np.array_equal(lock, self._believed) and not self.core.feasible(lock):
+            # a joint may have recovered unseen: give up the oldest lock beliefs
+            for j in np.argsort(det.locked_since()):
+                if lock[j]:
+                    det.release(int(j) + 1, t)
+                    lock = det.locked_mask()
+                    if self.core.feasible(lock):
+                        break
+        self._believed = lock
+        scale = det.speed_scale()
+        degraded = (scale < 1.0) & ~lock
+        bound = np.where(degraded, scale * self.limits.velocity, np.inf)
+        cmd = self.core.step(meas, pd, vd, lock | self._known_locked, bound)
+        if degraded.any():
+            cmd[degraded] /= scale[degraded]
+        return cmd + det.probe_command(t)
+
+    def _clamp(self, cmd: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        return clamp_command(
+            cmd,
+            theta,
+            self.limits.lower,
+            self.limits.upper,
+            self.limits.velocity,
+            self._known_limit,
+            self._known_locked,
+        )
+
+    def _send(self, cmd: np.ndarray) -> np.ndarray:
+        cmd = self._zero.copy() if self._theta_ref is None else self._clamp(cmd, self._theta_ref)
+        self.gate.sent(cmd, self.dt)
+        self._last = cmd
+        self._k += 1
+        return cmd
+
+    def _babble(self, meas: Measurement, target: Target | None) -> np.ndarray:
+        if not (np.isfinite(meas.theta).all() and np.isfinite(meas.position).all()):
+            return self._zero.copy()  # hold still; the probe goes on at the next good sample
+        if not self._babble_begun:  # this sample is the start pose
+            self._babble_begun = True
+            nxt = self._babbling.begin(meas)
+        else:
+            nxt = self._babbling.send(meas)
+        if nxt is not None:
+            return self._clamp(nxt, meas.theta)
+        self._begin_tracking(meas, self._babbling.J0.copy())
+        if target is None:
+            return self._send(self._zero.copy())
+        return self.step(meas, target)
