@@ -65,3 +65,17 @@ def test_estimator_sweep_example_validates():
     eps = episodes(load_sweep_spec(EXAMPLES / "sweep_estimators.toml"))
     assert len(eps) == 40 and {e.estimator for e in eps} == {"ds1", "kalman"}
     assert {e.faults for e in eps} == {(6,)}
+
+
+def test_own_loop_example_tracks_with_the_public_runtime():
+    """examples/own_loop.py: ≤ 30 lines, public API only, a noisy arm with a locked joint."""
+    path = EXAMPLES / "own_loop.py"
+    assert len(path.read_text().splitlines()) <= 30
+    p = subprocess.run(
+        [sys.executable, str(path)], capture_output=True, text=True, timeout=300, check=False
+    )
+    assert p.returncode == 0, p.stderr
+    words = p.stdout.split()
+    assert words[:4] == ["state", "tracking,", "status", "ok,"], p.stdout
+    rmse = float(words[words.index("RMSE") + 1])
+    assert rmse < 0.5, p.stdout  # measured 0.042 mm (σ = 1 µm sensors, 2 cm circle)

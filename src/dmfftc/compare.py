@@ -41,6 +41,7 @@ class CompareRow:
     step_us: float
     residual_median: float
     residual_max: float
+    status: str = "ok"
 
 
 def parse_solver(spec: str) -> tuple[str, int | None]:
@@ -113,6 +114,7 @@ def compare(
             1e6 * res.loop_seconds / res.steps,
             d["residual_median"],
             d["residual_max"],
+            res.status,
         )
         rows.append(row)
         results.append(res)
@@ -145,15 +147,15 @@ def markdown_table(rows: Sequence[CompareRow]) -> str:
     """The table as Markdown."""
     lines = [
         "| run | controller | estimator | solver | RMSE [mm] | max error [mm] | "
-        "time/step [µs] | residual median | residual max |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "time/step [µs] | residual median | residual max | status |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         est = r.estimator if r.controller == "model-free" else "(model)"
         lines.append(
             f"| {r.label} | {r.controller} | {est} | {r.solver} | {_g(r.rmse_mm)} | "
             f"{_g(r.max_error_mm)} | {r.step_us:.1f} | {_g(r.residual_median)} | "
-            f"{_g(r.residual_max)} |"
+            f"{_g(r.residual_max)} | {r.status} |"
         )
     return "\n".join(lines)
 

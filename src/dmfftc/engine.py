@@ -35,7 +35,7 @@ import numpy as np
 from numba import njit
 
 from dmfftc.controller import DMFFTCController, assemble_qp
-from dmfftc.errors import ConfigError
+from dmfftc.errors import ConfigError, EstimatorDivergedError
 from dmfftc.estimator import motor_babbling
 from dmfftc.estimator.zeroing import ZeroingEstimator, zeroing_update
 from dmfftc.plant.base import Measurement
@@ -485,7 +485,12 @@ def run(config: ScenarioConfig, engine: str = "auto") -> Result:
         config: the scenario.
         engine: ``fast`` (:func:`simulate_fast`; ConfigError if it cannot run the
             scenario), ``readable`` (:func:`dmfftc.simulation.simulate`) or ``auto``
-            (fast when :func:`supports` says so, else readable).
+            (fast when :func:`supports` says so, else readable; also readable when the
+            Jacobian estimate blows up at a fault change, so that the run is reported
+            ``aborted`` by the runtime instead of raising).
+
+    Both loops report the same :attr:`~dmfftc.result.Result.status`: it is computed from
+    the logged series (see :mod:`dmfftc.runtime.health`).
     """
     from dmfftc.simulation import simulate
 
@@ -495,7 +500,13 @@ def run(config: ScenarioConfig, engine: str = "auto") -> Result:
         return simulate(config)
     reason = unsupported_reason(config)
     if reason is None:
-        return simulate_fast(config)
+        if engine == "fast":
+            return simulate_fast(config)
+        try:
+            return simulate_fast(config)
+        except EstimatorDivergedError:
+            # the runtime holds and reports an aborted run; the fused kernel cannot hold
+            return simulate(config)
     if engine == "fast":
         raise ConfigError(f"engine 'fast': {reason}")
     return simulate(config)

@@ -51,6 +51,7 @@ class Row:
     figures: dict[str, Path]
     detections: str = ""
     skipped: str = ""
+    status: str = "ok"
 
     @property
     def target_mm(self) -> float | None:
@@ -83,6 +84,7 @@ def _row(result: Result, figures: dict[str, Path]) -> Row:
             + (f" +{1e3 * e.latency_s:.0f} ms" if e.latency_s is not None else "")
             for e in result.detections
         ),
+        status=result.status,
     )
 
 
@@ -153,20 +155,22 @@ def write_report(
         f"‖r_d − r_e‖ over all samples; the target is {FACTOR:g}× the paper's value.",
         "",
         "| scenario | setting | solver | paper RMSE [mm] | RMSE [mm] | target [mm] | "
-        "max error [mm] | locked-joint motion [rad] | detections | loop [s] | meets target |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "max error [mm] | locked-joint motion [rad] | detections | loop [s] | meets target | "
+        "status |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         if r.skipped:
             lines.append(
-                f"| {r.scenario} | {r.description} | skipped: {r.skipped} | | | | | | | | |"
+                f"| {r.scenario} | {r.description} | skipped: {r.skipped} | | | | | | | | | |"
             )
             continue
         ok = {True: "yes", False: "**no**", None: "–"}[r.passed]
         lines.append(
             f"| {r.scenario} | {r.description} | {r.solver} | {_fmt(r.paper_rmse_mm, 'g')} | "
             f"{r.rmse_mm:.2g} | {_fmt(r.target_mm, 'g')} | {r.max_error_mm:.2g} | "
-            f"{_fmt(r.locked_motion_rad)} | {r.detections or '–'} | {r.loop_seconds:.3f} | {ok} |"
+            f"{_fmt(r.locked_motion_rad)} | {r.detections or '–'} | {r.loop_seconds:.3f} | {ok} | "
+            f"{r.status} |"
         )
     lines += ["", "## Figures", ""]
     for r in rows:

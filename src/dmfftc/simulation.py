@@ -121,8 +121,9 @@ def simulate(config: ScenarioConfig, plant: Plant | None = None) -> Result:
 
     meas = plant.reset(np.array(config.theta0))
     est = config.estimator
+    sensors = config.sensors
     samples = babble_samples(
-        est.babble_samples, config.sensors.joint_noise, config.sensors.position_noise
+        est.babble_samples, sensors.joint_noise, sensors.position_noise, sensors.camera_rate is None
     )
     J0, meas = motor_babbling(
         plant, meas, dt, est.babble_step, np.array(robot.velocity_limit), est.babble_scheme, samples

@@ -42,6 +42,7 @@ FIELDS = (
     "max_error_mm",
     "detection_latency_s",
     "success",
+    "status",
     "error",
     "seconds",
 )
@@ -73,6 +74,7 @@ def run_episode(ep: Episode, spec: SweepSpec, base: ScenarioConfig | None = None
         "max_error_mm": math.nan,
         "detection_latency_s": "",
         "success": False,
+        "status": "aborted",
         "error": "",
     }
     try:
@@ -90,6 +92,7 @@ def run_episode(ep: Episode, spec: SweepSpec, base: ScenarioConfig | None = None
         row["rmse_mm"] = res.rmse_mm
         row["max_error_mm"] = res.max_error_mm
         row["success"] = bool(math.isfinite(res.rmse_mm) and res.rmse_mm <= spec.success_rmse_mm)
+        row["status"] = res.status
     except DmfftcError as exc:
         row["error"] = str(exc).replace("\n", " ")
     row["seconds"] = time.perf_counter() - t0

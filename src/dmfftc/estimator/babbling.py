@@ -28,11 +28,17 @@ __all__ = ["Babbling", "babble_samples", "motor_babbling"]
 _Program = Generator[np.ndarray, Measurement, None]
 
 
-def babble_samples(samples: int, joint_noise: float, position_noise: float) -> int:
-    """Samples averaged per probe pose: ``samples`` if ≥ 1, else 1 (ideal sensors) or 10."""
+def babble_samples(
+    samples: int, joint_noise: float, position_noise: float, fresh_samples: bool = True
+) -> int:
+    """Samples averaged per probe pose: ``samples`` if ≥ 1, else automatic.
+
+    Automatic: 10 when noise is declared and every sample is a fresh one, else 1 (ideal
+    sensors, or a slow camera that holds its frame: averaging a held frame gains nothing).
+    """
     if samples >= 1:
         return samples
-    return 10 if (joint_noise > 0 or position_noise > 0) else 1
+    return 10 if (joint_noise > 0 or position_noise > 0) and fresh_samples else 1
 
 
 class Babbling:

@@ -42,7 +42,7 @@ import numpy as np
 import numpy.typing as npt
 from numba import njit
 
-from dmfftc.errors import ConfigError
+from dmfftc.errors import ConfigError, MeasurementError
 from dmfftc.estimator.base import Estimator
 
 __all__ = ["ZeroingEstimator", "zeroing_update"]
@@ -179,6 +179,11 @@ class ZeroingEstimator(Estimator):
 
     def reset(self, J0: np.ndarray, theta0: np.ndarray, r0: np.ndarray) -> None:
         J0 = np.asarray(J0, dtype=float)
+        if J0.ndim != 2 or np.shape(theta0) != (J0.shape[1],) or np.shape(r0) != (J0.shape[0],):
+            raise MeasurementError(
+                f"estimator reset: J0 {J0.shape} must be m×n with theta0 of n and r0 of m "
+                f"entries, got {np.shape(theta0)} and {np.shape(r0)}"
+            )
         m, n = J0.shape
         self._Jh = np.empty((3, m, n))
         self._Jh[:] = J0
@@ -189,6 +194,11 @@ class ZeroingEstimator(Estimator):
         self._k = 0
 
     def restart_differences(self, theta: np.ndarray, r_e: np.ndarray) -> None:
+        if np.shape(theta) != self._theta.shape or np.shape(r_e) != self._r.shape:
+            raise MeasurementError(
+                f"measurement must have {self._theta.shape[0]} joint angles and "
+                f"{self._r.shape[0]} position entries, got {np.shape(theta)} and {np.shape(r_e)}"
+            )
         self._theta[:] = theta
         self._r[:] = r_e
         self._V[:] = 0.0
@@ -198,6 +208,12 @@ class ZeroingEstimator(Estimator):
         self._k = 0
 
     def update(self, theta: np.ndarray, r_e: np.ndarray) -> np.ndarray:
+        if np.shape(theta) != self._theta.shape or np.shape(r_e) != self._r.shape:
+            # checked before the compiled kernel reads them (it would index out of bounds)
+            raise MeasurementError(
+                f"measurement must have {self._theta.shape[0]} joint angles and "
+                f"{self._r.shape[0]} position entries, got {np.shape(theta)} and {np.shape(r_e)}"
+            )
         self._k = zeroing_update(
             theta,
             r_e,

@@ -110,9 +110,7 @@ class Controller:
             est.babble_step,
             limits.velocity,
             est.babble_scheme,
-            babble_samples(
-                getattr(est, "babble_samples", 0), self.joint_noise, self.position_noise
-            ),
+            babble_samples(est.babble_samples, self.joint_noise, self.position_noise),
         )
         self.state = "idle"
         self._zero = np.zeros(self.n)
@@ -216,7 +214,8 @@ class Controller:
         self.core.reset(meas, J0)
         self.core.blowup_ratio = self.health_config.blowup_ratio
         self._J0_norm = float(np.linalg.norm(J0))
-        self.gate.reset(meas.theta, meas.position, meas.t)
+        # no stamp yet: the first step may (and in simulate does) see this very sample again
+        self.gate.reset(meas.theta, meas.position, None)
         self._theta_ref = meas.theta.copy()
         self.state = "tracking"
         self.J0 = J0.copy()

@@ -131,8 +131,8 @@ class EstimatorConfig:
         min_speed: hold the estimate when ‖θ̇‖ is below this [rad/s].
         babble_step: motor-babbling probe Δθ [rad] (Sec. IV-B).
         babble_scheme: ``forward`` (paper) or ``central`` differences.
-        babble_samples: samples averaged at each babbling probe pose (0: automatic, 1 on
-            ideal sensors and 10 when sensor noise is declared).
+        babble_samples: samples averaged at each babbling probe pose (0: automatic, 10 when
+            sensor noise is declared and every sample is fresh, else 1).
         params: options of that estimator beyond ``mu2``/``min_speed`` (e.g. ``forgetting``
             for ``rls``, ``q`` and ``r`` for ``kalman``; see docs/estimators.md).
         filter_tau: time constant [s] of the second-order low-pass prefilter of the
