@@ -342,3 +342,80 @@ def test_the_gate_reacquires_after_a_persistent_offset():
     assert zeros == ctrl.safety.reacquire_after - 1
     assert ctrl.counts["reacquired"] == 1
     assert any("re-acquired" in w for w in ctrl.health.warnings)
+
+
+def test_missing_and_stale_measurements_command_zero_and_are_reported():
+    limits = JointLimits.from_robot(ROBOT)
+    ctrl = Controller(limits, DT)
+    plant = KinematicPlant(ROBOT)
+    meas = plant.reset(THETA0)
+    ctrl.start(meas, ROBOT.jacobian(THETA0))
+    target = Target(meas.position + 0.01)
+    for k in range(5):
+        cmd = ctrl.step(Measurement(meas.theta, meas.position, t=k * DT), target)
+        meas = plant.step(cmd, DT)
+    assert np.any(cmd != 0)
+    # the same stamp again: stale, zero command
+    stale = ctrl.step(Measurement(meas.theta, meas.position, t=4 * DT), target)
+    assert np.all(stale == 0) and ctrl.counts["stale"] == 1
+    # the measurements stop: zero commands, a warning once the gap exceeds 10 dt
+    for _ in range(12):
+        assert np.all(ctrl.missed() == 0)
+    assert ctrl.counts["missed"] == 12
+    assert any("no measurement" in w for w in ctrl.health.warnings)
+    # they come back late: accepted, tracking resumes, the late gap is reported
+    cmd = ctrl.step(Measurement(meas.theta, meas.position, t=20 * DT), target)
+    assert np.any(cmd != 0) and ctrl.counts["late"] == 1
+
+
+def _reference_detect_loop(config: dmfftc.ScenarioConfig) -> np.ndarray:
+    """The detection glue as it was in simulate() before the runtime: commands (N, n)."""
+    from dmfftc.simulation import build_controller, make_plant
+
+    plant = make_plant(config)
+    n, dt, N = plant.n_joints, config.dt, config.steps
+    times = np.arange(N + 1) * dt
+    locked_tl, limit_tl, gain_tl, changes = config.schedule().timeline_changes(times)
+    meas = plant.reset(np.array(config.theta0))
+    est = config.estimator
+    vmax = np.array(config.robot.velocity_limit)
+    J0, meas = motor_babbling(plant, meas, dt, est.babble_step, vmax, est.babble_scheme)
+    traj = config.trajectory.anchored(meas.position)
+    ctrl = build_controller(config, n, 3)
+    ctrl.reset(meas, J0)
+    det = config.observer.build(n, dt, config.sensors.joint_noise)
+    det.reset(meas.theta, t0=0.0)
+    r_d, rd_dot = traj.sample(times)
+    command = np.zeros((N, n))
+    believed = np.zeros(n, dtype=bool)
+    for k in range(N):
+        if changes[k]:
+            plant.set_faults(locked_tl[k], limit_tl[k], gain_tl[k])
+        if k > 0:
+            det.update(meas.theta, command[k - 1], t=times[k])
+        lock = det.locked_mask()
+        if not np.array_equal(lock, believed) and not ctrl.feasible(lock):
+            for j in np.argsort(det.locked_since()):
+                if lock[j]:
+                    det.release(int(j) + 1, times[k])
+                    lock = det.locked_mask()
+                    if ctrl.feasible(lock):
+                        break
+        believed = lock
+        scale = det.speed_scale()
+        degraded = (scale < 1.0) & ~lock
+        cmd = ctrl.step(meas, r_d[k], rd_dot[k], lock, np.where(degraded, scale * vmax, np.inf))
+        if degraded.any():
+            cmd[degraded] /= scale[degraded]
+        command[k] = cmd + det.probe_command(times[k])
+        meas = plant.step(command[k], dt)
+    return command
+
+
+def test_detection_inside_the_runtime_gives_the_old_glues_commands_bit_for_bit():
+    cfg = dmfftc.get_scenario("paper-H")
+    faults = tuple(dataclasses.replace(f, start=f.start * 0.1) for f in cfg.faults)
+    cfg = dataclasses.replace(cfg, faults=faults, duration=2.0)
+    res = dmfftc.simulate(cfg)
+    assert res.detections and res.detections[0].joint == 3
+    np.testing.assert_array_equal(res.command[:-1], _reference_detect_loop(cfg))

@@ -135,6 +135,11 @@ class Controller:
         self._failures = 0
         self._J0_norm = 0.0
         self._babble_begun = False
+        self._late = 0
+        self._missed = 0
+        self._missed_run = 0
+        st = self.safety.stale_after
+        self._stale_after = st if st > 0 else 10 * self.dt
 
     # ---- public state -------------------------------------------------------------
     @property
@@ -187,6 +192,8 @@ class Controller:
             "outlier": self.gate.counts[OUTLIER],
             "stale": self.gate.counts[STALE],
             "reacquired": self.gate.reacquired,
+            "late": self._late,
+            "missed": self._missed,
             "estimator_failures": self.core.estimator_failures,
         }
 
@@ -258,6 +265,25 @@ class Controller:
                 raise ConfigError("speed_limit must be >= 0 [rad/s] (inf for none)")
             self._known_limit = lim
 
+    def missed(self) -> np.ndarray:
+        """No measurement arrived for this control instant: a zero command (n,) [rad/s].
+
+        The gap is counted (``counts['missed']``) and, once it lasts longer than
+        ``safety.stale_after``, reported as a warning; the estimator restarts its
+        differences at the next sample. For a loop that runs on its own clock (a bridge).
+        """
+        if self.state == "tracking":
+            self.core.reject()
+            self._missed += 1
+            self._missed_run += 1
+            if self._missed_run * self.dt > self._stale_after:
+                self.monitor.warn(
+                    f"no measurement for more than safety.stale_after = {self._stale_after:.3g} s: "
+                    f"commanding zero"
+                )
+            return self._send(self._zero.copy())
+        return self._zero.copy()
+
     def hold(self, reason: str = "hold requested") -> None:
         """Go to ``holding``: every command is zero from now on."""
         self.state = "holding"
@@ -288,6 +314,7 @@ class Controller:
         theta, r = self._checked(measurement)
         if theta is not measurement.theta or r is not measurement.position:
             measurement = Measurement(theta, r, measurement.t, measurement.position_t)
+        self._missed_run = 0
         if self.state == "babbling":
             return self._babble(measurement, target)
         pd = vd = None
@@ -308,6 +335,12 @@ class Controller:
             return self._send(self._zero.copy())
         if verdict == ACCEPTED:
             self._theta_ref = theta
+            if self.gate.last_gap > self._stale_after:
+                self._late += 1
+                self.monitor.warn(
+                    f"measurements arrived late: a gap of {self.gate.last_gap:.3g} s > "
+                    f"safety.stale_after = {self._stale_after:.3g} s (see counts['late'])"
+                )
         assert pd is not None and vd is not None
         t = self._k * self.dt
         try:
