@@ -126,7 +126,7 @@ class Result:
         """
         from dmfftc.runtime.config import HealthConfig
         from dmfftc.runtime.core import config_warnings
-        from dmfftc.runtime.health import first_loss
+        from dmfftc.runtime.health import count_warnings, first_loss
 
         cfg = self.config
         hc = HealthConfig()
@@ -138,13 +138,12 @@ class Result:
             if w not in warnings:
                 warnings.insert(0, w)
         if rt is None:  # the fast engine: the counters the runtime would have turned into lines
-            if self.rejected_measurements:
-                warnings.append(f"rejected {self.rejected_measurements} non-finite samples")
-            if self.estimator_failures:
-                warnings.append(
-                    "the Jacobian estimate became non-finite and was reset to the last finite "
-                    "one (an estimate that blew up, e.g. on differenced sensor noise)"
-                )
+            warnings += count_warnings(
+                {
+                    "nonfinite": self.rejected_measurements,
+                    "estimator_failures": self.estimator_failures,
+                }
+            )
         norms = np.sqrt(np.sum(self.J_est**2, axis=(1, 2)))
         j0 = max(float(np.linalg.norm(self.J0)), 1e-12)
         blown = np.flatnonzero(~(norms <= hc.blowup_ratio * j0))

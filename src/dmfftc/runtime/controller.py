@@ -27,8 +27,9 @@ from dmfftc.estimator.babbling import Babbling, babble_samples
 from dmfftc.plant.base import Measurement
 from dmfftc.runtime.config import HealthConfig, JointLimits, SafetyConfig
 from dmfftc.runtime.core import build_core, config_warnings
+from dmfftc.runtime.faults import known_faults
 from dmfftc.runtime.guard import ACCEPTED, NONFINITE, OUTLIER, STALE, MeasurementGate, as_vector
-from dmfftc.runtime.health import Health, HealthMonitor
+from dmfftc.runtime.health import Health, HealthMonitor, count_warnings
 from dmfftc.runtime.safety import clamp_command
 from dmfftc.runtime.target import Target
 from dmfftc.scenario.parts import ControllerConfig, EstimatorConfig, ObserverConfig
@@ -132,7 +133,6 @@ class Controller:
         self._last = self._zero.copy()
         self._theta_ref: np.ndarray | None = None
         self._believed = np.zeros(self.n, dtype=bool)
-        self._failures = 0
         self._J0_norm = 0.0
         self._babble_begun = False
         self._late = 0
@@ -161,17 +161,7 @@ class Controller:
     def health(self) -> Health:
         """Status, first loss, reason and warnings so far."""
         h = self.monitor.health()
-        warnings = list(self._config_warnings) + [w for w in h.warnings]
-        c = self.counts
-        for key, what in (
-            ("nonfinite", "non-finite samples"),
-            ("outlier", "outlier samples (inconsistent with the motion commanded)"),
-            ("stale", "stale samples (time stamp not advancing or a repeat)"),
-        ):
-            if c[key]:
-                warnings.append(f"rejected {c[key]} {what}")
-        if c["reacquired"]:
-            warnings.append(f"gate re-acquired the measurements {c['reacquired']} times")
+        warnings = self._config_warnings + list(h.warnings) + count_warnings(self.counts)
         return Health(h.status, h.first_loss_s, h.reason, tuple(warnings))
 
     @property
@@ -239,31 +229,9 @@ class Controller:
             speed_limit: (n,) degraded speed limits [rad/s] (inf: none), or a mapping
                 ``{joint (1-based): limit}``. ``None``: no change.
         """
-        if locked is not None:
-            a = np.asarray(locked)
-            if a.dtype == bool:
-                if a.shape != (self.n,):
-                    raise ConfigError(f"locked must be a mask of {self.n} bools, got {a.shape}")
-                mask = a.copy()
-            else:
-                mask = np.zeros(self.n, dtype=bool)
-                for j in a.reshape(-1).tolist():
-                    if not (isinstance(j, int) and 1 <= j <= self.n):
-                        raise ConfigError(f"locked: joint numbers are 1..{self.n}, got {j!r}")
-                    mask[j - 1] = True
-            self._known_locked = mask
-        if speed_limit is not None:
-            if isinstance(speed_limit, Mapping):
-                lim = np.full(self.n, np.inf)
-                for j, v in speed_limit.items():
-                    if not (isinstance(j, int) and 1 <= j <= self.n):
-                        raise ConfigError(f"speed_limit: joint numbers are 1..{self.n}, got {j!r}")
-                    lim[j - 1] = float(v)
-            else:
-                lim = as_vector(speed_limit, self.n, "speed_limit", ConfigError).copy()
-            if np.isnan(lim).any() or (lim < 0).any():
-                raise ConfigError("speed_limit must be >= 0 [rad/s] (inf for none)")
-            self._known_limit = lim
+        self._known_locked, self._known_limit = known_faults(
+            self.n, locked, speed_limit, self._known_locked, self._known_limit
+        )
 
     def missed(self) -> np.ndarray:
         """No measurement arrived for this control instant: a zero command (n,) [rad/s].
@@ -353,12 +321,6 @@ class Controller:
             self.monitor.abort(t, str(e))
             self.state = "holding"
             raise
-        if self.core.estimator_failures != self._failures:
-            self._failures = self.core.estimator_failures
-            self.monitor.warn(
-                "the Jacobian estimate became non-finite and was reset to the last finite one "
-                "(an estimate that blew up, e.g. on differenced sensor noise)"
-            )
         if verdict == ACCEPTED:
             err = 1e3 * _distance3(pd, r)
             if self.monitor.update(t, err) and self.health_config.on_loss == "stop":

@@ -16,7 +16,39 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["STATUSES", "Health", "HealthMonitor", "estimate_blown_up", "first_loss"]
+__all__ = [
+    "ESTIMATE_RESET",
+    "STATUSES",
+    "Health",
+    "HealthMonitor",
+    "count_warnings",
+    "estimate_blown_up",
+    "first_loss",
+]
+
+#: The warning of a run whose estimate became non-finite (and was reset).
+ESTIMATE_RESET = (
+    "the Jacobian estimate became non-finite and was reset to the last finite one "
+    "(an estimate that blew up, e.g. on differenced sensor noise)"
+)
+
+
+def count_warnings(counts: dict[str, int]) -> list[str]:
+    """One warning line per non-zero counter of :attr:`dmfftc.Controller.counts`."""
+    out = []
+    for key, what in (
+        ("nonfinite", "non-finite samples"),
+        ("outlier", "outlier samples (inconsistent with the motion commanded)"),
+        ("stale", "stale samples (time stamp not advancing or a repeat)"),
+    ):
+        if counts.get(key):
+            out.append(f"rejected {counts[key]} {what}")
+    if counts.get("reacquired"):
+        out.append(f"gate re-acquired the measurements {counts['reacquired']} times")
+    if counts.get("estimator_failures"):
+        out.append(ESTIMATE_RESET)
+    return out
+
 
 #: Every status a run can have.
 STATUSES = ("ok", "tracking_lost", "aborted")
