@@ -419,3 +419,34 @@ def test_detection_inside_the_runtime_gives_the_old_glues_commands_bit_for_bit()
     res = dmfftc.simulate(cfg)
     assert res.detections and res.detections[0].joint == 3
     np.testing.assert_array_equal(res.command[:-1], _reference_detect_loop(cfg))
+
+
+def test_a_scenarios_stop_policy_holds_after_the_loss_in_simulate():
+    from dmfftc.engine import run, unsupported_reason
+
+    cfg = _out_of_reach()
+    cfg = dataclasses.replace(cfg, health=HealthConfig(on_loss="stop"))
+    assert "on_loss" in (unsupported_reason(cfg) or "")
+    res = run(cfg)  # auto: the readable loop, where the policy acts
+    assert res.status == "tracking_lost"
+    k = round(res.first_loss_s / cfg.dt) + round(cfg.health.loss_persistence / cfg.dt) - 1
+    assert np.any(res.command[k - 1] != 0)
+    assert np.all(res.command[k:] == 0)
+
+
+def test_health_and_safety_tables_load_from_toml(tmp_path):
+    from dmfftc.scenario import load_scenario
+
+    toml = tmp_path / "s.toml"
+    toml.write_text(
+        'name = "s"\nduration = 0.1\ntheta0 = '
+        + json.dumps(list(THETA0))
+        + '\n[robot]\npreset = "jaco2"\n[trajectory]\nkind = "circle"\nradius = 0.01\n'
+        '[health]\non_loss = "stop"\nloss_floor_mm = 2.0\n[safety]\noutlier_sigmas = 5.0\n'
+    )
+    cfg = load_scenario(str(toml))
+    assert cfg.health.on_loss == "stop" and cfg.health.loss_floor_mm == 2.0
+    assert cfg.safety.outlier_sigmas == 5.0
+    toml.write_text(toml.read_text().replace('on_loss = "stop"', 'on_loss = "panic"'))
+    with pytest.raises(dmfftc.ConfigError, match="health.on_loss"):
+        load_scenario(str(toml))

@@ -359,6 +359,8 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
         return f"the fast engine runs the position task only, not {config.task!r}{hint}"
     if config.detect:
         return f"the fast engine runs the known fault timeline only, not detect = true{hint}"
+    if config.health.on_loss != "continue":
+        return f"the health policy on_loss = {config.health.on_loss!r} acts inside the loop{hint}"
     if SOLVERS.get(solver) is not _SOLVERS.get(solver, False):
         return f"the fast engine supports the solvers {', '.join(_SOLVERS)}, not {solver!r}{hint}"
     if config.estimator.filter_tau > 0:

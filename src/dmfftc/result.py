@@ -119,17 +119,16 @@ class Result:
         """The run's :class:`~dmfftc.runtime.health.Health` (docs/runtime.md, "Health").
 
         From the logged series, so the readable loop and the fast engine agree: the
-        measured error ``‖r_d − r_measured‖`` against the loss threshold of the default
+        measured error ``‖r_d − r_measured‖`` against the loss threshold of the scenario's
         :class:`~dmfftc.runtime.config.HealthConfig` (following the declared camera
         noise), the Jacobian estimates against ``J0`` (blow-up), the rejection counters,
         plus the runtime's own warnings and abort.
         """
-        from dmfftc.runtime.config import HealthConfig
         from dmfftc.runtime.core import config_warnings
         from dmfftc.runtime.health import count_warnings, first_loss
 
         cfg = self.config
-        hc = HealthConfig()
+        hc = cfg.health
         rt = self.runtime_health
         warnings: list[str] = list(rt.warnings) if rt is not None else []
         for w in config_warnings(

@@ -49,6 +49,8 @@ def build_runtime(config: ScenarioConfig, task_dim: int) -> Controller:
         controller=config.controller,
         estimator=config.estimator,
         observer=config.observer if config.detect else None,
+        safety=config.safety,
+        health=config.health,
         joint_noise=config.sensors.joint_noise,
         position_noise=config.sensors.position_noise,
         model=config.model if config.model is not None else config.robot,

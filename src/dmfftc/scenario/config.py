@@ -14,8 +14,10 @@ from dmfftc.scenario.parts import (
     PLANT_KINDS,
     ControllerConfig,
     EstimatorConfig,
+    HealthConfig,
     ObserverConfig,
     PlantConfig,
+    SafetyConfig,
     _positive,
 )
 from dmfftc.sensors import SensorConfig
@@ -27,8 +29,10 @@ __all__ = [
     "PLANT_KINDS",
     "ControllerConfig",
     "EstimatorConfig",
+    "HealthConfig",
     "ObserverConfig",
     "PlantConfig",
+    "SafetyConfig",
     "ScenarioConfig",
 ]
 
@@ -63,6 +67,8 @@ class ScenarioConfig:
         observer: observer and detector settings for ``detect`` runs.
         task: ``position`` (m = 3, the paper's) or ``pose`` (m = 6: position and
             orientation, see :mod:`dmfftc.task`; needs a ``pose`` trajectory).
+        safety: the runtime's measurement gate (docs/runtime.md).
+        health: the runtime's loss threshold and policy on loss (docs/runtime.md).
     """
 
     name: str
@@ -85,6 +91,8 @@ class ScenarioConfig:
     detect: bool = False
     observer: ObserverConfig = field(default_factory=ObserverConfig)
     task: str = "position"
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    health: HealthConfig = field(default_factory=HealthConfig)
 
     def __post_init__(self) -> None:
         if not isinstance(self.detect, bool):

@@ -19,8 +19,10 @@ from dmfftc.robot import DHRobot, make_robot
 from dmfftc.scenario.config import (
     ControllerConfig,
     EstimatorConfig,
+    HealthConfig,
     ObserverConfig,
     PlantConfig,
+    SafetyConfig,
     ScenarioConfig,
 )
 from dmfftc.sensors import SensorConfig
@@ -49,6 +51,8 @@ _TOP = (
     "detect",
     "observer",
     "task",
+    "safety",
+    "health",
 )
 _ROBOT = ("preset", "name", "a", "alpha", "d", "offset", "sign", "lower", "upper", "velocity_limit")
 
@@ -137,6 +141,8 @@ def scenario_from_dict(
         detect=data.get("detect", False),
         observer=_table(ObserverConfig, data.get("observer", {}), "observer"),
         task=str(data.get("task", "position")),
+        safety=_table(SafetyConfig, data.get("safety", {}), "safety"),
+        health=_table(HealthConfig, data.get("health", {}), "health"),
     )
 
 

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from dmfftc.errors import ConfigError
+from dmfftc.runtime.config import HealthConfig, SafetyConfig
 
 
 class FrozenParams(dict[str, Any]):
@@ -31,8 +32,10 @@ __all__ = [
     "PLANT_KINDS",
     "ControllerConfig",
     "EstimatorConfig",
+    "HealthConfig",
     "ObserverConfig",
     "PlantConfig",
+    "SafetyConfig",
 ]
 
 CONTROLLER_KINDS = ("model-free", "model-based", "pseudoinverse")
