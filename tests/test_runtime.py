@@ -450,3 +450,26 @@ def test_health_and_safety_tables_load_from_toml(tmp_path):
     toml.write_text(toml.read_text().replace('on_loss = "stop"', 'on_loss = "panic"'))
     with pytest.raises(dmfftc.ConfigError, match="health.on_loss"):
         load_scenario(str(toml))
+
+
+def test_glitches_while_babbling_are_skipped_and_J0_is_unchanged():
+    def babble(glitch_every: int) -> tuple[np.ndarray, int]:
+        ctrl = Controller(JointLimits.from_robot(ROBOT), DT)
+        plant = KinematicPlant(ROBOT)
+        meas = plant.reset(THETA0)
+        ctrl.start(meas)
+        k = 0
+        while ctrl.state == "babbling":
+            k += 1
+            seen = meas
+            if glitch_every and k % glitch_every == 0:
+                theta = meas.theta.copy()
+                theta[k % N] += 0.7 if k % 2 else np.nan
+                seen = Measurement(theta, meas.position)
+            meas = plant.step(ctrl.step(seen), DT)
+        return ctrl.J0, ctrl.counts["outlier"] + ctrl.counts["nonfinite"]
+
+    clean, _ = babble(0)
+    glitched, rejected = babble(3)
+    assert rejected >= 5
+    np.testing.assert_array_equal(glitched, clean)

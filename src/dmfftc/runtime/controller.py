@@ -135,6 +135,7 @@ class Controller:
         self._believed = np.zeros(self.n, dtype=bool)
         self._J0_norm = 0.0
         self._babble_begun = False
+        self._babble_nonfinite = 0
         self._late = 0
         self._missed = 0
         self._missed_run = 0
@@ -178,7 +179,7 @@ class Controller:
     def counts(self) -> dict[str, int]:
         """Rejected samples by cause, and estimator resets."""
         return {
-            "nonfinite": self.core.rejected_measurements,
+            "nonfinite": self.core.rejected_measurements + self._babble_nonfinite,
             "outlier": self.gate.counts[OUTLIER],
             "stale": self.gate.counts[STALE],
             "reacquired": self.gate.reacquired,
@@ -199,6 +200,7 @@ class Controller:
         if J0 is None:
             self.state = "babbling"
             self._babble_begun = False
+            self.gate.reset(theta, r, None)  # the gate also screens the probe answers
             return
         J0 = np.asarray(J0, dtype=float)
         if J0.shape != (self.m, self.n) or not np.isfinite(J0).all():
@@ -373,15 +375,21 @@ class Controller:
         return cmd
 
     def _babble(self, meas: Measurement, target: Target | None) -> np.ndarray:
-        if not (np.isfinite(meas.theta).all() and np.isfinite(meas.position).all()):
-            return self._zero.copy()  # hold still; the probe goes on at the next good sample
+        verdict = self.gate.check(meas.theta, meas.position, meas.t)
+        if verdict != ACCEPTED:
+            # hold still; the probe answer is the next good sample (the pose did not change)
+            self._babble_nonfinite += verdict == NONFINITE
+            self.gate.sent(self._zero, self.dt)
+            return self._zero.copy()
         if not self._babble_begun:  # this sample is the start pose
             self._babble_begun = True
             nxt = self._babbling.begin(meas)
         else:
             nxt = self._babbling.send(meas)
         if nxt is not None:
-            return self._clamp(nxt, meas.theta)
+            cmd = self._clamp(nxt, meas.theta)
+            self.gate.sent(cmd, self.dt)
+            return cmd
         self._begin_tracking(meas, self._babbling.J0.copy())
         if target is None:
             return self._send(self._zero.copy())
