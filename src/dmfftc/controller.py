@@ -298,6 +298,20 @@ class DMFFTCController:
             locked = locked.astype(bool)
         if theta is not measurement.theta or r_e is not measurement.position:
             measurement = Measurement(theta, r_e, measurement.t, measurement.position_t)
+        return self.step_checked(measurement, r_d, rd_dot, locked, speed_limit)
+
+    def step_checked(
+        self,
+        measurement: Measurement,
+        r_d: np.ndarray,
+        rd_dot: np.ndarray,
+        locked: np.ndarray,
+        speed_limit: np.ndarray,
+    ) -> np.ndarray:
+        """:meth:`step` on inputs already checked: contiguous float64 vectors of the right
+        lengths and a bool mask (the streaming runtime checks them once at its entry)."""
+        theta = measurement.theta
+        r_e = measurement.position
         if not (all_finite(theta) and all_finite(r_e)):
             self.rejected_measurements += 1
             self._restart = True

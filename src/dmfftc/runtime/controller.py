@@ -335,7 +335,7 @@ class Controller:
     ) -> np.ndarray:
         det = self.detector
         if det is None or nonfinite:
-            return self.core.step(meas, pd, vd, self._known_locked, self._known_limit)
+            return self.core.step_checked(meas, pd, vd, self._known_locked, self._known_limit)
         if self._k > 0:  # θ_k against what the joints were sent over [t_{k-1}, t_k)
             det.update(meas.theta, self._last, t=t)
         lock = det.locked_mask()
@@ -351,7 +351,7 @@ class Controller:
         scale = det.speed_scale()
         degraded = (scale < 1.0) & ~lock
         bound = np.where(degraded, scale * self.limits.velocity, np.inf)
-        cmd = self.core.step(meas, pd, vd, lock | self._known_locked, bound)
+        cmd = self.core.step_checked(meas, pd, vd, lock | self._known_locked, bound)
         if degraded.any():
             cmd[degraded] /= scale[degraded]
         return cmd + det.probe_command(t)
