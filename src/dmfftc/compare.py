@@ -48,6 +48,7 @@ class CompareRow:
     step_us: float
     residual_median: float
     residual_max: float
+    status: str = "ok"
 
 
 def own_controller(config: ScenarioConfig) -> str:
@@ -142,6 +143,7 @@ def compare(
             1e6 * res.loop_seconds / res.steps,
             d["residual_median"],
             d["residual_max"],
+            res.status,
         )
         rows.append(row)
         results.append(res)
@@ -174,15 +176,15 @@ def markdown_table(rows: Sequence[CompareRow]) -> str:
     """The table as Markdown."""
     lines = [
         "| run | controller | estimator | solver | RMSE [mm] | max error [mm] | "
-        "time/step [µs] | residual median | residual max |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "time/step [µs] | residual median | residual max | status |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         est = r.estimator if r.estimator != "model" else "(model)"
         lines.append(
             f"| {r.label} | {r.controller} | {est} | {r.solver} | {_g(r.rmse_mm)} | "
             f"{_g(r.max_error_mm)} | {r.step_us:.1f} | {_g(r.residual_median)} | "
-            f"{_g(r.residual_max)} |"
+            f"{_g(r.residual_max)} | {r.status} |"
         )
     return "\n".join(lines)
 

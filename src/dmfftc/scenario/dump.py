@@ -87,7 +87,7 @@ def scenario_to_dict(cfg: ScenarioConfig) -> dict[str, Any]:
     doc["trajectory"] = _trajectory(cfg.trajectory, cfg.anchor_at_start)
     if cfg.faults:
         doc["faults"] = [_fault(f) for f in cfg.faults]
-    for part in ("controller", "estimator", "plant", "sensors", "observer"):
+    for part in ("controller", "estimator", "plant", "sensors", "observer", "safety", "health"):
         doc[part] = _fields(getattr(cfg, part))
     if cfg.model is not None:
         doc["model"] = _robot(cfg.model)

@@ -42,6 +42,8 @@ _TOP = (
     "detect",
     "observer",
     "task",
+    "safety",
+    "health",
 )
 _ROBOT = ("preset", "name", "a", "alpha", "d", "offset", "sign", "lower", "upper", "velocity_limit")
 
@@ -154,6 +156,8 @@ def scenario_from_dict(
         detect=data.get("detect", False),
         observer=doc.observer,
         task=str(data.get("task", "position")),
+        safety=doc.safety,
+        health=doc.health,
     )
 
 

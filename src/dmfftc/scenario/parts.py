@@ -12,11 +12,13 @@ from pydantic import AfterValidator, Field, Strict, WithJsonSchema
 from pydantic.dataclasses import dataclass
 
 from dmfftc.errors import ConfigError, UnknownNameError
+from dmfftc.runtime.config import HealthConfig, SafetyConfig
 from dmfftc.validation import (
     AS_TUPLE,
     STRICT,
     Finite,
     NonNegative,
+    NonNegativeInt,
     Positive,
     PositiveInt,
     config_errors,
@@ -46,8 +48,10 @@ __all__ = [
     "PLANT_KINDS",
     "ControllerConfig",
     "EstimatorConfig",
+    "HealthConfig",
     "ObserverConfig",
     "PlantConfig",
+    "SafetyConfig",
 ]
 
 CONTROLLER_KINDS: tuple[str, ...] = ("model-free", "model-based", "pseudoinverse")
@@ -150,6 +154,8 @@ class EstimatorConfig:
         min_speed: hold the estimate when ‖θ̇‖ is below this [rad/s].
         babble_step: motor-babbling probe Δθ [rad] (Sec. IV-B).
         babble_scheme: ``forward`` (paper) or ``central`` differences.
+        babble_samples: samples averaged at each babbling probe pose (0: automatic, 10 when
+            sensor noise is declared and every sample is fresh, else 1).
         params: options of that estimator beyond ``mu2``/``min_speed`` (e.g. ``forgetting``
             for ``rls``, ``q`` and ``r`` for ``kalman``; see docs/estimators.md).
         filter_tau: time constant [s] of the second-order low-pass prefilter of the
@@ -162,6 +168,7 @@ class EstimatorConfig:
     min_speed: NonNegative = 1e-5
     babble_step: Annotated[float, Field(gt=0, le=math.pi, allow_inf_nan=False)] = 1e-3
     babble_scheme: Literal["forward", "central"] = "forward"
+    babble_samples: NonNegativeInt = 0
     params: Mapping[str, Any] = field(default_factory=dict)
     filter_tau: NonNegative = 0.0
 

@@ -26,6 +26,7 @@ from pydantic import (
 )
 
 from dmfftc.faults import FAULT_KINDS
+from dmfftc.runtime.config import HealthConfig, SafetyConfig
 from dmfftc.scenario.parts import ControllerConfig, EstimatorConfig, ObserverConfig, PlantConfig
 from dmfftc.sensors import SensorConfig
 from dmfftc.trajectory import TRAJECTORIES
@@ -161,6 +162,8 @@ class ScenarioFile(BaseModel):
     detect: Flag = Field(False, description="detect faults online (Sec. V)")
     observer: table(ObserverConfig) = Field(default_factory=ObserverConfig)  # type: ignore[valid-type]
     task: Literal["position", "pose"] = Field("position", description="m = 3 or m = 6")
+    safety: table(SafetyConfig) = Field(default_factory=SafetyConfig)  # type: ignore[valid-type]
+    health: table(HealthConfig) = Field(default_factory=HealthConfig)  # type: ignore[valid-type]
 
 
 def validate_document(data: Any) -> ScenarioFile:
