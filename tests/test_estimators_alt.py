@@ -201,7 +201,7 @@ def test_a_non_finite_sample_is_skipped_and_the_next_pair_spans_two_gaps(name):
 
 def test_registry_lists_and_rejects():
     assert {"ds1", "ds2", *ALT} <= set(available_estimators())
-    with pytest.raises(UnknownNameError, match="broyden, ds1, ds2, kalman"):
+    with pytest.raises(UnknownNameError, match="broyden, ds1, ds2, fused, kalman"):
         make_estimator("kalman9", DT)
     with pytest.raises(UnknownNameError, match="unknown"):
         estimator_options("kalman9")

@@ -69,7 +69,7 @@ def test_accuracy_settings():
     assert ACCURACY_SENSORS.camera_latency_samples == 1
     # the delayed loop z² − z + μ1φ has real poles for μ1φ <= 1/4
     assert cfg.controller.mu1 * cfg.dt <= 0.25
-    assert cfg.estimator.kind == "rls" and cfg.estimator.filter_tau > 0
+    assert cfg.estimator.kind == "fused" and cfg.estimator.filter_tau == 0
     schedule = cfg.schedule()
     for t, expected in ((99.9, ()), (100.0, (4,)), (199.9, (4,)), (200.0, (4, 5)), (300.0, (4, 5))):
         assert tuple(np.flatnonzero(schedule.condition(t)[0]) + 1) == expected
@@ -96,6 +96,6 @@ def test_accuracy_experiment_short_run_stays_on_the_path():
     assert res.estimator_failures == 0
     # r_e is the truth: the camera's samples are in r_measured and differ from it
     assert not np.array_equal(res.r_e, res.r_measured)
-    assert res.rmse_mm < 0.9  # the paper's hardware figure (full run: about 0.37 mm)
+    assert res.rmse_mm < 0.9  # the paper's hardware figure (full run: about 0.17 mm)
     assert res.max_error_mm < 2.0
     assert math.isfinite(res.loop_seconds)

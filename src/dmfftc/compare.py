@@ -17,6 +17,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from dmfftc.errors import ConfigError
+from dmfftc.estimator import resolve_estimator
 from dmfftc.result import Result
 from dmfftc.scenario.config import CONTROLLER_KINDS, ScenarioConfig
 from dmfftc.simulation import simulate
@@ -106,7 +107,7 @@ def compare(
         row = CompareRow(
             label,
             c.controller.kind,
-            c.estimator.kind,
+            resolve_estimator(c.estimator.kind, c.sensors),
             c.controller.label(),
             res.rmse_mm,
             res.max_error_mm,

@@ -260,7 +260,7 @@ class DMFFTCController:
             self._restart = False
             J = self.estimator.J
         else:
-            J = self.estimator.update(theta, r_e)
+            J = self.estimator.observe(measurement)
         if not all_finite(J):
             # the estimate blew up (e.g. differentiated sensor noise): fall back to the
             # last finite estimate and restart its differences; never solve with NaN
@@ -273,6 +273,10 @@ class DMFFTCController:
             self._set_locked(locked)
         if self.position_model is not None:
             r_e = self.position_model(theta)
+        else:
+            fused = self.estimator.position  # a fused estimator's r̂ (None: the raw sample)
+            if isinstance(fused, np.ndarray) and all_finite(fused):
+                r_e = fused
         assemble_qp(
             J,
             self._locked,

@@ -36,7 +36,7 @@ from numba import njit
 
 from dmfftc.controller import DMFFTCController, assemble_qp
 from dmfftc.errors import ConfigError
-from dmfftc.estimator import motor_babbling
+from dmfftc.estimator import motor_babbling, resolve_estimator
 from dmfftc.estimator.zeroing import ZeroingEstimator, zeroing_update
 from dmfftc.plant.base import Measurement
 from dmfftc.plant.kinematic import INTEGRATORS, KinematicPlant
@@ -346,7 +346,8 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
     Returns:
         A one-line message naming the unsupported component, or ``None``.
     """
-    solver, kind = config.controller.solver, config.estimator.kind
+    solver = config.controller.solver
+    kind = resolve_estimator(config.estimator.kind, config.sensors)
     hint = "; run this scenario with dmfftc.simulate"
     ctrl_kind = config.controller.kind
     if ctrl_kind != "model-free":

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from dmfftc.errors import BackendNotInstalledError
+from dmfftc.estimator import resolve_estimator
 from dmfftc.result import Result
 from dmfftc.scenario import get_scenario
 from dmfftc.simulation import simulate
@@ -76,7 +77,7 @@ def _row(result: Result, figures: dict[str, Path]) -> Row:
         result.max_error_mm,
         max(motions) if motions else None,
         result.loop_seconds,
-        cfg.estimator.kind,
+        resolve_estimator(cfg.estimator.kind, cfg.sensors),
         figures,
         "; ".join(
             f"θ{e.joint} {e.kind}"
@@ -118,7 +119,7 @@ def reproduce(
                         nan,
                         None,
                         nan,
-                        base.estimator.kind,
+                        resolve_estimator(base.estimator.kind, base.sensors),
                         {},
                         skipped=str(exc),
                     )

@@ -11,6 +11,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from dmfftc.estimator import resolve_estimator
+
 if TYPE_CHECKING:
     from dmfftc.scenario.config import ScenarioConfig
 
@@ -173,7 +175,7 @@ class Result:
             "robot": cfg.robot.name,
             "solver": cfg.controller.solver,
             "iterations": cfg.controller.iterations if cfg.controller.solver == "lvi" else None,
-            "estimator": cfg.estimator.kind,
+            "estimator": resolve_estimator(cfg.estimator.kind, cfg.sensors),
             "dt": cfg.dt,
             "duration": cfg.duration,
             "steps": self.steps,

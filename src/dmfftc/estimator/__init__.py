@@ -2,22 +2,31 @@
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Mapping
 from types import MappingProxyType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from dmfftc.errors import ConfigError, UnknownNameError
 from dmfftc.estimator.babbling import motor_babbling
 from dmfftc.estimator.base import Estimator
 from dmfftc.estimator.broyden import BroydenEstimator
+from dmfftc.estimator.fused import FusedEstimator, sensor_options
 from dmfftc.estimator.kalman import KalmanEstimator
 from dmfftc.estimator.rls import RLSEstimator
 from dmfftc.estimator.zeroing import ZeroingEstimator
 
+if TYPE_CHECKING:
+    from dmfftc.scenario.parts import EstimatorConfig
+    from dmfftc.sensors import SensorConfig
+
 __all__ = [
+    "AUTO",
     "ESTIMATORS",
     "BroydenEstimator",
     "Estimator",
+    "EstimatorWarning",
+    "FusedEstimator",
     "KalmanEstimator",
     "RLSEstimator",
     "ZeroingEstimator",
@@ -25,7 +34,22 @@ __all__ = [
     "estimator_options",
     "make_estimator",
     "motor_babbling",
+    "resolve_estimator",
+    "sensor_options",
+    "warn_estimator_choice",
 ]
+
+
+class EstimatorWarning(UserWarning):
+    """An estimator setting that is known to work badly with the declared sensors."""
+
+
+#: The estimator kind that means "pick for me" (see :func:`resolve_estimator`).
+AUTO = "auto"
+#: What ``auto`` resolves to on ideal sensors (the paper's DS-I) and on declared noise.
+AUTO_IDEAL, AUTO_NOISY = "ds1", "fused"
+#: Estimators that difference raw measurements: they warn when noise is declared.
+DIFFERENCING = ("ds1", "ds2", "broyden")
 
 
 def _ds(order: int) -> Callable[..., Estimator]:
@@ -46,6 +70,7 @@ ESTIMATORS: Mapping[str, Callable[..., Estimator]] = MappingProxyType(
         "broyden": BroydenEstimator,
         "kalman": KalmanEstimator,
         "rls": RLSEstimator,
+        "fused": FusedEstimator,
     }
 )
 _OPTIONS: Mapping[str, tuple[str, ...]] = MappingProxyType(
@@ -55,6 +80,18 @@ _OPTIONS: Mapping[str, tuple[str, ...]] = MappingProxyType(
         "broyden": ("gain", "mu2", "min_speed"),
         "kalman": ("q", "r", "p0", "p_max", "noise_at_rest", "min_speed"),
         "rls": ("forgetting", "p0", "p_max", "min_speed"),
+        "fused": (
+            "position_noise",
+            "joint_noise",
+            "drift",
+            "position_drift",
+            "p0",
+            "p_position",
+            "p_max",
+            "history",
+            "drift_rate",
+            "p_rate",
+        ),
     }
 )
 
@@ -62,6 +99,42 @@ _OPTIONS: Mapping[str, tuple[str, ...]] = MappingProxyType(
 def available_estimators() -> list[str]:
     """Names accepted by :func:`make_estimator`."""
     return sorted(ESTIMATORS)
+
+
+def resolve_estimator(kind: str, sensors: SensorConfig) -> str:
+    """The estimator ``kind`` stands for: ``auto`` is ``fused`` when the sensors declare
+    noise, a camera rate or a latency, and ``ds1`` on ideal sensors; any other name is
+    itself."""
+    if kind != AUTO:
+        return kind
+    return AUTO_IDEAL if sensors.ideal else AUTO_NOISY
+
+
+def warn_estimator_choice(
+    config: EstimatorConfig, kind: str, sensors: SensorConfig, dt: float
+) -> None:
+    """Warn (:class:`EstimatorWarning`) on a choice measured to fail (issue 9).
+
+    An explicit differencing estimator (``ds1``, ``ds2``, ``broyden``) with declared
+    position or joint noise, and a prefilter ``filter_tau`` above 5φ (0.02 s already
+    failed on some seeds at φ = 1 ms, 0.1 s on all).
+    """
+    noisy = sensors.position_noise > 0 or sensors.joint_noise > 0
+    if config.kind != AUTO and kind in DIFFERENCING and noisy:
+        warnings.warn(
+            f"estimator '{kind}' differences noisy samples (sensors.position_noise = "
+            f"{sensors.position_noise:g} m, joint_noise = {sensors.joint_noise:g} rad); "
+            f'estimator.kind = "fused" (or "auto") filters them',
+            EstimatorWarning,
+            stacklevel=3,
+        )
+    if config.filter_tau > 5.0 * dt:
+        warnings.warn(
+            f"estimator.filter_tau = {config.filter_tau:g} s is above 5φ = {5.0 * dt:g} s: "
+            f"the delayed estimate loses the path on some seeds; lower it",
+            EstimatorWarning,
+            stacklevel=3,
+        )
 
 
 def _known(name: str) -> None:
@@ -81,8 +154,10 @@ def make_estimator(name: str, dt: float, **options: Any) -> Estimator:
     """An estimator by name.
 
     ``"ds1"``/``"ds2"`` (the paper's DS-I/DS-II, :class:`ZeroingEstimator`),
-    ``"broyden"`` (:class:`BroydenEstimator`), ``"kalman"`` (:class:`KalmanEstimator`)
-    or ``"rls"`` (:class:`RLSEstimator`); docs/estimators.md compares them.
+    ``"broyden"`` (:class:`BroydenEstimator`), ``"kalman"`` (:class:`KalmanEstimator`),
+    ``"rls"`` (:class:`RLSEstimator`) or ``"fused"`` (:class:`FusedEstimator`);
+    docs/estimators.md compares them. ``"auto"`` must be resolved first
+    (:func:`resolve_estimator`).
 
     Raises:
         UnknownNameError: ``name`` is not registered.

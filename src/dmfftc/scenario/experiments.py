@@ -65,7 +65,11 @@ ACCURACY_SENSORS = SensorConfig(position_noise=2e-4, camera_rate=10.0, camera_la
 ACCURACY_MU1 = 1.0
 #: RLS forgetting factor λ: memory φ / (1 − λ) = 2 s at φ = 0.1 s.
 ACCURACY_FORGETTING = 0.95
-#: Prefilter time constant [s] of the estimator's inputs (two stages).
+#: Jacobian drift of the fused filter along the motion [m/rad^1.5] at φ = 0.1 s (not in
+#: the paper; measured: 0.03 → 0.25 mm, 0.1 → 0.165 mm, 0.3 → 0.23 mm; the rate state
+#: D = dJ/dt hurts at this gap, so it is off).
+ACCURACY_DRIFT = 0.1
+#: Prefilter time constant [s] of the estimator's inputs (two stages; for ``rls``).
 ACCURACY_FILTER_TAU = 0.3
 #: Motor-babbling probe [rad], central differences. Each probe is spread over
 #: several 0.1 s gaps by the speed limits, so the one-sample-late camera still sees
@@ -111,10 +115,11 @@ def paper_exp_accuracy() -> ScenarioConfig:
     """Sec. VII-B: 300 s of Eq. (68) at φ = 0.1 s behind a slow, noisy, late camera.
 
     θ4 locks at 100 s and θ5 at 200 s (paper RMSE 0.9 mm, measured by its camera;
-    here ``Result.r_e`` is the true pen tip). Estimator: recursive least squares
-    (λ = 0.95) behind a 0.3 s prefilter; DS-I/DS-II difference the camera noise twice
-    and lose the path. ``mu2`` is unused by ``rls`` (κ = μ2 φ = 0.5 if another
-    estimator is chosen).
+    here ``Result.r_e`` is the true pen tip). Estimator: ``fused`` (the camera frames
+    and the encoders in one Kalman filter, the one-frame latency replayed); before it,
+    recursive least squares (λ = 0.95) behind a 0.3 s prefilter gave 0.36 mm.
+    DS-I/DS-II difference the camera noise twice and lose the path. ``mu2`` is unused
+    by ``fused`` (κ = μ2 φ = 0.5 if ds1/ds2 is chosen).
     """
     inf = math.inf
     return ScenarioConfig(
@@ -125,10 +130,9 @@ def paper_exp_accuracy() -> ScenarioConfig:
         faults=(Fault("lock", (4,), 100.0, inf), Fault("lock", (5,), 200.0, inf)),
         controller=ControllerConfig(mu1=ACCURACY_MU1),
         estimator=EstimatorConfig(
-            kind="rls",
+            kind="fused",
             mu2=5.0,
-            params={"forgetting": ACCURACY_FORGETTING},
-            filter_tau=ACCURACY_FILTER_TAU,
+            params={"drift": ACCURACY_DRIFT, "drift_rate": 0.0},
             babble_step=ACCURACY_BABBLE_STEP,
             babble_scheme="central",
         ),

@@ -126,7 +126,10 @@ class EstimatorConfig:
     """Settings of the Jacobian estimator (Sec. IV).
 
     Args:
-        kind: estimator name (``ds1``, ``ds2``, ``broyden``, ``kalman``, ``rls``).
+        kind: estimator name (``ds1``, ``ds2``, ``broyden``, ``kalman``, ``rls``,
+            ``fused``), or ``auto`` (the default): ``fused`` when the scenario's sensors
+            declare noise, a camera rate or a latency, ``ds1`` (the paper's DS-I) on
+            ideal sensors (:func:`dmfftc.estimator.resolve_estimator`).
         mu2: estimator gain μ2 [1/s], Eq. (35).
         min_speed: hold the estimate when ‖θ̇‖ is below this [rad/s].
         babble_step: motor-babbling probe Δθ [rad] (Sec. IV-B).
@@ -138,7 +141,7 @@ class EstimatorConfig:
             :class:`~dmfftc.estimator.filtered.FilteredEstimator`).
     """
 
-    kind: str = "ds1"
+    kind: str = "auto"
     mu2: float = 100.0
     min_speed: float = 1e-5
     babble_step: float = 1e-3

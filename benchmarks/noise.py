@@ -1,0 +1,119 @@
+"""Tracking under sensor noise: the fused default beside the noise floor and the true model.
+
+For each case (paper-B; the 7-joint iiwa14 on paper-B's path, position task; paper-G's
+Eq. (68) path with θ3 locked over 8–12 s and θ4 from 12 s) and each noise setting,
+seeds 0–9, it prints the median RMSE [mm] of
+
+* ``floor``: σ·√(μ1φ/(2 − μ1φ))·√3, the steady error of a loop with the true Jacobian on
+  raw samples of noise σ per axis (issue 9; for σθ it is not defined: the goal is 0.02 mm);
+* ``model``: the model-based controller (true DH table) on the same noisy measurements;
+* ``fused``: the default model-free run (``estimator.kind = "auto"`` → ``fused``);
+
+and ``fused/floor``, ``fused/model``, the goal, and how many runs lost the path
+(RMSE > 1 mm). ``--quick``: seeds 0–2, 5 s per run. Serial (the machine is shared); the
+simulation loop time is not what is measured here.
+
+    python benchmarks/noise.py [--quick] [--cases paper-B,iiwa14-B,paper-G]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import statistics
+import sys
+import time
+import warnings
+
+from dmfftc.result import Result
+from dmfftc.robot import iiwa14
+from dmfftc.scenario import get_scenario
+from dmfftc.scenario.config import ScenarioConfig
+from dmfftc.simulation import simulate
+
+#: (σr [m], σθ [rad], goal as a multiple of the floor, or an absolute goal [mm])
+SETTINGS: tuple[tuple[float, float, float | None, float | None], ...] = (
+    (1e-5, 0.0, 1.0, None),
+    (1e-4, 0.0, 0.9, None),
+    (1e-3, 0.0, 1.0, None),
+    (0.0, 1e-4, None, 0.02),
+    (1e-4, 1e-4, None, 0.02),
+)
+LOST_MM = 1.0
+
+
+def _iiwa_b() -> ScenarioConfig:
+    """paper-B's path and fault (θ3 locked) on the 7-joint iiwa14, position task."""
+    base = get_scenario("paper-B")
+    return dataclasses.replace(
+        base,
+        name="iiwa14-B",
+        robot=iiwa14(),
+        theta0=(0.3, 0.7, -0.2, -1.3, 0.4, 0.9, 0.2),
+        description="iiwa14, paper-B's path, θ3 locked",
+    )
+
+
+CASES = {"paper-B": lambda: get_scenario("paper-B"), "iiwa14-B": _iiwa_b}
+CASES["paper-G"] = lambda: get_scenario("paper-G")
+
+
+def floor_mm(cfg: ScenarioConfig, sigma: float) -> float:
+    """σ·√(μ1φ/(2 − μ1φ))·√3 [mm] (the issue's noise floor)."""
+    k = cfg.controller.mu1 * cfg.dt
+    return 1e3 * sigma * math.sqrt(k / (2.0 - k)) * math.sqrt(3.0)
+
+
+def _run(cfg: ScenarioConfig) -> Result:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return simulate(cfg)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="seeds 0-2, 5 s per run")
+    ap.add_argument("--cases", default=",".join(CASES), help="comma-separated case names")
+    args = ap.parse_args(argv)
+    seeds = range(3) if args.quick else range(10)
+    print(
+        f"# noise benchmark, seeds {seeds.start}–{seeds.stop - 1}"
+        + (" (quick)" if args.quick else "")
+    )
+    print(
+        "case | σr [m] | σθ [rad] | floor | model | fused | fused/floor | fused/model | goal | lost"
+    )
+    failures = 0
+    start = time.perf_counter()
+    for name in args.cases.split(","):
+        base = CASES[name]()
+        if args.quick:
+            base = base.with_overrides(duration=5.0)
+        for sr, st, rel, absolute in SETTINGS:
+            fused, model, lost = [], [], 0
+            for seed in seeds:
+                cfg = base.with_overrides(position_noise=sr, joint_noise=st, seed=seed)
+                f = _run(cfg).rmse_mm
+                m = _run(cfg.with_overrides(controller="model-based")).rmse_mm
+                fused.append(f)
+                model.append(m)
+                lost += int(not (f <= LOST_MM))
+            fl = floor_mm(base, sr) if sr > 0 and st == 0 else math.nan
+            mf, mm = statistics.median(fused), statistics.median(model)
+            goal = rel * fl if rel is not None else absolute
+            assert goal is not None
+            ok = mf <= goal and lost == 0
+            failures += int(not ok)
+            goal_txt = f"≤ {rel:g}× floor" if rel is not None else f"≤ {absolute:g} mm"
+            print(
+                f"{name} | {sr:g} | {st:g} | {fl:.4f} | {mm:.4f} | {mf:.4f} | {mf / fl:.2f} | "
+                f"{mf / mm:.2f} | {goal_txt} {'ok' if ok else 'MISSED'} | {lost}",
+                flush=True,
+            )
+    print(f"# {failures} setting(s) missed their goal; {time.perf_counter() - start:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,355 @@
+"""One Kalman filter over the end-effector position and the Jacobian (``fused``).
+
+The secant estimators difference two noisy positions; this one never does. Its state
+is ``x = [p; vec(J)]``: ``p`` [m] the end-effector position at the *measured* joint
+angles and ``J`` [m/rad] the Jacobian. The encoder increments ``Δθ`` drive it
+(``p ← p + J Δθ``, Eq. (F1)), every new camera frame corrects it (Eqs. (F3)–(F5)), at
+the camera's own rate: a frame is new when :attr:`Measurement.position_t` changed.
+A late frame (``position_t`` earlier than ``t``) is applied at the instant it was
+taken, and the encoder increments since then are replayed (Eq. (F6)). The
+controller tracks the fused position :attr:`FusedEstimator.position`.
+
+Encoder noise σθ: the increments are noisy, but the noise of a difference of two
+readings does not accumulate (``Σ Δθ`` telescopes), so the filter does not treat it
+as a random walk. With ``p = f(θ_measured)`` the propagation is exact and the encoder
+noise appears once, in the camera residual ``y = p − J e + v``, as white measurement
+noise ``σθ² J Jᵀ`` (docs/estimators.md, "fused"). Noise levels come from the declared
+sensors (:func:`sensor_options`); the compiled steps are in
+:mod:`dmfftc.estimator.fused_kernels`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+
+from dmfftc.errors import ConfigError, MeasurementError
+from dmfftc.estimator.base import Estimator
+from dmfftc.estimator.broyden import as_number
+from dmfftc.estimator.fused_kernels import fused_correct, fused_predict
+from dmfftc.plant.base import Measurement
+
+if TYPE_CHECKING:
+    from dmfftc.sensors import SensorConfig
+
+__all__ = ["FusedEstimator", "sensor_options"]
+
+#: Variance floor [m²] added to σr² so that S stays positive definite on ideal sensors.
+R_FLOOR = 1e-18
+#: Time constant [s] of the running mean of ‖Δθ‖² that sets the Jacobian drift.
+MOTION_TAU = 0.02
+_TIME_TOL = 1e-9
+
+
+def _number(value: Any, field: str, unit: str, positive: bool = False) -> float:
+    v = as_number(value, f"estimator.{field}")
+    if not (math.isfinite(v) and (v > 0 if positive else v >= 0)):
+        rel = ">" if positive else ">="
+        msg = f"estimator.{field} must be a finite number {rel} 0 [{unit}], got {value}"
+        raise ConfigError(msg)
+    return v
+
+
+def sensor_options(sensors: SensorConfig, dt: float, babble_step: float) -> dict[str, float]:
+    """The fused filter's noise options from a scenario's declared sensors.
+
+    ``position_noise`` σr, ``joint_noise`` σθ, the replay window ``history`` (latency
+    plus one camera period, [s]) and ``p0``, the variance of a forward-difference
+    babbling estimate ``2(σr² + σθ²)/Δθ_b²`` plus a floor of 1e-6 (m/rad)², at most
+    the default ``p_max`` (1 (m/rad)²).
+    """
+    rate = sensors.camera_rate
+    period = 1.0 / rate if rate is not None else dt
+    latency = sensors.camera_latency + sensors.camera_latency_samples * period
+    return {
+        "position_noise": sensors.position_noise,
+        "joint_noise": sensors.joint_noise,
+        "history": latency + period,
+        "p0": min(
+            1e-6 + 2.0 * (sensors.position_noise**2 + sensors.joint_noise**2) / babble_step**2,
+            1.0,
+        ),
+    }
+
+
+class FusedEstimator(Estimator):
+    """Kalman filter on ``[p; vec(J)]``, driven by encoder increments, corrected by frames.
+
+    Args:
+        dt: sampling gap φ [s].
+        position_noise: camera noise σr per coordinate [m].
+        joint_noise: encoder noise σθ per joint [rad].
+        drift: Jacobian drift along the motion [m/rad^1.5]: each entry of ``J`` gains the
+            variance ``drift² · ℓ`` over a step that moves the joints by ``ℓ`` [rad]
+            (a random walk along the path). Default 0.3 (∂J/∂θ of a ~1 m arm is ~0.5
+            m/rad²).
+        position_drift: unmodelled motion of ``p`` [m/√s] (``q = position_drift² φ``).
+        p0: initial variance of each entry of ``J0`` [(m/rad)²].
+        p_position: initial variance of each entry of ``p`` [m²] (default ``σr² + 1e-8``).
+        p_max: largest variance of a Jacobian entry [(m/rad)²] (>= p0).
+        history: how far back a late frame may be replayed [s] (0: one step).
+        drift_rate: > 0 adds the drift ``D = dJ/dt`` [m/rad/s] to the state, a random
+            walk of intensity ``drift_rate²`` [(m/rad/s)²/s] (``J ← J + φ D``); 0: none.
+        p_rate: initial variance of each entry of ``D`` [(m/rad/s)²] (default 0.01:
+            ∂J/∂θ ≈ 0.5 m/rad² at joint speeds of ~0.2 rad/s).
+
+    Attributes:
+        stale_frames: frames older than the replay window (ignored).
+        rejected_frames: frames the filter could not use (non-finite, S not definite).
+        nis: normalised innovation of the last frame (χ²_m when the model holds).
+    """
+
+    name: ClassVar[str] = "fused"
+
+    def __init__(
+        self,
+        dt: float,
+        position_noise: float = 0.0,
+        joint_noise: float = 0.0,
+        drift: float = 0.003,
+        position_drift: float = 1e-6,
+        p0: float = 1e-6,
+        p_position: float | None = None,
+        p_max: float = 1.0,
+        history: float = 0.0,
+        drift_rate: float = 0.01,
+        p_rate: float = 0.01,
+    ) -> None:
+        self.dt = _number(dt, "dt", "s", positive=True)
+        self.sigma_r = _number(position_noise, "position_noise", "m")
+        self.sigma_theta = _number(joint_noise, "joint_noise", "rad")
+        self.drift = _number(drift, "drift", "m/rad^1.5")
+        self.position_drift = _number(position_drift, "position_drift", "m/√s")
+        self.p0 = _number(p0, "p0", "(m/rad)²", positive=True)
+        self.p_max = _number(p_max, "p_max", "(m/rad)²", positive=True)
+        if self.p0 > self.p_max:
+            raise ConfigError(
+                f"estimator.p0 ({self.p0:g}) must be <= estimator.p_max ({self.p_max:g}) [(m/rad)²]"
+            )
+        pp = self.sigma_r**2 + 1e-8 if p_position is None else p_position
+        self.p_position = _number(pp, "p_position", "m²", positive=True)
+        self.history = _number(history, "history", "s")
+        self.drift_rate = _number(drift_rate, "drift_rate", "m/rad/s^1.5")
+        self.p_rate = _number(p_rate, "p_rate", "(m/rad/s)²", positive=True)
+        self._len = max(2, math.ceil(self.history / self.dt - 1e-9) + 3)
+        self._r_var = self.sigma_r**2 + R_FLOOR
+        self._theta_var = self.sigma_theta**2
+        self._alpha = 1.0 - math.exp(-self.dt / MOTION_TAU)
+        self.m = self.n = 0
+        self._x = np.zeros(0)
+        self._P = np.zeros((0, 0))
+        self._J = np.zeros((0, 0))
+        self._rhat = np.zeros(0)
+        self.stale_frames = 0
+        self.rejected_frames = 0
+        self.nis = math.nan
+
+    # ------------------------------------------------------------------ state
+    def reset(self, J0: np.ndarray, theta0: np.ndarray, r0: np.ndarray) -> None:
+        J0 = np.asarray(J0, dtype=float)
+        theta0 = np.asarray(theta0, dtype=float)
+        r0 = np.asarray(r0, dtype=float)
+        if J0.ndim != 2 or J0.size == 0 or not np.isfinite(J0).all():
+            raise ConfigError(f"J0 must be a finite, non-empty m×n matrix [m/rad], got {J0.shape}")
+        m, n = J0.shape
+        if theta0.shape != (n,) or r0.shape != (m,):
+            raise MeasurementError(
+                f"the start measurement must have {n} joint angles and {m} position "
+                f"entries, got {theta0.shape} and {r0.shape}"
+            )
+        if not (np.isfinite(theta0).all() and np.isfinite(r0).all()):
+            raise MeasurementError("the start measurement must be finite")
+        self.m, self.n = m, n
+        rate = self.drift_rate > 0
+        enc = False  # encoder noise as camera noise σθ²ĴĴᵀ, not as a state (see fused_correct)
+        N = m + (2 if rate else 1) * m * n + (n if enc else 0)
+        diag = [np.full(m, self.p_position), np.full(m * n, self.p0)]
+        if rate:
+            diag.append(np.full(m * n, self.p_rate))
+        if enc:
+            diag.append(np.full(n, self._theta_var))
+        self._P = np.diag(np.concatenate(diag))
+        self._x = np.zeros(N)
+        self._x[:m] = r0
+        self._x[m : m + m * n] = J0.ravel()
+        self._rate = rate
+        self._h = np.zeros(n)
+        self._J = self._x[m : m + m * n].reshape(m, n)  # a view: always the current estimate
+        self._rhat = r0.copy()
+        self._theta = theta0.copy()
+        self._r0 = r0.copy()
+        self._last_pt: float | None = None
+        self._first = True
+        self._t = 0.0
+        self._motion2 = 0.0
+        L = self._len
+        self._T = np.full(L, -math.inf)
+        self._X = np.zeros((L, N))
+        self._PB = np.zeros((L, N, N))
+        self._D = np.zeros((L, n))
+        self._Q = np.zeros((L, 4))  # q_pos, q_jac, shrink, q_rate of the step into each entry
+        self._head = 0  # index of the newest entry
+        self._count = 1
+        self._T[0] = 0.0
+        self._X[0] = self._x
+        self._PB[0] = self._P
+        self._dtheta = np.zeros(n)
+        self._S = np.zeros((m, m))
+        self._K = np.zeros((N, m))
+        self._A = np.zeros((N, m))
+        self._nu = np.zeros(m)
+        self._rtmp = np.zeros(m)
+        self.stale_frames = 0
+        self.rejected_frames = 0
+        self.nis = math.nan
+
+    @property
+    def J(self) -> np.ndarray:
+        return self._J
+
+    @property
+    def P(self) -> np.ndarray:
+        """The covariance of ``[p; vec(J)]`` (N×N) [m², m²/rad, (m/rad)²]."""
+        return self._P
+
+    @property
+    def position(self) -> np.ndarray | None:
+        """The fused end-effector position now [m] (what the controller tracks)."""
+        return self._rhat if self.m else None
+
+    # ------------------------------------------------------------------ steps
+    def _noise(self, dtheta: np.ndarray) -> tuple[float, float, float, float]:
+        """Process variances of one step (Eq. (F2)): ``q_pos``, ``q_jac``, shrink, ``q_rate``."""
+        a = self._alpha
+        self._motion2 += a * (float(dtheta @ dtheta) - self._motion2)
+        moved2 = max(self._motion2 - 2.0 * self.n * self._theta_var, 0.0)
+        q_jac = self.drift**2 * math.sqrt(moved2)
+        q_pos = self.position_drift**2 * self.dt
+        q_rate = self.drift_rate**2 * self.dt
+        return q_pos, q_jac, 1.0 - min(q_jac / self.p_max, 0.5), q_rate
+
+    def _predict(self, x: np.ndarray, P: np.ndarray, dtheta: np.ndarray, q: Any) -> None:
+        fused_predict(
+            x,
+            P,
+            dtheta,
+            self.m,
+            q[0],
+            q[1],
+            q[2],
+            self.dt,
+            q[3],
+            self._rate,
+            0.0,  # no encoder-error block in the state
+            self._h,
+        )
+
+    def _push(self, t: float, dtheta: np.ndarray, q: tuple[float, float, float, float]) -> None:
+        self._head = (self._head + 1) % self._len
+        h = self._head
+        self._count = min(self._count + 1, self._len)
+        self._T[h] = t
+        self._D[h] = dtheta
+        self._Q[h] = q
+        self._X[h] = self._x
+        self._PB[h] = self._P
+
+    def _advance(self, theta: np.ndarray, t: float) -> None:
+        np.subtract(theta, self._theta, out=self._dtheta)
+        self._theta[:] = theta
+        q = self._noise(self._dtheta)
+        self._predict(self._x, self._P, self._dtheta, q)
+        self._t = t
+        self._push(t, self._dtheta, q)
+        self._rhat[:] = self._x[: self.m]
+
+    def _correct_at(self, y: np.ndarray, tau: float) -> None:
+        """Apply frame ``y`` taken at ``tau`` and replay the increments since (Eq. (F6))."""
+        L, h = self._len, self._head
+        back = -1
+        for i in range(self._count):  # newest first: the last instant at or before tau
+            if self._T[(h - i) % L] <= tau + _TIME_TOL:
+                back = i
+                break
+        if back < 0:
+            self.stale_frames += 1
+            return
+        k = (h - back) % L
+        x, P = (self._x, self._P) if back == 0 else (self._X[k].copy(), self._PB[k].copy())
+        nis = fused_correct(
+            x,
+            P,
+            y,
+            self.n,
+            self._r_var,
+            self._theta_var,
+            self._S,
+            self._K,
+            self._A,
+            self._nu,
+            self._rtmp,
+        )
+        if nis < 0.0:
+            self.rejected_frames += 1
+            return
+        self.nis = nis
+        self._X[k] = x
+        self._PB[k] = P
+        for i in range(back):  # replay the encoder increments recorded since the frame
+            j = (k + 1 + i) % L
+            q = self._Q[j]
+            self._predict(x, P, self._D[j], q)
+            self._X[j] = x
+            self._PB[j] = P
+        if back:
+            self._x[:] = x
+            self._P[:] = P
+            self._rhat[:] = x[: self.m]
+        else:
+            self._rhat[:] = self._rtmp
+
+    def _check(self, theta: np.ndarray, r_e: np.ndarray) -> None:
+        if theta.shape != (self.n,) or r_e.shape != (self.m,):
+            raise MeasurementError(
+                f"measurement must have {self.n} joint angles and {self.m} position "
+                f"entries, got {theta.shape} and {r_e.shape}"
+            )
+
+    def observe(self, measurement: Measurement) -> np.ndarray:
+        theta = np.asarray(measurement.theta, dtype=float)
+        y = np.asarray(measurement.position, dtype=float)
+        self._check(theta, y)
+        if not np.isfinite(theta).all():
+            return self._J
+        t = self._t + self.dt if measurement.t is None else float(measurement.t)
+        if self._first and measurement.t is not None:  # align the clock of the reset
+            self._T[self._head] = t - self.dt
+        self._advance(theta, t)
+        pt = measurement.position_t
+        if pt is None:
+            new, tau = True, t
+        else:
+            tau = float(pt)
+            new = pt != self._last_pt if not self._first else not np.array_equal(y, self._r0)
+            self._last_pt = tau
+        self._first = False
+        if new and np.isfinite(y).all():
+            self._correct_at(y, min(tau, t))
+        return self._J
+
+    def update(self, theta: np.ndarray, r_e: np.ndarray) -> np.ndarray:
+        """A measurement without stamps: taken now, a new frame every call."""
+        return self.observe(Measurement(theta, r_e))
+
+    def restart_differences(self, theta: np.ndarray, r_e: np.ndarray) -> None:
+        """After a rejected sample: advance with the encoders only (the frame is not used).
+
+        The increment from the last accepted joint angles spans the gap, so nothing is
+        forgotten.
+        """
+        theta = np.asarray(theta, dtype=float)
+        self._check(theta, np.asarray(r_e, dtype=float))
+        if np.isfinite(theta).all():
+            self._advance(theta, self._t + self.dt)

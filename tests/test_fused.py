@@ -1,0 +1,134 @@
+"""The fused estimator: kernels against a NumPy Kalman filter, latency replay, defaults."""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+
+import numpy as np
+import pytest
+
+from dmfftc.estimator import (
+    EstimatorWarning,
+    FusedEstimator,
+    make_estimator,
+    resolve_estimator,
+)
+from dmfftc.estimator.fused_kernels import fused_correct, fused_predict
+from dmfftc.plant.base import Measurement
+from dmfftc.scenario import get_scenario
+from dmfftc.sensors import SensorConfig
+from dmfftc.simulation import build_controller, simulate
+
+J_TRUE = np.array([[1.0, 0.5, 0.2], [0.1, -0.7, 0.4]])
+
+
+def _reference_predict(x, P, d, m, n, dt, rate):  # type: ignore[no-untyped-def]
+    N = x.size
+    F = np.eye(N)
+    mn = m * n
+    for i in range(m):
+        F[i, m + i * n : m + i * n + n] = d
+    if rate:
+        F[m : m + mn, m + mn : m + 2 * mn] = dt * np.eye(mn)
+    return F @ x, F @ P @ F.T
+
+
+@pytest.mark.parametrize("rate", [False, True])
+def test_kernels_match_a_numpy_kalman_filter(rate: bool) -> None:
+    rng = np.random.default_rng(3)
+    m, n, dt = 2, 3, 0.01
+    N = m + (2 if rate else 1) * m * n
+    B = rng.standard_normal((N, N))
+    P = B @ B.T
+    x = rng.standard_normal(N)
+    d = rng.standard_normal(n)
+    xr, Pr = _reference_predict(x, P, d, m, n, dt, rate)
+    fused_predict(x, P, d, m, 0.0, 0.0, 1.0, dt, 0.0, rate, 0.0, np.zeros(n))
+    assert np.allclose(x, xr, atol=1e-12) and np.allclose(P, Pr, atol=1e-10)
+    y = rng.standard_normal(m)
+    r_var, t_var = 0.3, 0.05
+    H = np.zeros((m, N))
+    H[:, :m] = np.eye(m)
+    J = xr[m : m + m * n].reshape(m, n)
+    S = H @ Pr @ H.T + r_var * np.eye(m) + t_var * J @ J.T
+    K = Pr @ H.T @ np.linalg.inv(S)
+    nu = y - xr[:m]
+    rhat = np.zeros(m)
+    nis = fused_correct(
+        x, P, y, n, r_var, t_var, np.zeros((m, m)), np.zeros((N, m)), np.zeros((N, m)),
+        np.zeros(m), rhat,
+    )  # fmt: skip
+    assert np.allclose(x, xr + K @ nu, atol=1e-12)
+    assert np.allclose(P, Pr - K @ S @ K.T, atol=1e-10)
+    assert nis == pytest.approx(float(nu @ np.linalg.solve(S, nu)), rel=1e-10)
+    assert np.allclose(rhat, y - r_var * np.linalg.solve(S, nu), atol=1e-12)
+
+
+def _run_linear(latency_steps: int, seed: int = 0, steps: int = 3000) -> tuple[float, float]:
+    """Fused filter on r = J θ with camera noise, optionally ``latency_steps`` late."""
+    rng = np.random.default_rng(seed)
+    dt, sr = 1e-3, 1e-4
+    est = FusedEstimator(dt, position_noise=sr, history=(latency_steps + 1) * dt)
+    th = np.zeros(3)
+    est.reset(J_TRUE + 0.02, th, J_TRUE @ th)
+    frames = [(0.0, J_TRUE @ th)]
+    errs, nis = [], []
+    for k in range(1, steps):
+        th = th + 1e-3 * np.array([np.sin(k * 1e-2), np.cos(k * 1.3e-2), np.sin(k * 7e-3)])
+        frames.append((k * dt, J_TRUE @ th + sr * rng.standard_normal(2)))
+        pt, y = frames[max(k - latency_steps, 0)]
+        est.observe(Measurement(th, y, t=k * dt, position_t=pt))
+        if k > steps // 3:
+            errs.append(np.asarray(est.position) - J_TRUE @ th)
+            nis.append(est.nis)
+    return float(np.sqrt(np.mean(np.square(errs)))), float(np.mean(nis))
+
+
+def test_linear_plant_estimate_beats_the_raw_camera_and_is_consistent() -> None:
+    rms, nis = _run_linear(0)
+    assert rms < 0.5e-4  # half the camera noise σr = 1e-4 m
+    assert 1.5 < nis < 2.5  # χ²₂ has mean 2: the covariance is consistent (10% band ×2.5)
+
+
+def test_latency_replay_matches_the_undelayed_camera() -> None:
+    undelayed, _ = _run_linear(0)
+    delayed, _ = _run_linear(20)  # 20 ms late: the frame is replayed 20 increments forward
+    # the last 20 ms rest on the encoders and the learnt J only (measured 1.6×); without
+    # the replay the estimate would lag by J·Δθ over 20 ms, about 2e-2 m here
+    assert delayed < 2.0 * undelayed
+    assert delayed < 1e-4
+    est = FusedEstimator(1e-3, position_noise=1e-4, history=0.0)  # a window of 3 steps
+    est.reset(J_TRUE, np.zeros(3), np.zeros(2))
+    for k in range(1, 10):
+        est.observe(Measurement(np.full(3, 1e-3 * k), np.ones(2), t=k * 1e-3, position_t=k * 1e-3))
+    assert est.stale_frames == 0
+    est.observe(Measurement(np.full(3, 0.02), np.ones(2), t=0.02, position_t=1e-3))
+    assert est.stale_frames == 1  # 19 steps old: beyond the window, counted, not applied
+
+
+def test_registry_defaults_and_warnings() -> None:
+    assert isinstance(make_estimator("fused", 1e-3), FusedEstimator)
+    assert resolve_estimator("auto", SensorConfig()) == "ds1"
+    assert resolve_estimator("auto", SensorConfig(position_noise=1e-5)) == "fused"
+    assert resolve_estimator("auto", SensorConfig(camera_rate=10.0)) == "fused"
+    assert resolve_estimator("ds2", SensorConfig(position_noise=1e-5)) == "ds2"
+    base = get_scenario("paper-B")
+    assert base.estimator.kind == "auto"
+    noisy = base.with_overrides(position_noise=1e-5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert isinstance(build_controller(noisy, noisy.robot.n, 3).estimator, FusedEstimator)
+    with pytest.warns(EstimatorWarning, match="differences noisy samples"):
+        build_controller(noisy.with_overrides(estimator="ds1"), noisy.robot.n, 3)
+    slow = dataclasses.replace(base, estimator=dataclasses.replace(base.estimator, filter_tau=0.1))
+    with pytest.warns(EstimatorWarning, match="filter_tau"):
+        build_controller(slow, slow.robot.n, 3)
+
+
+def test_noisy_paper_b_tracks_within_the_noise_floor() -> None:
+    cfg = get_scenario("paper-B").with_overrides(position_noise=1e-4, duration=5.0)
+    res = simulate(cfg)
+    floor_mm = 0.397 * 1e-4 * 1e3  # σ·√(μ1φ/(2−μ1φ))·√3 at μ1φ = 0.1
+    assert res.rmse_mm < 1.0 * floor_mm
+    assert res.to_dict()["estimator"] == "fused"
