@@ -79,7 +79,7 @@ def _configs(
                 if kind == "pseudoinverse":
                     label = ctrl
                 elif kind == "model-free":
-                    label = f"{est}/{solver_label}"
+                    label = f"{resolve_estimator(est, c.sensors)}/{solver_label}"
                 else:
                     label = f"{ctrl}/{solver_label}"
                 out.append((label, c))

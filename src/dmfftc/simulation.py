@@ -64,7 +64,7 @@ def build_controller(config: ScenarioConfig, n_joints: int, task_dim: int) -> DM
     # the baselines are given a kinematic model (the paper's Sec. VI-D comparison)
     model = ModelJacobian(config.model if config.model is not None else robot)
     if ctrl.feedback == "model":
-        common["position_model"] = model.position
+        common["position_model"] = model.position_at
     if ctrl.kind == "pseudoinverse":
         return PseudoinverseController(damping=ctrl.damping, estimator=model, **common)
     return DMFFTCController(

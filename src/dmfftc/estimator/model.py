@@ -42,8 +42,12 @@ class ModelJacobian(Estimator):
     def restart_differences(self, theta: np.ndarray, r_e: np.ndarray) -> None:
         self.update(theta, r_e)
 
-    def position(self, theta: np.ndarray) -> np.ndarray:
-        """The model's end-effector position ``f_model(θ)`` [m] (open-loop feedback)."""
+    def position_at(self, theta: np.ndarray) -> np.ndarray:
+        """The model's end-effector position ``f_model(θ)`` [m] (open-loop feedback).
+
+        (Named so as not to shadow :attr:`Estimator.position`, the fused estimate, which
+        is ``None`` here: the model-based controller uses the measured ``r_e``.)
+        """
         out = np.empty(3)
         dh_position(theta, *self._dh, out)
         return out
