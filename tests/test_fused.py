@@ -132,3 +132,16 @@ def test_noisy_paper_b_tracks_within_the_noise_floor() -> None:
     floor_mm = 0.397 * 1e-4 * 1e3  # σ·√(μ1φ/(2−μ1φ))·√3 at μ1φ = 0.1
     assert res.rmse_mm < 1.0 * floor_mm
     assert res.to_dict()["estimator"] == "fused"
+
+
+def test_cli_prints_the_warning_once_and_still_runs(capsys: pytest.CaptureFixture[str]) -> None:
+    from dmfftc.cli import main
+
+    argv = ["run", "paper-B", "--duration", "0.05", "--position-noise", "1e-5"]
+    assert main([*argv, "--estimator", "ds1", "--json"]) == 0
+    err = capsys.readouterr().err.splitlines()
+    lines = [ln for ln in err if ln.startswith("warning: estimator 'ds1' differences")]
+    assert len(lines) == 1
+    assert main([*argv, "--json"]) == 0  # the default (auto -> fused): no warning
+    out = capsys.readouterr()
+    assert "warning:" not in out.err and '"estimator": "fused"' in out.out

@@ -69,7 +69,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--solver", help="QP solver (overrides the scenario's)")
     run.add_argument("--iterations", type=_positive_int, help="lvi iterations per step")
-    run.add_argument("--estimator", help="Jacobian estimator: ds1, ds2, broyden, kalman, rls")
+    run.add_argument(
+        "--estimator",
+        help="Jacobian estimator: auto (fused with noisy sensors, else ds1), ds1, ds2, "
+        "broyden, kalman, rls, fused",
+    )
     run.add_argument("--duration", type=_positive_float, help="task duration [s]")
     run.add_argument("--plant", choices=PLANT_KINDS, help="simulated robot (default: kinematic)")
     run.add_argument(

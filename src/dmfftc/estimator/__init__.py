@@ -126,14 +126,14 @@ def warn_estimator_choice(
             f"{sensors.position_noise:g} m, joint_noise = {sensors.joint_noise:g} rad); "
             f'estimator.kind = "fused" (or "auto") filters them',
             EstimatorWarning,
-            stacklevel=3,
+            stacklevel=2,
         )
     if config.filter_tau > 5.0 * dt:
         warnings.warn(
             f"estimator.filter_tau = {config.filter_tau:g} s is above 5φ = {5.0 * dt:g} s: "
             f"the delayed estimate loses the path on some seeds; lower it",
             EstimatorWarning,
-            stacklevel=3,
+            stacklevel=2,
         )
 
 
