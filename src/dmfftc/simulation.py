@@ -3,21 +3,13 @@
 from __future__ import annotations
 
 import time
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from dmfftc.controller import DMFFTCController, PseudoinverseController
 from dmfftc.errors import ConfigError
-from dmfftc.estimator import (
-    make_estimator,
-    motor_babbling,
-    resolve_estimator,
-    sensor_options,
-    warn_estimator_choice,
-)
-from dmfftc.estimator.filtered import FilteredEstimator
+from dmfftc.estimator import build_estimator, motor_babbling
 from dmfftc.estimator.model import ModelJacobian
 from dmfftc.plant.base import Plant
 from dmfftc.plant.kinematic import KinematicPlant
@@ -48,16 +40,7 @@ def build_controller(config: ScenarioConfig, n_joints: int, task_dim: int) -> DM
         velocity_limit=np.array(robot.velocity_limit),
     )
     if ctrl.kind == "model-free":
-        kind = resolve_estimator(config.estimator.kind, config.sensors)
-        est = config.estimator
-        options = (est if kind == est.kind else replace(est, kind=kind)).options()
-        if kind == "fused":  # the declared sensors set the noise (params may override)
-            noise = sensor_options(config.sensors, config.dt, config.estimator.babble_step)
-            options = {**noise, **options}
-        warn_estimator_choice(config.estimator, kind, config.sensors, config.dt)
-        estimator = make_estimator(kind, config.dt, **options)
-        if config.estimator.filter_tau > 0:
-            estimator = FilteredEstimator(estimator, config.dt, config.estimator.filter_tau)
+        estimator = build_estimator(config.estimator, config.sensors, config.dt)
         return DMFFTCController(
             solver=make_solver(ctrl.solver, **ctrl.solver_options()), estimator=estimator, **common
         )

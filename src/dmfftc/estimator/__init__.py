@@ -31,6 +31,7 @@ __all__ = [
     "RLSEstimator",
     "ZeroingEstimator",
     "available_estimators",
+    "build_estimator",
     "estimator_options",
     "make_estimator",
     "motor_babbling",
@@ -170,3 +171,31 @@ def make_estimator(name: str, dt: float, **options: Any) -> Estimator:
             f"estimator '{name}': unknown option '{bad[0]}'; allowed: {', '.join(_OPTIONS[name])}"
         )
     return ESTIMATORS[name](dt, **options)
+
+
+def build_estimator(config: EstimatorConfig, sensors: SensorConfig, dt: float) -> Estimator:
+    """The estimator of a scenario: ``config.kind`` resolved against the declared sensors.
+
+    ``auto`` becomes ``fused`` or ``ds1`` (:func:`resolve_estimator`); ``fused`` gets its
+    noise options from ``sensors`` (:func:`sensor_options`; ``config.params`` override
+    them); a choice measured to fail warns (:func:`warn_estimator_choice`); a prefilter
+    ``filter_tau > 0`` wraps the result. The one place a scenario's estimator is made
+    (``simulation.build_controller``; the runtime's core should call it too).
+
+    Raises:
+        UnknownNameError: the kind is not registered.
+        ConfigError: an option is unknown for the estimator or out of range.
+    """
+    from dataclasses import replace
+
+    from dmfftc.estimator.filtered import FilteredEstimator
+
+    kind = resolve_estimator(config.kind, sensors)
+    options = (config if kind == config.kind else replace(config, kind=kind)).options()
+    if kind == "fused":
+        options = {**sensor_options(sensors, dt, config.babble_step), **options}
+    warn_estimator_choice(config, kind, sensors, dt)
+    estimator = make_estimator(kind, dt, **options)
+    if config.filter_tau > 0:
+        estimator = FilteredEstimator(estimator, dt, config.filter_tau)
+    return estimator
