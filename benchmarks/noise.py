@@ -91,13 +91,16 @@ def main(argv: list[str] | None = None) -> int:
         if args.quick:
             base = base.with_overrides(duration=5.0)
         for sr, st, rel, absolute in SETTINGS:
-            fused, model, lost = [], [], 0
+            fused, model, lost, t_f, t_m = [], [], 0, [], []
             for seed in seeds:
                 cfg = base.with_overrides(position_noise=sr, joint_noise=st, seed=seed)
-                f = _run(cfg).rmse_mm
-                m = _run(cfg.with_overrides(controller="model-based")).rmse_mm
+                rf = _run(cfg)
+                rm = _run(cfg.with_overrides(controller="model-based"))
+                f = rf.rmse_mm
                 fused.append(f)
-                model.append(m)
+                model.append(rm.rmse_mm)
+                t_f.append(1e6 * rf.loop_seconds / rf.steps)
+                t_m.append(1e6 * rm.loop_seconds / rm.steps)
                 lost += int(not (f <= LOST_MM))
             fl = floor_mm(base, sr) if sr > 0 and st == 0 else math.nan
             mf, mm = statistics.median(fused), statistics.median(model)
@@ -108,11 +111,33 @@ def main(argv: list[str] | None = None) -> int:
             goal_txt = f"≤ {rel:g}× floor" if rel is not None else f"≤ {absolute:g} mm"
             print(
                 f"{name} | {sr:g} | {st:g} | {fl:.4f} | {mm:.4f} | {mf:.4f} | {mf / fl:.2f} | "
-                f"{mf / mm:.2f} | {goal_txt} {'ok' if ok else 'MISSED'} | {lost}",
+                f"{mf / mm:.2f} | {goal_txt} {'ok' if ok else 'MISSED'} | {lost} | "
+                f"{statistics.median(t_m):.0f}, {statistics.median(t_f):.0f}",
                 flush=True,
             )
     print(f"# {failures} setting(s) missed their goal; {time.perf_counter() - start:.0f} s")
+    _deliberate_failures()
     return 0
+
+
+def _deliberate_failures() -> None:
+    """Runs that must fail, and must be seen to (RMSE > 1 mm or non-finite: ``lost``)."""
+    from dmfftc.trajectory import Paper67
+
+    base = get_scenario("paper-B").with_overrides(duration=2.0)
+    cases = {
+        "ds1 on σr = 1e-5 m (differences the noise twice)": base.with_overrides(
+            position_noise=1e-5, estimator="ds1"
+        ),
+        "path out of reach (r = 2 m)": dataclasses.replace(
+            base, trajectory=Paper67(r=2.0, T_d=2.0)
+        ),
+    }
+    print("deliberate failure | RMSE [mm] | flagged")
+    for label, cfg in cases.items():
+        rmse = _run(cfg).rmse_mm
+        lost = not (rmse <= LOST_MM)
+        print(f"{label} | {rmse:.3g} | {'lost (flagged)' if lost else 'NOT FLAGGED'}")
 
 
 if __name__ == "__main__":
