@@ -91,6 +91,51 @@ def test_linear_plant_estimate_beats_the_raw_camera_and_is_consistent() -> None:
     assert 1.5 < nis < 2.5  # χ²₂ has mean 2: the covariance is consistent (10% band ×2.5)
 
 
+def _innovations(assumed_sr: float, sr: float = 1e-4, drift: float = 0.3) -> np.ndarray:
+    """Innovations of the filter on a plant that *is* its model: r = J θ with J a random
+    walk of variance drift²·‖Δθ‖ per step per entry, and camera noise σr."""
+    rng = np.random.default_rng(5)
+    dt, step = 1e-3, 1e-3  # ‖Δθ‖ = 1 mrad every step, so the filter's ℓ is exact
+    est = FusedEstimator(
+        dt, position_noise=assumed_sr, drift=drift, drift_rate=0.0, position_drift=0.0, p0=1e-4
+    )
+    J = J_TRUE.copy()
+    th = np.zeros(3)
+    r = J @ th
+    est.reset(J + 0.01 * rng.standard_normal((2, 3)), th, r + sr * rng.standard_normal(2))
+    nus = []
+    for k in range(1, 4000):
+        a, b = 1e-2 * k, 1.3e-2 * k
+        d = step * np.array([np.cos(a), np.sin(a) * np.cos(b), np.sin(a) * np.sin(b)])
+        r = r + J @ d
+        th = th + d
+        J = J + drift * np.sqrt(step) * rng.standard_normal(J.shape)
+        y = r + sr * rng.standard_normal(2)
+        est.observe(Measurement(th, y, t=k * dt, position_t=k * dt))
+        if k > 1000:
+            nus.append(est._nu.copy())
+    return np.array(nus)
+
+
+def _max_autocorrelation(nu: np.ndarray) -> float:
+    worst = 0.0
+    for a in range(nu.shape[1]):
+        x = nu[:, a] - nu[:, a].mean()
+        for lag in range(1, 6):
+            worst = max(worst, abs(float(x[:-lag] @ x[lag:] / (x @ x))))
+    return worst
+
+
+def test_innovations_are_white_on_a_linear_gaussian_plant() -> None:
+    """Where the Kalman filter is optimal its innovations are white: lag 1–5
+    autocorrelations within 4.5 standard errors (1/√N) of zero; with the camera noise
+    assumed 100× too small the same check fails (it can tell)."""
+    nu = _innovations(1e-4)
+    bound = 4.5 / np.sqrt(len(nu))
+    assert _max_autocorrelation(nu) < bound
+    assert _max_autocorrelation(_innovations(1e-6)) > bound
+
+
 def test_latency_replay_matches_the_undelayed_camera() -> None:
     undelayed, _ = _run_linear(0)
     delayed, _ = _run_linear(20)  # 20 ms late: the frame is replayed 20 increments forward
