@@ -183,7 +183,7 @@ def test_cli_prints_the_warning_once_and_still_runs(capsys: pytest.CaptureFixtur
     from dmfftc.cli import main
 
     argv = ["run", "paper-B", "--duration", "0.05", "--position-noise", "1e-5"]
-    assert main([*argv, "--estimator", "ds1", "--json"]) == 0
+    assert main([*argv, "--estimator", "ds1"]) == 0
     err = capsys.readouterr().err.splitlines()
     lines = [ln for ln in err if ln.startswith("warning: estimator 'ds1' differences")]
     assert len(lines) == 1

@@ -359,16 +359,24 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
-def _show_warning(message: Warning | str, *_: object, **__: object) -> None:
-    """Python warnings on the command line: one ``warning: ...`` line on stderr."""
-    print(f"warning: {message}", file=sys.stderr)
+def _warning_printer() -> Callable[..., None]:
+    """Python warnings on the command line: one ``warning: ...`` line on stderr per text."""
+    shown: set[str] = set()
+
+    def show(message: Warning | str, *_: object, **__: object) -> None:
+        text = str(message)
+        if text not in shown:  # the registry of `warnings` forgets when filters change
+            shown.add(text)
+            print(f"warning: {text}", file=sys.stderr)
+
+    return show
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``dmfftc`` command."""
     args = _parser().parse_args(argv)
     with warnings.catch_warnings():  # restored on return (main may be called in-process)
-        warnings.showwarning = _show_warning
+        warnings.showwarning = _warning_printer()
         return _dispatch(args)
 
 
