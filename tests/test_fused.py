@@ -8,6 +8,7 @@ import warnings
 import numpy as np
 import pytest
 
+from dmfftc.errors import ConfigError
 from dmfftc.estimator import (
     EstimatorWarning,
     FusedEstimator,
@@ -166,6 +167,11 @@ def test_registry_defaults_and_warnings() -> None:
         assert isinstance(build_controller(noisy, noisy.robot.n, 3).estimator, FusedEstimator)
     with pytest.warns(EstimatorWarning, match="differences noisy samples"):
         build_controller(noisy.with_overrides(estimator="ds1"), noisy.robot.n, 3)
+    with_params = dataclasses.replace(
+        base, estimator=dataclasses.replace(base.estimator, params={"drift": 0.1})
+    )
+    with pytest.raises(ConfigError, match=r"auto\" chose 'ds1' \(ideal sensors\).*'drift'"):
+        build_controller(with_params, base.robot.n, 3)  # fused options on ideal sensors
     slow = dataclasses.replace(base, estimator=dataclasses.replace(base.estimator, filter_tau=0.1))
     with pytest.warns(EstimatorWarning, match="filter_tau"):
         build_controller(slow, slow.robot.n, 3)

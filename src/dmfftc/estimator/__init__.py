@@ -195,7 +195,15 @@ def build_estimator(config: EstimatorConfig, sensors: SensorConfig, dt: float) -
     if kind == "fused":
         options = {**sensor_options(sensors, dt, config.babble_step), **options}
     warn_estimator_choice(config, kind, sensors, dt)
-    estimator = make_estimator(kind, dt, **options)
+    try:
+        estimator = make_estimator(kind, dt, **options)
+    except ConfigError as exc:
+        if config.kind != AUTO:
+            raise
+        why = "ideal sensors" if kind == AUTO_IDEAL else "sensors with noise or a camera"
+        raise ConfigError(
+            f'estimator.kind = "auto" chose {kind!r} ({why}): {exc}; set estimator.kind'
+        ) from None
     if config.filter_tau > 0:
         estimator = FilteredEstimator(estimator, dt, config.filter_tau)
     return estimator
