@@ -269,10 +269,14 @@ class FusedEstimator(Estimator):
         """Apply frame ``y`` taken at ``tau`` and replay the increments since (Eq. (F6))."""
         L, h = self._len, self._head
         back = -1
-        for i in range(self._count):  # newest first: the last instant at or before tau
-            if self._T[(h - i) % L] <= tau + _TIME_TOL:
-                back = i
-                break
+        T = self._T
+        if T[h] <= tau + _TIME_TOL:  # the common case: a frame of this very instant
+            back = 0
+        else:
+            for i in range(1, self._count):  # newest first: the last instant at or before tau
+                if T[(h - i) % L] <= tau + _TIME_TOL:
+                    back = i
+                    break
         if back < 0:
             self.stale_frames += 1
             return
