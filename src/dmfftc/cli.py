@@ -34,13 +34,30 @@ __all__ = ["EXIT_NOT_OK", "main"]
 EXIT_NOT_OK = 3
 
 
+#: Warning texts printed by this invocation (each is printed once).
+_SHOWN: set[str] = set()
+
+
+def _warn(text: str) -> None:
+    """One ``warning: ...`` line on stderr, once per text and invocation."""
+    text = one_line(text)
+    if text not in _SHOWN:
+        _SHOWN.add(text)
+        print(f"warning: {text}", file=sys.stderr)
+
+
+def _show_warning(message: Warning | str, *_: object, **__: object) -> None:
+    """``warnings.showwarning`` on the command line: one line, no source line."""
+    _warn(str(message))
+
+
 def _report_health(result: object) -> int:
     """Print the run's warnings on stderr; the exit code for its status."""
     health = result.health  # type: ignore[attr-defined]
     for w in health.warnings:
-        print(f"warning: {w}", file=sys.stderr)
+        _warn(w)
     if health.status != "ok":
-        print(f"warning: status {health.status}: {health.reason}", file=sys.stderr)
+        _warn(f"status {health.status}: {health.reason}")
         return EXIT_NOT_OK
     return 0
 
@@ -118,7 +135,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--solver", help="QP solver (overrides the scenario's)")
     run.add_argument("--iterations", type=_positive_int, help="lvi iterations per step")
-    run.add_argument("--estimator", help="Jacobian estimator: ds1, ds2, broyden, kalman, rls")
+    run.add_argument(
+        "--estimator",
+        help="Jacobian estimator: auto (fused with noisy sensors, else ds1), ds1, ds2, "
+        "broyden, kalman, rls, fused",
+    )
     run.add_argument("--duration", type=_positive_float, help="task duration [s]")
     run.add_argument("--plant", choices=PLANT_KINDS, help="simulated robot (default: kinematic)")
     run.add_argument(
@@ -289,11 +310,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.video is not None:
         from dmfftc.animation import save_video
 
-        with warnings.catch_warnings(record=True) as caught:  # one line each, no source line
-            warnings.simplefilter("always")
-            video = save_video(result, args.video)
-        for w in caught:
-            print(f"dmfftc: warning: {w.message}", file=sys.stderr)
+        video = save_video(result, args.video)  # its warnings: one line each (main)
     if args.json:
         from dmfftc.scenario.dump import scenario_to_dict
 
@@ -471,6 +488,14 @@ def _terminated(signum: int, frame: Any) -> NoReturn:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``dmfftc`` command."""
     args = _parser().parse_args(argv)
+    _SHOWN.clear()
+    with warnings.catch_warnings():  # restored on return (main may be called in-process)
+        warnings.simplefilter("always")
+        warnings.showwarning = _show_warning
+        return _dispatch(args)
+
+
+def _dispatch(args: argparse.Namespace) -> int:
     previous = None
     with contextlib.suppress(ValueError):  # not the main thread: leave the handler alone
         previous = signal.signal(signal.SIGTERM, _terminated)

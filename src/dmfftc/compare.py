@@ -17,6 +17,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from dmfftc.errors import ConfigError
+from dmfftc.estimator import resolve_estimator
 from dmfftc.result import Result, controller_name
 from dmfftc.scenario.config import CONTROLLER_KINDS, ScenarioConfig
 
@@ -92,7 +93,7 @@ def _configs(
                 if kind == "pseudoinverse":
                     label = ctrl
                 elif kind == "model-free":
-                    label = f"{est}/{solver_label}"
+                    label = f"{resolve_estimator(est, c.sensors)}/{solver_label}"
                 else:
                     label = f"{ctrl}/{solver_label}"
                 out.append((label, c))

@@ -339,6 +339,10 @@ class DMFFTCController:
             r_e = fused
         if self.position_model is not None:
             r_e = self.position_model(theta)
+        else:
+            fused = self.estimator.position  # a fused estimator's r̂ (None: the raw sample)
+            if isinstance(fused, np.ndarray) and all_finite(fused):
+                r_e = fused
         assemble_qp(
             J,
             self._locked,

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from dmfftc.errors import BackendNotInstalledError
+from dmfftc.estimator import resolve_estimator
 from dmfftc.result import Result
 from dmfftc.scenario import get_scenario
 from dmfftc.simulation import simulate
@@ -120,7 +121,7 @@ def reproduce(
                         nan,
                         None,
                         nan,
-                        base.estimator.kind,
+                        resolve_estimator(base.estimator.kind, base.sensors),
                         {},
                         skipped=str(exc),
                     )

@@ -94,8 +94,10 @@ class Result:
     def jacobian_source(self) -> str:
         """Where the controller's Jacobian came from: the estimator's name for the
         model-free controller, ``model`` for the baselines (a DH model's Jacobian)."""
-        if self.config.controller.kind == "model-free":
-            return self.config.estimator.kind
+        from dmfftc.estimator import resolve_estimator
+
+        if self.config.controller.kind == "model-free":  # "auto" resolved against the sensors
+            return resolve_estimator(self.config.estimator.kind, self.config.sensors)
         return "model"
 
     @property
@@ -147,9 +149,7 @@ class Result:
         hc = cfg.health
         rt = self.runtime_health
         warnings: list[str] = list(rt.warnings) if rt is not None else []
-        for w in config_warnings(
-            cfg.estimator, cfg.dt, cfg.sensors.joint_noise, cfg.sensors.position_noise
-        ):
+        for w in config_warnings(cfg.estimator, cfg.dt, cfg.sensors):
             if w not in warnings:
                 warnings.insert(0, w)
         if rt is None:  # the fast engine: the counters the runtime would have turned into lines

@@ -37,6 +37,7 @@ def build_controller(config: ScenarioConfig, n_joints: int, task_dim: int) -> DM
         config.controller,
         config.estimator,
         config.model if config.model is not None else config.robot,
+        config.sensors,
     )
 
 
@@ -51,8 +52,7 @@ def build_runtime(config: ScenarioConfig, task_dim: int) -> Controller:
         observer=config.observer if config.detect else None,
         safety=config.safety,
         health=config.health,
-        joint_noise=config.sensors.joint_noise,
-        position_noise=config.sensors.position_noise,
+        sensors=config.sensors,
         model=config.model if config.model is not None else config.robot,
     )
 

@@ -33,6 +33,7 @@ from dmfftc.runtime.health import Health, HealthMonitor, count_warnings
 from dmfftc.runtime.safety import clamp_command
 from dmfftc.runtime.target import Target
 from dmfftc.scenario.parts import ControllerConfig, EstimatorConfig, ObserverConfig
+from dmfftc.sensors import SensorConfig
 
 __all__ = ["STATES", "Controller"]
 
@@ -63,7 +64,10 @@ class Controller:
             ``None``: the caller tells the known faults (:meth:`set_known_faults`).
         safety: measurement gate settings.
         health: loss threshold and the policy on loss (``continue``/``stop``).
-        joint_noise, position_noise: declared sensor noise σ_θ [rad], σ_r [m] (0: ideal).
+        joint_noise, position_noise: declared sensor noise σ_θ [rad], σ_r [m] (0: ideal);
+            a shortcut for ``sensors``.
+        sensors: the declared sensors (noise, camera rate and latency); they choose the
+            estimator of ``estimator.kind = "auto"`` and tune the ``fused`` one.
         model: for the model-based baselines only: the kinematic model (a ``DHRobot``).
     """
 
@@ -81,6 +85,7 @@ class Controller:
         joint_noise: float = 0.0,
         position_noise: float = 0.0,
         model: Any = None,
+        sensors: SensorConfig | None = None,
     ) -> None:
         if not isinstance(limits, JointLimits):
             raise ConfigError("limits must be a dmfftc.JointLimits(names, lower, upper, velocity)")
@@ -89,6 +94,14 @@ class Controller:
             raise ConfigError(f"dt must be > 0 [s], got {dt}")
         if task_dim not in (3, 6):
             raise ConfigError(f"task_dim must be 3 (position) or 6 (pose), got {task_dim!r}")
+        if sensors is not None:
+            if joint_noise or position_noise:
+                raise ConfigError(
+                    "give the sensor noise in sensors= or as joint_noise=/position_noise=, not both"
+                )
+            joint_noise, position_noise = sensors.joint_noise, sensors.position_noise
+        else:
+            sensors = SensorConfig(joint_noise=joint_noise, position_noise=position_noise)
         for name, v in (("joint_noise", joint_noise), ("position_noise", position_noise)):
             if not (np.isfinite(v) and v >= 0):
                 raise ConfigError(f"{name} must be >= 0, got {v}")
@@ -99,8 +112,9 @@ class Controller:
         self.safety = safety or SafetyConfig()
         self.health_config = health or HealthConfig()
         self.joint_noise, self.position_noise = float(joint_noise), float(position_noise)
+        self.sensors = sensors
         self.core = build_core(
-            limits, dt, self.m, self.controller_config, self.estimator_config, model
+            limits, dt, self.m, self.controller_config, self.estimator_config, model, sensors
         )
         self.detector = None if observer is None else observer.build(self.n, dt, self.joint_noise)
         est = self.estimator_config
@@ -118,7 +132,7 @@ class Controller:
         self._known_locked = np.zeros(self.n, dtype=bool)
         self._known_limit = np.full(self.n, np.inf)
         self._reset_loop()
-        self._config_warnings = config_warnings(est, dt, self.joint_noise, self.position_noise)
+        self._config_warnings = config_warnings(est, dt, sensors)
 
     def _reset_loop(self) -> None:
         self.gate = MeasurementGate(

@@ -5,17 +5,14 @@ from __future__ import annotations
 from typing import Any
 
 from dmfftc.controller import DMFFTCController, PseudoinverseController
-from dmfftc.estimator import make_estimator
-from dmfftc.estimator.filtered import FilteredEstimator
+from dmfftc.estimator import build_estimator, estimator_choice_warnings, resolve_estimator
 from dmfftc.estimator.model import ModelJacobian
 from dmfftc.runtime.config import JointLimits
 from dmfftc.scenario.parts import ControllerConfig, EstimatorConfig
+from dmfftc.sensors import SensorConfig
 from dmfftc.solver import make_solver
 
 __all__ = ["build_core", "config_warnings"]
-
-#: Estimators that difference raw samples (a warning when sensor noise is declared).
-DIFFERENCING = ("ds1", "ds2", "broyden")
 
 
 def build_core(
@@ -25,11 +22,14 @@ def build_core(
     controller: ControllerConfig,
     estimator: EstimatorConfig,
     model: Any = None,
+    sensors: SensorConfig | None = None,
 ) -> DMFFTCController:
     """The DMFFTC controller (solver and estimator by name) for ``limits``.
 
-    The model-free controller is given the robot's datasheet limits only; the model-based
-    baselines (``controller.kind`` ≠ ``model-free``) need ``model``, a
+    The model-free controller is given the robot's datasheet limits only, and its
+    estimator is resolved against the declared ``sensors``
+    (:func:`~dmfftc.estimator.build_estimator`: ``auto`` is ``fused`` on noisy sensors);
+    the model-based baselines (``controller.kind`` ≠ ``model-free``) need ``model``, a
     :class:`~dmfftc.robot.DHRobot` (the kinematic model they are given).
     """
     common: dict[str, Any] = dict(
@@ -43,9 +43,7 @@ def build_core(
         velocity_limit=limits.velocity,
     )
     if controller.kind == "model-free":
-        est = make_estimator(estimator.kind, dt, **estimator.options())
-        if estimator.filter_tau > 0:
-            est = FilteredEstimator(est, dt, estimator.filter_tau)
+        est = build_estimator(estimator, sensors or SensorConfig(), dt)
         return DMFFTCController(
             solver=make_solver(controller.solver, **controller.solver_options()),
             estimator=est,
@@ -60,7 +58,7 @@ def build_core(
         )
     jac = ModelJacobian(model)
     if controller.feedback == "model":
-        common["position_model"] = jac.position
+        common["position_model"] = jac.position_at
     if controller.kind == "pseudoinverse":
         return PseudoinverseController(damping=controller.damping, estimator=jac, **common)
     return DMFFTCController(
@@ -70,20 +68,7 @@ def build_core(
     )
 
 
-def config_warnings(
-    estimator: EstimatorConfig, dt: float, joint_noise: float, position_noise: float
-) -> list[str]:
+def config_warnings(estimator: EstimatorConfig, dt: float, sensors: SensorConfig) -> list[str]:
     """Warnings about settings that are known to go badly (issue 9, point 4)."""
-    out = []
-    if (joint_noise > 0 or position_noise > 0) and estimator.kind in DIFFERENCING:
-        out.append(
-            f"estimator {estimator.kind} differences raw samples and loses the path on noisy "
-            f"sensors (declared σθ = {joint_noise:g} rad, σr = {position_noise:g} m); "
-            f"use a filtering estimator"
-        )
-    if estimator.filter_tau > 5 * dt:
-        out.append(
-            f"estimator.filter_tau = {estimator.filter_tau:g} s is above 5·dt = {5 * dt:g} s: "
-            f"the prefilter's lag makes the loop fail on some runs; use <= {5 * dt:g} s"
-        )
-    return out
+    kind = resolve_estimator(estimator.kind, sensors)
+    return estimator_choice_warnings(estimator, kind, sensors, dt)
