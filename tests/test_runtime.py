@@ -297,13 +297,14 @@ def test_run_exits_3_when_lost_and_still_writes_results(tmp_path, capsys):
 
 
 def test_a_blown_up_estimate_is_named_not_blamed_on_the_faults():
-    """Issue 9: paper-E --joint-noise 1e-5 stopped with exit 2 blaming the fault set."""
-    cfg = dmfftc.get_scenario("paper-E").with_overrides(joint_noise=1e-5)
+    """Issue 9: paper-E --joint-noise 1e-5 (with ds1, then the default) stopped with exit 2
+    blaming the fault set."""
+    cfg = dmfftc.get_scenario("paper-E").with_overrides(joint_noise=1e-5, estimator="ds1")
     faults = tuple(dataclasses.replace(f, start=f.start * 0.1, end=f.end * 0.1) for f in cfg.faults)
     res = dmfftc.simulate(dataclasses.replace(cfg, faults=faults, duration=2.5))
     assert res.status in ("aborted", "tracking_lost")
     assert "estimate" in res.reason and "blew up" in res.reason
-    assert any("differences raw samples" in w for w in res.warnings)
+    assert any("differences noisy samples" in w for w in res.warnings)
 
 
 def test_stop_policy_commands_zero_and_holds_after_a_loss():

@@ -39,7 +39,10 @@ def catalog_lines() -> list[str]:
         ),
         ("solvers", ", ".join(ready)),
         *([("  missing", ", ".join(missing) + " (pip install 'dmfftc[qp]')")] if missing else []),
-        ("estimators", ", ".join(available_estimators())),
+        (
+            "estimators",
+            "auto (fused on noisy sensors, else ds1), " + ", ".join(available_estimators()),
+        ),
         ("plants", plants),
         ("robots", ", ".join(available_robots())),
     ]

@@ -51,11 +51,12 @@ def _check_names(spec: SweepSpec) -> None:
                 f"sweep.solvers: solver {one_line(repr(name))} is unknown; valid: "
                 f"{', '.join(sorted(SOLVERS))} (lvi:N for N iterations)"
             )
+    valid_estimators = ["auto", *available_estimators()]
     for name in spec.estimators:
-        if name not in available_estimators():
+        if name not in valid_estimators:
             raise ConfigError(
                 f"sweep.estimators: estimator {one_line(repr(name))} is unknown; valid: "
-                f"{', '.join(available_estimators())}"
+                f"{', '.join(valid_estimators)}"
             )
     for name in spec.robots:
         make_robot(name)

@@ -88,12 +88,13 @@ def _solver_name(name: str) -> str:
 
 
 def _estimator_name(name: str) -> str:
-    from dmfftc.estimator import available_estimators
+    from dmfftc.estimator import AUTO, available_estimators
 
-    if name not in available_estimators():
+    valid = [AUTO, *available_estimators()]
+    if name not in valid:
         raise UnknownNameError(
             f"estimator.kind: estimator {one_line(repr(name))} is unknown; "
-            f"valid: {', '.join(available_estimators())}"
+            f"valid: {', '.join(valid)}"
         )
     return name
 
