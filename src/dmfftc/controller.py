@@ -33,6 +33,7 @@ from numba import njit
 
 from dmfftc.errors import ConfigError, InfeasibleError
 from dmfftc.estimator.base import Estimator
+from dmfftc.objective import Objective, solve_with_objective
 from dmfftc.plant.base import Measurement
 from dmfftc.solver.base import Solver
 from dmfftc.solver.exact import ExactSolver
@@ -117,6 +118,9 @@ class DMFFTCController:
             of Eq. (13) uses ``position_model(θ)`` instead of the measured ``r_e``
             (a controller without end-effector feedback). ``None`` (default): measured.
     """
+
+    #: QP2's objective when not the paper's min-norm (see :mod:`dmfftc.objective`).
+    objective: Objective | None = None
 
     def __init__(
         self,
@@ -291,7 +295,7 @@ class DMFFTCController:
             self._lo,
             self._hi,
         )
-        x = self._solve()
+        x = self._solve() if self.objective is None else solve_with_objective(self, theta)
         if self._locked_idx.size:
             x[self._locked_idx] = 0.0
         if not all_finite(x):  # never reached with the built-in solvers

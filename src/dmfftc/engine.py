@@ -351,6 +351,8 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
     ctrl_kind = config.controller.kind
     if ctrl_kind != "model-free":
         return f"the fast engine runs the model-free controller only, not {ctrl_kind!r}{hint}"
+    if config.controller.objective != "min-norm":
+        return f"the fast engine runs the min-norm objective only{hint}"
     if config.plant.kind != "kinematic":
         return f"the fast engine runs the kinematic plant only, not {config.plant.kind!r}{hint}"
     if not config.sensors.ideal:

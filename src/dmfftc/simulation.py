@@ -40,6 +40,8 @@ def build_controller(config: ScenarioConfig, n_joints: int, task_dim: int) -> DM
         joint_upper=np.array(robot.upper),
         velocity_limit=np.array(robot.velocity_limit),
     )
+    if ctrl.objective != "min-norm" and ctrl.kind != "pseudoinverse":
+        return _with_objective(config, n_joints, task_dim)
     if ctrl.kind == "model-free":
         estimator = make_estimator(config.estimator.kind, config.dt, **config.estimator.options())
         if config.estimator.filter_tau > 0:
@@ -56,6 +58,25 @@ def build_controller(config: ScenarioConfig, n_joints: int, task_dim: int) -> DM
     return DMFFTCController(
         solver=make_solver(ctrl.solver, **ctrl.solver_options()), estimator=model, **common
     )
+
+
+def _with_objective(config: ScenarioConfig, n_joints: int, task_dim: int) -> DMFFTCController:
+    """``build_controller`` with ``config.controller.objective`` (not the paper's) set."""
+    from dataclasses import replace
+
+    from dmfftc.objective import make_objective
+
+    ctrl = replace(config.controller, objective="min-norm")
+    controller = build_controller(replace(config, controller=ctrl), n_joints, task_dim)
+    r = config.robot
+    controller.objective = make_objective(
+        config.controller.objective,
+        lower=np.array(r.lower),
+        upper=np.array(r.upper),
+        velocity_limit=np.array(r.velocity_limit),
+        dt=config.dt,
+    )
+    return controller
 
 
 def make_plant(config: ScenarioConfig) -> Plant:

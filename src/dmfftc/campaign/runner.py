@@ -44,6 +44,13 @@ FIELDS = (
     "success",
     "error",
     "seconds",
+    # issue 14 (coverage): filled when the spec asks for them, else empty
+    "objective",
+    "reference_rmse_mm",
+    "reference_ok",
+    "feasible",
+    "oracle_rmse_mm",
+    "oracle_note",
 )
 
 
@@ -74,7 +81,9 @@ def run_episode(ep: Episode, spec: SweepSpec, base: ScenarioConfig | None = None
         "detection_latency_s": "",
         "success": False,
         "error": "",
+        "objective": ep.objective,
     }
+    res = None
     try:
         cfg = ep.config(spec.base_config() if base is None else base, spec)
         if ep.noise > 0:
@@ -92,6 +101,10 @@ def run_episode(ep: Episode, spec: SweepSpec, base: ScenarioConfig | None = None
         row["success"] = bool(math.isfinite(res.rmse_mm) and res.rmse_mm <= spec.success_rmse_mm)
     except DmfftcError as exc:
         row["error"] = str(exc).replace("\n", " ")
+    if spec.reference or spec.oracle:
+        from dmfftc.campaign.coverage import coverage_columns
+
+        row.update(coverage_columns(ep, spec, base, res))
     row["seconds"] = time.perf_counter() - t0
     return row
 
@@ -109,7 +122,13 @@ def read_rows(path: Path) -> list[dict[str, str]]:
     if text and not text.endswith("\n"):
         text = text[: text.rfind("\n") + 1]  # the last row was cut by an interruption
     rows = list(csv.DictReader(io.StringIO(text)))
-    return [r for r in rows if None not in r and len(r) == len(FIELDS)]
+    # files written before a column was added still resume (the new columns are empty)
+    blank = dict.fromkeys(FIELDS, "")
+    return [
+        {**blank, **r}
+        for r in rows
+        if None not in r and None not in r.values() and set(r) <= set(FIELDS)
+    ]
 
 
 def _rewrite(path: Path, rows: list[dict[str, str]]) -> None:

@@ -55,6 +55,12 @@ class SweepSpec:
         detect: the controller is not told of the faults: the observer finds them
             (Sec. V), and each row records the detection latency.
         seed: base seed of the noise of every episode.
+        objectives: QP2 objectives by name (:mod:`dmfftc.objective`; ``min-norm``: the paper's).
+        reference: also run the true-model controller (the paper's objective) on every
+            episode: columns ``reference_rmse_mm``, ``reference_ok``.
+        oracle: also decide each episode's feasibility with the true model
+            (:mod:`dmfftc.oracle`; implies ``reference``): columns ``feasible``,
+            ``oracle_rmse_mm``, ``oracle_note``.
     """
 
     name: str = "sweep"
@@ -78,8 +84,12 @@ class SweepSpec:
     success_rmse_mm: float = 0.01
     seed: int = 0
     detect: bool = False
+    objectives: tuple[str, ...] = ("min-norm",)
+    reference: bool = False
+    oracle: bool = False
 
     def __post_init__(self) -> None:
+        _check_coverage_keys(self)
         for name in ("robots", "trajectories", "fault_joints"):
             v = getattr(self, name)
             object.__setattr__(self, name, tuple(v) if v else ())
@@ -121,6 +131,21 @@ class SweepSpec:
         return cfg if self.duration is None else cfg.with_overrides(duration=self.duration)
 
 
+def _check_coverage_keys(spec: SweepSpec) -> None:
+    """Validate ``objectives``, ``reference`` and ``oracle`` (issue 14's keys)."""
+    from dmfftc.objective import objective_names
+
+    object.__setattr__(spec, "objectives", _tuple(spec.objectives, "objectives"))
+    for o in spec.objectives:
+        if o not in objective_names():
+            raise ConfigError(
+                f"sweep.objectives: '{o}' is unknown; valid: {', '.join(objective_names())}"
+            )
+    for name in ("reference", "oracle"):
+        if not isinstance(getattr(spec, name), bool):
+            raise ConfigError(f"sweep.{name} must be true or false, got {getattr(spec, name)!r}")
+
+
 @dataclass(frozen=True)
 class Episode:
     """One run of a campaign (joints 1-based)."""
@@ -135,6 +160,7 @@ class Episode:
     solver: str
     estimator: str
     seed: int
+    objective: str = "min-norm"
 
     @property
     def key(self) -> str:
@@ -143,7 +169,7 @@ class Episode:
         return (
             f"{self.robot}|t{self.trajectory}|f{faults}|p{self.pose}|n{self.noise:g}|"
             f"{self.controller}|{self.solver}|{self.estimator}"
-        )
+        ) + ("" if self.objective == "min-norm" else f"|{self.objective}")
 
     def config(self, base: ScenarioConfig, spec: SweepSpec) -> ScenarioConfig:
         """The scenario of this episode."""
@@ -172,6 +198,7 @@ class Episode:
             iterations=iterations,
             estimator=self.estimator,
             detect=spec.detect,
+            objective=self.objective,
         )
 
 
@@ -242,8 +269,9 @@ def episodes(spec: SweepSpec) -> list[Episode]:
             spec.solvers,
             spec.estimators,
         ):
-            ep = Episode(robot_name, t, s, p, q0, float(noise), ctrl, sol, est, 0)
-            out.append(replace(ep, seed=_seed(spec.seed, ep.key)))
+            for obj in spec.objectives:
+                ep = Episode(robot_name, t, s, p, q0, float(noise), ctrl, sol, est, 0, obj)
+                out.append(replace(ep, seed=_seed(spec.seed, ep.key)))
     return out
 
 

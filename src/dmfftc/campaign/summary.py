@@ -25,9 +25,10 @@ def summarize(rows: Sequence[dict[str, str]]) -> list[dict[str, Any]]:
     """Per fault subset (and controller/solver/estimator/noise): counts and RMSE statistics."""
     groups: dict[tuple[str, ...], list[dict[str, str]]] = defaultdict(list)
     for r in rows:
-        groups[(r["faults"], r["controller"], r["solver"], r["estimator"], r["noise"])].append(r)
+        key = (r["faults"], r["controller"], r["solver"], r["estimator"], r["noise"])
+        groups[(*key, r.get("objective") or "min-norm")].append(r)
     out = []
-    for (faults, ctrl, solver, est, noise), rs in sorted(
+    for (faults, ctrl, solver, est, noise, objective), rs in sorted(
         groups.items(), key=lambda kv: (len(kv[0][0].split("+")), kv[0])
     ):
         rmse = np.array([_f(r["rmse_mm"]) for r in rs])
@@ -45,8 +46,36 @@ def summarize(rows: Sequence[dict[str, str]]) -> list[dict[str, Any]]:
                 "rmse_median_mm": float(np.median(rmse[ok])) if ok.any() else math.nan,
                 "rmse_max_mm": float(np.max(rmse[ok])) if ok.any() else math.nan,
                 "seconds_mean": float(np.mean([_f(r["seconds"]) for r in rs])),
+                "objective": objective,
+                **_coverage(rs),
             }
         )
+    return out
+
+
+def _coverage(rs: Sequence[dict[str, str]]) -> dict[str, Any]:
+    """Feasible episodes, success among them, and the true-model reference (issue 14).
+
+    Empty strings where the campaign ran without ``reference`` / ``oracle``.
+    """
+    ok = [r["success"] == "True" for r in rs]
+    ref = [r.get("reference_ok", "") for r in rs]
+    feas = [r.get("feasible", "") for r in rs]
+    out: dict[str, Any] = {
+        "reference_success_rate": "",
+        "lost_vs_reference": "",
+        "feasible": "",
+        "unknown": "",
+        "success_among_feasible": "",
+    }
+    if all(v in ("True", "False") for v in ref):
+        out["reference_success_rate"] = sum(v == "True" for v in ref) / len(rs)
+        out["lost_vs_reference"] = sum(v == "True" and not o for v, o in zip(ref, ok, strict=True))
+    if all(v in ("yes", "no", "unknown") for v in feas):
+        yes = [o for v, o in zip(feas, ok, strict=True) if v == "yes"]
+        out["feasible"] = len(yes)
+        out["unknown"] = sum(v == "unknown" for v in feas)
+        out["success_among_feasible"] = sum(yes) / len(yes) if yes else math.nan
     return out
 
 
@@ -62,8 +91,10 @@ def write_summary(summary: Sequence[dict[str, Any]], out: Path) -> dict[str, Pat
         w.writerows(summary)
     lines = [
         "| faults | controller | solver | estimator | noise [rad] | episodes | success | "
-        "errors | RMSE median [mm] | RMSE max [mm] | s/episode |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "errors | RMSE median [mm] | RMSE max [mm] | s/episode |"
+        + (_COVERAGE_HEAD if _has_coverage(summary) else ""),
+        "|---|---|---|---|---|---|---|---|---|---|---|"
+        + ("---|" * 6 if _has_coverage(summary) else ""),
     ]
     for s in summary:
         joints = (
@@ -73,11 +104,32 @@ def write_summary(summary: Sequence[dict[str, Any]], out: Path) -> dict[str, Pat
             f"| {joints} | {s['controller']} | {s['solver']} | {s['estimator']} | "
             f"{s['noise']} | {s['episodes']} | {100 * s['success_rate']:.0f} % | "
             f"{s['errors']} | {s['rmse_median_mm']:.3g} | {s['rmse_max_mm']:.3g} | "
-            f"{s['seconds_mean']:.3f} |"
+            f"{s['seconds_mean']:.3f} |" + (_coverage_cells(s) if _has_coverage(summary) else "")
         )
     p_md = out / "summary.md"
     p_md.write_text("\n".join(lines) + "\n")
     return {"csv": p_csv, "markdown": p_md}
+
+
+_COVERAGE_HEAD = (
+    " objective | true-model success | lost vs true model | feasible | unknown |"
+    " success among feasible |"
+)
+
+
+def _has_coverage(summary: Sequence[dict[str, Any]]) -> bool:
+    return any(s.get("reference_success_rate", "") != "" for s in summary)
+
+
+def _pct(v: Any) -> str:
+    return "" if v == "" else ("–" if not math.isfinite(v) else f"{100 * v:.0f} %")
+
+
+def _coverage_cells(s: dict[str, Any]) -> str:
+    return (
+        f" {s['objective']} | {_pct(s['reference_success_rate'])} | {s['lost_vs_reference']} | "
+        f"{s['feasible']} | {s['unknown']} | {_pct(s['success_among_feasible'])} |"
+    )
 
 
 def plot_rmse_by_subset(rows: Sequence[dict[str, str]]) -> Figure:

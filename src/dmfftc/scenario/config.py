@@ -162,12 +162,18 @@ class ScenarioConfig:
         position_noise: float | None = None,
         seed: int | None = None,
         detect: bool | None = None,
+        objective: str | None = None,
     ) -> ScenarioConfig:
         """A copy with command-line style overrides applied (``None`` keeps the value)."""
         ctrl = self.controller
         changes: dict[str, Any] = {
             k: v
-            for k, v in (("kind", controller), ("solver", solver), ("iterations", iterations))
+            for k, v in (
+                ("kind", controller),
+                ("solver", solver),
+                ("iterations", iterations),
+                ("objective", objective),
+            )
             if v is not None
         }
         if changes:

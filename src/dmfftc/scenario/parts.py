@@ -62,6 +62,8 @@ class ControllerConfig:
             r_e, as the model-free scheme does) or ``model`` (r_e computed by the model's
             forward kinematics: no end-effector sensor).
         damping: ``pseudoinverse`` damping λ [m].
+        objective: QP2's objective by name (:func:`dmfftc.objective.objective_names`;
+            ``min-norm``, the paper's, is the default).
     """
 
     kind: str = "model-free"
@@ -72,8 +74,16 @@ class ControllerConfig:
     tol: float = 0.0
     feedback: str = "measured"
     damping: float = 0.0
+    objective: str = "min-norm"
 
     def __post_init__(self) -> None:
+        from dmfftc.objective import objective_names
+
+        if self.objective not in objective_names():
+            raise ConfigError(
+                f"controller.objective: {self.objective!r} is unknown; "
+                f"valid: {', '.join(objective_names())}"
+            )
         if self.kind not in CONTROLLER_KINDS:
             raise ConfigError(
                 f"controller.kind must be one of {', '.join(CONTROLLER_KINDS)}, got {self.kind!r}"
