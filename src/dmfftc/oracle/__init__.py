@@ -106,10 +106,13 @@ def feasibility(
         inits.append((name, theta))
     kp = knot_problem(p, h)
     hold = np.repeat(p.theta_start[None, :], len(kp.tau), axis=0)
-    starts = [(f"scp from {name}", th[kp.index]) for name, th in inits] + [("scp from hold", hold)]
+    # the optimiser starts from the first given run (the true-model controller's) and from
+    # holding still; more starts found no more witnesses in trials and cost their time
+    starts = [(f"scp from {name}", th[kp.index]) for name, th in inits[:1]]
+    starts.append(("scp from hold", hold))
     results = [(name, optimise(p, kp, init, iterations=30)) for name, init in starts]
     results.sort(key=lambda r: r[1].knot_rmse_mm)
-    for name, res in results[:2]:  # check the two best optimised trajectories
+    for name, res in results[:1]:  # check the best optimised trajectory
         rmse, theta = check_witness(p, res.tau, res.theta)
         if not within_limits(p, theta):
             continue

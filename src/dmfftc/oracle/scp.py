@@ -112,6 +112,8 @@ def optimise(
 
     n = p.robot.n
     K = len(kp.tau) - 1
+    init = np.array(init, dtype=float)
+    init[0] = p.theta_start  # every trajectory starts where the episode does
     theta0 = project_feasible(kp, init)
     u0 = np.diff(theta0, axis=0)  # (K, n)
     free = kp.step > 0

@@ -1,0 +1,88 @@
+"""Campaign coverage columns (issue 14): reference run, oracle, objectives, old files resume."""
+
+import csv
+import math
+from pathlib import Path
+
+import pytest
+
+from dmfftc import ConfigError
+from dmfftc.campaign import FIELDS, SweepSpec, episodes, read_rows, run_campaign, summarize
+from dmfftc.campaign.summary import write_summary
+
+SMALL = dict(
+    name="cov",
+    base="paper-B",
+    duration=1.0,
+    min_faults=1,
+    max_faults=1,
+    fault_joints=(6,),
+    poses=2,
+    min_sigma=0.02,
+)
+
+
+@pytest.fixture(scope="module")
+def oracle_rows(tmp_path_factory):
+    out = tmp_path_factory.mktemp("cov")
+    spec = SweepSpec(**SMALL, oracle=True)
+    rows = run_campaign(spec, out, workers=1, progress=False)
+    return spec, out, rows
+
+
+def test_oracle_campaign_fills_the_new_columns(oracle_rows):
+    spec, _out, rows = oracle_rows
+    assert len(rows) == 2
+    for r in rows:
+        assert r["objective"] == "min-norm"
+        ref = float(r["reference_rmse_mm"])
+        assert math.isfinite(ref)
+        assert (r["reference_ok"] == "True") == (ref <= spec.success_rmse_mm)
+        assert r["feasible"] in ("yes", "no", "unknown")
+        if r["feasible"] == "yes":  # a witness within the threshold
+            assert float(r["oracle_rmse_mm"]) <= spec.success_rmse_mm
+            assert r["oracle_note"].startswith("witness")
+        if r["success"] == "True" or r["reference_ok"] == "True":
+            assert r["feasible"] == "yes"  # a successful run is itself a witness
+
+
+def test_summary_reports_success_among_feasible(oracle_rows):
+    _spec, out, rows = oracle_rows
+    (s,) = summarize(rows)
+    feas = [r for r in rows if r["feasible"] == "yes"]
+    assert s["feasible"] == len(feas)
+    want = sum(r["success"] == "True" for r in feas) / len(feas) if feas else math.nan
+    assert s["success_among_feasible"] == pytest.approx(want, nan_ok=True)
+    ref = sum(r["reference_ok"] == "True" for r in rows) / len(rows)
+    assert s["reference_success_rate"] == pytest.approx(ref)
+    md = write_summary([s], out)["markdown"].read_text()
+    assert "success among feasible" in md and "true-model success" in md
+
+
+def test_objectives_multiply_the_episodes_and_keep_min_norm_keys():
+    plain = episodes(SweepSpec(**SMALL))
+    both = episodes(SweepSpec(**SMALL, objectives=["min-norm", "mid-range"]))
+    assert len(both) == 2 * len(plain)
+    assert {e.key for e in plain} <= {e.key for e in both}  # min-norm keys unchanged
+    assert {e.objective for e in both} == {"min-norm", "mid-range"}
+    with pytest.raises(ConfigError, match="sweep.objectives: 'bogus' is unknown; valid: min-norm"):
+        SweepSpec(**SMALL, objectives=["bogus"])
+    with pytest.raises(ConfigError, match="sweep.oracle must be true or false"):
+        SweepSpec(**SMALL, oracle="yes")
+
+
+def test_a_file_written_before_the_new_columns_still_resumes(tmp_path: Path):
+    old = FIELDS[: FIELDS.index("seconds") + 1]  # the columns before issue 14
+    spec = SweepSpec(**SMALL)
+    ep = episodes(spec)[0]
+    row = dict.fromkeys(old, "")
+    row.update(key=ep.key, faults="6", success="False", rmse_mm="1.0", seconds="0.1")
+    path = tmp_path / "episodes.csv"
+    with path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=old)
+        w.writeheader()
+        w.writerow(row)
+    (kept,) = read_rows(path)
+    assert kept["key"] == ep.key and kept["feasible"] == ""
+    rows = run_campaign(spec, tmp_path, workers=1, progress=False)
+    assert len(rows) == 2 and rows[0]["key"] == ep.key and rows[0]["rmse_mm"] == "1.0"

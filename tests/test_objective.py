@@ -1,0 +1,97 @@
+"""QP2 objectives (issue 14): registry, the θ̇ = p + S y substitution against a second solver."""
+
+import numpy as np
+import pytest
+from qpsolvers import solve_qp
+
+from dmfftc import ConfigError
+from dmfftc.objective import make_objective, objective_names, solve_with_objective
+from dmfftc.objective.builtin import MidRange
+from dmfftc.robot import jaco2
+from dmfftc.scenario import load_scenario
+from dmfftc.scenario.parts import ControllerConfig
+from dmfftc.simulation import simulate
+from dmfftc.solver.exact import ExactSolver
+
+
+def test_unknown_objective_is_a_config_error_listing_the_valid_ones():
+    with pytest.raises(ConfigError, match="valid: min-norm, limit-aware, mid-range"):
+        make_objective("nope", lower=np.zeros(2), upper=np.ones(2), velocity_limit=np.ones(2), dt=1)
+    with pytest.raises(ConfigError, match="controller.objective: 'x' is unknown"):
+        ControllerConfig(objective="x")
+    assert objective_names()[0] == "min-norm"
+    assert make_objective("min-norm") is None  # the paper's QP, untouched
+
+
+class _Fixed:
+    """An objective with given p and S."""
+
+    def __init__(self, p, s):
+        self.p, self.s, self.k = p, s, 0
+
+    def preference(self, theta, lo, hi):
+        return self.p, self.s
+
+
+class _Ctrl:
+    def __init__(self, C, d, lo, hi, locked_idx, objective):
+        self._C, self._d, self._lo, self._hi = C, d, lo, hi
+        self._locked_idx = locked_idx
+        self.objective = objective
+        self.solver = ExactSolver()
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_substitution_solves_the_weighted_qp_like_a_second_solver(seed):
+    """min ½‖S⁻¹(θ̇ − p)‖² s.t. Cθ̇ = d, bounds: ours against quadprog's direct solution."""
+    rng = np.random.default_rng(seed)
+    n, m = 6, 3
+    C = np.vstack([rng.normal(size=(m, n)), np.eye(n)[[2]]])  # one locked joint (row of A)
+    lo, hi = -rng.uniform(0.3, 1.0, n), rng.uniform(0.3, 1.0, n)
+    x_feas = rng.uniform(0.5 * lo, 0.5 * hi)
+    x_feas[2] = 0.0
+    d = C @ x_feas
+    p = rng.normal(scale=0.5, size=n)
+    s = rng.uniform(0.3, 2.0, n)
+    ctrl = _Ctrl(C, d, lo, hi, np.array([2]), _Fixed(p.copy(), s))
+    x = solve_with_objective(ctrl, np.zeros(n))
+    pc = np.clip(p, lo, hi)
+    pc[2] = 0.0  # the clipped, lock-respecting preference the objective uses
+    W = np.diag(1.0 / s**2)
+    ref = solve_qp(W, -W @ pc, A=C, b=d, lb=lo, ub=hi, solver="quadprog")
+    assert ref is not None
+    np.testing.assert_allclose(x, ref, atol=1e-7)
+    np.testing.assert_allclose(C @ x, d, atol=1e-9)
+    assert np.all(x >= lo - 1e-9) and np.all(x <= hi + 1e-9)
+
+
+def test_mid_range_preference_is_the_scaled_negative_gradient():
+    """p_i = −κ v_i ∂H/∂θ_i · h_i with H = ½ Σ ((θ−mid)/h)² (finite differences, 1e-6)."""
+    r = jaco2()
+    lo, hi, v = np.array(r.lower), np.array(r.upper), np.array(r.velocity_limit)
+    obj = MidRange(lo, hi, v, 1e-3)
+    fin = np.isfinite(lo)
+    mid, half = (lo[fin] + hi[fin]) / 2, (hi[fin] - lo[fin]) / 2
+    assert fin.sum() == 2  # joints 2 and 3
+
+    def H(q):
+        return 0.5 * np.sum(((q[fin] - mid) / half) ** 2)
+
+    q = np.array([0.3, 1.0, 3.5, -1.0, 0.5, 2.0])
+    p, s = obj.preference(q, -np.ones(6), np.ones(6))
+    assert s is None
+    g = np.array([(H(q + 1e-6 * e) - H(q - 1e-6 * e)) / 2e-6 for e in np.eye(6)])
+    h = np.where(fin, (np.where(fin, hi, 0) - np.where(fin, lo, 0)) / 2, 0.0)
+    np.testing.assert_allclose(p, -obj.gain * v * h * g, atol=1e-6)  # 0 on unlimited joints
+    assert np.all(p[~fin] == 0.0)
+
+
+@pytest.mark.parametrize("name", ["mid-range", "speed-margin", "limit-aware"])
+def test_objectives_keep_the_safety_invariants_and_track(name):
+    cfg = load_scenario("paper-B").with_overrides(duration=2.0, objective=name)
+    res = simulate(cfg)
+    v = np.array(cfg.robot.velocity_limit)
+    assert np.all(np.isfinite(res.command))
+    assert np.all(np.abs(res.command) <= v + 1e-12)
+    assert np.all(res.command[:, 2] == 0.0)  # θ3 locked: exactly 0
+    assert res.rmse_mm < 0.01
