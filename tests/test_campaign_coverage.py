@@ -86,3 +86,63 @@ def test_a_file_written_before_the_new_columns_still_resumes(tmp_path: Path):
     assert kept["key"] == ep.key and kept["feasible"] == ""
     rows = run_campaign(spec, tmp_path, workers=1, progress=False)
     assert len(rows) == 2 and rows[0]["key"] == ep.key and rows[0]["rmse_mm"] == "1.0"
+
+
+def test_coverage_example_campaigns_validate():
+    from dmfftc.campaign import load_sweep_spec
+
+    root = Path(__file__).resolve().parent.parent / "examples"
+    cov = load_sweep_spec(root / "sweep_coverage.toml")
+    assert cov.oracle and len(episodes(cov)) == 21 * 5
+    full = episodes(load_sweep_spec(root / "sweep.toml"))
+    assert {e.key for e in episodes(cov)} <= {e.key for e in full}  # the same first poses
+    obj = load_sweep_spec(root / "sweep_objectives.toml")
+    assert len(episodes(obj)) == 6 * 5 * 3
+
+
+def test_a_success_of_any_row_of_the_same_episode_is_a_witness():
+    from dmfftc.campaign.summary import pool_witnesses
+
+    def row(pose, objective, success, feasible):
+        r = dict.fromkeys(FIELDS, "")
+        r.update(robot="base", trajectory="-1", faults="1", pose=pose, objective=objective)
+        r.update(success=success, reference_ok="False", feasible=feasible)
+        return r
+
+    rows = [
+        row("0", "min-norm", "False", "unknown"),
+        row("0", "mid-range", "True", ""),  # same pose, another objective: succeeded
+        row("1", "min-norm", "False", "unknown"),
+    ]
+    pooled = pool_witnesses(rows)
+    assert [r["feasible"] for r in pooled] == ["yes", "", "unknown"]
+    assert rows[0]["feasible"] == "unknown"  # the input is not modified
+
+
+def test_coverage_table_pools_feasibility_and_reference_across_campaigns():
+    from dmfftc.campaign.coverage import coverage_markdown, coverage_table
+
+    def row(pose, objective, success, ref="", feasible=""):
+        r = dict.fromkeys(FIELDS, "")
+        r.update(robot="base", trajectory="-1", faults="3", pose=pose, objective=objective)
+        r.update(controller="model-free", estimator="ds1", success=success)
+        r.update(reference_ok=ref, feasible=feasible)
+        return r
+
+    rows = [  # an oracle campaign (min-norm) and a campaign of another objective
+        row("0", "min-norm", "False", "True", "yes"),
+        row("1", "min-norm", "False", "False", "unknown"),
+        row("2", "min-norm", "True", "True", "yes"),
+        row("0", "mid-range", "True"),
+        row("1", "mid-range", "True"),  # makes pose 1 feasible for every row
+        row("2", "mid-range", "False"),
+    ]
+    t = {(x["faults"], x["run"]): x for x in coverage_table(rows)}
+    mn, mr = t[("3", "model-free/ds1/min-norm")], t[("3", "model-free/ds1/mid-range")]
+    assert (mn["success"], mn["feasible"], mn["success_among_feasible"]) == (1, 3, 1)
+    assert (mr["success"], mr["feasible"], mr["success_among_feasible"]) == (2, 3, 2)
+    assert mn["true_model_success"] == 2 and mr["true_model_success"] == 2
+    assert t[("all single locks", "model-free/ds1/mid-range")]["episodes"] == 3
+    assert "| θ3 | model-free/ds1/min-norm | 3 | 1/3 (33 %) |" in coverage_markdown(
+        coverage_table(rows)
+    )

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
+from collections import defaultdict
+from collections.abc import Sequence
 from typing import Any
 
 from dmfftc.campaign.spec import Episode, SweepSpec
@@ -10,7 +13,10 @@ from dmfftc.errors import DmfftcError
 from dmfftc.result import Result
 from dmfftc.scenario.config import ScenarioConfig
 
-__all__ = ["coverage_columns"]
+__all__ = ["WITNESS_OBJECTIVES", "coverage_columns", "coverage_markdown", "coverage_table"]
+
+#: Objectives of the extra true-model runs tried as witnesses when the reference fails.
+WITNESS_OBJECTIVES = ("speed-margin", "mid-range")
 
 
 def coverage_columns(
@@ -44,8 +50,89 @@ def coverage_columns(
     initial = [("true-model", ref.theta)] if ref is not None else []
     if result is not None and not (spec.detect or ep.noise > 0):
         initial.append((ep.controller, result.theta))  # ideal sensors: θ is the truth
+    if not out["reference_ok"]:  # more candidate witnesses: the true model, other objectives
+        for name in WITNESS_OBJECTIVES:
+            with contextlib.suppress(DmfftcError):
+                initial.append(
+                    (f"true-model {name}", run(ref_cfg.with_overrides(objective=name)).theta)
+                )
     verdict = feasibility(cfg, spec.success_rmse_mm, initial)
     out["feasible"] = {True: "yes", False: "no", None: "unknown"}[verdict.feasible]
     out["oracle_rmse_mm"] = verdict.rmse_mm
     out["oracle_note"] = verdict.reason
     return out
+
+
+def _phys(r: dict[str, str]) -> tuple[str, ...]:
+    return (r["robot"], r["trajectory"], r["faults"], r["pose"])
+
+
+def coverage_table(rows: Sequence[dict[str, str]]) -> list[dict[str, Any]]:
+    """Per fault subset and objective: success, feasible, success among feasible, true model.
+
+    ``rows`` may join several campaigns over the same episodes (e.g. an oracle campaign
+    and one of other objectives): an episode (robot, path, faults, pose) is feasible if
+    any row's oracle found a witness or any row succeeded (a witness too), and its
+    true-model result is taken from whichever row ran the reference. Two more lines sum
+    the single and the two-joint locks.
+    """
+    feas: dict[tuple[str, ...], bool] = {}
+    ref: dict[tuple[str, ...], bool] = {}
+    for r in rows:
+        k = _phys(r)
+        won = r["success"] == "True" or r.get("reference_ok") == "True"
+        feas[k] = feas.get(k, False) or won or r.get("feasible") == "yes"
+        if r.get("reference_ok") in ("True", "False"):
+            ref[k] = ref.get(k, False) or r["reference_ok"] == "True"
+    groups: dict[tuple[str, str], list[dict[str, str]]] = defaultdict(list)
+    for r in rows:
+        obj = r.get("objective") or "min-norm"
+        label = f"{r['controller']}/{r['estimator']}/{obj}"
+        groups[(r["faults"], label)].append(r)
+        size = "single locks" if "+" not in r["faults"] else "2-joint locks"
+        groups[(f"all {size}", label)].append(r)
+
+    def order(key: tuple[str, str]) -> tuple[int, int, str, str]:
+        f = key[0]
+        return (f.startswith("all"), len(f.split("+")), f, key[1])
+
+    out = []
+    for (faults, label), rs in sorted(groups.items(), key=lambda kv: order(kv[0])):
+        ok = [r["success"] == "True" for r in rs]
+        yes = [o for r, o in zip(rs, ok, strict=True) if feas[_phys(r)]]
+        refs = [ref[_phys(r)] for r in rs if _phys(r) in ref]
+        out.append(
+            {
+                "faults": faults,
+                "run": label,
+                "episodes": len(rs),
+                "success": sum(ok),
+                "feasible": len(yes),
+                "success_among_feasible": sum(yes),
+                "true_model_success": sum(refs) if len(refs) == len(rs) else None,
+            }
+        )
+    return out
+
+
+def coverage_markdown(table: Sequence[dict[str, Any]]) -> str:
+    """``coverage_table`` as a markdown table (counts and percentages)."""
+
+    def pct(a: int, b: int) -> str:
+        return f"{a}/{b} ({100 * a / b:.0f} %)" if b else "–"
+
+    lines = [
+        "| locked | run | episodes | success | feasible | success among feasible | "
+        "true-model success |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for t in table:
+        f = t["faults"]
+        joints = f if f.startswith("all") else ", ".join(f"θ{j}" for j in f.split("+"))
+        n, tm = t["episodes"], t["true_model_success"]
+        lines.append(
+            f"| {joints} | {t['run']} | {n} | {pct(t['success'], n)} | "
+            f"{pct(t['feasible'], n)} | {pct(t['success_among_feasible'], t['feasible'])} | "
+            f"{'–' if tm is None else pct(tm, n)} |"
+        )
+    return "\n".join(lines) + "\n"

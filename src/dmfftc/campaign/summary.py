@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-__all__ = ["plot_rmse_by_subset", "summarize", "write_summary"]
+__all__ = ["plot_rmse_by_subset", "pool_witnesses", "summarize", "write_summary"]
 
 
 def _f(v: str) -> float:
@@ -24,6 +24,7 @@ def _f(v: str) -> float:
 def summarize(rows: Sequence[dict[str, str]]) -> list[dict[str, Any]]:
     """Per fault subset (and controller/solver/estimator/noise): counts and RMSE statistics."""
     groups: dict[tuple[str, ...], list[dict[str, str]]] = defaultdict(list)
+    rows = pool_witnesses(rows)
     for r in rows:
         key = (r["faults"], r["controller"], r["solver"], r["estimator"], r["noise"])
         groups[(*key, r.get("objective") or "min-norm")].append(r)
@@ -51,6 +52,28 @@ def summarize(rows: Sequence[dict[str, str]]) -> list[dict[str, Any]]:
             }
         )
     return out
+
+
+def pool_witnesses(rows: Sequence[dict[str, str]]) -> list[dict[str, str]]:
+    """Rows with ``feasible = yes`` wherever any row of the same physical episode succeeded.
+
+    Rows sharing robot, trajectory, faults and start pose (any controller, objective,
+    estimator) track the same path from the same pose under the same limits; a run of
+    any of them within the threshold (``success`` or ``reference_ok``) is a witness for
+    all (the logged joint trajectory is the plant's truth, the limits are the
+    controller's invariants). Rows without an oracle verdict are left as they are.
+    """
+
+    def phys(r: dict[str, str]) -> tuple[str, ...]:
+        return (r["robot"], r["trajectory"], r["faults"], r["pose"])
+
+    won = {phys(r) for r in rows if r["success"] == "True" or r.get("reference_ok", "") == "True"}
+    return [
+        {**r, "feasible": "yes"}
+        if r.get("feasible", "") in ("no", "unknown") and phys(r) in won
+        else dict(r)
+        for r in rows
+    ]
 
 
 def _coverage(rs: Sequence[dict[str, str]]) -> dict[str, Any]:
