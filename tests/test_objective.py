@@ -32,6 +32,9 @@ class _Fixed:
     def preference(self, theta, lo, hi):
         return self.p, self.s
 
+    def solved(self, command):
+        self.command = command
+
 
 class _Ctrl:
     def __init__(self, C, d, lo, hi, locked_idx, objective):
@@ -86,7 +89,7 @@ def test_mid_range_preference_is_the_scaled_negative_gradient():
     assert np.all(p[~fin] == 0.0)
 
 
-@pytest.mark.parametrize("name", ["mid-range", "speed-margin", "limit-aware"])
+@pytest.mark.parametrize("name", ["mid-range", "speed-margin", "limit-aware", "smooth"])
 def test_objectives_keep_the_safety_invariants_and_track(name):
     cfg = load_scenario("paper-B").with_overrides(duration=2.0, objective=name)
     res = simulate(cfg)
@@ -95,3 +98,15 @@ def test_objectives_keep_the_safety_invariants_and_track(name):
     assert np.all(np.abs(res.command) <= v + 1e-12)
     assert np.all(res.command[:, 2] == 0.0)  # θ3 locked: exactly 0
     assert res.rmse_mm < 0.01
+
+
+def test_smooth_prefers_a_fraction_of_the_last_command():
+    from dmfftc.objective.builtin import Smooth
+
+    obj = Smooth(-np.ones(3), np.ones(3), np.ones(3), 1e-3)
+    p, s = obj.preference(np.zeros(3), -np.ones(3), np.ones(3))
+    np.testing.assert_array_equal(p, 0.0)  # no command yet
+    obj.solved(np.array([0.2, -0.4, 0.0]))
+    p, s = obj.preference(np.zeros(3), -np.ones(3), np.ones(3))
+    np.testing.assert_allclose(p, obj.memory * np.array([0.2, -0.4, 0.0]), rtol=1e-15)
+    assert s is None

@@ -55,6 +55,9 @@ class Objective(abc.ABC):
     ) -> tuple[np.ndarray | None, np.ndarray | None]:
         """``(p, S)`` at joint angles ``theta`` [rad] with bounds ``ξ±`` [rad/s] (None: 0, 1)."""
 
+    def solved(self, command: np.ndarray) -> None:  # noqa: B027 (optional hook)
+        """Called with the command [rad/s] the QP returned (default: nothing)."""
+
 
 def register(cls: type[Objective]) -> type[Objective]:
     """Class decorator: make ``cls`` selectable by ``cls.name``."""
@@ -94,4 +97,6 @@ def solve_with_objective(controller: Any, theta: np.ndarray) -> np.ndarray:
         s = np.ones(theta.shape[0])
     Cs = C * s[None, :]
     y = controller.solver.solve(Cs, d - C @ p, (lo - p) / s, (hi - p) / s)
-    return np.asarray(p + s * y, dtype=float)
+    x = np.asarray(p + s * y, dtype=float)
+    obj.solved(x)
+    return x

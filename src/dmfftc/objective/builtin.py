@@ -6,7 +6,7 @@ import numpy as np
 
 from dmfftc.objective.base import Objective, register
 
-__all__ = ["LimitAware", "MidRange", "ReferenceTracking", "SpeedMargin"]
+__all__ = ["LimitAware", "MidRange", "ReferenceTracking", "Smooth", "SpeedMargin"]
 
 
 def _finite_half_range(lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -109,3 +109,31 @@ class ReferenceTracking(Objective):
         w = (t - self.times[i]) / (self.times[i + 1] - self.times[i])
         ref = self.angles[i] + np.clip(w, 0.0, 1.0) * (self.angles[i + 1] - self.angles[i])
         return self.rates[i] + self.gain * (ref - theta), None
+
+
+@register
+class Smooth(Objective):
+    """Change the command little from one instant to the next: ``p = α θ̇_{k−1}``, ``S = 1``.
+
+    ``min ½‖θ̇ − α θ̇_{k−1}‖²`` (α = ``memory``) keeps the null-space motion of the
+    previous instant instead of re-choosing it, so the commands (and the joint motion a
+    model-free estimator learns from) do not turn jerky when a bound starts or stops
+    binding; α < 1 lets that motion decay (time constant φ/(1 − α)).
+    """
+
+    name = "smooth"
+    memory = 0.99
+
+    def __init__(
+        self, lower: np.ndarray, upper: np.ndarray, velocity_limit: np.ndarray, dt: float
+    ) -> None:
+        super().__init__(lower, upper, velocity_limit, dt)
+        self.last = np.zeros(len(self.lower))
+
+    def preference(
+        self, theta: np.ndarray, lo: np.ndarray, hi: np.ndarray
+    ) -> tuple[np.ndarray | None, np.ndarray | None]:
+        return self.memory * self.last, None
+
+    def solved(self, command: np.ndarray) -> None:
+        self.last = command.copy()
