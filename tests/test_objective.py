@@ -20,6 +20,8 @@ def test_unknown_objective_is_a_config_error_listing_the_valid_ones():
     with pytest.raises(ConfigError, match="controller.objective: 'x' is unknown"):
         ControllerConfig(objective="x")
     assert objective_names()[0] == "min-norm"
+    with pytest.raises(ConfigError, match="'reference' follows a given joint trajectory"):
+        simulate(load_scenario("paper-B").with_overrides(duration=0.01, objective="reference"))
     assert make_objective("min-norm") is None  # the paper's QP, untouched
 
 

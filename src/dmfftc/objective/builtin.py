@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from dmfftc.errors import ConfigError
 from dmfftc.objective.base import Objective, register
 
 __all__ = ["LimitAware", "MidRange", "ReferenceTracking", "Smooth", "SpeedMargin"]
@@ -96,7 +97,10 @@ class ReferenceTracking(Objective):
     ) -> None:
         super().__init__(lower, upper, velocity_limit, dt)
         if reference is None:
-            raise ValueError("the 'reference' objective needs reference=(times, angles)")
+            raise ConfigError(
+                "controller.objective 'reference' follows a given joint trajectory (the "
+                "oracle's witness check) and cannot be chosen in a scenario; use another"
+            )
         self.times = np.asarray(reference[0], dtype=float)
         self.angles = np.asarray(reference[1], dtype=float)
         self.rates = np.diff(self.angles, axis=0) / np.diff(self.times)[:, None]
