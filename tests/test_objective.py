@@ -112,3 +112,11 @@ def test_smooth_prefers_a_fraction_of_the_last_command():
     p, s = obj.preference(np.zeros(3), -np.ones(3), np.ones(3))
     np.testing.assert_allclose(p, obj.memory * np.array([0.2, -0.4, 0.0]), rtol=1e-15)
     assert s is None
+
+
+def test_an_objective_on_the_pseudoinverse_is_refused():
+    cfg = load_scenario("paper-B").with_overrides(
+        controller="pseudoinverse", objective="mid-range", duration=0.01
+    )
+    with pytest.raises(ConfigError, match="needs a QP controller"):
+        simulate(cfg)

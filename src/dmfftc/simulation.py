@@ -40,7 +40,7 @@ def build_controller(config: ScenarioConfig, n_joints: int, task_dim: int) -> DM
         joint_upper=np.array(robot.upper),
         velocity_limit=np.array(robot.velocity_limit),
     )
-    if ctrl.objective != "min-norm" and ctrl.kind != "pseudoinverse":
+    if ctrl.objective != "min-norm":
         return _with_objective(config, n_joints, task_dim)
     if ctrl.kind == "model-free":
         estimator = make_estimator(config.estimator.kind, config.dt, **config.estimator.options())
@@ -66,6 +66,11 @@ def _with_objective(config: ScenarioConfig, n_joints: int, task_dim: int) -> DMF
 
     from dmfftc.objective import make_objective
 
+    if config.controller.kind == "pseudoinverse":
+        raise ConfigError(
+            f"controller.objective = {config.controller.objective!r} needs a QP controller; "
+            'the pseudoinverse has no objective: use objective = "min-norm"'
+        )
     ctrl = replace(config.controller, objective="min-norm")
     controller = build_controller(replace(config, controller=ctrl), n_joints, task_dim)
     r = config.robot
