@@ -93,6 +93,12 @@ class SweepSpec:
         detect: the controller is not told of the faults: the observer finds them
             (Sec. V), and each row records the detection latency.
         seed: base seed of the noise of every episode.
+        objectives: QP2 objectives by name (:mod:`dmfftc.objective`; ``min-norm``: the paper's).
+        reference: also run the true-model controller (the paper's objective) on every
+            episode: columns ``reference_rmse_mm``, ``reference_ok``.
+        oracle: also decide each episode's feasibility with the true model
+            (:mod:`dmfftc.oracle`; implies ``reference``): columns ``feasible``,
+            ``oracle_rmse_mm``, ``oracle_note``.
     """
 
     name: Annotated[str, Field(pattern=r"^[^\x00-\x1f\x7f/\\]+$", max_length=200)] = "sweep"
@@ -118,8 +124,12 @@ class SweepSpec:
     success_rmse_mm: NonNegative = 0.01
     seed: NonNegativeInt = 0
     detect: bool = False
+    objectives: _Names = ("min-norm",)
+    reference: bool = False
+    oracle: bool = False
 
     def __post_init__(self) -> None:
+        _check_coverage_keys(self)
         if self.min_faults > self.max_faults:
             raise ConfigError(
                 f"sweep.min_faults ({self.min_faults}) must be <= max_faults ({self.max_faults})"
@@ -130,6 +140,20 @@ class SweepSpec:
         """The scenario the episodes are built from."""
         cfg = load_scenario(self.base)
         return cfg if self.duration is None else cfg.with_overrides(duration=self.duration)
+
+
+def _check_coverage_keys(spec: SweepSpec) -> None:
+    """Validate ``objectives``, ``reference`` and ``oracle`` (issue 14's keys)."""
+    from dmfftc.objective import objective_names
+
+    for o in spec.objectives:
+        if o not in objective_names():
+            raise ConfigError(
+                f"sweep.objectives: '{o}' is unknown; valid: {', '.join(objective_names())}"
+            )
+    for name in ("reference", "oracle"):
+        if not isinstance(getattr(spec, name), bool):
+            raise ConfigError(f"sweep.{name} must be true or false, got {getattr(spec, name)!r}")
 
 
 @dataclass(frozen=True)
@@ -146,6 +170,7 @@ class Episode:
     solver: str
     estimator: str
     seed: int
+    objective: str = "min-norm"
     digest: str = ""
 
     @property
@@ -155,7 +180,7 @@ class Episode:
         return (
             f"{self.robot}|t{self.trajectory}|f{faults}|p{self.pose}|n{self.noise:g}|"
             f"{self.controller}|{self.solver}|{self.estimator}"
-        )
+        ) + ("" if self.objective == "min-norm" else f"|{self.objective}")
 
     @property
     def key(self) -> str:
@@ -193,6 +218,7 @@ class Episode:
             iterations=iterations,
             estimator=self.estimator,
             detect=spec.detect,
+            objective=self.objective,
         )
         if self.noise > 0:
             cfg = replace(cfg, sensors=replace(cfg.sensors, joint_noise=self.noise), seed=self.seed)
@@ -266,9 +292,10 @@ def episodes(spec: SweepSpec) -> list[Episode]:
             spec.solvers,
             spec.estimators,
         ):
-            ep = Episode(robot_name, t, s, p, q0, float(noise), ctrl, sol, est, 0)
-            ep = replace(ep, seed=_seed(spec.seed, ep.label))
-            out.append(replace(ep, digest=_episode_digest(ep, base, spec)))
+            for obj in spec.objectives:
+                ep = Episode(robot_name, t, s, p, q0, float(noise), ctrl, sol, est, 0, obj)
+                ep = replace(ep, seed=_seed(spec.seed, ep.label))
+                out.append(replace(ep, digest=_episode_digest(ep, base, spec)))
     return out
 
 

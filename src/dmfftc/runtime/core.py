@@ -5,8 +5,10 @@ from __future__ import annotations
 from typing import Any
 
 from dmfftc.controller import DMFFTCController, PseudoinverseController
+from dmfftc.errors import ConfigError
 from dmfftc.estimator import build_estimator, estimator_choice_warnings, resolve_estimator
 from dmfftc.estimator.model import ModelJacobian
+from dmfftc.objective import make_objective
 from dmfftc.runtime.config import JointLimits
 from dmfftc.scenario.parts import ControllerConfig, EstimatorConfig
 from dmfftc.sensors import SensorConfig
@@ -42,6 +44,32 @@ def build_core(
         joint_upper=limits.upper,
         velocity_limit=limits.velocity,
     )
+    core = _core(limits, dt, controller, estimator, model, sensors, common)
+    if controller.objective != "min-norm":  # QP2 with another objective (dmfftc.objective)
+        if isinstance(core, PseudoinverseController):
+            raise ConfigError(
+                f"controller.objective = {controller.objective!r} needs a QP controller; "
+                'the pseudoinverse has no objective: use objective = "min-norm"'
+            )
+        core.objective = make_objective(
+            controller.objective,
+            lower=limits.lower,
+            upper=limits.upper,
+            velocity_limit=limits.velocity,
+            dt=dt,
+        )
+    return core
+
+
+def _core(
+    limits: JointLimits,
+    dt: float,
+    controller: ControllerConfig,
+    estimator: EstimatorConfig,
+    model: Any,
+    sensors: SensorConfig | None,
+    common: dict[str, Any],
+) -> DMFFTCController:
     if controller.kind == "model-free":
         est = build_estimator(estimator, sensors or SensorConfig(), dt)
         return DMFFTCController(
@@ -49,8 +77,6 @@ def build_core(
             estimator=est,
             **common,
         )
-    from dmfftc.errors import ConfigError
-
     if model is None:
         raise ConfigError(
             f"controller.kind = {controller.kind!r} needs a kinematic model (model=DHRobot); "

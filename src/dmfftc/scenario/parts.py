@@ -99,6 +99,17 @@ def _estimator_name(name: str) -> str:
     return name
 
 
+def _objective_name(name: str) -> str:
+    from dmfftc.objective import objective_names
+
+    if name not in objective_names():
+        raise UnknownNameError(
+            f"controller.objective: {one_line(repr(name))} is unknown; "
+            f"valid: {', '.join(objective_names())}"
+        )
+    return name
+
+
 @config_errors("controller")
 @dataclass(frozen=True, config=STRICT)
 class ControllerConfig:
@@ -117,6 +128,8 @@ class ControllerConfig:
             r_e, as the model-free scheme does) or ``model`` (r_e computed by the model's
             forward kinematics: no end-effector sensor).
         damping: ``pseudoinverse`` damping λ [m].
+        objective: QP2's objective by name (:func:`dmfftc.objective.objective_names`;
+            ``min-norm``, the paper's, is the default).
     """
 
     kind: ControllerKind = "model-free"
@@ -127,6 +140,7 @@ class ControllerConfig:
     tol: NonNegative = 0.0
     feedback: Feedback = "measured"
     damping: NonNegative = 0.0
+    objective: Annotated[str, AfterValidator(_objective_name)] = "min-norm"
 
     def solver_options(self) -> dict[str, Any]:
         """Keyword options for :func:`dmfftc.solver.make_solver` of this solver."""
