@@ -77,6 +77,7 @@ def test_a_file_written_before_the_new_columns_still_resumes(tmp_path: Path):
     ep = episodes(spec)[0]
     row = dict.fromkeys(old, "")
     row.update(key=ep.key, faults="6", success="False", rmse_mm="1.0", seconds="0.1")
+    run_campaign(spec, tmp_path, workers=1, progress=False, limit=0)  # writes sweep.json
     path = tmp_path / "episodes.csv"
     with path.open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=old)
