@@ -20,8 +20,9 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from dmfftc.displacement import DisplacementTest
 from dmfftc.errors import ConfigError
-from dmfftc.observer import JointStateObserver, _check_positive
+from dmfftc.observer import MIN_COMMAND_FLOOR, JointStateObserver, _check_positive
 
 __all__ = ["EVENT_KINDS", "JOINT_STATES", "DetectionEvent", "FaultDetector"]
 
@@ -112,16 +113,25 @@ class FaultDetector:
         lock_persistence, degrade_persistence, recover_persistence: persistence [s].
         effectiveness_tau: averaging time constant of a degraded joint's σ̂ [s].
         probe_speed: amplitude of the recovery probe [rad/s] (default
-            ``max(0.01, 3 · observer.min_command)``).
+            ``max(0.01, 3 · observer.min_command)`` without noise, so that the observer
+            sees it, and ``max(0.01, 60 · noise_std / probe_duration)`` with noise, so
+            that half a probe moves the joint by 30 σθ for the displacement test).
         probe_period: time between probes of a joint believed locked [s].
         probe_duration: length of one probe, +speed then −speed [s].
-        fast_lock: also run the one-step motion test for locks (:meth:`_fast_test`).
-        fast_ratio: a commanded joint that moved less than this fraction of its
-            commanded step is a lock candidate (< 0.5, so a joint at half speed is not).
-        fast_sigmas: commanded steps below this many noise standard deviations of a
-            measured step are not tested.
-        fast_samples: consecutive samples the one-step test must hold (a healthy joint
-            passes it only on a ``(1 − fast_ratio) · fast_sigmas``-sigma noise excursion).
+        fast_lock: also decide locks by the sliding-window displacement test
+            (:mod:`dmfftc.displacement`, :meth:`_lock_test`).
+        fast_ratio: a joint that moved less than this fraction of its commanded
+            displacement is a lock candidate (< 0.5, so a joint at half speed is not).
+        fast_sigmas: and the shortfall must exceed this many standard deviations of
+            the measured displacement (the healthy hypothesis rejected at that level).
+        fast_samples: consecutive samples the lock test must hold.
+        fast_window: longest window of the displacement test [s].
+        confidence: under encoder noise, a degraded / recovered verdict from the
+            displacement ratio needs ``ratio ± confidence · std`` inside the zone.
+        sigma_std_max: under encoder noise, the observer's σ̂ is used only while its
+            predicted standard deviation (:meth:`JointStateObserver.predicted_sigma_std`
+            at the RMS command) is at most this, otherwise the displacement ratio while
+            its standard deviation is at most this; else the belief is held.
     """
 
     def __init__(
@@ -140,9 +150,12 @@ class FaultDetector:
         probe_period: float = 1.0,
         probe_duration: float = 0.1,
         fast_lock: bool = True,
-        fast_ratio: float = 0.1,
-        fast_sigmas: float = 8.0,
+        fast_ratio: float = 0.2,
+        fast_sigmas: float = 6.0,
         fast_samples: int = 1,
+        fast_window: float = 0.5,
+        confidence: float = 3.0,
+        sigma_std_max: float = 0.03,
     ) -> None:
         if not isinstance(observer, JointStateObserver):
             raise ConfigError(
@@ -182,13 +195,15 @@ class FaultDetector:
         self.effectiveness_tau = _check_positive(
             effectiveness_tau, "detector.effectiveness_tau", "s"
         )
+        self.probe_duration = _check_positive(probe_duration, "detector.probe_duration", "s")
         self.probe_speed = (
-            max(0.01, 3.0 * observer.min_command)
+            max(0.01, 60.0 * observer.noise_std / self.probe_duration)
+            if observer.noise_std > 0 and probe_speed is None
+            else max(0.01, 3.0 * observer.min_command)
             if probe_speed is None
             else _check_positive(probe_speed, "detector.probe_speed", "rad/s")
         )
         self.probe_period = _check_positive(probe_period, "detector.probe_period", "s")
-        self.probe_duration = _check_positive(probe_duration, "detector.probe_duration", "s")
         self.fast_lock = bool(fast_lock)
         self.fast_ratio = _check_positive(fast_ratio, "detector.fast_ratio", "-")
         if self.fast_ratio >= 0.5:
@@ -199,11 +214,19 @@ class FaultDetector:
                 f"detector.fast_samples must be an integer >= 1, got {fast_samples!r}"
             )
         self.fast_samples = fast_samples
-        # the smallest commanded step [rad] the fast test trusts: fast_sigmas standard
-        # deviations of a measured step (two noisy samples), and never below 1e-9 rad
-        self._fast_min = max(1e-9, self.fast_sigmas * math.sqrt(2.0) * observer.noise_std)
+        self.confidence = _check_positive(confidence, "detector.confidence", "-")
+        self.sigma_std_max = _check_positive(sigma_std_max, "detector.sigma_std_max", "-")
+        self.displacement = DisplacementTest(
+            observer.n,
+            observer.dt,
+            observer.noise_std,
+            window=_check_positive(fast_window, "detector.fast_window", "s"),
+            sigmas=self.fast_sigmas,
+            ratio=self.fast_ratio,
+            conf=self.confidence,
+            min_speed=MIN_COMMAND_FLOOR if observer.noise_std > 0 else observer.min_command,
+        )
         self._fast_count = np.zeros(observer.n, dtype=np.int64)
-        self._theta_prev = np.full(observer.n, math.nan)
         if self.probe_duration > self.probe_period:
             raise ConfigError(
                 f"detector.probe_duration ({self.probe_duration:g} s) must be "
@@ -242,7 +265,9 @@ class FaultDetector:
         self._t0 = float(t0)
         self._t = None
         self._fast_count[:] = 0
-        self._theta_prev[:] = math.nan if theta0 is None else np.asarray(theta0, dtype=float)
+        self._disp_ready = theta0 is not None
+        if theta0 is not None:
+            self.displacement.reset(np.asarray(theta0, dtype=float))
 
     @property
     def events(self) -> tuple[DetectionEvent, ...]:
@@ -307,43 +332,48 @@ class FaultDetector:
         self._eff[i] = 1.0
         self._locked_at[i] = math.nan
         self.observer.reset_joint(i)
+        self.displacement.restart(i)
         event = DetectionEvent(joint, None, float(t), "released", 1.0)
         self._events.append(event)
         return event
 
-    def _fast_test(
-        self, theta: np.ndarray, command: np.ndarray, now: float
-    ) -> list[DetectionEvent]:
-        """One-step motion test for locks (not in the paper; docs/observer.md).
+    def _lock_test(self, flags: BoolArray, now: float) -> list[DetectionEvent]:
+        """Locks from the sliding-window displacement test (not in the paper).
 
-        A joint commanded a step ``|φ u| ≥ fast_min`` that moved less than
-        ``fast_ratio · |φ u|`` (plus the noise allowance) is a lock candidate; after
-        ``fast_samples`` consecutive such samples it is declared locked and
-        the observer's σ̂ of that joint is set to 0. This catches a lock of a fast
-        joint in a couple of samples, where the observer's dynamics need ~20 ms.
+        A joint some window of which says "commanded to move by more than ``fast_sigmas``
+        noise standard deviations, and moved less than ``fast_ratio`` of it"
+        (:mod:`dmfftc.displacement`) on ``fast_samples`` consecutive samples is declared
+        locked, and the observer's σ̂ of that joint is set to 0. Without noise this is the
+        one-step test: a lock of a fast joint is found in one sample, where the
+        observer's dynamics need ~20 ms.
         """
-        obs = self.observer
-        expected = obs.dt * command
-        moved = theta - self._theta_prev
-        noise = self.fast_sigmas * math.sqrt(2.0) * obs.noise_std
-        need = self.fast_samples
-        floor = max(self._fast_min + noise, obs.dt * obs.min_command)  # same gate as σ̂
         out = []
-        for i in range(obs.n):
-            e = abs(expected[i])
-            if (
-                self._state[i] != _LOCKED
-                and e >= floor
-                and abs(moved[i]) <= self.fast_ratio * e + noise
-            ):
+        for i in range(self.observer.n):
+            if self._state[i] != _LOCKED and flags[i]:
                 self._fast_count[i] += 1
-                if self._fast_count[i] >= need:
-                    obs.set_sigma(i, 0.0)
+                if self._fast_count[i] >= self.fast_samples:
+                    self.observer.set_sigma(i, 0.0)
                     out.append(self._transition(i, _LOCKED, now))
-                    self._fast_count[i] = 0
             else:
                 self._fast_count[i] = 0
         return out
+
+    def _window_zone(self, state: int, q: float, sd: float) -> int | None:
+        """The zone the displacement ratio ``q ± confidence·sd`` is confidently in, or None."""
+        lo, hi = q - self.confidence * sd, q + self.confidence * sd
+        if hi < self.lock_level:
+            return _LOCKED
+        if lo >= self.recover_level:
+            return _HEALTHY
+        if state == _LOCKED:
+            if hi < self.lock_release:
+                return _LOCKED
+            return _DEGRADED if lo >= self.lock_release and hi < self.degrade_level else None
+        if state == _DEGRADED:
+            return _DEGRADED if lo >= self.lock_level and hi < self.recover_level else None
+        if lo >= self.degrade_level:
+            return _HEALTHY
+        return _DEGRADED if lo >= self.lock_level and hi < self.degrade_level else None
 
     def _zone(self, state: int, s: float) -> int:
         if state == _LOCKED:
@@ -371,18 +401,39 @@ class FaultDetector:
         sigma = obs.update(theta_measured, command_previous)
         now = self._t0 + obs.steps * obs.dt if t is None else float(t)
         self._t = now
-        excited = obs.excited
-        a = obs.dt / self.effectiveness_tau
+        a = min(obs.dt / self.effectiveness_tau, 1.0)
         new: list[DetectionEvent] = []
         theta = np.asarray(theta_measured, dtype=float)
-        if self.fast_lock and np.isfinite(theta).all():
-            new.extend(self._fast_test(theta, np.asarray(command_previous, float), now))
-            self._theta_prev[:] = theta
-        for i in np.flatnonzero(excited):
-            s = float(sigma[i])
-            self._eff[i] += min(a, 1.0) * (s - self._eff[i])
+        disp = self.displacement
+        if not self._disp_ready:
+            if np.isfinite(theta).all():
+                disp.reset(theta)
+                self._disp_ready = True
+        else:
+            disp.belief[:] = self.speed_scale()
+            flags = disp.update(theta, np.asarray(command_previous, dtype=float))
+            if self.fast_lock:
+                new.extend(self._lock_test(flags, now))
+        noisy = obs.noise_std > 0
+        if noisy:  # the observer's σ̂ only where it is confident (docs/observer.md)
+            trusted = obs.excited & (
+                obs.noise_gain * obs.noise_std <= self.sigma_std_max * obs.excitation
+            )
+        else:
+            trusted = obs.excited
+        for i in range(obs.n):
             state = int(self._state[i])
-            zone = self._zone(state, s)
+            if trusted[i]:
+                s = float(sigma[i])
+                zone: int | None = self._zone(state, s)
+            elif noisy and self._disp_ready and disp.rho_std[i] <= self.sigma_std_max:
+                s = float(disp.rho[i])
+                zone = self._window_zone(state, s, float(disp.rho_std[i]))
+            else:
+                continue
+            if zone is None:  # not confidently in any zone: proves nothing, pause
+                continue
+            self._eff[i] += a * (s - self._eff[i])
             if zone == state:
                 self._candidate[i] = -1
                 self._count[i] = 0.0
@@ -397,6 +448,8 @@ class FaultDetector:
         return new
 
     def _transition(self, i: int, zone: int, now: float) -> DetectionEvent:
+        self.displacement.restart(i)
+        self._fast_count[i] = 0
         self._state[i] = zone
         self._candidate[i] = -1
         self._count[i] = 0.0

@@ -197,9 +197,12 @@ class ObserverConfig:
         lock_persistence, degrade_persistence, recover_persistence: persistence [s].
         probe_speed: recovery-probe speed [rad/s] (default from ``min_command``).
         probe_period, probe_duration: recovery probes of a joint believed locked [s].
-        fast_lock, fast_ratio, fast_sigmas, fast_samples: the one-step motion test for
-            locks that runs beside the observer (not in the paper; ``fast_lock = false``
-            leaves the paper's observer alone).
+        fast_lock, fast_ratio, fast_sigmas, fast_samples, fast_window: the sliding-window
+            displacement test for locks that runs beside the observer (not in the paper;
+            ``fast_lock = false`` leaves the paper's observer alone).
+        confidence, sigma_std_max: under encoder noise, the confidence [std] of
+            degraded/recovered verdicts, and the largest predicted std of σ̂ at which
+            the observer's σ̂ is used (docs/observer.md).
 
     See docs/observer.md for the reading of Sec. V and the decision rule.
     """
@@ -220,9 +223,12 @@ class ObserverConfig:
     probe_period: float = 1.0
     probe_duration: float = 0.1
     fast_lock: bool = True
-    fast_ratio: float = 0.1
-    fast_sigmas: float = 8.0
+    fast_ratio: float = 0.2
+    fast_sigmas: float = 6.0
     fast_samples: int = 1
+    fast_window: float = 0.5
+    confidence: float = 3.0
+    sigma_std_max: float = 0.03
 
     def build(self, n_joints: int, dt: float, noise_std: float) -> Any:
         """A :class:`~dmfftc.detector.FaultDetector` driving a fresh observer."""
@@ -256,6 +262,9 @@ class ObserverConfig:
                 "fast_ratio",
                 "fast_sigmas",
                 "fast_samples",
+                "fast_window",
+                "confidence",
+                "sigma_std_max",
             )
         }
         return FaultDetector(obs, **det)
