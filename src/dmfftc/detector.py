@@ -14,6 +14,7 @@ states the rule.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Literal
 
@@ -132,6 +133,8 @@ class FaultDetector:
             predicted standard deviation (:meth:`JointStateObserver.predicted_sigma_std`
             at the RMS command) is at most this, otherwise the displacement ratio while
             its standard deviation is at most this; else the belief is held.
+        release_conditioning: under encoder noise, :meth:`settle` gives up old lock
+            beliefs that leave the estimated free Jacobian this badly conditioned.
     """
 
     def __init__(
@@ -156,6 +159,7 @@ class FaultDetector:
         fast_window: float = 0.5,
         confidence: float = 3.0,
         sigma_std_max: float = 0.03,
+        release_conditioning: float = 0.05,
     ) -> None:
         if not isinstance(observer, JointStateObserver):
             raise ConfigError(
@@ -216,6 +220,9 @@ class FaultDetector:
         self.fast_samples = fast_samples
         self.confidence = _check_positive(confidence, "detector.confidence", "-")
         self.sigma_std_max = _check_positive(sigma_std_max, "detector.sigma_std_max", "-")
+        self.release_conditioning = _check_positive(
+            release_conditioning, "detector.release_conditioning", "-"
+        )
         self.displacement = DisplacementTest(
             observer.n,
             observer.dt,
@@ -244,6 +251,7 @@ class FaultDetector:
         self._eff = np.ones(n)
         self._locked_at = np.full(n, math.nan)
         self._events: list[DetectionEvent] = []
+        self._settled = np.zeros(n, dtype=bool)
         self._t0 = 0.0
         self._t: float | None = None
 
@@ -262,6 +270,7 @@ class FaultDetector:
         self._eff[:] = 1.0
         self._locked_at[:] = math.nan
         self._events = []
+        self._settled[:] = False
         self._t0 = float(t0)
         self._t = None
         self._fast_count[:] = 0
@@ -314,6 +323,48 @@ class FaultDetector:
     def locked_since(self) -> FloatArray:
         """When each joint believed locked was found locked [s] (NaN for the others)."""
         return self._locked_at.copy()
+
+    def settle(
+        self, feasible: Callable[[BoolArray], bool], J: ArrayLike | None, t: float
+    ) -> BoolArray:
+        """The lock beliefs a closed loop can act on at ``t`` [s] (rows of A, Eq. (7)).
+
+        When the believed lock set has changed since the last call and the task is
+        infeasible with it (``feasible(mask)`` false), the oldest lock beliefs are given
+        up (:meth:`release`) until it is feasible: a locked joint is not driven, so it
+        may have recovered unseen. Under encoder noise an estimated Jacobian ``J`` whose
+        free columns have ``σ_min/σ_max < release_conditioning`` also counts: noise gives
+        a joint the task cannot use (joint 6 of the Jaco2) a spurious column, and the
+        rank test alone then keeps a truly infeasible set. Only beliefs older than ``t``
+        are released for conditioning; a joint that is still locked is found again within
+        the lock bound once driven.
+        """
+        lock = self.locked_mask()
+        if np.array_equal(lock, self._settled):
+            return lock
+
+        def poor(mask: BoolArray) -> bool:
+            if J is None or self.observer.noise_std == 0 or not mask.any():
+                return False
+            s = np.linalg.svd(np.asarray(J)[:, ~mask], compute_uv=False)
+            return bool(s[-1] < self.release_conditioning * s[0])
+
+        if not feasible(lock):
+            for j in np.argsort(self._locked_at):
+                if lock[j]:
+                    self.release(int(j) + 1, t)
+                    lock = self.locked_mask()
+                    if feasible(lock):
+                        break
+        if poor(lock):
+            for j in np.argsort(self._locked_at):
+                if lock[j] and self._locked_at[j] < t:
+                    self.release(int(j) + 1, t)
+                    lock = self.locked_mask()
+                    if not poor(lock):
+                        break
+        self._settled = lock.copy()
+        return lock
 
     def release(self, joint: int, t: float) -> DetectionEvent:
         """Give up the belief that ``joint`` (1-based) is locked, at time ``t`` [s].

@@ -173,16 +173,9 @@ def simulate(config: ScenarioConfig, plant: Plant | None = None) -> Result:
                 detector.update(meas.theta, command[k - 1], t=times[k])
             obs = detector.observer
             sigma[k], y_tilde[k], lambda_tilde[k] = obs.sigma_hat, obs.y_tilde, obs.lambda_tilde
-            lock = detector.locked_mask()
-            if not np.array_equal(lock, believed[k - 1 if k else 0]) and not controller.feasible(
-                lock
-            ):  # a joint may have recovered unseen: give up the oldest lock beliefs
-                for j in np.argsort(detector.locked_since()):
-                    if lock[j]:
-                        detector.release(int(j) + 1, times[k])
-                        lock = detector.locked_mask()
-                        if controller.feasible(lock):
-                            break
+            # a joint may have recovered unseen: the oldest lock beliefs are given up
+            # while the task is infeasible (or, under noise, ill-conditioned) with them
+            lock = detector.settle(controller.feasible, controller.J, times[k])
             believed[k] = lock
             scale = detector.speed_scale()
             degraded = (scale < 1.0) & ~lock

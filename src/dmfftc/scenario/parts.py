@@ -200,9 +200,11 @@ class ObserverConfig:
         fast_lock, fast_ratio, fast_sigmas, fast_samples, fast_window: the sliding-window
             displacement test for locks that runs beside the observer (not in the paper;
             ``fast_lock = false`` leaves the paper's observer alone).
-        confidence, sigma_std_max: under encoder noise, the confidence [std] of
-            degraded/recovered verdicts, and the largest predicted std of σ̂ at which
-            the observer's σ̂ is used (docs/observer.md).
+        confidence, sigma_std_max, release_conditioning: under encoder noise, the
+            confidence [std] of degraded/recovered verdicts, the largest std of an
+            effectiveness estimate that decisions use, and the conditioning of the
+            estimated free Jacobian below which old lock beliefs are released
+            (docs/observer.md).
 
     See docs/observer.md for the reading of Sec. V and the decision rule.
     """
@@ -229,6 +231,7 @@ class ObserverConfig:
     fast_window: float = 0.5
     confidence: float = 3.0
     sigma_std_max: float = 0.03
+    release_conditioning: float = 0.05
 
     def build(self, n_joints: int, dt: float, noise_std: float) -> Any:
         """A :class:`~dmfftc.detector.FaultDetector` driving a fresh observer."""
@@ -265,6 +268,7 @@ class ObserverConfig:
                 "fast_window",
                 "confidence",
                 "sigma_std_max",
+                "release_conditioning",
             )
         }
         return FaultDetector(obs, **det)
