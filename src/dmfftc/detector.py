@@ -129,10 +129,9 @@ class FaultDetector:
         fast_window: longest window of the displacement test [s].
         confidence: under encoder noise, a degraded / recovered verdict from the
             displacement ratio needs ``ratio ± confidence · std`` inside the zone.
-        sigma_std_max: under encoder noise, the observer's σ̂ is used only while its
-            predicted standard deviation (:meth:`JointStateObserver.predicted_sigma_std`
-            at the RMS command) is at most this, otherwise the displacement ratio while
-            its standard deviation is at most this; else the belief is held.
+        sigma_std_max: under encoder noise, degraded / recovered verdicts come from the
+            displacement ratio while its standard deviation is at most this (else the
+            belief is held); the observer's σ̂ decides only without noise.
         release_conditioning: under encoder noise, :meth:`settle` gives up old lock
             beliefs that leave the estimated free Jacobian this badly conditioned.
     """
@@ -231,6 +230,7 @@ class FaultDetector:
             sigmas=self.fast_sigmas,
             ratio=self.fast_ratio,
             conf=self.confidence,
+            std_target=self.sigma_std_max,
             min_speed=MIN_COMMAND_FLOOR if observer.noise_std > 0 else observer.min_command,
         )
         self._fast_count = np.zeros(observer.n, dtype=np.int64)
@@ -466,12 +466,10 @@ class FaultDetector:
             if self.fast_lock:
                 new.extend(self._lock_test(flags, now))
         noisy = obs.noise_std > 0
-        if noisy:  # the observer's σ̂ only where it is confident (docs/observer.md)
-            trusted = obs.excited & (
-                obs.noise_gain * obs.noise_std <= self.sigma_std_max * obs.excitation
-            )
-        else:
-            trusted = obs.excited
+        # without noise the observer's σ̂ decides (the paper's detector); with noise the
+        # displacement ratio does: σ̂'s noise grows with command jitter (camera noise
+        # in the feedback), which its predicted std does not see (docs/observer.md)
+        trusted = obs.excited if not noisy else np.zeros(obs.n, dtype=bool)
         for i in range(obs.n):
             state = int(self._state[i])
             if trusted[i]:

@@ -13,21 +13,23 @@ encoder noise σθ [rad] (two independent block means of B samples). ``B = 1, G 
 is the one-step comparison of a single gap.
 
 * **Lock** (:func:`displacement_scan`): some window with ``|D| ≥ min_step`` (and no
-  reversal of the command inside it) has ``ρ̂ + conf · s/|D| ≤ ratio`` (any
+  reversal of the command inside it, for a joint believed degraded) has ``ρ̂ + conf · s/|D| ≤ ratio`` (any
   effectiveness ≥ ``ratio`` rejected at ``conf`` standard deviations) *and* a shortfall
   ``(b − ρ̂)|D| ≥ sigmas · s`` from the believed effectiveness ``b`` (1 when healthy).
   Without noise (``s = 0``) this is the one-step test: a commanded step that did not
   happen.
-* **Effectiveness**: the window with the largest ``|D| / s`` gives ``ρ̂`` and its
-  standard deviation (what :class:`dmfftc.detector.FaultDetector` uses for degraded
+* **Effectiveness**: the shortest (most recent) window whose ``ρ̂`` has a standard
+  deviation ≤ ``std_target`` (else the one with the largest ``|D| / s``) gives ``ρ̂`` and
+  its standard deviation (what :class:`dmfftc.detector.FaultDetector` uses for degraded
   and recovered verdicts under noise).
 
-Physical bound (docs/observer.md): a lock at ``t0`` cannot be told from noise before
-the commanded displacement since ``t0`` exceeds ``k σθ``; with the two-sample window
-(``B = 1``) that is ``k = √2 · max(sigmas, conf / ratio)`` (21 with the defaults 6, 3,
-0.2), and :func:`lock_bound` computes the earliest
-detection instant that this allows from the commands actually sent. Longer blocks
-(``B > 1``) average the noise and beat that bound for slow joints.
+Physical bound (docs/observer.md, :func:`lock_bound`): a lock at ``t0`` cannot be told
+from noise before the commanded path since ``t0`` has a centred energy
+``‖p − p̄‖₂ ≥ K σθ`` over some window, ``K = max(sigmas, conf / ratio)`` (15 with the
+defaults 6, 3, 0.2). For two samples that is a commanded displacement of ``√2 K σθ``
+(21 σθ); for a joint at constant speed v it takes ``N ≈ (12 K² σθ² / (vφ)²)^(1/3)``
+samples. The block test with ``B = G = N/3`` reaches 94 % of that matched-filter
+signal-to-noise ratio.
 
 Windows never reach back past a joint's last restart (:meth:`DisplacementTest.restart`,
 called at every change of the detector's belief), so a window never mixes two
@@ -52,7 +54,7 @@ BoolArray = NDArray[np.bool_]
 
 #: A window is tested only if its commanded displacement is at least this fraction of
 #: the commanded path length (the command does not reverse inside it).
-MONOTONE = 0.9
+MONOTONE = 0.5
 
 
 def window_sizes(span: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -87,6 +89,7 @@ def displacement_scan(  # type: ignore[no-untyped-def]
     belief,
     min_step,
     min_speed,
+    std_target,
     lock,
     rho,
     rho_std,
@@ -96,9 +99,11 @@ def displacement_scan(  # type: ignore[no-untyped-def]
     Args:
         CE, CP: (H, n) rings of exclusive prefix sums of the residual ``e = θ − p`` and of
             ``p`` [rad·samples]: row ``j % H`` holds ``Σ_{i<j}``; rows up to ``k + 1`` set.
-        CQ: the same for the commanded path length ``q = φ Σ |u|`` [rad·samples]; a
-            window whose command reverses (``|D| < 0.9 (q̄_end − q̄_ref)``) is skipped:
-            across a change of the joint's condition it could give any ratio.
+        CQ: the same for the commanded path length ``q = φ Σ |u|`` [rad·samples]. A
+            window whose command reverses (``|D| < MONOTONE (q̄_end − q̄_ref)``) could give
+            any ratio across a change of the joint's condition: it is not used for the
+            ratio estimate, nor for the lock test of a joint believed degraded (a
+            healthy joint that locks is locked whatever the window straddles).
         k: index of the newest sample.
         first: (n,) first sample index a window may use per joint.
         Bs, Gs: block lengths and gaps [samples] (:func:`window_sizes`).
@@ -109,9 +114,11 @@ def displacement_scan(  # type: ignore[no-untyped-def]
             shortfall is measured from ``belief · D``.
         min_step: smallest ``|D|`` tested [rad].
         min_speed: smallest mean commanded speed ``|D| / ((B + G) φ)`` tested [rad/sample].
+        std_target: the ratio is taken from the shortest (most recent) window whose
+            ``std(ρ̂) ≤ std_target``, else from the most informative one.
         lock: (n,) out: some window says locked.
-        rho, rho_std: (n,) out: ``ρ̂`` and its standard deviation from the most
-            informative window (NaN, inf when no window has ``|D| ≥ min_step``).
+        rho, rho_std: (n,) out: ``ρ̂`` and its standard deviation (NaN, inf when no
+            window has ``|D| ≥ min_step``).
     """
     H = CE.shape[0]
     n = CE.shape[1]
@@ -119,6 +126,7 @@ def displacement_scan(  # type: ignore[no-untyped-def]
     for i in range(n):
         lock[i] = False
         best = -1.0
+        span = 1 << 62
         rho[i] = math.nan
         rho_std[i] = math.inf
         for w in range(Bs.shape[0]):
@@ -134,18 +142,30 @@ def displacement_scan(  # type: ignore[no-untyped-def]
             if aD < min_step or aD < min_speed * (B + Gs[w]):
                 continue
             path = (CQ[kp, i] - CQ[e0, i] - CQ[r1, i] + CQ[a0, i]) / B
-            if aD < MONOTONE * path:
-                continue
+            monotone = aD >= MONOTONE * path
             r = (CE[kp, i] - CE[e0, i] - CE[r1, i] + CE[a0, i]) / B  # M − D
             s = sigma * math.sqrt(2.0 / B)
             q = 1.0 + r / D
-            if q + conf * s / aD <= ratio and (belief[i] - q) * aD >= sigmas * s:
+            if (
+                (monotone or belief[i] >= 1.0)
+                and q + conf * s / aD <= ratio
+                and (belief[i] - q) * aD >= sigmas * s
+            ):
                 lock[i] = True
-            info = aD / s if s > 0 else aD * 1e300
-            if info > best:
-                best = info
-                rho[i] = q
-                rho_std[i] = s / aD
+            if not monotone:
+                continue
+            sd = s / aD
+            if sd <= std_target:  # good enough: keep the most recent such window
+                if 2 * B + Gs[w] < span:
+                    span = 2 * B + Gs[w]
+                    rho[i] = q
+                    rho_std[i] = sd
+            elif span == 1 << 62:
+                info = aD / s if s > 0 else aD * 1e300
+                if info > best:
+                    best = info
+                    rho[i] = q
+                    rho_std[i] = sd
 
 
 class DisplacementTest:
@@ -163,6 +183,8 @@ class DisplacementTest:
         min_step: smallest commanded displacement tested [rad] (default ``1e-9``).
         min_speed: smallest mean commanded speed tested [rad/s] (default ``1e-4``; the
             observer's excitation gate without noise, so that both see the same joints).
+        std_target: ``rho`` comes from the most recent window whose ratio has at most
+            this standard deviation (else from the most informative window).
     """
 
     def __init__(
@@ -177,6 +199,7 @@ class DisplacementTest:
         conf: float = 3.0,
         min_step: float = 1e-9,
         min_speed: float = 1e-4,
+        std_target: float = 0.03,
     ) -> None:
         for name, v in (("dt", dt), ("window", window), ("sigmas", sigmas), ("ratio", ratio)):
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -194,6 +217,7 @@ class DisplacementTest:
         self.belief = np.ones(self.n)
         self.min_step = float(min_step)
         self.min_speed = float(min_speed)
+        self.std_target = float(std_target)
         self.span = max(2, round(window / dt))
         self.window = self.span * self.dt
         self._Bs, self._Gs = window_sizes(self.span)
@@ -274,6 +298,7 @@ class DisplacementTest:
             self.belief,
             self.min_step,
             self.min_speed * self.dt,
+            self.std_target,
             self.lock,
             self.rho,
             self.rho_std,
@@ -294,20 +319,32 @@ def lock_bound(
     """Earliest detection delay [s] the physics allows for a lock at the first gap.
 
     ``command`` [rad/s] are the commands sent to the joint over the gaps after the
-    onset. The bound is the first sample ``k`` (the measurement at the end of gap
-    ``k − 1``) at which some window ``[a, k)`` of at most ``window`` seconds after the
-    onset has a commanded displacement ``|φ Σ u| ≥ max(k σθ, min_step)``,
-    ``k = √2 max(sigmas, conf / ratio)``: before it, two samples of the joint cannot
-    tell "it is locked" from "it moves by at least ``ratio`` of its command" at ``conf``
-    standard deviations, nor reject "healthy" at ``sigmas``. ``inf`` if never.
+    onset; ``p_i = φ Σ_{j<i} u_j`` is where the joint should be at sample ``i`` (``p_0 = 0``
+    at the onset), and a locked joint stays at ``p_0``. Telling the two apart from
+    samples ``a … k`` with white noise σθ is a matched-filter problem whose
+    signal-to-noise ratio is the centred energy ``‖p_{a..k} − p̄‖₂ / σθ``. The bound is
+    the first sample ``k`` (the measurement that ends gap ``k − 1``) at which some window
+    of at most ``window`` seconds reaches ``K = max(sigmas, conf / ratio)`` (15 with the
+    defaults): below it no test rejects "healthy" at ``sigmas`` and "moves by at least
+    ``ratio`` of its command" at ``conf`` standard deviations. For two samples the
+    energy is ``|D|/√2``: the commanded displacement must exceed ``√2 K σθ`` (21 σθ).
+    Without noise it is the first sample with ``|D| ≥ min_step``. ``inf`` if never.
     """
     u = np.asarray(command, dtype=float)
-    need = max(math.sqrt(2.0) * max(sigmas, conf / ratio) * noise_std, min_step)
+    K = max(sigmas, conf / ratio)
     span = max(2, round(window / dt))
     p = np.concatenate(([0.0], np.cumsum(dt * u)))
+    s1 = np.concatenate(([0.0], np.cumsum(p)))
+    s2 = np.concatenate(([0.0], np.cumsum(p * p)))
     for k in range(1, len(p)):
-        lo = max(0, k - span)
-        seg = p[lo:k]
-        if np.abs(p[k] - seg).max() >= need:
+        if noise_std == 0.0:
+            if np.abs(p[k] - p[max(0, k - span) : k]).max() >= min_step:
+                return k * dt
+            continue
+        a = np.arange(max(0, k - span), k)  # windows a..k
+        m = k + 1 - a
+        S1 = s1[k + 1] - s1[a]
+        energy = s2[k + 1] - s2[a] - S1 * S1 / m
+        if energy.max() >= (K * noise_std) ** 2:
             return k * dt
     return math.inf
