@@ -335,9 +335,10 @@ class FaultDetector:
         may have recovered unseen. Under encoder noise an estimated Jacobian ``J`` whose
         free columns have ``σ_min/σ_max < release_conditioning`` also counts: noise gives
         a joint the task cannot use (joint 6 of the Jaco2) a spurious column, and the
-        rank test alone then keeps a truly infeasible set. Only beliefs older than ``t``
-        are released for conditioning; a joint that is still locked is found again within
-        the lock bound once driven.
+        rank test alone then keeps a truly infeasible set. Only beliefs at least
+        ``probe_period`` old are released for conditioning (a fresh lock is surely still
+        one); a joint that is still locked is found again within the lock bound once
+        driven.
         """
         lock = self.locked_mask()
         if np.array_equal(lock, self._settled):
@@ -358,7 +359,7 @@ class FaultDetector:
                         break
         if poor(lock):
             for j in np.argsort(self._locked_at):
-                if lock[j] and self._locked_at[j] < t:
+                if lock[j] and self._locked_at[j] <= t - self.probe_period:
                     self.release(int(j) + 1, t)
                     lock = self.locked_mask()
                     if not poor(lock):

@@ -12,12 +12,12 @@ and ``ρ̂ = M / D`` with standard deviation ``s / |D|``, ``s = σθ √(2/B)`` 
 encoder noise σθ [rad] (two independent block means of B samples). ``B = 1, G = 0``
 is the one-step comparison of a single gap.
 
-* **Lock** (:func:`displacement_scan`): some window with ``|D| ≥ min_step`` (and no
-  reversal of the command inside it, for a joint believed degraded) has ``ρ̂ + conf · s/|D| ≤ ratio`` (any
-  effectiveness ≥ ``ratio`` rejected at ``conf`` standard deviations) *and* a shortfall
-  ``(b − ρ̂)|D| ≥ sigmas · s`` from the believed effectiveness ``b`` (1 when healthy).
-  Without noise (``s = 0``) this is the one-step test: a commanded step that did not
-  happen.
+* **Lock** (:func:`displacement_scan`): some window with ``|D| ≥ min_step`` has
+  ``ρ̂ + conf · s/|D| ≤ ratio`` (any effectiveness ≥ ``ratio`` rejected at ``conf``
+  standard deviations) *and* a shortfall ``(b − ρ̂)|D| ≥ sigmas · s`` from the believed
+  effectiveness ``b`` (1 when healthy); for a joint believed degraded the command must
+  not reverse inside the window. Without noise (``s = 0``) this is the one-step test:
+  a commanded step that did not happen.
 * **Effectiveness**: the shortest (most recent) window whose ``ρ̂`` has a standard
   deviation ≤ ``std_target`` (else the one with the largest ``|D| / s``) gives ``ρ̂`` and
   its standard deviation (what :class:`dmfftc.detector.FaultDetector` uses for degraded
