@@ -30,14 +30,17 @@ def test_quickstart_as_a_script():
 
 def test_detection_study_runs_and_reports_every_joint():
     module = runpy.run_path(str(EXAMPLES / "detection_study.py"))
-    rows = module["study"](runs=2, duration=4.0, noises=(0.0,))
+    rows = module["study"](runs=2, lock_runs=1, duration=4.0, settings=((0.0, 0.0),))
     (row,) = rows
-    assert row["false_alarms"] == 0 and row["tracked"] == 2
-    lat = row["latency_s"]
-    assert set(lat) == {1, 2, 3, 4, 5, 6}
-    # joints 1-5 move the end-effector and are found within a few samples when noise-free
-    assert all(0 < lat[j] <= 0.005 for j in range(1, 6))
-    assert "| 0 |" in module["table"](rows)
+    assert row["false_alarm_runs"] == 0 and row["tracked"] == 2
+    cases = row["locks"]
+    assert [c["joint"] for c in cases] == [1, 2, 3, 4, 5, 6]
+    # joints 1-5 move the end-effector and are found within a few samples when noise-free,
+    # within the bound (one sample without noise) + 20 ms
+    for c in cases[:5]:
+        assert 0 < c["latency_s"] <= 0.005
+        assert module["verdict"](c) == "ok"
+    assert "| 0 | 0 | 0 of 2 |" in module["table"](rows)
 
 
 def test_estimator_study_runs_every_combination():
