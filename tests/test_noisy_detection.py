@@ -205,12 +205,17 @@ def test_paper_h_at_1e4_rad_finds_theta3_within_the_bound(position_noise):
         assert ev.latency_s <= 0.1 and res.rmse_mm <= 0.05
 
 
-def test_paper_g_at_1e4_rad_keeps_the_path_through_detection_and_recovery():
-    """Sec. VI-G at σθ = 1e-4 rad with --detect: θ3 and θ4 found, θ3's recovery seen (or
-    its belief released when θ4 locks), no other event, RMSE ≤ 0.05 mm."""
-    res = simulate(_noisy("paper-G"))
-    locks = {(e.joint, e.onset_s) for e in res.detections if e.kind == "locked"}
-    assert locks == {(3, 8.0), (4, 12.0)}
+@pytest.mark.parametrize(
+    ("name", "locks"),
+    [("paper-E", {(3, 10.0), (4, 20.0), (5, 20.0)}), ("paper-G", {(3, 8.0), (4, 12.0)})],
+)
+def test_transitions_at_1e4_rad_keep_the_path(name, locks):
+    """Sec. VI-E/G at σθ = 1e-4 rad with --detect: every lock found within 100 ms, θ3's
+    recovery seen by a probe or its belief released when the next locks need it, no
+    other event, and the path kept (RMSE ≤ 0.05 mm; the Kalman estimator's floor with
+    the faults told is ≈ 0.03 mm)."""
+    res = simulate(_noisy(name))
+    assert {(e.joint, e.onset_s) for e in res.detections if e.kind == "locked"} == locks
     others = [(e.joint, e.kind) for e in res.detections if e.kind != "locked"]
     assert others in ([(3, "recovered")], [(3, "released")])
     assert all(e.latency_s is not None and e.latency_s <= 0.1 for e in res.detections)
