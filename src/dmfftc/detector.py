@@ -14,79 +14,25 @@ states the rule.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
-from typing import Literal
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from dmfftc.detection_event import EVENT_KINDS, DetectionEvent, EventKind
+from dmfftc.displacement import DisplacementTest
 from dmfftc.errors import ConfigError
-from dmfftc.observer import JointStateObserver, _check_positive
+from dmfftc.observer import MIN_COMMAND_FLOOR, JointStateObserver, _check_positive
 
 __all__ = ["EVENT_KINDS", "JOINT_STATES", "DetectionEvent", "FaultDetector"]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
-EventKind = Literal["locked", "degraded", "recovered", "released"]
 
-#: Kinds of :class:`DetectionEvent` (``released``: a lock belief given up to keep the
-#: task feasible, see :meth:`FaultDetector.release`).
-EVENT_KINDS: tuple[str, ...] = ("locked", "degraded", "recovered", "released")
 #: Per-joint beliefs of :class:`FaultDetector`.
 JOINT_STATES: tuple[str, ...] = ("healthy", "degraded", "locked")
 
 _HEALTHY, _DEGRADED, _LOCKED = 0, 1, 2
-
-
-@dataclass(frozen=True)
-class DetectionEvent:
-    """A change of the detector's belief about one joint.
-
-    Attributes:
-        joint: 1-based joint number, as in the paper (θ3 is joint 3).
-        onset_s: the true onset [s], unknown to the detector (``None``); a runner that
-            knows the fault schedule fills it in with :meth:`with_onset`.
-        detected_s: time of the measurement on which the decision was taken [s].
-        kind: ``"locked"``, ``"degraded"``, ``"recovered"`` or ``"released"``.
-        effectiveness: the new belief: 0 for locked, the estimated σ for degraded,
-            1 for recovered.
-    """
-
-    joint: int
-    onset_s: float | None
-    detected_s: float
-    kind: EventKind
-    effectiveness: float
-
-    def __post_init__(self) -> None:
-        if (
-            isinstance(self.joint, bool)
-            or not isinstance(self.joint, (int, np.integer))
-            or self.joint < 1
-        ):
-            raise ConfigError(f"event.joint must be a 1-based joint number, got {self.joint!r}")
-        if self.kind not in EVENT_KINDS:
-            raise ConfigError(
-                f"event.kind must be one of {', '.join(EVENT_KINDS)}, got {self.kind!r}"
-            )
-
-    @property
-    def latency_s(self) -> float | None:
-        """``detected_s − onset_s`` [s], or ``None`` while the onset is unknown."""
-        return None if self.onset_s is None else self.detected_s - self.onset_s
-
-    def with_onset(self, onset_s: float | None) -> DetectionEvent:
-        """A copy with the true onset [s] filled in."""
-        return replace(self, onset_s=None if onset_s is None else float(onset_s))
-
-    def describe(self) -> str:
-        """One line, 1-based joint."""
-        text = f"θ{self.joint} {self.kind} at {self.detected_s:.3f} s"
-        if self.kind == "degraded":
-            text += f" (effectiveness {self.effectiveness:.2f})"
-        if self.latency_s is not None:
-            text += f", {1e3 * self.latency_s:.1f} ms after onset"
-        return text
 
 
 class FaultDetector:
@@ -112,16 +58,26 @@ class FaultDetector:
         lock_persistence, degrade_persistence, recover_persistence: persistence [s].
         effectiveness_tau: averaging time constant of a degraded joint's σ̂ [s].
         probe_speed: amplitude of the recovery probe [rad/s] (default
-            ``max(0.01, 3 · observer.min_command)``).
+            ``max(0.01, 3 · observer.min_command)`` without noise, so that the observer
+            sees it, and ``max(0.01, 60 · noise_std / probe_duration)`` with noise, so
+            that half a probe moves the joint by 30 σθ for the displacement test).
         probe_period: time between probes of a joint believed locked [s].
         probe_duration: length of one probe, +speed then −speed [s].
-        fast_lock: also run the one-step motion test for locks (:meth:`_fast_test`).
-        fast_ratio: a commanded joint that moved less than this fraction of its
-            commanded step is a lock candidate (< 0.5, so a joint at half speed is not).
-        fast_sigmas: commanded steps below this many noise standard deviations of a
-            measured step are not tested.
-        fast_samples: consecutive samples the one-step test must hold (a healthy joint
-            passes it only on a ``(1 − fast_ratio) · fast_sigmas``-sigma noise excursion).
+        fast_lock: also decide locks by the sliding-window displacement test
+            (:mod:`dmfftc.displacement`, :meth:`_lock_test`).
+        fast_ratio: a joint that moved less than this fraction of its commanded
+            displacement is a lock candidate (< 0.5, so a joint at half speed is not).
+        fast_sigmas: and the shortfall must exceed this many standard deviations of
+            the measured displacement (the healthy hypothesis rejected at that level).
+        fast_samples: consecutive samples the lock test must hold.
+        fast_window: longest window of the displacement test [s].
+        confidence: under encoder noise, a degraded / recovered verdict from the
+            displacement ratio needs ``ratio ± confidence · std`` inside the zone.
+        sigma_std_max: under encoder noise, degraded / recovered verdicts come from the
+            displacement ratio while its standard deviation is at most this (else the
+            belief is held); the observer's σ̂ decides only without noise.
+        release_conditioning: under encoder noise, :meth:`settle` gives up old lock
+            beliefs that leave the estimated free Jacobian this badly conditioned.
     """
 
     def __init__(
@@ -140,9 +96,13 @@ class FaultDetector:
         probe_period: float = 1.0,
         probe_duration: float = 0.1,
         fast_lock: bool = True,
-        fast_ratio: float = 0.1,
-        fast_sigmas: float = 8.0,
+        fast_ratio: float = 0.2,
+        fast_sigmas: float = 6.0,
         fast_samples: int = 1,
+        fast_window: float = 0.5,
+        confidence: float = 3.0,
+        sigma_std_max: float = 0.03,
+        release_conditioning: float = 0.05,
     ) -> None:
         if not isinstance(observer, JointStateObserver):
             raise ConfigError(
@@ -182,13 +142,15 @@ class FaultDetector:
         self.effectiveness_tau = _check_positive(
             effectiveness_tau, "detector.effectiveness_tau", "s"
         )
+        self.probe_duration = _check_positive(probe_duration, "detector.probe_duration", "s")
         self.probe_speed = (
-            max(0.01, 3.0 * observer.min_command)
+            max(0.01, 60.0 * observer.noise_std / self.probe_duration)
+            if observer.noise_std > 0 and probe_speed is None
+            else max(0.01, 3.0 * observer.min_command)
             if probe_speed is None
             else _check_positive(probe_speed, "detector.probe_speed", "rad/s")
         )
         self.probe_period = _check_positive(probe_period, "detector.probe_period", "s")
-        self.probe_duration = _check_positive(probe_duration, "detector.probe_duration", "s")
         self.fast_lock = bool(fast_lock)
         self.fast_ratio = _check_positive(fast_ratio, "detector.fast_ratio", "-")
         if self.fast_ratio >= 0.5:
@@ -199,11 +161,23 @@ class FaultDetector:
                 f"detector.fast_samples must be an integer >= 1, got {fast_samples!r}"
             )
         self.fast_samples = fast_samples
-        # the smallest commanded step [rad] the fast test trusts: fast_sigmas standard
-        # deviations of a measured step (two noisy samples), and never below 1e-9 rad
-        self._fast_min = max(1e-9, self.fast_sigmas * math.sqrt(2.0) * observer.noise_std)
+        self.confidence = _check_positive(confidence, "detector.confidence", "-")
+        self.sigma_std_max = _check_positive(sigma_std_max, "detector.sigma_std_max", "-")
+        self.release_conditioning = _check_positive(
+            release_conditioning, "detector.release_conditioning", "-"
+        )
+        self.displacement = DisplacementTest(
+            observer.n,
+            observer.dt,
+            observer.noise_std,
+            window=_check_positive(fast_window, "detector.fast_window", "s"),
+            sigmas=self.fast_sigmas,
+            ratio=self.fast_ratio,
+            conf=self.confidence,
+            std_target=self.sigma_std_max,
+            min_speed=MIN_COMMAND_FLOOR if observer.noise_std > 0 else observer.min_command,
+        )
         self._fast_count = np.zeros(observer.n, dtype=np.int64)
-        self._theta_prev = np.full(observer.n, math.nan)
         if self.probe_duration > self.probe_period:
             raise ConfigError(
                 f"detector.probe_duration ({self.probe_duration:g} s) must be "
@@ -221,6 +195,7 @@ class FaultDetector:
         self._eff = np.ones(n)
         self._locked_at = np.full(n, math.nan)
         self._events: list[DetectionEvent] = []
+        self._settled = np.zeros(n, dtype=bool)
         self._t0 = 0.0
         self._t: float | None = None
 
@@ -239,10 +214,13 @@ class FaultDetector:
         self._eff[:] = 1.0
         self._locked_at[:] = math.nan
         self._events = []
+        self._settled[:] = False
         self._t0 = float(t0)
         self._t = None
         self._fast_count[:] = 0
-        self._theta_prev[:] = math.nan if theta0 is None else np.asarray(theta0, dtype=float)
+        self._disp_ready = theta0 is not None
+        if theta0 is not None:
+            self.displacement.reset(np.asarray(theta0, dtype=float))
 
     @property
     def events(self) -> tuple[DetectionEvent, ...]:
@@ -290,6 +268,49 @@ class FaultDetector:
         """When each joint believed locked was found locked [s] (NaN for the others)."""
         return self._locked_at.copy()
 
+    def settle(
+        self, feasible: Callable[[BoolArray], bool], J: ArrayLike | None, t: float
+    ) -> BoolArray:
+        """The lock beliefs a closed loop can act on at ``t`` [s] (rows of A, Eq. (7)).
+
+        When the believed lock set has changed since the last call and the task is
+        infeasible with it (``feasible(mask)`` false), the oldest lock beliefs are given
+        up (:meth:`release`) until it is feasible: a locked joint is not driven, so it
+        may have recovered unseen. Under encoder noise an estimated Jacobian ``J`` whose
+        free columns have ``σ_min/σ_max < release_conditioning`` also counts: noise gives
+        a joint the task cannot use (joint 6 of the Jaco2) a spurious column, and the
+        rank test alone then keeps a truly infeasible set. Only beliefs at least
+        ``probe_period`` old are released for conditioning (a fresh lock is surely still
+        one); a joint that is still locked is found again within the lock bound once
+        driven.
+        """
+        lock = self.locked_mask()
+        if np.array_equal(lock, self._settled):
+            return lock
+
+        def poor(mask: BoolArray) -> bool:
+            if J is None or self.observer.noise_std == 0 or not mask.any():
+                return False
+            s = np.linalg.svd(np.asarray(J)[:, ~mask], compute_uv=False)
+            return bool(s[-1] < self.release_conditioning * s[0])
+
+        if not feasible(lock):
+            for j in np.argsort(self._locked_at):
+                if lock[j]:
+                    self.release(int(j) + 1, t)
+                    lock = self.locked_mask()
+                    if feasible(lock):
+                        break
+        if poor(lock):
+            for j in np.argsort(self._locked_at):
+                if lock[j] and self._locked_at[j] <= t - self.probe_period:
+                    self.release(int(j) + 1, t)
+                    lock = self.locked_mask()
+                    if not poor(lock):
+                        break
+        self._settled = lock.copy()
+        return lock
+
     def release(self, joint: int, t: float) -> DetectionEvent:
         """Give up the belief that ``joint`` (1-based) is locked, at time ``t`` [s].
 
@@ -307,43 +328,48 @@ class FaultDetector:
         self._eff[i] = 1.0
         self._locked_at[i] = math.nan
         self.observer.reset_joint(i)
+        self.displacement.restart(i)
         event = DetectionEvent(joint, None, float(t), "released", 1.0)
         self._events.append(event)
         return event
 
-    def _fast_test(
-        self, theta: np.ndarray, command: np.ndarray, now: float
-    ) -> list[DetectionEvent]:
-        """One-step motion test for locks (not in the paper; docs/observer.md).
+    def _lock_test(self, flags: BoolArray, now: float) -> list[DetectionEvent]:
+        """Locks from the sliding-window displacement test (not in the paper).
 
-        A joint commanded a step ``|φ u| ≥ fast_min`` that moved less than
-        ``fast_ratio · |φ u|`` (plus the noise allowance) is a lock candidate; after
-        ``fast_samples`` consecutive such samples it is declared locked and
-        the observer's σ̂ of that joint is set to 0. This catches a lock of a fast
-        joint in a couple of samples, where the observer's dynamics need ~20 ms.
+        A joint some window of which says "commanded to move by more than ``fast_sigmas``
+        noise standard deviations, and moved less than ``fast_ratio`` of it"
+        (:mod:`dmfftc.displacement`) on ``fast_samples`` consecutive samples is declared
+        locked, and the observer's σ̂ of that joint is set to 0. Without noise this is the
+        one-step test: a lock of a fast joint is found in one sample, where the
+        observer's dynamics need ~20 ms.
         """
-        obs = self.observer
-        expected = obs.dt * command
-        moved = theta - self._theta_prev
-        noise = self.fast_sigmas * math.sqrt(2.0) * obs.noise_std
-        need = self.fast_samples
-        floor = max(self._fast_min + noise, obs.dt * obs.min_command)  # same gate as σ̂
         out = []
-        for i in range(obs.n):
-            e = abs(expected[i])
-            if (
-                self._state[i] != _LOCKED
-                and e >= floor
-                and abs(moved[i]) <= self.fast_ratio * e + noise
-            ):
+        for i in range(self.observer.n):
+            if self._state[i] != _LOCKED and flags[i]:
                 self._fast_count[i] += 1
-                if self._fast_count[i] >= need:
-                    obs.set_sigma(i, 0.0)
+                if self._fast_count[i] >= self.fast_samples:
+                    self.observer.set_sigma(i, 0.0)
                     out.append(self._transition(i, _LOCKED, now))
-                    self._fast_count[i] = 0
             else:
                 self._fast_count[i] = 0
         return out
+
+    def _window_zone(self, state: int, q: float, sd: float) -> int | None:
+        """The zone the displacement ratio ``q ± confidence·sd`` is confidently in, or None."""
+        lo, hi = q - self.confidence * sd, q + self.confidence * sd
+        if hi < self.lock_level:
+            return _LOCKED
+        if lo >= self.recover_level:
+            return _HEALTHY
+        if state == _LOCKED:
+            if hi < self.lock_release:
+                return _LOCKED
+            return _DEGRADED if lo >= self.lock_release and hi < self.degrade_level else None
+        if state == _DEGRADED:
+            return _DEGRADED if lo >= self.lock_level and hi < self.recover_level else None
+        if lo >= self.degrade_level:
+            return _HEALTHY
+        return _DEGRADED if lo >= self.lock_level and hi < self.degrade_level else None
 
     def _zone(self, state: int, s: float) -> int:
         if state == _LOCKED:
@@ -371,18 +397,37 @@ class FaultDetector:
         sigma = obs.update(theta_measured, command_previous)
         now = self._t0 + obs.steps * obs.dt if t is None else float(t)
         self._t = now
-        excited = obs.excited
-        a = obs.dt / self.effectiveness_tau
+        a = min(obs.dt / self.effectiveness_tau, 1.0)
         new: list[DetectionEvent] = []
         theta = np.asarray(theta_measured, dtype=float)
-        if self.fast_lock and np.isfinite(theta).all():
-            new.extend(self._fast_test(theta, np.asarray(command_previous, float), now))
-            self._theta_prev[:] = theta
-        for i in np.flatnonzero(excited):
-            s = float(sigma[i])
-            self._eff[i] += min(a, 1.0) * (s - self._eff[i])
+        disp = self.displacement
+        if not self._disp_ready:
+            if np.isfinite(theta).all():
+                disp.reset(theta)
+                self._disp_ready = True
+        else:
+            disp.belief[:] = self.speed_scale()
+            flags = disp.update(theta, np.asarray(command_previous, dtype=float))
+            if self.fast_lock:
+                new.extend(self._lock_test(flags, now))
+        noisy = obs.noise_std > 0
+        # without noise the observer's σ̂ decides (the paper's detector); with noise the
+        # displacement ratio does: σ̂'s noise grows with command jitter (camera noise
+        # in the feedback), which its predicted std does not see (docs/observer.md)
+        trusted = obs.excited if not noisy else np.zeros(obs.n, dtype=bool)
+        for i in range(obs.n):
             state = int(self._state[i])
-            zone = self._zone(state, s)
+            if trusted[i]:
+                s = float(sigma[i])
+                zone: int | None = self._zone(state, s)
+            elif noisy and self._disp_ready and disp.rho_std[i] <= self.sigma_std_max:
+                s = float(disp.rho[i])
+                zone = self._window_zone(state, s, float(disp.rho_std[i]))
+            else:
+                continue
+            if zone is None:  # not confidently in any zone: proves nothing, pause
+                continue
+            self._eff[i] += a * (s - self._eff[i])
             if zone == state:
                 self._candidate[i] = -1
                 self._count[i] = 0.0
@@ -397,6 +442,8 @@ class FaultDetector:
         return new
 
     def _transition(self, i: int, zone: int, now: float) -> DetectionEvent:
+        self.displacement.restart(i)
+        self._fast_count[i] = 0
         self._state[i] = zone
         self._candidate[i] = -1
         self._count[i] = 0.0

@@ -352,15 +352,9 @@ class Controller:
             return self.core.step_checked(meas, pd, vd, self._known_locked, self._known_limit)
         if self._k > 0:  # θ_k against what the joints were sent over [t_{k-1}, t_k)
             det.update(meas.theta, self._last, t=t)
-        lock = det.locked_mask()
-        if not np.array_equal(lock, self._believed) and not self.core.feasible(lock):
-            # a joint may have recovered unseen: give up the oldest lock beliefs
-            for j in np.argsort(det.locked_since()):
-                if lock[j]:
-                    det.release(int(j) + 1, t)
-                    lock = det.locked_mask()
-                    if self.core.feasible(lock):
-                        break
+        # a joint may have recovered unseen: the oldest lock beliefs are given up while
+        # the task is infeasible (under noise: ill-conditioned) with them
+        lock = det.settle(self.core.feasible, self.core.J, t)
         self._believed = lock
         scale = det.speed_scale()
         degraded = (scale < 1.0) & ~lock

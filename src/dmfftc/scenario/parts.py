@@ -220,9 +220,14 @@ class ObserverConfig:
         lock_persistence, degrade_persistence, recover_persistence: persistence [s].
         probe_speed: recovery-probe speed [rad/s] (default from ``min_command``).
         probe_period, probe_duration: recovery probes of a joint believed locked [s].
-        fast_lock, fast_ratio, fast_sigmas, fast_samples: the one-step motion test for
-            locks that runs beside the observer (not in the paper; ``fast_lock = false``
-            leaves the paper's observer alone).
+        fast_lock, fast_ratio, fast_sigmas, fast_samples, fast_window: the sliding-window
+            displacement test for locks that runs beside the observer (not in the paper;
+            ``fast_lock = false`` leaves the paper's observer alone).
+        confidence, sigma_std_max, release_conditioning: under encoder noise, the
+            confidence [std] of degraded/recovered verdicts, the largest std of an
+            effectiveness estimate that decisions use, and the conditioning of the
+            estimated free Jacobian below which old lock beliefs are released
+            (docs/observer.md).
 
     See docs/observer.md for the reading of Sec. V and the decision rule.
     """
@@ -243,9 +248,13 @@ class ObserverConfig:
     probe_period: Positive = 1.0
     probe_duration: NonNegative = 0.1
     fast_lock: bool = True
-    fast_ratio: NonNegative = 0.1
-    fast_sigmas: NonNegative = 8.0
+    fast_ratio: NonNegative = 0.2
+    fast_sigmas: NonNegative = 6.0
     fast_samples: PositiveInt = 1
+    fast_window: Positive = 0.5
+    confidence: Positive = 3.0
+    sigma_std_max: NonNegative = 0.03
+    release_conditioning: NonNegative = 0.05
 
     def build(self, n_joints: int, dt: float, noise_std: float) -> Any:
         """A :class:`~dmfftc.detector.FaultDetector` driving a fresh observer."""
@@ -279,6 +288,10 @@ class ObserverConfig:
                 "fast_ratio",
                 "fast_sigmas",
                 "fast_samples",
+                "fast_window",
+                "confidence",
+                "sigma_std_max",
+                "release_conditioning",
             )
         }
         return FaultDetector(obs, **det)
