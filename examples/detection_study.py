@@ -11,8 +11,9 @@ For each sensor setting (encoder noise σθ [rad], end-effector noise σr [m]):
   docs/observer.md; ``–``: the test fired before the commands reached it), and the
   tracking through detection beside the same run with the fault told.
 
-Noise-free runs use DS-I; noisy ones the Kalman estimator behind a 5 ms prefilter (DS-I
-does not survive 1e-5 rad of encoder noise at 1 kHz: docs/observer.md).
+Every run uses the default estimator (``auto``): DS-I on ideal sensors, the fused estimator
+(docs/estimators.md) on declared noise; ``--estimator kalman`` gives the Kalman estimator
+behind a 5 ms prefilter instead (the setting of the first noisy study).
 
 Run:  python examples/detection_study.py [--runs 100] [--lock-runs 3] [--duration 6]
 """
@@ -47,6 +48,7 @@ def _config(
     theta0: tuple[float, ...],
     traj: Circle,
     faults: tuple[Fault, ...] = (),
+    estimator: str = "auto",
 ) -> ScenarioConfig:
     base = get_scenario("paper-A")
     cfg = replace(
@@ -60,8 +62,10 @@ def _config(
         name=f"study-{seed}",
     )
     if noise[0] > 0 or noise[1] > 0:
-        cfg = cfg.with_overrides(joint_noise=noise[0], position_noise=noise[1], estimator="kalman")
-        cfg = replace(cfg, estimator=replace(cfg.estimator, filter_tau=0.005))
+        cfg = cfg.with_overrides(joint_noise=noise[0], position_noise=noise[1])
+        if estimator == "kalman":
+            cfg = cfg.with_overrides(estimator="kalman")
+            cfg = replace(cfg, estimator=replace(cfg.estimator, filter_tau=0.005))
     return cfg
 
 
@@ -126,6 +130,7 @@ def study(
     duration: float = 6.0,
     settings: tuple[tuple[float, float], ...] = SETTINGS,
     seed: int = 0,
+    estimator: str = "auto",
 ) -> list[dict[str, Any]]:
     """One row per sensor setting (see the module docstring)."""
     rows = []
@@ -137,14 +142,14 @@ def study(
         alarms: list[str] = []
         rmse = []
         for i, (q, traj) in enumerate(healthy):
-            res = simulate(_config(noise, duration, seed + i, q, traj))
+            res = simulate(_config(noise, duration, seed + i, q, traj, estimator=estimator))
             alarms.extend(f"run {i}: {e.describe()}" for e in res.detections)
             rmse.append(res.rmse_mm)
         cases = []
         for c, ((q, traj), onset) in enumerate(zip(locking, onsets, strict=True)):
             joint = 1 + c % 6
             fault = (Fault("lock", (joint,), float(onset)),)
-            cfg = _config(noise, duration, seed + 100 + c, q, traj, fault)
+            cfg = _config(noise, duration, seed + 100 + c, q, traj, fault, estimator)
             case = lock_case(simulate(cfg), joint, float(onset))
             case["told_rmse_mm"] = simulate(replace(cfg, detect=False)).rmse_mm
             cases.append(case)
@@ -227,9 +232,15 @@ if __name__ == "__main__":
     ap.add_argument("--duration", type=float, default=6.0, help="run length [s]")
     ap.add_argument("--noisy-only", action="store_true", help="only σθ = 1e-4 rad settings")
     ap.add_argument("--json", metavar="FILE", help="also write the rows as JSON")
+    ap.add_argument(
+        "--estimator",
+        choices=("auto", "kalman"),
+        default="auto",
+        help="noisy runs: the default (fused) or kalman behind a 5 ms prefilter",
+    )
     args = ap.parse_args()
     chosen = tuple(s for s in SETTINGS if s[0] == 1e-4) if args.noisy_only else SETTINGS
-    result = study(args.runs, args.lock_runs, args.duration, chosen)
+    result = study(args.runs, args.lock_runs, args.duration, chosen, estimator=args.estimator)
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(result, fh, indent=1, default=float)

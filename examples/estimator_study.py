@@ -21,15 +21,20 @@ SCENARIOS = ("paper-B", "paper-C", "paper-E")
 NOISES = (0.0, 1e-5, 1e-4)  # [m]: none, 0.01 mm, 0.1 mm
 
 
-def run(scenario: str, estimator: str, noise: float, duration: float | None = None,
-        filter_tau: float = 0.005) -> tuple[float, int]:
+def run(
+    scenario: str,
+    estimator: str,
+    noise: float,
+    duration: float | None = None,
+    filter_tau: float = 0.005,
+) -> tuple[float, int]:
     """(RMSE [mm], estimator resets) of one combination."""
-    cfg = get_scenario(scenario).with_overrides(estimator=estimator, position_noise=noise,
-                                                duration=duration, seed=1)
+    cfg = get_scenario(scenario).with_overrides(
+        estimator=estimator, position_noise=noise, duration=duration, seed=1
+    )
     if noise > 0:
         params = {"r": 2 * noise**2} if estimator == "kalman" else {}
-        cfg = replace(cfg, estimator=replace(cfg.estimator, filter_tau=filter_tau,
-                                             params=params))
+        cfg = replace(cfg, estimator=replace(cfg.estimator, filter_tau=filter_tau, params=params))
     res = simulate(cfg)
     return res.rmse_mm, res.estimator_failures
 
