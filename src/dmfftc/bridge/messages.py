@@ -18,12 +18,17 @@ Only the messages the bridge speaks are here: ``builtin_interfaces/Time``,
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from cyclonedds.idl import IdlStruct
 from cyclonedds.idl._support import Endianness
-from cyclonedds.idl.types import float64, int32, sequence, uint8, uint32
+from cyclonedds.idl.types import float64, int32, uint8, uint32
+
+if TYPE_CHECKING:  # to the type checker a sequence field is the list it holds
+    sequence = list
+else:
+    from cyclonedds.idl.types import sequence
 
 __all__ = [
     "DIAGNOSTIC_LEVELS",
