@@ -60,8 +60,9 @@ def test_bad_fault_tables(params, msg):
 
 
 def test_timeline_changes_marks_exactly_the_switches():
-    s = FaultSchedule((Fault("lock", (3,), 1.0, 2.0),
-                       Fault("degrade", (2,), 1.5, speed_limit=0.1)), 6)
+    s = FaultSchedule(
+        (Fault("lock", (3,), 1.0, 2.0), Fault("degrade", (2,), 1.5, speed_limit=0.1)), 6
+    )
     times = np.arange(0, 3.0001, 0.25)
     *_, changes = s.timeline_changes(times)
     np.testing.assert_array_equal(times[changes], [0.0, 1.0, 1.5, 2.0])

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from dmfftc.errors import BackendNotInstalledError, ConfigError
-from dmfftc.plant.mjcf import dh_joint_names, dh_to_mjcf
+from dmfftc.plant.mjcf import dh_joint_names, dh_to_mjcf, dh_to_spec
 from dmfftc.plant.mujoco import (
     PAPER_EXPERIMENT_THETA0_A,
     MujocoPlant,
@@ -37,25 +37,29 @@ def jaco_plant(mj):
 # ---------------------------------------------------------------- without MuJoCo
 
 
-def test_mjcf_is_plain_xml_with_ranges_actuators_and_site():
+def test_spec_has_ranges_velocity_servos_and_site(mj):
     robot = jaco2()
+    spec = dh_to_spec(robot)
+    assert [j.name for j in spec.joints] == dh_joint_names(robot)
+    model = spec.compile()
+    assert not model.jnt_limited[0] and model.jnt_limited[1]  # continuous vs limited
+    assert tuple(model.jnt_range[1]) == (robot.lower[1], robot.upper[1])
+    assert model.nu == robot.n
+    np.testing.assert_array_equal(model.actuator_biasprm[:, 2], -model.actuator_gainprm[:, 0])
+    np.testing.assert_array_equal(model.actuator_biasprm[:, :2], 0.0)  # velocity, not position
+    assert mj.mj_name2id(model, mj.mjtObj.mjOBJ_SITE, "ee") >= 0
+    assert model.opt.integrator == mj.mjtIntegrator.mjINT_IMPLICITFAST
+    # the MJCF text reads back into the same structure
     root = ET.fromstring(dh_to_mjcf(robot))
-    joints = root.findall(".//joint[@name]")
-    assert [j.get("name") for j in joints] == dh_joint_names(robot)
-    ranges = {j.get("name"): j.get("range") for j in joints}
-    assert ranges["joint1"] is None and ranges["joint2"] is not None  # continuous vs limited
-    lo, hi = (float(x) for x in ranges["joint2"].split())
-    assert (lo, hi) == (robot.lower[1], robot.upper[1])
-    assert len(root.findall("./actuator/velocity")) == robot.n
+    assert [j.get("name") for j in root.findall(".//joint[@name]")] == dh_joint_names(robot)
     assert root.find(".//site[@name='ee']") is not None
-    assert root.find("./option").get("integrator") == "implicitfast"
 
 
-def test_mjcf_rejects_bad_numbers():
+def test_mjcf_rejects_bad_numbers(mj):
     with pytest.raises(ConfigError, match="timestep"):
-        dh_to_mjcf(jaco2(), timestep=0.0)
+        dh_to_spec(jaco2(), timestep=0.0)
     with pytest.raises(ConfigError, match="armature"):
-        dh_to_mjcf(jaco2(), armature=-1.0)
+        dh_to_spec(jaco2(), armature=-1.0)
 
 
 def test_missing_mujoco_raises_backend_error_with_hint(monkeypatch):
@@ -92,11 +96,11 @@ def test_site_matches_dh_forward_kinematics(mj, robot):
         q = rng.uniform(-math.pi, math.pi, robot.n)
         meas = plant.reset(q)
         np.testing.assert_allclose(meas.theta, q, atol=0)
-        np.testing.assert_allclose(meas.position, robot.position(q), atol=1e-9, rtol=0)
+        np.testing.assert_allclose(meas.position, robot.position(q), atol=1e-12, rtol=0)
 
 
 def test_unknown_joint_or_site_or_bad_dt(mj):
-    xml = dh_to_mjcf(jaco2())
+    xml = dh_to_mjcf(jaco2())  # through the MJCF text
     with pytest.raises(ConfigError, match="joints"):
         MujocoPlant.from_xml(xml, ["joint1", "nope"], "ee")
     with pytest.raises(ConfigError, match="site"):

@@ -13,7 +13,8 @@ Standard DH, ``A_i = R_z(θ_i) T_z(d_i) T_x(a_i) R_x(α_i)`` with
   the last body with orientation ``R_x(α_n)`` (so the site frame *is* DH frame n).
 
 So ``qpos = q`` puts the site at exactly :meth:`dmfftc.robot.DHRobot.position` ``(q)``
-(to rounding, about 1e-16 m). This module needs only NumPy: the XML is a string.
+(to rounding, about 1e-16 m). The model is built with ``mujoco.MjSpec`` (no XML
+strings); :func:`dh_to_mjcf` writes it out as MJCF.
 
 Mass model (plausible, not any real arm's): each link has a joint housing (a
 cylinder along the joint axis, 0.6 kg, radius 4 cm, 8 cm long) and capsules along
@@ -36,7 +37,7 @@ import importlib.util
 import math
 from collections.abc import Sequence
 from pathlib import Path
-from xml.sax.saxutils import quoteattr
+from typing import Any
 
 import numpy as np
 
@@ -60,6 +61,7 @@ __all__ = [
     "dh_joint_names",
     "dh_to_kinova",
     "dh_to_mjcf",
+    "dh_to_spec",
     "dm_control_jaco_path",
     "dm_control_jaco_robot",
     "kinova_to_dh",
@@ -82,15 +84,6 @@ _LINK_RADIUS = 0.03
 _MIN_SEGMENT = 1e-6  # [m] shorter DH segments get no capsule
 
 
-def _f(x: float) -> str:
-    """A float written so that it reads back bit for bit."""
-    return repr(float(x) + 0.0)  # + 0.0 turns -0.0 into 0.0
-
-
-def _vec(*xs: float) -> str:
-    return " ".join(_f(x) for x in xs)
-
-
 def _quat_rx_rz(alpha: float, offset: float) -> tuple[float, float, float, float]:
     """Unit quaternion (w, x, y, z) of ``R_x(alpha) R_z(offset)`` (angles in rad)."""
     ca, sa = math.cos(alpha / 2), math.sin(alpha / 2)
@@ -99,33 +92,56 @@ def _quat_rx_rz(alpha: float, offset: float) -> tuple[float, float, float, float
 
 
 def dh_joint_names(robot: DHRobot, prefix: str = "") -> list[str]:
-    """Names of the hinge joints that :func:`dh_to_mjcf` writes: ``joint1 … jointn``."""
+    """Names of the hinge joints that :func:`dh_to_spec` writes: ``joint1 … jointn``."""
     return [f"{prefix}joint{i + 1}" for i in range(robot.n)]
 
 
-def _link_geoms(i: int, a: float, d: float, prefix: str, indent: str) -> list[str]:
+def _mujoco() -> Any:
+    try:
+        import mujoco
+    except ImportError:
+        raise BackendNotInstalledError(
+            f"MuJoCo models need the 'mujoco' package: {INSTALL_HINT}"
+        ) from None
+    return mujoco
+
+
+def _set_damping(joint: Any, value: float) -> None:
+    """Viscous damping [N·m·s/rad] (a scalar in MuJoCo 3, the first of 3 terms in MuJoCo 4)."""
+    try:
+        joint.damping = value
+    except TypeError:
+        joint.damping = [value, 0.0, 0.0]
+
+
+_GREY, _SILVER = (0.25, 0.25, 0.3, 1.0), (0.7, 0.7, 0.75, 1.0)
+
+
+def _add_link_geoms(body: Any, mj: Any, i: int, a: float, d: float, prefix: str) -> None:
     """Housing and segment capsules of DH link ``i`` (0-based) in its body frame."""
-    lines = [
-        f'{indent}<geom name="{prefix}housing{i + 1}" type="cylinder" '
-        f'size="{_vec(_HOUSING_RADIUS, _HOUSING_HALF_LENGTH)}" mass="{_f(HOUSING_MASS)}" '
-        f'rgba="0.25 0.25 0.3 1"/>'
-    ]
-    if abs(d) > _MIN_SEGMENT:
-        lines.append(
-            f'{indent}<geom name="{prefix}link{i + 1}_d" type="capsule" '
-            f'fromto="{_vec(0, 0, 0, 0, 0, d)}" size="{_f(_LINK_RADIUS)}" '
-            f'mass="{_f(LINK_MASS_PER_METRE * abs(d))}" rgba="0.7 0.7 0.75 1"/>'
-        )
-    if abs(a) > _MIN_SEGMENT:
-        lines.append(
-            f'{indent}<geom name="{prefix}link{i + 1}_a" type="capsule" '
-            f'fromto="{_vec(0, 0, d, a, 0, d)}" size="{_f(_LINK_RADIUS)}" '
-            f'mass="{_f(LINK_MASS_PER_METRE * abs(a))}" rgba="0.7 0.7 0.75 1"/>'
-        )
-    return lines
+    body.add_geom(
+        name=f"{prefix}housing{i + 1}",
+        type=mj.mjtGeom.mjGEOM_CYLINDER,
+        size=[_HOUSING_RADIUS, _HOUSING_HALF_LENGTH, 0.0],
+        mass=HOUSING_MASS,
+        rgba=_GREY,
+    )
+    for suffix, length, fromto in (
+        ("d", d, [0.0, 0.0, 0.0, 0.0, 0.0, d]),
+        ("a", a, [0.0, 0.0, d, a, 0.0, d]),
+    ):
+        if abs(length) > _MIN_SEGMENT:
+            body.add_geom(
+                name=f"{prefix}link{i + 1}_{suffix}",
+                type=mj.mjtGeom.mjGEOM_CAPSULE,
+                fromto=fromto,
+                size=[_LINK_RADIUS, 0.0, 0.0],
+                mass=LINK_MASS_PER_METRE * abs(length),
+                rgba=_SILVER,
+            )
 
 
-def dh_to_mjcf(
+def dh_to_spec(
     robot: DHRobot,
     *,
     timestep: float = DEFAULT_TIMESTEP,
@@ -135,14 +151,14 @@ def dh_to_mjcf(
     gravity: bool = True,
     prefix: str = "",
     site: str = "ee",
-) -> str:
-    """An MJCF model of ``robot`` with velocity servos, as an XML string.
+) -> Any:
+    """An ``mujoco.MjSpec`` of ``robot`` with velocity servos.
 
     Args:
         robot: the DH robot; its finite ``lower``/``upper`` become joint ranges [rad]
             (on the joint coordinate q, as the controller sees it).
         timestep: physics timestep [s].
-        kv: velocity-servo gain of every ``<velocity>`` actuator [N·m·s/rad]
+        kv: velocity-servo gain of every velocity actuator [N·m·s/rad]
             (actuator ``{prefix}vel{i}`` drives ``{prefix}joint{i}``; ``ctrl`` is
             the commanded joint velocity [rad/s]).
         armature: reflected rotor inertia per joint [kg·m²].
@@ -152,10 +168,12 @@ def dh_to_mjcf(
         site: name of the end-effector site (the origin of the last DH frame).
 
     Returns:
-        The MJCF document (``implicitfast`` integrator, contacts disabled).
+        The spec (``implicitfast`` integrator, contacts disabled); ``.compile()`` it,
+        or ``.to_xml()`` for the MJCF text.
 
     Raises:
         ConfigError: a non-positive timestep or gain, or negative armature/damping.
+        BackendNotInstalledError: ``mujoco`` is not installed.
     """
     for value, name, unit in ((timestep, "timestep", "s"), (kv, "kv", "N·m·s/rad")):
         if not (math.isfinite(value) and value > 0):
@@ -163,56 +181,68 @@ def dh_to_mjcf(
     for value, name, unit in ((armature, "armature", "kg·m²"), (damping, "damping", "N·m·s/rad")):
         if not (math.isfinite(value) and value >= 0):
             raise ConfigError(f"mujoco.{name} must be a finite number >= 0 [{unit}], got {value}")
-    n = robot.n
+    mj = _mujoco()
+    spec = mj.MjSpec()
+    spec.modelname = robot.name
+    spec.compiler.degree = False
+    spec.compiler.autolimits = True
+    spec.option.timestep = timestep
+    spec.option.integrator = mj.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.gravity = [0.0, 0.0, -9.81 if gravity else 0.0]
+    spec.option.disableflags |= int(mj.mjtDisableBit.mjDSBL_CONTACT)
+    spec.default.joint.type = mj.mjtJoint.mjJNT_HINGE
+    spec.default.joint.armature = armature
+    _set_damping(spec.default.joint, damping)
+    spec.default.geom.contype = 0
+    spec.default.geom.conaffinity = 0
+    spec.worldbody.add_geom(
+        name=f"{prefix}base",
+        type=mj.mjtGeom.mjGEOM_CYLINDER,
+        size=[0.06, 0.02, 0.0],
+        pos=[0.0, 0.0, -0.02],
+        mass=1.0,
+        rgba=(0.2, 0.2, 0.2, 1.0),
+    )
     joints = dh_joint_names(robot, prefix)
-    g = -9.81 if gravity else 0.0
-    out = [
-        f"<mujoco model={quoteattr(robot.name)}>",
-        '  <compiler angle="radian" autolimits="true"/>',
-        f'  <option timestep="{_f(timestep)}" integrator="implicitfast" gravity="{_vec(0, 0, g)}">',
-        '    <flag contact="disable"/>',
-        "  </option>",
-        "  <default>",
-        f'    <joint type="hinge" armature="{_f(armature)}" damping="{_f(damping)}"/>',
-        '    <geom contype="0" conaffinity="0"/>',
-        "  </default>",
-        "  <worldbody>",
-        f'    <geom name="{prefix}base" type="cylinder" size="0.06 0.02" pos="0 0 -0.02" '
-        f'mass="1" rgba="0.2 0.2 0.2 1"/>',
-    ]
-    indent = "    "
+    parent = spec.worldbody
     quat = _quat_rx_rz(0.0, robot.offset[0])
-    pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    for i in range(n):
+    pos = [0.0, 0.0, 0.0]
+    for i in range(robot.n):
         a, d, alpha = robot.a[i], robot.d[i], robot.alpha[i]
-        out.append(
-            f'{indent}<body name="{prefix}link{i + 1}" pos="{_vec(*pos)}" '
-            f'quat="{_vec(*quat)}" gravcomp="{1 if gravity else 0}">'
+        body = parent.add_body(
+            name=f"{prefix}link{i + 1}", pos=pos, quat=quat, gravcomp=1.0 if gravity else 0.0
         )
-        inner = indent + "  "
+        joint = body.add_joint(
+            name=joints[i], type=mj.mjtJoint.mjJNT_HINGE, axis=[0.0, 0.0, robot.sign[i]]
+        )
         lo, hi = robot.lower[i], robot.upper[i]
-        limits = f' range="{_vec(lo, hi)}"' if math.isfinite(lo) and math.isfinite(hi) else ""
-        out.append(f'{inner}<joint name="{joints[i]}" axis="{_vec(0, 0, robot.sign[i])}"{limits}/>')
-        out.extend(_link_geoms(i, a, d, prefix, inner))
-        pos = (a, 0.0, d)
-        if i + 1 < n:
+        if math.isfinite(lo) and math.isfinite(hi):
+            joint.range = [lo, hi]
+            joint.limited = mj.mjtLimited.mjLIMITED_TRUE
+        _add_link_geoms(body, mj, i, a, d, prefix)
+        pos = [a, 0.0, d]
+        if i + 1 < robot.n:
             quat = _quat_rx_rz(alpha, robot.offset[i + 1])
         else:
-            out.append(
-                f'{inner}<site name={quoteattr(site)} pos="{_vec(*pos)}" '
-                f'quat="{_vec(*_quat_rx_rz(alpha, 0.0))}" size="0.01" rgba="1 0.3 0.1 1"/>'
+            body.add_site(
+                name=site,
+                pos=pos,
+                quat=_quat_rx_rz(alpha, 0.0),
+                size=[0.01, 0.0, 0.0],
+                rgba=(1.0, 0.3, 0.1, 1.0),
             )
-        indent = inner
-    for _ in range(n):
-        indent = indent[:-2]
-        out.append(f"{indent}</body>")
-    out.append("  </worldbody>")
-    out.append("  <actuator>")
-    for i, joint in enumerate(joints):
-        out.append(f'    <velocity name="{prefix}vel{i + 1}" joint="{joint}" kv="{_f(kv)}"/>')
-    out.append("  </actuator>")
-    out.append("</mujoco>")
-    return "\n".join(out) + "\n"
+        parent = body
+    for i, joint_name in enumerate(joints):
+        act = spec.add_actuator(
+            name=f"{prefix}vel{i + 1}", target=joint_name, trntype=mj.mjtTrn.mjTRN_JOINT
+        )
+        act.set_to_velocity(kv=kv)
+    return spec
+
+
+def dh_to_mjcf(robot: DHRobot, **options: Any) -> str:
+    """The MJCF text of :func:`dh_to_spec` ``(robot, **options)`` (``MjSpec.to_xml``)."""
+    return str(dh_to_spec(robot, **options).to_xml())
 
 
 # ---------------------------------------------------------------- the dm-control Jaco model

@@ -46,7 +46,7 @@ from dmfftc.plant.mjcf import (
     PAPER_EXPERIMENT_THETA0_B,
     dh_joint_names,
     dh_to_kinova,
-    dh_to_mjcf,
+    dh_to_spec,
     dm_control_jaco_path,
     dm_control_jaco_robot,
     kinova_to_dh,
@@ -256,7 +256,7 @@ class MujocoPlant(Plant):
     def from_dh(
         cls, robot: DHRobot, *, armature: float = 0.01, damping: float = 0.0, **options: Any
     ) -> MujocoPlant:
-        """A plant built from a DH table by :func:`dmfftc.plant.mjcf.dh_to_mjcf`.
+        """A plant built from a DH table by :func:`dmfftc.plant.mjcf.dh_to_spec`.
 
         ``qpos = q`` (the DH joint coordinates) and the site ``ee`` is the DH
         end-effector, so this plant measures what
@@ -269,14 +269,14 @@ class MujocoPlant(Plant):
             options: as for the constructor (``timestep``, ``servo_time_constant``, ...).
         """
         timestep = options.get("timestep", DEFAULT_TIMESTEP)
-        xml = dh_to_mjcf(
+        spec = dh_to_spec(
             robot,
             timestep=timestep or DEFAULT_TIMESTEP,
             kv=float(options.get("kv", DEFAULT_KV)),
             armature=armature,
             damping=damping,
         )
-        return cls.from_xml(xml, dh_joint_names(robot), "ee", **options)
+        return cls(spec, dh_joint_names(robot), "ee", **options)
 
     @classmethod
     def from_dm_control_jaco(cls, tool_length: float = 0.0, **options: Any) -> MujocoPlant:
