@@ -97,6 +97,17 @@ def _is_velocity_servo(act: Any, mj: Any) -> bool:
     )
 
 
+def _is_position_servo(act: Any, mj: Any) -> bool:
+    g, b = np.asarray(act.gainprm), np.asarray(act.biasprm)
+    return bool(
+        act.gaintype == mj.mjtGain.mjGAIN_FIXED
+        and act.biastype == mj.mjtBias.mjBIAS_AFFINE
+        and b[0] == 0
+        and g[0] > 0
+        and b[1] == -g[0]
+    )
+
+
 def _positive(value: float, name: str, unit: str) -> float:
     v = float(value)
     if not (math.isfinite(v) and v > 0):
@@ -170,12 +181,17 @@ class MujocoPlant(Plant):
         if missing:
             raise ConfigError(f"mujoco.joints: {missing} not in the model; it has {sorted(known)}")
         driven = {}
-        for act in spec.actuators:
+        self.replaced_actuators: tuple[str, ...] = ()  # position servos replaced here
+        for act in list(spec.actuators):
             if act.trntype == mj.mjtTrn.mjTRN_JOINT and act.target in self.joints:
+                if _is_position_servo(act, mj):
+                    self.replaced_actuators += (act.name or f"<position servo of {act.target}>",)
+                    spec.delete(act)
+                    continue
                 if not _is_velocity_servo(act, mj):
                     raise ConfigError(
-                        f"mujoco: actuator '{act.name}' on arm joint "
-                        f"'{act.target}' is not a velocity servo; remove it"
+                        f"mujoco: actuator '{act.name}' on arm joint '{act.target}' is "
+                        f"neither a velocity nor a position servo; remove it"
                     )
                 driven[act.target] = act.name
         kv = _positive(kv, "kv", "N·m·s/rad")
