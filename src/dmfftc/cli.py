@@ -156,6 +156,10 @@ def _parser() -> argparse.ArgumentParser:
         "--iterations", type=_positive_int, default=50, help="lvi iterations per step (default: 50)"
     )
     rep.add_argument("--no-figures", action="store_true", help="skip the figures")
+
+    from dmfftc.bridge.cli import add_parsers as add_ros2_parsers
+
+    add_ros2_parsers(sub)
     return p
 
 
@@ -366,6 +370,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_compare(args)
         if args.command == "sweep":
             return _cmd_sweep(args)
+        if args.command in ("ros2", "ros2-sim"):
+            from dmfftc.bridge import cli as ros2_cli
+
+            return (
+                ros2_cli.cmd_ros2(args) if args.command == "ros2" else ros2_cli.cmd_ros2_sim(args)
+            )
         return _cmd_reproduce(args)
     except DmfftcError as exc:
         print(f"dmfftc: error: {exc}", file=sys.stderr)

@@ -1,0 +1,183 @@
+"""The controller node's configuration file (``dmfftc ros2 CONFIG.toml``).
+
+Keys (every one optional except ``scenario``)::
+
+    scenario = "paper-B"        # name or .toml: controller, estimator, observer settings,
+                                # joint limits, theta0-free path; its plant is not used
+    rate = 500.0                # expected measurement rate [Hz]: the controller's gap 1/rate
+    detect = true               # find locks/degradations online (default: the scenario's)
+    joints = ["joint1", ...]    # names in JointState, in the command order (default joint1..n)
+    controller = "dmfftc_controller"   # commands go to /<controller>/commands
+    measurement_timeout = 0.05  # [s] no JointState or end-effector sample for this long:
+                                # command zero and report STALE
+    duration = 0.0              # [s] stop this long after babbling (0: run until stopped)
+
+    [topics]
+    joint_states = "/joint_states"     # sensor_msgs/JointState (joints matched by name)
+    end_effector = "/end_effector"     # geometry_msgs/PointStamped or PoseStamped
+    end_effector_type = "point"        # "point" or "pose"
+    target = ""                        # PointStamped targets; "" follows the scenario's path
+    desired = "/dmfftc/desired"        # the desired point the controller tracks (published)
+    status = "/diagnostics"            # diagnostic_msgs/DiagnosticArray, every `status_period`
+    events = "/dmfftc/events"          # DiagnosticArray, one status per fault event
+    status_period = 0.1                # [s]
+
+A bad file raises :class:`~dmfftc.errors.ConfigError` with a one-line message.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from dmfftc.bridge.wire import dds_topic
+from dmfftc.errors import ConfigError, DmfftcError
+
+__all__ = ["NodeConfig", "Topics", "load_node_config"]
+
+_TOP = {
+    "scenario",
+    "rate",
+    "detect",
+    "joints",
+    "controller",
+    "measurement_timeout",
+    "duration",
+    "topics",
+}
+_TOPIC_KEYS = {
+    "joint_states",
+    "end_effector",
+    "end_effector_type",
+    "target",
+    "desired",
+    "status",
+    "events",
+    "status_period",
+}
+
+
+@dataclass(frozen=True)
+class Topics:
+    """ROS 2 topic names (with the leading slash) the node uses."""
+
+    joint_states: str = "/joint_states"
+    end_effector: str = "/end_effector"
+    end_effector_type: str = "point"
+    target: str = ""
+    desired: str = "/dmfftc/desired"
+    status: str = "/diagnostics"
+    events: str = "/dmfftc/events"
+    status_period: float = 0.1
+
+
+@dataclass(frozen=True)
+class NodeConfig:
+    """The validated node configuration (see the module docstring)."""
+
+    scenario: Any
+    joints: tuple[str, ...]
+    controller: str = "dmfftc_controller"
+    measurement_timeout: float = 0.05
+    duration: float = 0.0
+    topics: Topics = field(default_factory=Topics)
+
+    @property
+    def commands_topic(self) -> str:
+        """``/<controller>/commands``."""
+        return f"/{self.controller}/commands"
+
+
+def _number(data: dict[str, Any], key: str, default: float, *, positive: bool = True) -> float:
+    value = data.get(key, default)
+    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+    if not ok or (value <= 0 if positive else value < 0):
+        what = "> 0" if positive else ">= 0"
+        raise ConfigError(f"{key} must be a number {what}, got {value!r}")
+    return float(value)
+
+
+def load_node_config(path: str | Path) -> NodeConfig:
+    """Read and check a node configuration file.
+
+    Raises:
+        ConfigError: unreadable TOML, an unknown key, or a bad value (one line).
+    """
+    from dmfftc.scenario import load_scenario
+
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"ros2 config '{path}' does not exist") from None
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise ConfigError(f"ros2 config '{path}' is not valid TOML: {exc}") from None
+    unknown = sorted(set(data) - _TOP)
+    if unknown:
+        raise ConfigError(f"ros2 config: unknown key(s) {unknown}; allowed: {sorted(_TOP)}")
+    if "scenario" not in data or not isinstance(data["scenario"], str):
+        raise ConfigError('ros2 config needs scenario = "<name or .toml file>"')
+    source = data["scenario"]
+    if source.endswith(".toml") and not Path(source).is_absolute():
+        source = str(path.parent / source)
+    try:
+        scenario = load_scenario(source)
+    except DmfftcError as exc:
+        raise ConfigError(f"ros2 config: scenario: {exc}") from None
+    rate = _number(data, "rate", 1.0 / scenario.dt)
+    detect = data.get("detect", scenario.detect)
+    if not isinstance(detect, bool):
+        raise ConfigError(f"detect must be true or false, got {detect!r}")
+    scenario = scenario.with_overrides(detect=detect)
+    if abs(1.0 / rate - scenario.dt) > 1e-12:
+        import dataclasses
+
+        scenario = dataclasses.replace(scenario, dt=1.0 / rate)
+    n = scenario.robot.n
+    joints = data.get("joints", [f"joint{i + 1}" for i in range(n)])
+    if (
+        not isinstance(joints, list)
+        or len(joints) != n
+        or not all(isinstance(j, str) and j for j in joints)
+        or len(set(joints)) != n
+    ):
+        raise ConfigError(
+            f"joints must be {n} distinct joint names (the robot has {n}), got {joints!r}"
+        )
+    controller = data.get("controller", "dmfftc_controller")
+    if not isinstance(controller, str) or not controller.strip("/"):
+        raise ConfigError(f"controller must be a controller name, got {controller!r}")
+    dds_topic(f"/{controller.strip('/')}/commands")
+    table = data.get("topics", {})
+    if not isinstance(table, dict):
+        raise ConfigError("[topics] must be a table")
+    unknown = sorted(set(table) - _TOPIC_KEYS)
+    if unknown:
+        raise ConfigError(f"topics: unknown key(s) {unknown}; allowed: {sorted(_TOPIC_KEYS)}")
+    values: dict[str, Any] = {}
+    for key in _TOPIC_KEYS - {"end_effector_type", "status_period"}:
+        if key in table:
+            name = table[key]
+            if not isinstance(name, str) or (name and not name.startswith("/")):
+                raise ConfigError(f"topics.{key} must be a topic name like '/x', got {name!r}")
+            if name:
+                dds_topic(name)
+            elif key != "target":
+                raise ConfigError(f"topics.{key} must not be empty")
+            values[key] = name
+    kind = table.get("end_effector_type", "point")
+    if kind not in ("point", "pose"):
+        raise ConfigError(f"topics.end_effector_type must be 'point' or 'pose', got {kind!r}")
+    values["end_effector_type"] = kind
+    values["status_period"] = _number(table, "status_period", 0.1)
+    return NodeConfig(
+        scenario=scenario,
+        joints=tuple(joints),
+        controller=controller.strip("/"),
+        measurement_timeout=_number(data, "measurement_timeout", 0.05),
+        duration=_number(data, "duration", 0.0, positive=False),
+        topics=Topics(**values),
+    )
