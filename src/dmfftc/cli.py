@@ -104,6 +104,9 @@ def _parser() -> argparse.ArgumentParser:
         help="write a video of the run (.mp4 with ffmpeg, else .gif)",
     )
     run.add_argument("--out", type=Path, help="save the time series, summary and figures here")
+    run.add_argument(
+        "--record", type=Path, help="write the run as ROS 2 messages to this .mcap file"
+    )
 
     cmp_ = sub.add_parser(
         "compare", help="one scenario under several controllers/estimators/solvers"
@@ -217,7 +220,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     )
     # fail on unknown names and options before the run, not after it
     build_controller(config, config.robot.n, task_dim(config.task))
+    if args.record is not None:
+        _check_record(args.record)
     result = run(config, args.engine)
+    if args.record is not None:
+        from dmfftc.recording import record_result
+
+        record_result(result, args.record)
     if args.out is not None:
 
         def write(tmp: Path) -> None:
@@ -242,6 +251,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if video is not None:
         print(f"  video: {video}", file=sys.stderr if args.json else sys.stdout)
     return 0
+
+
+def _check_record(path: Path) -> None:
+    """``--record`` names a ``.mcap`` file in an existing folder (checked before the run)."""
+    if path.suffix != ".mcap":
+        raise ConfigError(f"--record must name a .mcap file, got '{path}'")
+    if not path.parent.is_dir():
+        raise ConfigError(f"--record: folder '{path.parent}' does not exist")
 
 
 def _split(text: str | None, default: str) -> list[str]:

@@ -81,7 +81,7 @@ def cmd_ros2(args: argparse.Namespace) -> int:
     if args.record is not None:
         from dmfftc.recording import Recorder
 
-        recorder = Recorder(args.record, joints=config.joints)
+        recorder = Recorder(args.record, joints=config.joints, controller=config.controller)
     node = ControllerNode(config, recorder=recorder)
     print(
         f"dmfftc ros2: {len(config.joints)} joints, commands on {config.commands_topic}, "

@@ -230,7 +230,10 @@ class ControllerNode:
                 health = self.ctrl.health
                 self._health = (str(health.status), str(health.reason))
                 if self.recorder is not None:
-                    self.recorder.measurement(meas, sample, target.position)
+                    t_meas = float(meas.t or stamp)
+                    self.recorder.joint_state(t_meas, meas.theta)
+                    self.recorder.point("/end_effector", t_meas, meas.position, meas.position_t)
+                    self.recorder.point("/dmfftc/desired", t_meas, target.position)
                 self._publish_events(stamp)
                 self._desired.write(
                     msg.PointStamped(msg.header(stamp), msg.Point(*map(float, target.position)))
