@@ -60,14 +60,13 @@ class InterimController:
         self.state = "idle"
         self.health = Health()
         self.events: list[Any] = []
-        self._plan: list[tuple[int, np.ndarray]] = []
+        self._plan: list[np.ndarray] = []
         self._J0 = np.zeros((task_dim, self.n))
-        self._ref: Measurement | None = None
         self._detector: Any = None
         self._last = np.zeros(self.n)
 
-    def _babble_plan(self) -> list[tuple[int, np.ndarray]]:
-        """(joint measured after this gap or −1, command) per gap: +Δθ then −Δθ per joint."""
+    def _babble_plan(self) -> list[np.ndarray]:
+        """Commands per gap: +Δθ then −Δθ for each joint within 0.9 θ̇⁺, then 3 still gaps."""
         step, plan = self.config.estimator.babble_step, []
         for i in range(self.n):
             v = self.vmax[i]
@@ -75,41 +74,54 @@ class InterimController:
             for sign in (1.0, -1.0):
                 cmd = np.zeros(self.n)
                 cmd[i] = sign * step / (gaps * self.dt)
-                plan += [(-1, cmd)] * (gaps - 1) + [(i if sign > 0 else -1, cmd)]
-        return plan
+                plan += [cmd] * gaps
+        return plan + [np.zeros(self.n)] * 3
 
     def start(self, measurement: Measurement) -> None:
         """Begin babbling at ``measurement``."""
-        self._ref = measurement
         self._plan = self._babble_plan()
-        self._pending: int | None = None
+        self._seen: list[Measurement] = [measurement]
+        self._t0 = 0.0 if measurement.t is None else float(measurement.t)
         self.state = "babbling"
         self.health = Health()
 
     def _babble(self, meas: Measurement) -> np.ndarray:
-        assert self._ref is not None
-        if self._pending is not None:  # the +Δθ probe of joint i ended at this sample
-            i = self._pending
-            dq = meas.theta[i] - self._ref.theta[i]
-            dr = meas.position - self._ref.position
-            ok = abs(dq) > 0.5 * self.config.estimator.babble_step
-            self._J0[:, i] = dr / dq if ok else 0.0
-            self._pending = None
-        if not self._plan:
-            self._begin_tracking(meas)
-            return np.zeros(self.n)
-        joint, cmd = self._plan.pop(0)
-        if joint >= 0:
-            self._pending = joint
-        return cmd
+        """The next probe; at the end ``J0`` by least squares over the measured motion.
+
+        Each gap's measured displacements satisfy ``Δr ≈ J0 Δθ`` (Sec. IV-B, one joint
+        moving at a time), so ``J0ᵀ = argmin ‖ΔΘ J0ᵀ − ΔR‖`` uses only measurements:
+        a command answered one gap late, or a locked joint (zero column), is fine.
+        """
+        if self._seen[-1] is not meas:
+            self._seen.append(meas)
+        if self._plan:
+            return self._plan.pop(0)
+        theta = np.array([m.theta for m in self._seen])
+        pos = np.array([m.position for m in self._seen])
+        dq, dr = np.diff(theta, axis=0), np.diff(pos, axis=0)
+        moved = np.abs(dq).sum(axis=0) > 0.5 * self.config.estimator.babble_step
+        J0 = np.zeros((self.m, self.n))
+        if moved.any():
+            sol = np.linalg.lstsq(dq[:, moved], dr, rcond=None)[0]
+            J0[:, moved] = sol.T
+        self._J0 = J0
+        self._begin_tracking(meas)
+        return np.zeros(self.n)
 
     def _begin_tracking(self, meas: Measurement) -> None:
         self._ctrl.reset(meas, self._J0)
         if self.config.detect:
             c = self.config
             self._detector = c.observer.build(self.n, self.dt, c.sensors.joint_noise)
-            self._detector.reset(meas.theta, t0=0.0 if meas.t is None else meas.t)
+            self._detector.reset(meas.theta, t0=self._time(meas))
         self.state = "tracking"
+
+    def _time(self, meas: Measurement) -> float:
+        """Seconds since :meth:`start` [s] (the measurement's stamp, else the step count)."""
+        if meas.t is None:
+            self._count = getattr(self, "_count", 0) + 1
+            return self._count * self.dt
+        return float(meas.t) - self._t0
 
     def step(self, measurement: Measurement, target: Target) -> np.ndarray:
         """The joint-velocity command [rad/s] for the next gap."""
@@ -122,12 +134,13 @@ class InterimController:
         lock, bound, scale = np.zeros(n, bool), np.full(n, math.inf), np.ones(n)
         det = self._detector
         if det is not None:
-            det.update(measurement.theta, self._last, t=measurement.t)
+            t = self._time(measurement)
+            det.update(measurement.theta, self._last, t=t)
             lock = det.locked_mask()
             if not self._ctrl.feasible(lock):
                 for j in np.argsort(det.locked_since()):
                     if lock[j]:
-                        det.release(int(j) + 1, measurement.t or 0.0)
+                        det.release(int(j) + 1, t)
                         lock = det.locked_mask()
                         if self._ctrl.feasible(lock):
                             break
@@ -145,7 +158,7 @@ class InterimController:
         if degraded.any():
             cmd[degraded] /= scale[degraded]
         if det is not None:
-            cmd = cmd + det.probe_command(measurement.t or 0.0)
+            cmd = cmd + det.probe_command(t)
         cmd = np.clip(cmd, -self.vmax, self.vmax)
         cmd[lock] = 0.0
         self._last = cmd

@@ -144,9 +144,9 @@ class SimNode:
                 self.plant.set_faults(*cond)
                 condition = key
             self._publish(meas, cmd, wall0 + t_sim)
-            # the command answering this sample, if it comes within half a gap
+            # the command answering this sample, if it comes within 0.8 of a gap
             got = self._take_commands()
-            deadline = start + (k + 0.5) * self.dt
+            deadline = start + (k + 0.8) * self.dt
             while not got and (left := deadline - time.monotonic()) > 0:
                 self._waitset.wait(dds_duration(microseconds=int(left * 1e6)))
                 got = self._take_commands()
