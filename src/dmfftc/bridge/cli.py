@@ -47,6 +47,11 @@ def add_parsers(sub: Any) -> None:
         "--controller", default="dmfftc_controller", help="reads /<controller>/commands"
     )
     sim.add_argument("--joints", help="comma-separated joint names (default joint1..n)")
+    sim.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="wait for each command (up to the timeout): simulated time follows the controller",
+    )
     sim.add_argument("--json", action="store_true", help="print a JSON summary at the end")
 
 
@@ -123,6 +128,7 @@ def cmd_ros2_sim(args: argparse.Namespace) -> int:
         controller=args.controller,
         command_timeout=args.command_timeout,
         rate=args.rate,
+        lockstep=args.lockstep,
     )
     print(
         f"dmfftc ros2-sim: {scenario.name} at {1 / node.dt:g} Hz, joints {list(node.joints)}",
@@ -134,6 +140,7 @@ def cmd_ros2_sim(args: argparse.Namespace) -> int:
         "steps": stats.steps,
         "commands": stats.commands,
         "held": stats.held,
+        "late": stats.late,
         "bad_commands": stats.bad_commands,
     }
     print(json.dumps(summary) if args.json else " ".join(f"{k}={v}" for k, v in summary.items()))

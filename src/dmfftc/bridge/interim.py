@@ -101,9 +101,21 @@ class InterimController:
         dq, dr = np.diff(theta, axis=0), np.diff(pos, axis=0)
         moved = np.abs(dq).sum(axis=0) > 0.5 * self.config.estimator.babble_step
         J0 = np.zeros((self.m, self.n))
-        if moved.any():
-            sol = np.linalg.lstsq(dq[:, moved], dr, rcond=None)[0]
-            J0[:, moved] = sol.T
+        if moved.sum() < self.m:  # the probes were not applied: try again, then give up
+            self._attempts = getattr(self, "_attempts", 0) + 1
+            if self._attempts < 3:
+                self._plan, self._seen = self._babble_plan(), [meas]
+                self.health = Health("warn", f"babbling: only {int(moved.sum())} joints moved")
+                return self._plan.pop(0)
+            self.state = "holding"
+            self.health = Health(
+                "error",
+                f"babbling: only joints {[int(j) + 1 for j in np.flatnonzero(moved)]} moved "
+                "when probed; check that the robot applies the commands",
+            )
+            return np.zeros(self.n)
+        sol = np.linalg.lstsq(dq[:, moved], dr, rcond=None)[0]
+        J0[:, moved] = sol.T
         self._J0 = J0
         self._begin_tracking(meas)
         return np.zeros(self.n)

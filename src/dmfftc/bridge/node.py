@@ -218,6 +218,10 @@ class ControllerNode:
                     self._hold(f"no end-effector sample for {timeout:g} s: holding", "stale", stamp)
                     break
                 if not started:
+                    if not self._cmd.get_matched_subscriptions():
+                        # babbling needs its probes applied: wait for the robot's reader
+                        self._health = ("warn", f"no subscriber on {cfg.commands_topic} yet")
+                        continue
                     self.ctrl.start(meas)
                     started = True
                 target = self._target_at(meas)
@@ -249,7 +253,7 @@ class ControllerNode:
                 self.stats.stale = True
                 self._hold(f"no JointState for {timeout:g} s: holding", "stale", stamp)
                 break
-            if now >= next_status:
+            if now >= next_status and (started or not samples):
                 self._publish_status(stamp)
                 next_status = now + cfg.topics.status_period
         if self.stats.stale:  # keep saying so until stopped: zero commands, STALE status

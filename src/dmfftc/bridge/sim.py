@@ -8,7 +8,9 @@ Every gap φ of the scenario (or ``1/rate``) the node
    ``velocity`` field is the applied joint velocity) and the end-effector position as
    ``geometry_msgs/PointStamped`` on ``/end_effector``, through the scenario's sensor
    model (noise, camera rate and latency: the point's stamp is when its frame was taken);
-3. applies the newest ``std_msgs/Float64MultiArray`` from ``/<controller>/commands``
+3. waits for the command answering the sample (0.8 of a gap; ``--lockstep``: up to
+   the command timeout, simulated time then follows the controller) and
+   applies the newest ``std_msgs/Float64MultiArray`` from ``/<controller>/commands``
    (one value per joint in ``joints`` order) for the gap; with no command for
    ``command_timeout`` seconds it holds (zero velocity), as ros2_control does.
 
@@ -40,6 +42,7 @@ class SimStats:
     steps: int = 0
     commands: int = 0
     held: int = 0
+    late: int = 0
     bad_commands: int = 0
 
 
@@ -53,6 +56,10 @@ class SimNode:
         command_timeout: hold when the newest command is older than this [s].
         rate: step rate [Hz] (default ``1/scenario.dt``).
         joint_states, end_effector: topic names.
+        lockstep: wait for the command answering each sample (up to
+            ``command_timeout``) before stepping: simulated time follows the
+            controller, as a simulator with ``use_sim_time`` does. Otherwise a command
+            later than 0.8 of a gap applies from the next gap on (``stats.late``).
     """
 
     def __init__(
@@ -65,6 +72,7 @@ class SimNode:
         rate: float | None = None,
         joint_states: str = "/joint_states",
         end_effector: str = "/end_effector",
+        lockstep: bool = False,
     ) -> None:
         from dmfftc.simulation import make_plant
 
@@ -77,6 +85,7 @@ class SimNode:
             raise ConfigError(f"--command-timeout must be > 0 [s], got {command_timeout}")
         self.dt = scenario.dt if rate is None else 1.0 / rate
         self.command_timeout = command_timeout
+        self.lockstep = lockstep
         self.plant = make_plant(scenario)
         self.schedule = scenario.schedule()
         self.ep = Endpoints()
@@ -144,14 +153,20 @@ class SimNode:
                 self.plant.set_faults(*cond)
                 condition = key
             self._publish(meas, cmd, wall0 + t_sim)
-            # the command answering this sample, if it comes within 0.8 of a gap
+            # the command answering this sample, if it comes within 0.8 of a gap (real
+            # time) or within the command timeout (lockstep: simulated time waits)
             got = self._take_commands()
-            deadline = start + (k + 0.8) * self.dt
+            if self.lockstep and time.monotonic() - cmd_time < self.command_timeout:
+                deadline = cmd_time + self.command_timeout  # then the robot holds
+            else:
+                deadline = start + (k + 0.8) * self.dt
             while not got and (left := deadline - time.monotonic()) > 0:
                 self._waitset.wait(dds_duration(microseconds=int(left * 1e6)))
                 got = self._take_commands()
             if got:
                 cmd, cmd_time = self._newest, time.monotonic()
+            elif cmd_time > -math.inf:
+                self.stats.late += 1
             fresh = time.monotonic() - cmd_time <= self.command_timeout
             applied = cmd if fresh else np.zeros(self.n)
             if not fresh:
