@@ -1,55 +1,53 @@
 """The bridge's controller side: a thin adapter onto the streaming runtime.
 
-The node needs ``start(measurement)``, ``step(measurement, target) -> command``,
-``state``, ``health`` (``status``, ``reason``) and ``events`` only. The public runtime
-``dmfftc.Controller`` provides them; until it lands the interim stand-in
-(:mod:`dmfftc.bridge.interim`) does.
+The node drives :class:`dmfftc.Controller` through ``start(measurement)``,
+``step(measurement, target) -> command``, ``state``, ``health`` and ``events`` only: the
+runtime owns every decision (babbling, the measurement gate, detection, QP2, the safety
+clamp, health); the bridge only moves data between topics and it.
 """
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
+from dmfftc.runtime.controller import Controller
+from dmfftc.runtime.target import Target
 from dmfftc.scenario.config import ScenarioConfig
 
-__all__ = ["make_controller", "make_target"]
+__all__ = ["make_controller", "make_target", "warm_up"]
 
 
-def make_controller(scenario: ScenarioConfig) -> Any:
-    """The controller for ``scenario``'s limits and controller/estimator/observer settings."""
-    from dmfftc.bridge.interim import InterimController
+def make_controller(scenario: ScenarioConfig) -> Controller:
+    """The runtime for ``scenario``'s limits and controller/estimator/observer settings."""
+    from dmfftc.simulation import build_runtime
 
     warm_up(scenario)
-    return InterimController(scenario)
+    return build_runtime(scenario, 3)
+
+
+def make_target(position: np.ndarray, velocity: np.ndarray) -> Target:
+    """A target: desired end-effector position [m] and velocity [m/s]."""
+    return Target(np.asarray(position, dtype=float), np.asarray(velocity, dtype=float))
 
 
 def warm_up(scenario: ScenarioConfig, steps: int = 5) -> None:
-    """Run a throwaway controller offline on the scenario's DH robot (kinematic plant).
+    """Run a throwaway runtime offline on the scenario's DH robot (kinematic plant).
 
-    Compiles (or loads from numba's cache) the solver kernels before the first real
-    measurement arrives: a first call that takes a second would otherwise leave the
-    robot without commands mid-babbling.
+    Compiles (or loads from numba's cache) the kernels before the first real measurement
+    arrives: a first call that takes a second would leave the robot without commands
+    mid-babbling.
     """
-    from dmfftc.bridge.interim import InterimController
     from dmfftc.plant.kinematic import KinematicPlant
+    from dmfftc.simulation import build_runtime
 
     plant = KinematicPlant(scenario.robot, scenario.integrator, task=scenario.task)
     meas = plant.reset(np.array(scenario.theta0))
-    ctrl = InterimController(scenario)
+    ctrl = build_runtime(scenario, 3)
     ctrl.start(meas)
-    budget = 10 * scenario.robot.n * 10 + steps
+    budget = 100 * scenario.robot.n + steps
     while budget > 0 and not (ctrl.state == "tracking" and steps <= 0):
         if ctrl.state == "tracking":
             steps -= 1
         cmd = ctrl.step(meas, make_target(meas.position, np.zeros_like(meas.position)))
         meas = plant.step(cmd, scenario.dt)
         budget -= 1
-
-
-def make_target(position: np.ndarray, velocity: np.ndarray) -> Any:
-    """A target: desired end-effector position [m] and velocity [m/s]."""
-    from dmfftc.bridge.interim import Target
-
-    return Target(np.asarray(position, dtype=float), np.asarray(velocity, dtype=float))

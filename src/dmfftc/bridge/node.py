@@ -35,6 +35,9 @@ from dmfftc.plant.base import Measurement
 
 __all__ = ["ControllerNode", "NodeStats"]
 
+#: Runtime health status → DiagnosticStatus level name.
+_LEVEL = {"ok": "ok", "tracking_lost": "warn", "aborted": "error"}
+
 
 @dataclass
 class NodeStats:
@@ -126,11 +129,17 @@ class ControllerNode:
         med = float(np.median(self.stats.step_seconds[-500:])) if self.stats.step_seconds else 0
         values = [
             msg.KeyValue("state", str(self.ctrl.state)),
+            msg.KeyValue(
+                "believed_locked",
+                ",".join(str(int(j) + 1) for j in np.flatnonzero(self._believed())),
+            ),
             msg.KeyValue("tracking_error_mm", f"{1e3 * err:.4f}"),
             msg.KeyValue("steps", str(self.stats.steps)),
             msg.KeyValue("refused", str(self.stats.refused)),
             msg.KeyValue("step_time_median_us", f"{1e6 * med:.1f}"),
         ]
+        health = getattr(self.ctrl, "health", None)
+        values += [msg.KeyValue("warning", str(w)) for w in getattr(health, "warnings", ())]
         status = msg.DiagnosticStatus(
             level=msg.DIAGNOSTIC_LEVELS[level_name],
             name="dmfftc",
@@ -142,6 +151,10 @@ class ControllerNode:
         self._status.write(out)
         if self.recorder is not None:
             self.recorder.status(stamp, out)
+
+    def _believed(self) -> np.ndarray:
+        believed = getattr(self.ctrl, "believed_locked", None)
+        return np.zeros(len(self.config.joints), bool) if believed is None else believed
 
     def _publish_events(self, stamp: float) -> None:
         events = list(self.ctrl.events)
@@ -232,7 +245,7 @@ class ControllerNode:
                 if self.ctrl.state == "tracking":
                     self.stats.errors.append(float(np.linalg.norm(meas.position - target.position)))
                 health = self.ctrl.health
-                self._health = (str(health.status), str(health.reason))
+                self._health = (_LEVEL.get(str(health.status), "error"), str(health.reason))
                 if self.recorder is not None:
                     t_meas = float(meas.t or stamp)
                     self.recorder.joint_state(t_meas, meas.theta)
