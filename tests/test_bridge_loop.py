@@ -205,14 +205,15 @@ def test_killing_the_controller_makes_the_robot_hold(tmp_path: Path, env: dict[s
     """No command for the 0.1 s timeout: the robot's joint speeds are 0 and it stays put.
 
     Checked on every JointState received from 0.6 s after the kill on (0.1 s timeout
-    plus slack for a loaded machine).
+    plus slack for a loaded machine). Lockstep, so that the robot tracked before the kill
+    whatever the load (the hold rule is the same in both modes).
     """
     from dmfftc.bridge.wire import Endpoints
 
     node = _write(tmp_path, False, 1e9)
     ctrl = _start(["ros2", str(node)], env, tmp_path)
     _wait_ready(ctrl)
-    sim = _start(["ros2-sim", "scen.toml", "--command-timeout", "0.1"], env, tmp_path)
+    sim = _start(["ros2-sim", "scen.toml", "--lockstep", "--command-timeout", "0.1"], env, tmp_path)
     try:
         ep = Endpoints()
         js = ep.reader("/joint_states", msg.JointState, depth=1)
@@ -272,3 +273,11 @@ def test_stopped_measurements_make_the_controller_command_zero_and_say_so(
     assert len(zero) >= 3 and all(np.all(np.asarray(z) == 0.0) for z in zero)
     out, _ = ctrl.communicate()
     assert ctrl.returncode == 1 and json.loads(out.strip().splitlines()[-1])["stale"] is True
+
+
+def test_the_demo_configs_load() -> None:
+    root = Path(__file__).resolve().parent.parent / "examples" / "ros2"
+    cfg = load_node_config(root / "node.toml")
+    assert cfg.scenario.dt == pytest.approx(0.004) and cfg.scenario.detect
+    assert cfg.measurement_timeout == 0.2 and cfg.duration == 10.0
+    assert [f.joints for f in cfg.scenario.faults] == [(3,)]
