@@ -281,3 +281,27 @@ def test_the_demo_configs_load() -> None:
     assert cfg.scenario.dt == pytest.approx(0.004) and cfg.scenario.detect
     assert cfg.measurement_timeout == 0.2 and cfg.duration == 10.0
     assert [f.joints for f in cfg.scenario.faults] == [(3,)]
+
+
+def test_node_takes_joints_and_limits_from_a_urdf(tmp_path: Path) -> None:
+    pytest.importorskip("mujoco")
+    from dmfftc.bridge.control import make_controller
+    from test_arm import URDF
+
+    (tmp_path / "arm.urdf").write_text(URDF)
+    _write(tmp_path, False, 1e9)
+    (tmp_path / "node.toml").write_text(
+        'scenario = "scen.toml"\njoints = ["j2", "yaw", "j3", "j4"]\n'
+        '[model]\nfile = "arm.urdf"\nend_effector = "tool"\nvelocity_limit = 0.5\n'
+    )
+    cfg = load_node_config(tmp_path / "node.toml")
+    assert cfg.joints == ("j2", "yaw", "j3", "j4")
+    np.testing.assert_array_equal(cfg.limits.velocity, [0.9, 1.2, 0.5, 2.0])  # reordered
+    np.testing.assert_array_equal(cfg.limits.lower, [-1.5, -2.5, -np.inf, -2.0])
+    ctrl = make_controller(cfg.scenario, cfg.limits)
+    assert ctrl.n == 4 and ctrl.limits.names == cfg.joints
+    (tmp_path / "node.toml").write_text(
+        'scenario = "scen.toml"\n[model]\nfile = "arm.urdf"\nend_effector = "tool"\n'
+    )
+    with pytest.raises(ConfigError, match="no speed limit"):
+        load_node_config(tmp_path / "node.toml")

@@ -12,6 +12,12 @@ Keys (every one optional except ``scenario``)::
                                 # command zero and report STALE
     duration = 0.0              # [s] stop this long after babbling (0: run until stopped)
 
+    [model]                     # optional: the arm's joints and limits from its URDF/MJCF
+    file = "arm.urdf"           # (relative to this file); no DH table needed
+    end_effector = "tool0"      # a body or site of the model
+    offset = [0.0, 0.0, 0.1]    # [m] in that frame
+    velocity_limit = 1.0        # [rad/s] for joints the model gives no speed limit
+
     [topics]
     joint_states = "/joint_states"     # sensor_msgs/JointState (joints matched by name)
     end_effector = "/end_effector"     # geometry_msgs/PointStamped or PoseStamped
@@ -47,7 +53,9 @@ _TOP = {
     "measurement_timeout",
     "duration",
     "topics",
+    "model",
 }
+_MODEL_KEYS = {"file", "end_effector", "offset", "velocity_limit"}
 _TOPIC_KEYS = {
     "joint_states",
     "end_effector",
@@ -84,6 +92,7 @@ class NodeConfig:
     measurement_timeout: float = 0.05
     duration: float = 0.0
     topics: Topics = field(default_factory=Topics)
+    limits: Any = None  # a dmfftc.JointLimits read from [model] (None: the scenario's robot)
 
     @property
     def commands_topic(self) -> str:
@@ -136,8 +145,10 @@ def load_node_config(path: str | Path) -> NodeConfig:
         import dataclasses
 
         scenario = dataclasses.replace(scenario, dt=1.0 / rate)
-    n = scenario.robot.n
-    joints = data.get("joints", [f"joint{i + 1}" for i in range(n)])
+    limits = _model_limits(data.get("model"), path.parent)
+    n = scenario.robot.n if limits is None else limits.n
+    default = [f"joint{i + 1}" for i in range(n)] if limits is None else list(limits.names)
+    joints = data.get("joints", default)
     if (
         not isinstance(joints, list)
         or len(joints) != n
@@ -180,4 +191,41 @@ def load_node_config(path: str | Path) -> NodeConfig:
         measurement_timeout=_number(data, "measurement_timeout", 0.05),
         duration=_number(data, "duration", 0.0, positive=False),
         topics=Topics(**values),
+        limits=None if limits is None else _reorder(limits, joints),
     )
+
+
+def _reorder(limits: Any, joints: list[str]) -> Any:
+    """``limits`` in the order of ``joints`` (the model's joints, any order)."""
+    from dmfftc.runtime.config import JointLimits
+
+    missing = [j for j in joints if j not in limits.names]
+    if missing:
+        raise ConfigError(f"joints {missing} are not arm joints of [model]: {list(limits.names)}")
+    idx = [limits.names.index(j) for j in joints]
+    return JointLimits(joints, limits.lower[idx], limits.upper[idx], limits.velocity[idx])
+
+
+def _model_limits(table: Any, base: Path) -> Any:
+    """``dmfftc.JointLimits`` of the ``[model]`` arm (see :func:`dmfftc.plant.arm.load_arm`)."""
+    if table is None:
+        return None
+    if not isinstance(table, dict):
+        raise ConfigError("[model] must be a table with file and end_effector")
+    unknown = sorted(set(table) - _MODEL_KEYS)
+    if unknown:
+        raise ConfigError(f"model: unknown key(s) {unknown}; allowed: {sorted(_MODEL_KEYS)}")
+    for key in ("file", "end_effector"):
+        if not isinstance(table.get(key), str) or not table[key]:
+            raise ConfigError(f'model.{key} must be a string, e.g. file = "arm.urdf"')
+    from dmfftc.plant.arm import load_arm
+    from dmfftc.runtime.config import JointLimits
+
+    file = Path(table["file"])
+    arm = load_arm(
+        file if file.is_absolute() else base / file,
+        table["end_effector"],
+        offset=table.get("offset", (0.0, 0.0, 0.0)),
+        velocity_limit=table.get("velocity_limit"),
+    )
+    return JointLimits(arm.joints, arm.lower, arm.upper, arm.velocity_limit)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from dmfftc.runtime.config import JointLimits
 from dmfftc.runtime.controller import Controller
 from dmfftc.runtime.target import Target
 from dmfftc.scenario.config import ScenarioConfig
@@ -17,12 +18,28 @@ from dmfftc.scenario.config import ScenarioConfig
 __all__ = ["make_controller", "make_target", "warm_up"]
 
 
-def make_controller(scenario: ScenarioConfig) -> Controller:
-    """The runtime for ``scenario``'s limits and controller/estimator/observer settings."""
+def make_controller(scenario: ScenarioConfig, limits: JointLimits | None = None) -> Controller:
+    """The runtime for ``scenario``'s controller/estimator/observer settings.
+
+    Args:
+        scenario: the settings (and, without ``limits``, its robot's joint limits).
+        limits: the arm's joints and limits (e.g. from its URDF, ``[model]``).
+    """
     from dmfftc.simulation import build_runtime
 
     warm_up(scenario)
-    return build_runtime(scenario, 3)
+    if limits is None:
+        return build_runtime(scenario, 3)
+    return Controller(
+        limits,
+        scenario.dt,
+        3,
+        controller=scenario.controller,
+        estimator=scenario.estimator,
+        observer=scenario.observer if scenario.detect else None,
+        joint_noise=scenario.sensors.joint_noise,
+        position_noise=scenario.sensors.position_noise,
+    )
 
 
 def make_target(position: np.ndarray, velocity: np.ndarray) -> Target:

@@ -62,7 +62,11 @@ class ControllerNode:
     def __init__(self, config: NodeConfig, recorder: Any = None, controller: Any = None) -> None:
         self.config = config
         self.recorder = recorder
-        self.ctrl = controller if controller is not None else make_controller(config.scenario)
+        self.ctrl = (
+            controller
+            if controller is not None
+            else make_controller(config.scenario, config.limits)
+        )
         topics = config.topics
         ep = self.ep = Endpoints()
         ee_type = msg.PointStamped if topics.end_effector_type == "point" else msg.PoseStamped
