@@ -157,8 +157,8 @@ def test_paper_b_like_run_at_250_hz_tracks_and_finds_an_injected_lock(
         summary = _summary(ctrl)
     finally:
         _stop(sim)
-    assert summary["state"] == "tracking" and not summary["stale"]
-    assert summary["rmse_mm"] < 1.0 and summary["max_error_mm"] < 5.0
+    assert summary["state"] == "tracking" and not summary["stale"], json.dumps(summary)
+    assert summary["rmse_mm"] < 1.0 and summary["max_error_mm"] < 5.0, json.dumps(summary)
     locks = [e for e in summary["events"] if "kind='locked'" in e]
     assert locks and all("joint=3," in e for e in locks)
     # the recording: every command finite, within the speed limits, 0 on joint 3 once found

@@ -106,6 +106,9 @@ def cmd_ros2(args: argparse.Namespace) -> int:
         "refused": stats.refused,
         "stale": stats.stale,
         "state": str(node.ctrl.state),
+        "status": str(node.ctrl.health.status),
+        "reason": str(node.ctrl.health.reason),
+        "warnings": [str(w) for w in node.ctrl.health.warnings],
         "rmse_mm": 1e3 * rms,
         "max_error_mm": 1e3 * max(errors, default=math.nan),
         "events": [str(e) for e in node.ctrl.events],
@@ -141,6 +144,7 @@ def cmd_ros2_sim(args: argparse.Namespace) -> int:
         "commands": stats.commands,
         "held": stats.held,
         "late": stats.late,
+        "stale_answers": stats.stale_answers,
         "bad_commands": stats.bad_commands,
     }
     print(json.dumps(summary) if args.json else " ".join(f"{k}={v}" for k, v in summary.items()))

@@ -68,3 +68,12 @@ def warm_up(scenario: ScenarioConfig, steps: int = 5) -> None:
         cmd = ctrl.step(meas, make_target(meas.position, np.zeros_like(meas.position)))
         meas = plant.step(cmd, scenario.dt)
         budget -= 1
+    if scenario.detect:  # the paths a detected lock takes (a new locked set, probes)
+        n = scenario.robot.n
+        plant.set_faults(np.arange(n) == 0, np.full(n, np.inf))
+        goal = meas.position + np.array([0.01, 0.0, 0.0])
+        for _ in range(int(1.0 / scenario.dt)):
+            cmd = ctrl.step(meas, make_target(goal, np.zeros(3)))
+            meas = plant.step(cmd, scenario.dt)
+            if ctrl.events or ctrl.state != "tracking":
+                break

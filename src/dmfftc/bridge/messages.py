@@ -50,6 +50,7 @@ __all__ = [
     "float64_multi_array",
     "from_cdr",
     "header",
+    "stamp_label",
     "stamp_seconds",
     "to_cdr",
 ]
@@ -219,6 +220,11 @@ def stamp(t: float) -> Time:
 def stamp_seconds(time: Time) -> float:
     """Seconds [s] of a ``Time``."""
     return time.sec + time.nanosec * 1e-9
+
+
+def stamp_label(time: Time) -> str:
+    """``"sec.nanosec"`` of a stamp: the label that pairs a command with its sample."""
+    return f"{time.sec}.{time.nanosec:09d}"
 
 
 def header(t: float, frame_id: str = "") -> Header:

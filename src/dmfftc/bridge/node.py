@@ -121,8 +121,13 @@ class ControllerNode:
                 self._goal = np.array([p.x, p.y, p.z])
 
     # ------------------------------------------------------------------ outputs
-    def _publish_command(self, cmd: np.ndarray, stamp: float) -> None:
-        out = msg.float64_multi_array(cmd)
+    def _publish_command(self, cmd: np.ndarray, stamp: float, answers: str = "") -> None:
+        """Publish ``cmd``; ``answers``: the stamp of the JointState it answers.
+
+        The stamp goes into the (one) layout dimension's label, which ros2_control ignores
+        and a lockstep robot uses to pair each command with its sample.
+        """
+        out = msg.float64_multi_array(cmd, label=answers)
         self._cmd.write(out)
         if self.recorder is not None:
             self.recorder.command(stamp, cmd)
@@ -208,10 +213,11 @@ class ControllerNode:
         cfg = self.config
         timeout = cfg.measurement_timeout
         started = False
+        handshake = 5
         last_js = time.monotonic()
         next_status = 0.0
         while not (stop is not None and stop()):
-            self._waitset.wait(duration(microseconds=int(timeout * 1e6 / 4)))
+            self._waitset.wait(duration(microseconds=int(min(timeout / 4, 0.01) * 1e6)))
             now = time.monotonic()
             samples = [s for s in self._js.take(N=16) if hasattr(s, "name")]
             self._read_end_effector()
@@ -239,11 +245,17 @@ class ControllerNode:
                         # babbling needs its probes applied: wait for the robot's reader
                         self._health = ("warn", f"no subscriber on {cfg.commands_topic} yet")
                         continue
+                    if handshake > 0:  # zero commands first: the robot is answering in
+                        handshake -= 1  # step before the first probe of babbling
+                        self._publish_command(
+                            np.zeros(len(cfg.joints)), stamp, msg.stamp_label(sample.header.stamp)
+                        )
+                        continue
                     self.ctrl.start(meas)
                     started = True
                 target = self._target_at(meas)
                 cmd = np.asarray(self.ctrl.step(meas, target), dtype=float)
-                self._publish_command(cmd, stamp)
+                self._publish_command(cmd, stamp, msg.stamp_label(sample.header.stamp))
                 self.stats.step_seconds.append(time.perf_counter() - t0)
                 self.stats.steps += 1
                 if self.ctrl.state == "tracking":

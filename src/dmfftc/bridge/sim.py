@@ -43,6 +43,7 @@ class SimStats:
     commands: int = 0
     held: int = 0
     late: int = 0
+    stale_answers: int = 0
     bad_commands: int = 0
 
 
@@ -58,7 +59,9 @@ class SimNode:
         joint_states, end_effector: topic names.
         lockstep: wait for the command answering each sample (up to
             ``command_timeout``) before stepping: simulated time follows the
-            controller, as a simulator with ``use_sim_time`` does. Otherwise a command
+            controller, as a simulator with ``use_sim_time`` does. A command whose
+            layout label names an earlier sample's stamp (dmfftc's node writes it) is
+            dropped as too late. Otherwise a command
             later than 0.8 of a gap applies from the next gap on (``stats.late``).
     """
 
@@ -99,6 +102,7 @@ class SimNode:
             ReadCondition(self._cmd, SampleState.Any | ViewState.Any | InstanceState.Any)
         )
         self._newest = np.zeros(self.n)
+        self._label = ""
         self.stats = SimStats()
         self._order = list(range(self.n))[::-1]
 
@@ -115,9 +119,11 @@ class SimNode:
                 point=msg.Point(*(float(x) for x in position[:3])),
             )
         )
+        head = msg.header(now, "base_link")
+        self._label = msg.stamp_label(head.stamp)
         self._js.write(
             msg.JointState(
-                header=msg.header(now, "base_link"),
+                header=head,
                 name=[self.joints[i] for i in self._order],
                 position=[float(theta[i]) for i in self._order],
                 velocity=[float(velocity[i]) for i in self._order],
@@ -128,6 +134,10 @@ class SimNode:
         got = False
         for sample in self._cmd.take(N=64):
             if not hasattr(sample, "data"):  # an InvalidSample: the writer went away
+                continue
+            dims = sample.layout.dim
+            if self.lockstep and dims and dims[0].label and dims[0].label != self._label:
+                self.stats.stale_answers += 1  # the answer to an earlier sample: too late
                 continue
             data = np.asarray(sample.data, dtype=float)
             if data.shape == (self.n,) and np.all(np.isfinite(data)):
