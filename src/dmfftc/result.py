@@ -119,17 +119,16 @@ class Result:
         """The run's :class:`~dmfftc.runtime.health.Health` (docs/runtime.md, "Health").
 
         From the logged series, so the readable loop and the fast engine agree: the
-        measured error ``‖r_d − r_measured‖`` against the loss threshold of the default
+        measured error ``‖r_d − r_measured‖`` against the loss threshold of the scenario's
         :class:`~dmfftc.runtime.config.HealthConfig` (following the declared camera
         noise), the Jacobian estimates against ``J0`` (blow-up), the rejection counters,
         plus the runtime's own warnings and abort.
         """
-        from dmfftc.runtime.config import HealthConfig
         from dmfftc.runtime.core import config_warnings
-        from dmfftc.runtime.health import first_loss
+        from dmfftc.runtime.health import count_warnings, first_loss
 
         cfg = self.config
-        hc = HealthConfig()
+        hc = cfg.health
         rt = self.runtime_health
         warnings: list[str] = list(rt.warnings) if rt is not None else []
         for w in config_warnings(
@@ -138,13 +137,12 @@ class Result:
             if w not in warnings:
                 warnings.insert(0, w)
         if rt is None:  # the fast engine: the counters the runtime would have turned into lines
-            if self.rejected_measurements:
-                warnings.append(f"rejected {self.rejected_measurements} non-finite samples")
-            if self.estimator_failures:
-                warnings.append(
-                    "the Jacobian estimate became non-finite and was reset to the last finite "
-                    "one (an estimate that blew up, e.g. on differenced sensor noise)"
-                )
+            warnings += count_warnings(
+                {
+                    "nonfinite": self.rejected_measurements,
+                    "estimator_failures": self.estimator_failures,
+                }
+            )
         norms = np.sqrt(np.sum(self.J_est**2, axis=(1, 2)))
         j0 = max(float(np.linalg.norm(self.J0)), 1e-12)
         blown = np.flatnonzero(~(norms <= hc.blowup_ratio * j0))

@@ -49,6 +49,8 @@ def build_runtime(config: ScenarioConfig, task_dim: int) -> Controller:
         controller=config.controller,
         estimator=config.estimator,
         observer=config.observer if config.detect else None,
+        safety=config.safety,
+        health=config.health,
         joint_noise=config.sensors.joint_noise,
         position_noise=config.sensors.position_noise,
         model=config.model if config.model is not None else config.robot,
@@ -121,8 +123,9 @@ def simulate(config: ScenarioConfig, plant: Plant | None = None) -> Result:
 
     meas = plant.reset(np.array(config.theta0))
     est = config.estimator
+    sensors = config.sensors
     samples = babble_samples(
-        est.babble_samples, config.sensors.joint_noise, config.sensors.position_noise
+        est.babble_samples, sensors.joint_noise, sensors.position_noise, sensors.camera_rate is None
     )
     J0, meas = motor_babbling(
         plant, meas, dt, est.babble_step, np.array(robot.velocity_limit), est.babble_scheme, samples

@@ -27,8 +27,9 @@ from dmfftc.estimator.babbling import Babbling, babble_samples
 from dmfftc.plant.base import Measurement
 from dmfftc.runtime.config import HealthConfig, JointLimits, SafetyConfig
 from dmfftc.runtime.core import build_core, config_warnings
+from dmfftc.runtime.faults import known_faults
 from dmfftc.runtime.guard import ACCEPTED, NONFINITE, OUTLIER, STALE, MeasurementGate, as_vector
-from dmfftc.runtime.health import Health, HealthMonitor
+from dmfftc.runtime.health import Health, HealthMonitor, count_warnings
 from dmfftc.runtime.safety import clamp_command
 from dmfftc.runtime.target import Target
 from dmfftc.scenario.parts import ControllerConfig, EstimatorConfig, ObserverConfig
@@ -110,9 +111,7 @@ class Controller:
             est.babble_step,
             limits.velocity,
             est.babble_scheme,
-            babble_samples(
-                getattr(est, "babble_samples", 0), self.joint_noise, self.position_noise
-            ),
+            babble_samples(est.babble_samples, self.joint_noise, self.position_noise),
         )
         self.state = "idle"
         self._zero = np.zeros(self.n)
@@ -134,9 +133,14 @@ class Controller:
         self._last = self._zero.copy()
         self._theta_ref: np.ndarray | None = None
         self._believed = np.zeros(self.n, dtype=bool)
-        self._failures = 0
         self._J0_norm = 0.0
         self._babble_begun = False
+        self._babble_nonfinite = 0
+        self._late = 0
+        self._missed = 0
+        self._missed_run = 0
+        st = self.safety.stale_after
+        self._stale_after = st if st > 0 else 10 * self.dt
 
     # ---- public state -------------------------------------------------------------
     @property
@@ -158,17 +162,7 @@ class Controller:
     def health(self) -> Health:
         """Status, first loss, reason and warnings so far."""
         h = self.monitor.health()
-        warnings = list(self._config_warnings) + [w for w in h.warnings]
-        c = self.counts
-        for key, what in (
-            ("nonfinite", "non-finite samples"),
-            ("outlier", "outlier samples (inconsistent with the motion commanded)"),
-            ("stale", "stale samples (time stamp not advancing or a repeat)"),
-        ):
-            if c[key]:
-                warnings.append(f"rejected {c[key]} {what}")
-        if c["reacquired"]:
-            warnings.append(f"gate re-acquired the measurements {c['reacquired']} times")
+        warnings = self._config_warnings + list(h.warnings) + count_warnings(self.counts)
         return Health(h.status, h.first_loss_s, h.reason, tuple(warnings))
 
     @property
@@ -185,10 +179,12 @@ class Controller:
     def counts(self) -> dict[str, int]:
         """Rejected samples by cause, and estimator resets."""
         return {
-            "nonfinite": self.core.rejected_measurements,
+            "nonfinite": self.core.rejected_measurements + self._babble_nonfinite,
             "outlier": self.gate.counts[OUTLIER],
             "stale": self.gate.counts[STALE],
             "reacquired": self.gate.reacquired,
+            "late": self._late,
+            "missed": self._missed,
             "estimator_failures": self.core.estimator_failures,
         }
 
@@ -204,6 +200,7 @@ class Controller:
         if J0 is None:
             self.state = "babbling"
             self._babble_begun = False
+            self.gate.reset(theta, r, None)  # the gate also screens the probe answers
             return
         J0 = np.asarray(J0, dtype=float)
         if J0.shape != (self.m, self.n) or not np.isfinite(J0).all():
@@ -216,7 +213,8 @@ class Controller:
         self.core.reset(meas, J0)
         self.core.blowup_ratio = self.health_config.blowup_ratio
         self._J0_norm = float(np.linalg.norm(J0))
-        self.gate.reset(meas.theta, meas.position, meas.t)
+        # no stamp yet: the first step may (and in simulate does) see this very sample again
+        self.gate.reset(meas.theta, meas.position, None)
         self._theta_ref = meas.theta.copy()
         self.state = "tracking"
         self.J0 = J0.copy()
@@ -233,31 +231,28 @@ class Controller:
             speed_limit: (n,) degraded speed limits [rad/s] (inf: none), or a mapping
                 ``{joint (1-based): limit}``. ``None``: no change.
         """
-        if locked is not None:
-            a = np.asarray(locked)
-            if a.dtype == bool:
-                if a.shape != (self.n,):
-                    raise ConfigError(f"locked must be a mask of {self.n} bools, got {a.shape}")
-                mask = a.copy()
-            else:
-                mask = np.zeros(self.n, dtype=bool)
-                for j in a.reshape(-1).tolist():
-                    if not (isinstance(j, int) and 1 <= j <= self.n):
-                        raise ConfigError(f"locked: joint numbers are 1..{self.n}, got {j!r}")
-                    mask[j - 1] = True
-            self._known_locked = mask
-        if speed_limit is not None:
-            if isinstance(speed_limit, Mapping):
-                lim = np.full(self.n, np.inf)
-                for j, v in speed_limit.items():
-                    if not (isinstance(j, int) and 1 <= j <= self.n):
-                        raise ConfigError(f"speed_limit: joint numbers are 1..{self.n}, got {j!r}")
-                    lim[j - 1] = float(v)
-            else:
-                lim = as_vector(speed_limit, self.n, "speed_limit", ConfigError).copy()
-            if np.isnan(lim).any() or (lim < 0).any():
-                raise ConfigError("speed_limit must be >= 0 [rad/s] (inf for none)")
-            self._known_limit = lim
+        self._known_locked, self._known_limit = known_faults(
+            self.n, locked, speed_limit, self._known_locked, self._known_limit
+        )
+
+    def missed(self) -> np.ndarray:
+        """No measurement arrived for this control instant: a zero command (n,) [rad/s].
+
+        The gap is counted (``counts['missed']``) and, once it lasts longer than
+        ``safety.stale_after``, reported as a warning; the estimator restarts its
+        differences at the next sample. For a loop that runs on its own clock (a bridge).
+        """
+        if self.state == "tracking":
+            self.core.reject()
+            self._missed += 1
+            self._missed_run += 1
+            if self._missed_run * self.dt > self._stale_after:
+                self.monitor.warn(
+                    f"no measurement for more than safety.stale_after = {self._stale_after:.3g} s: "
+                    f"commanding zero"
+                )
+            return self._send(self._zero.copy())
+        return self._zero.copy()
 
     def hold(self, reason: str = "hold requested") -> None:
         """Go to ``holding``: every command is zero from now on."""
@@ -289,6 +284,7 @@ class Controller:
         theta, r = self._checked(measurement)
         if theta is not measurement.theta or r is not measurement.position:
             measurement = Measurement(theta, r, measurement.t, measurement.position_t)
+        self._missed_run = 0
         if self.state == "babbling":
             return self._babble(measurement, target)
         pd = vd = None
@@ -309,6 +305,12 @@ class Controller:
             return self._send(self._zero.copy())
         if verdict == ACCEPTED:
             self._theta_ref = theta
+            if self.gate.last_gap > self._stale_after:
+                self._late += 1
+                self.monitor.warn(
+                    f"measurements arrived late: a gap of {self.gate.last_gap:.3g} s > "
+                    f"safety.stale_after = {self._stale_after:.3g} s (see counts['late'])"
+                )
         assert pd is not None and vd is not None
         t = self._k * self.dt
         try:
@@ -321,12 +323,6 @@ class Controller:
             self.monitor.abort(t, str(e))
             self.state = "holding"
             raise
-        if self.core.estimator_failures != self._failures:
-            self._failures = self.core.estimator_failures
-            self.monitor.warn(
-                "the Jacobian estimate became non-finite and was reset to the last finite one "
-                "(an estimate that blew up, e.g. on differenced sensor noise)"
-            )
         if verdict == ACCEPTED:
             err = 1e3 * _distance3(pd, r)
             if self.monitor.update(t, err) and self.health_config.on_loss == "stop":
@@ -339,7 +335,7 @@ class Controller:
     ) -> np.ndarray:
         det = self.detector
         if det is None or nonfinite:
-            return self.core.step(meas, pd, vd, self._known_locked, self._known_limit)
+            return self.core.step_checked(meas, pd, vd, self._known_locked, self._known_limit)
         if self._k > 0:  # θ_k against what the joints were sent over [t_{k-1}, t_k)
             det.update(meas.theta, self._last, t=t)
         lock = det.locked_mask()
@@ -355,7 +351,7 @@ class Controller:
         scale = det.speed_scale()
         degraded = (scale < 1.0) & ~lock
         bound = np.where(degraded, scale * self.limits.velocity, np.inf)
-        cmd = self.core.step(meas, pd, vd, lock | self._known_locked, bound)
+        cmd = self.core.step_checked(meas, pd, vd, lock | self._known_locked, bound)
         if degraded.any():
             cmd[degraded] /= scale[degraded]
         return cmd + det.probe_command(t)
@@ -379,15 +375,21 @@ class Controller:
         return cmd
 
     def _babble(self, meas: Measurement, target: Target | None) -> np.ndarray:
-        if not (np.isfinite(meas.theta).all() and np.isfinite(meas.position).all()):
-            return self._zero.copy()  # hold still; the probe goes on at the next good sample
+        verdict = self.gate.check(meas.theta, meas.position, meas.t)
+        if verdict != ACCEPTED:
+            # hold still; the probe answer is the next good sample (the pose did not change)
+            self._babble_nonfinite += verdict == NONFINITE
+            self.gate.sent(self._zero, self.dt)
+            return self._zero.copy()
         if not self._babble_begun:  # this sample is the start pose
             self._babble_begun = True
             nxt = self._babbling.begin(meas)
         else:
             nxt = self._babbling.send(meas)
         if nxt is not None:
-            return self._clamp(nxt, meas.theta)
+            cmd = self._clamp(nxt, meas.theta)
+            self.gate.sent(cmd, self.dt)
+            return cmd
         self._begin_tracking(meas, self._babbling.J0.copy())
         if target is None:
             return self._send(self._zero.copy())
