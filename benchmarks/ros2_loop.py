@@ -6,7 +6,7 @@ the arrival of the command that answers it. Two controllers answer, one after th
 
 * **echo** (the baseline): a node that answers each ``JointState`` with a zero
   ``Float64MultiArray`` at once: DDS transport and Python alone;
-* **dmfftc ros2**: the controller node (paper-B's controller, 500 Hz, detection off).
+* **dmfftc ros2**: the controller node (paper-A: healthy Jaco2, 500 Hz, detection off).
 
 Reported: the latency p50/p99 [ms] (robot's publish → the command's arrival, both hops),
 the ratio to the echo baseline, and the period jitter of the commands (p99 of
@@ -64,7 +64,7 @@ def robot(seconds: float, rate: float) -> dict[str, float]:
     from dmfftc.robot import jaco2
     from dmfftc.scenario import load_scenario
 
-    theta0 = np.array(load_scenario("paper-B").theta0)
+    theta0 = np.array(load_scenario("paper-A").theta0)
     plant = KinematicPlant(jaco2())
     meas = plant.reset(theta0)
     ep = Endpoints()
@@ -137,7 +137,7 @@ def _controller(kind: str, tmp: Path, seconds: float, rate: float) -> subprocess
         args = [sys.executable, __file__, "--echo", str(seconds + 130)]
     else:
         (tmp / "node.toml").write_text(
-            f'scenario = "paper-B"\nrate = {rate}\ndetect = false\nmeasurement_timeout = 1.0\n'
+            f'scenario = "paper-A"\nrate = {rate}\ndetect = false\nmeasurement_timeout = 1.0\n'
         )
         args = [sys.executable, "-m", "dmfftc", "ros2", str(tmp / "node.toml"), "--json"]
     proc = subprocess.Popen(
@@ -168,7 +168,11 @@ def main() -> None:
                 rows[kind] = robot(args.seconds, args.rate)
             finally:
                 proc.terminate()
-                proc.wait(timeout=30)
+                out, _ = proc.communicate(timeout=30)
+            if kind != "echo":  # what the controller did: it must have tracked
+                node = json.loads(out.strip().splitlines()[-1])
+                keep = ("steps", "state", "status", "rmse_mm")
+                print("controller:", {k: node[k] for k in keep})
     print(f"load average after:  {os.getloadavg()}")
     base = rows["echo"]
     print(f"\n{args.rate:g} Hz over loopback, {args.seconds:g} s per controller")
