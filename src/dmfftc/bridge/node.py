@@ -33,7 +33,10 @@ from dmfftc.bridge.control import make_controller, make_target
 from dmfftc.bridge.wire import Endpoints
 from dmfftc.plant.base import Measurement
 
-__all__ = ["ControllerNode", "NodeStats"]
+__all__ = ["BABBLE_TIMEOUT", "ControllerNode", "NodeStats"]
+
+#: Longest babbling [s] before the node gives up (holding, status ERROR).
+BABBLE_TIMEOUT = 10.0
 
 #: Runtime health status → DiagnosticStatus level name.
 _LEVEL = {"ok": "ok", "tracking_lost": "warn", "aborted": "error"}
@@ -212,7 +215,7 @@ class ControllerNode:
 
         cfg = self.config
         timeout = cfg.measurement_timeout
-        started = False
+        started: bool | float = False
         handshake = 5
         last_js = time.monotonic()
         next_status = 0.0
@@ -253,6 +256,14 @@ class ControllerNode:
                         continue
                     self.ctrl.start(meas)
                     started = True
+                if started is True:
+                    started = float(meas.t or 0.0)  # when babbling began [s]
+                if (
+                    self.ctrl.state == "babbling"
+                    and float(meas.t or 0.0) - float(started) > BABBLE_TIMEOUT
+                ):
+                    self.ctrl.hold(f"babbling did not finish in {BABBLE_TIMEOUT:g} s")
+                    self._health = ("error", f"babbling did not finish in {BABBLE_TIMEOUT:g} s")
                 target = self._target_at(meas)
                 cmd = np.asarray(self.ctrl.step(meas, target), dtype=float)
                 self._publish_command(cmd, stamp, msg.stamp_label(sample.header.stamp))
@@ -261,7 +272,14 @@ class ControllerNode:
                 if self.ctrl.state == "tracking":
                     self.stats.errors.append(float(np.linalg.norm(meas.position - target.position)))
                 health = self.ctrl.health
-                self._health = (_LEVEL.get(str(health.status), "error"), str(health.reason))
+                level, reason = _LEVEL.get(str(health.status), "error"), str(health.reason)
+                if self.ctrl.state == "holding" and level == "ok":  # held, e.g. by the node
+                    level = "error"
+                    reason = next(
+                        (str(w) for w in reversed(health.warnings) if "holding" in str(w)),
+                        "holding",
+                    )
+                self._health = (level, reason)
                 if self.recorder is not None:
                     t_meas = float(meas.t or stamp)
                     self.recorder.joint_state(t_meas, meas.theta)
