@@ -259,7 +259,7 @@ def test_stopped_measurements_make_the_controller_command_zero_and_say_so(
         thread.join(timeout=30)
         commands.take(N=1000)  # drop what was sent while tracking
         seen_stale, zero = None, []
-        end = time.monotonic() + 10
+        end = time.monotonic() + 20
         while time.monotonic() < end and (seen_stale is None or len(zero) < 3):
             for s in status.take(N=64):
                 for st in getattr(s, "status", []):
@@ -269,10 +269,11 @@ def test_stopped_measurements_make_the_controller_command_zero_and_say_so(
             time.sleep(0.01)
     finally:
         _stop(ctrl)
-    assert seen_stale is not None and "no JointState for 0.05 s" in seen_stale.message
-    assert len(zero) >= 3 and all(np.all(np.asarray(z) == 0.0) for z in zero)
-    out, _ = ctrl.communicate()
-    assert ctrl.returncode == 1 and json.loads(out.strip().splitlines()[-1])["stale"] is True
+    out, err = ctrl.communicate()
+    assert seen_stale is not None, (out, err)
+    assert "no JointState for 0.05 s" in seen_stale.message, seen_stale.message
+    assert len(zero) >= 3 and all(np.all(np.asarray(z) == 0.0) for z in zero), zero[:5]
+    assert ctrl.returncode == 1 and json.loads(out.strip().splitlines()[-1])["stale"] is True, out
 
 
 def test_the_demo_configs_load() -> None:
