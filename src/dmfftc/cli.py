@@ -175,6 +175,9 @@ def _parser() -> argparse.ArgumentParser:
         help="write a video of the run (.mp4 through imageio-ffmpeg, or .gif)",
     )
     run.add_argument("--out", type=_path, help="save the time series, summary and figures here")
+    run.add_argument(
+        "--record", type=_path, help="write the run as ROS 2 messages to this .mcap file"
+    )
 
     cmp_ = sub.add_parser(
         "compare", help="one scenario under several controllers/estimators/solvers"
@@ -235,6 +238,10 @@ def _parser() -> argparse.ArgumentParser:
     sch.add_argument(
         "--markdown", action="store_true", help="print the key reference (docs/scenario-keys.md)"
     )
+
+    from dmfftc.bridge.cli import add_parsers as add_ros2_parsers
+
+    add_ros2_parsers(sub)
     return p
 
 
@@ -295,7 +302,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     build_controller(config, config.robot.n, task_dim(config.task))
     if args.video is not None:
         _prepare_video(args.video, config.plant.kind)
+    if args.record is not None:
+        _check_record(args.record)
     result = run(config, args.engine)
+    if args.record is not None:
+        from dmfftc.recording import record_result
+
+        record_result(result, args.record)
     if args.out is not None:
 
         def write(tmp: Path) -> None:
@@ -334,6 +347,13 @@ def _prepare_video(path: Path, plant_kind: str) -> None:
         from dmfftc.render import prepare_gl
 
         prepare_gl()
+
+
+def _check_record(path: Path) -> None:
+    """``--record`` names a ``.mcap`` file in an existing folder (checked before the run)."""
+    if path.suffix != ".mcap":
+        raise ConfigError(f"--record must name a .mcap file, got '{one_line(str(path))}'")
+    check_output(path, "--record", file=True)
 
 
 def _split(text: str | None, default: str) -> list[str]:
@@ -510,6 +530,12 @@ def _dispatch(args: argparse.Namespace) -> int:
             return _cmd_compare(args)
         if args.command == "sweep":
             return _cmd_sweep(args)
+        if args.command in ("ros2", "ros2-sim"):
+            from dmfftc.bridge import cli as ros2_cli
+
+            return (
+                ros2_cli.cmd_ros2(args) if args.command == "ros2" else ros2_cli.cmd_ros2_sim(args)
+            )
         return _cmd_reproduce(args)
     except DmfftcError as exc:
         print(f"dmfftc: error: {one_line(str(exc))}", file=sys.stderr)

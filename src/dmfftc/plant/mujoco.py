@@ -46,7 +46,7 @@ from dmfftc.plant.mjcf import (
     PAPER_EXPERIMENT_THETA0_B,
     dh_joint_names,
     dh_to_kinova,
-    dh_to_mjcf,
+    dh_to_spec,
     dm_control_jaco_path,
     dm_control_jaco_robot,
     kinova_to_dh,
@@ -94,6 +94,17 @@ def _is_velocity_servo(act: Any, mj: Any) -> bool:
         and b[1] == 0
         and g[0] > 0
         and b[2] == -g[0]
+    )
+
+
+def _is_position_servo(act: Any, mj: Any) -> bool:
+    g, b = np.asarray(act.gainprm), np.asarray(act.biasprm)
+    return bool(
+        act.gaintype == mj.mjtGain.mjGAIN_FIXED
+        and act.biastype == mj.mjtBias.mjBIAS_AFFINE
+        and b[0] == 0
+        and g[0] > 0
+        and b[1] == -g[0]
     )
 
 
@@ -170,12 +181,17 @@ class MujocoPlant(Plant):
         if missing:
             raise ConfigError(f"mujoco.joints: {missing} not in the model; it has {sorted(known)}")
         driven = {}
-        for act in spec.actuators:
+        self.replaced_actuators: tuple[str, ...] = ()  # position servos replaced here
+        for act in list(spec.actuators):
             if act.trntype == mj.mjtTrn.mjTRN_JOINT and act.target in self.joints:
+                if _is_position_servo(act, mj):
+                    self.replaced_actuators += (act.name or f"<position servo of {act.target}>",)
+                    spec.delete(act)
+                    continue
                 if not _is_velocity_servo(act, mj):
                     raise ConfigError(
-                        f"mujoco: actuator '{act.name}' on arm joint "
-                        f"'{act.target}' is not a velocity servo; remove it"
+                        f"mujoco: actuator '{act.name}' on arm joint '{act.target}' is "
+                        f"neither a velocity nor a position servo; remove it"
                     )
                 driven[act.target] = act.name
         kv = _positive(kv, "kv", "N·m·s/rad")
@@ -256,7 +272,7 @@ class MujocoPlant(Plant):
     def from_dh(
         cls, robot: DHRobot, *, armature: float = 0.01, damping: float = 0.0, **options: Any
     ) -> MujocoPlant:
-        """A plant built from a DH table by :func:`dmfftc.plant.mjcf.dh_to_mjcf`.
+        """A plant built from a DH table by :func:`dmfftc.plant.mjcf.dh_to_spec`.
 
         ``qpos = q`` (the DH joint coordinates) and the site ``ee`` is the DH
         end-effector, so this plant measures what
@@ -269,14 +285,14 @@ class MujocoPlant(Plant):
             options: as for the constructor (``timestep``, ``servo_time_constant``, ...).
         """
         timestep = options.get("timestep", DEFAULT_TIMESTEP)
-        xml = dh_to_mjcf(
+        spec = dh_to_spec(
             robot,
             timestep=timestep or DEFAULT_TIMESTEP,
             kv=float(options.get("kv", DEFAULT_KV)),
             armature=armature,
             damping=damping,
         )
-        return cls.from_xml(xml, dh_joint_names(robot), "ee", **options)
+        return cls(spec, dh_joint_names(robot), "ee", **options)
 
     @classmethod
     def from_dm_control_jaco(cls, tool_length: float = 0.0, **options: Any) -> MujocoPlant:
