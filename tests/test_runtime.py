@@ -474,3 +474,25 @@ def test_glitches_while_babbling_are_skipped_and_J0_is_unchanged():
     glitched, rejected = babble(3)
     assert rejected >= 5
     np.testing.assert_array_equal(glitched, clean)
+
+
+@pytest.mark.parametrize("stamped", [False, True])
+def test_babbling_finishes_with_a_joint_locked_from_the_start(stamped):
+    """A locked joint answers its probe with a bit-identical sample: not a frozen sensor
+    forever (stamps that advance say the sample is fresh; unstamped repeats are taken after
+    ``reacquire_after``). J0's column of that joint is then zero."""
+    plant = KinematicPlant(ROBOT)
+    meas = plant.reset(THETA0)
+    locked = np.arange(ROBOT.n) == 2
+    plant.set_faults(locked, np.full(ROBOT.n, np.inf))
+    ctrl = Controller(JointLimits.from_robot(ROBOT), DT)
+    ctrl.start(meas)
+    for k in range(2000):
+        if ctrl.state != "babbling":
+            break
+        cmd = ctrl.step(meas if not stamped else Measurement(meas.theta, meas.position, t=k * DT))
+        meas = plant.step(cmd, DT)
+    assert ctrl.state == "tracking", "babbling never finished"
+    np.testing.assert_allclose(ctrl.J0[:, 2], 0.0, atol=1e-12)
+    free = ~locked
+    np.testing.assert_allclose(ctrl.J0[:, free], ROBOT.jacobian(THETA0)[:, free], atol=2e-3)

@@ -134,6 +134,7 @@ class MeasurementGate:
         self._moved = np.zeros(len(velocity))  # |commanded motion| bound since last accepted [rad]
         self._cmd_sum = np.zeros(len(velocity))  # commanded motion since last accepted [rad]
         self._run = 0
+        self._stale_run = 0
         self.last_gap = 0.0
 
     @property
@@ -190,8 +191,18 @@ class MeasurementGate:
             self.counts[NONFINITE] += 1
             return NONFINITE
         if code == _STALE:
-            self.counts[STALE] += 1
-            return STALE
+            # A bit-identical repeat while joints were commanded: a frozen sensor, or the
+            # commanded joints are locked (the observer's business). A stamp that advanced
+            # says the sample is fresh; without stamps, a repeat that persists for
+            # `reacquire_after` samples is taken as it is (the gate must not lock out a
+            # robot whose only moving joint is locked, e.g. while it babbles).
+            self._stale_run += 1
+            if t is None and self._stale_run < self.safety.reacquire_after:
+                self.counts[STALE] += 1
+                return STALE
+            if t is None:
+                self.reacquired += 1
+            code = _ACCEPT
         if code == _OUTLIER:
             self._run += 1
             if self._run < self.safety.reacquire_after:
@@ -207,6 +218,7 @@ class MeasurementGate:
             self._r_time = self._clock
         self._clock_reset()
         self._run = 0
+        self._stale_run = 0
         return ACCEPTED
 
     def _clock_reset(self) -> None:
