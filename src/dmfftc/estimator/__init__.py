@@ -93,6 +93,7 @@ _OPTIONS: Mapping[str, tuple[str, ...]] = MappingProxyType(
             "history",
             "drift_rate",
             "p_rate",
+            "joint_slip",
         ),
     }
 )

@@ -49,6 +49,13 @@ class Estimator(abc.ABC):
         """
         return self.update(measurement.theta, measurement.position)
 
+    def commanded(self, command: np.ndarray, dt: float) -> None:  # noqa: B027
+        """Take the joint-velocity command [rad/s] sent for the coming gap ``dt`` [s].
+
+        The runtime calls this after every command it sends; the default ignores it (an
+        estimator that predicts the joints with it, ``fused``, overrides it).
+        """
+
     @property
     def position(self) -> np.ndarray | None:
         """The estimator's own estimate of the end-effector position now [m], or ``None``.

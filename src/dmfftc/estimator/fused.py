@@ -40,6 +40,10 @@ __all__ = ["FusedEstimator", "sensor_options"]
 R_FLOOR = 1e-18
 #: Time constant [s] of the running mean of ‖Δθ‖² that sets the Jacobian drift.
 MOTION_TAU = 0.02
+#: A joint reading this many σ off the joint-angle filter's prediction re-anchors it.
+JOINT_GATE = 4.0
+#: Floor of the joint-angle filter's process variance per step, as a fraction of σθ².
+JOINT_FLOOR = 1e-4
 _TIME_TOL = 1e-9
 
 
@@ -94,6 +98,9 @@ class FusedEstimator(Estimator):
             walk of intensity ``drift_rate²`` [(m/rad/s)²/s] (``J ← J + φ D``); 0: none.
         p_rate: initial variance of each entry of ``D`` [(m/rad/s)²] (default 0.01:
             ∂J/∂θ ≈ 0.5 m/rad² at joint speeds of ~0.2 rad/s).
+        joint_slip: with encoder noise and the commands known (:meth:`commanded`), the
+            joint-angle filter's process noise per step is ``(joint_slip · φ|u_j|)²``
+            [rad²] (the fraction of a commanded move the joint may miss, Eq. (F0)).
 
     Attributes:
         stale_frames: frames older than the replay window (ignored).
@@ -116,6 +123,7 @@ class FusedEstimator(Estimator):
         history: float = 0.0,
         drift_rate: float = 0.01,
         p_rate: float = 0.01,
+        joint_slip: float = 0.02,
     ) -> None:
         self.dt = _number(dt, "dt", "s", positive=True)
         self.sigma_r = _number(position_noise, "position_noise", "m")
@@ -133,6 +141,7 @@ class FusedEstimator(Estimator):
         self.history = _number(history, "history", "s")
         self.drift_rate = _number(drift_rate, "drift_rate", "m/rad/s^1.5")
         self.p_rate = _number(p_rate, "p_rate", "(m/rad/s)²", positive=True)
+        self.joint_slip = _number(joint_slip, "joint_slip", "1")
         self._len = max(2, math.ceil(self.history / self.dt - 1e-9) + 3)
         self._r_var = self.sigma_r**2 + R_FLOOR
         self._theta_var = self.sigma_theta**2
@@ -196,6 +205,9 @@ class FusedEstimator(Estimator):
         self._X[0] = self._x
         self._PB[0] = self._P
         self._dtheta = np.zeros(n)
+        self._u: np.ndarray | None = None  # the command sent for the coming gap [rad/s]
+        self._th = theta0.copy()  # the joint-angle filter θ̂ (Eq. (F0))
+        self._pth = np.full(n, self._theta_var)
         self._S = np.zeros((m, m))
         self._K = np.zeros((N, m))
         self._A = np.zeros((N, m))
@@ -224,7 +236,8 @@ class FusedEstimator(Estimator):
         """Process variances of one step (Eq. (F2)): ``q_pos``, ``q_jac``, shrink, ``q_rate``."""
         a = self._alpha
         self._motion2 += a * (float(dtheta @ dtheta) - self._motion2)
-        moved2 = max(self._motion2 - 2.0 * self.n * self._theta_var, 0.0)
+        inc_var = 0.0 if self._u is not None else 2.0 * self._theta_var  # Eq. (F0) filters
+        moved2 = max(self._motion2 - self.n * inc_var, 0.0)
         q_jac = self.drift**2 * math.sqrt(moved2)
         q_pos = self.position_drift**2 * self.dt
         q_rate = self.drift_rate**2 * self.dt
@@ -256,9 +269,48 @@ class FusedEstimator(Estimator):
         self._X[h] = self._x
         self._PB[h] = self._P
 
+    def commanded(self, command: np.ndarray, dt: float) -> None:
+        """Take the joint-velocity command ``u`` [rad/s] sent for the coming gap ``dt`` [s].
+
+        With encoder noise declared, the joint-angle filter (Eq. (F0)) predicts the next
+        reading with it, and the Jacobian filter regresses on filtered increments.
+        """
+        u = np.asarray(command, dtype=float)
+        if u.shape == (self.n,) and np.isfinite(u).all() and math.isfinite(dt):
+            self._u = u * dt
+        else:
+            self._u = None
+
+    def _filter_joints(self, theta: np.ndarray) -> np.ndarray:
+        """The joint-angle filter (Eq. (F0)): θ̂ ← θ̂ + φu, corrected by the encoders.
+
+        Per joint a scalar Kalman filter with process variance ``(joint_slip·φ|u|)²`` and
+        measurement variance σθ²; a reading more than ``JOINT_GATE`` σ off the prediction
+        (a joint that did not follow its command) re-anchors θ̂ to it. Without encoder
+        noise or without a command it is the reading itself.
+        """
+        if self._theta_var == 0.0 or self._u is None:
+            self._th[:] = theta
+            self._pth[:] = self._theta_var
+            return self._th
+        step = self._u
+        self._th += step
+        self._pth += (self.joint_slip * step) ** 2 + JOINT_FLOOR * self._theta_var
+        nu = theta - self._th
+        s = self._pth + self._theta_var
+        jump = nu * nu > JOINT_GATE**2 * s
+        if jump.any():
+            self._pth[jump] = np.maximum(self._pth[jump], nu[jump] ** 2)
+            s = self._pth + self._theta_var
+        k = self._pth / s
+        self._th += k * nu
+        self._pth *= 1.0 - k
+        return self._th
+
     def _advance(self, theta: np.ndarray, t: float) -> None:
-        np.subtract(theta, self._theta, out=self._dtheta)
-        self._theta[:] = theta
+        th = self._filter_joints(theta)
+        np.subtract(th, self._theta, out=self._dtheta)
+        self._theta[:] = th
         q = self._noise(self._dtheta)
         self._predict(self._x, self._P, self._dtheta, q)
         self._t = t
@@ -288,7 +340,7 @@ class FusedEstimator(Estimator):
             y,
             self.n,
             self._r_var,
-            self._theta_var,
+            float(self._pth.mean()),
             self._S,
             self._K,
             self._A,

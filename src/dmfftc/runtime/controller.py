@@ -29,7 +29,7 @@ from dmfftc.runtime.config import HealthConfig, JointLimits, SafetyConfig
 from dmfftc.runtime.core import build_core, config_warnings
 from dmfftc.runtime.faults import known_faults
 from dmfftc.runtime.guard import ACCEPTED, NONFINITE, OUTLIER, STALE, MeasurementGate, as_vector
-from dmfftc.runtime.health import Health, HealthMonitor, count_warnings
+from dmfftc.runtime.health import Health, HealthMonitor, MotionCheck, count_warnings
 from dmfftc.runtime.safety import clamp_command
 from dmfftc.runtime.target import Target
 from dmfftc.scenario.parts import ControllerConfig, EstimatorConfig, ObserverConfig
@@ -143,6 +143,7 @@ class Controller:
             self.health_config.loss_persistence,
             self.dt,
         )
+        self.motion_check = MotionCheck(self.dt, self.position_noise, self.joint_noise)
         self._k = 0
         self._last = self._zero.copy()
         self._theta_ref: np.ndarray | None = None
@@ -339,7 +340,13 @@ class Controller:
             raise
         if verdict == ACCEPTED:
             err = 1e3 * _distance3(pd, r)
-            if self.monitor.update(t, err) and self.health_config.on_loss == "stop":
+            lost = self.monitor.update(t, err)
+            mc = self.motion_check
+            tm = t if measurement.t is None else float(measurement.t)  # the stamps' clock
+            if mc.update(tm, theta, r, measurement.position_t, self.core.estimator.J):
+                self.monitor.implausible(t, mc.z, mc.limit)
+                lost = True
+            if lost and self.health_config.on_loss == "stop":
                 self.state = "holding"
                 cmd = self._zero.copy()
         return self._send(cmd)
@@ -384,6 +391,7 @@ class Controller:
     def _send(self, cmd: np.ndarray) -> np.ndarray:
         cmd = self._zero.copy() if self._theta_ref is None else self._clamp(cmd, self._theta_ref)
         self.gate.sent(cmd, self.dt)
+        self.core.estimator.commanded(cmd, self.dt)
         self._last = cmd
         self._k += 1
         return cmd

@@ -12,15 +12,19 @@ simulation and the hardware loop say the same thing about the same samples.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
 
 __all__ = [
     "ESTIMATE_RESET",
+    "MOTION_LIMIT",
+    "MOTION_WINDOW",
     "STATUSES",
     "Health",
     "HealthMonitor",
+    "MotionCheck",
     "count_warnings",
     "estimate_blown_up",
     "first_loss",
@@ -144,6 +148,19 @@ class HealthMonitor:
             if self.first_loss_s is None:
                 self.first_loss_s = t
 
+    def implausible(self, t: float, z: float, limit: float) -> None:
+        """Mark the run lost at ``t`` [s]: Ĵ mispredicts the measured motion (Eq. (H1))."""
+        msg = (
+            f"the Jacobian estimate no longer predicts the measured motion (normalised "
+            f"prediction error {z:.3g} > {limit:g} over {MOTION_WINDOW:g} s from t = {t:.4g} s "
+            f"against the declared sensor noise): the estimate is wrong or the declared noise is"
+        )
+        self.warn(msg)
+        if self.status == "ok":
+            self.status = "tracking_lost"
+            self.first_loss_s = t
+            self.reason = msg
+
     def update(self, t: float, error_mm: float) -> bool:
         """Take the error at ``t``; True when this sample makes the run lost (once)."""
         if error_mm <= self.threshold_mm:
@@ -165,3 +182,108 @@ class HealthMonitor:
     def health(self) -> Health:
         """The current :class:`Health`."""
         return Health(self.status, self.first_loss_s, self.reason, tuple(self.warnings))
+
+
+#: Window of :class:`MotionCheck` [s] (at least ``MOTION_FRAMES`` frames).
+MOTION_WINDOW = 0.5
+MOTION_FRAMES = 5
+#: :class:`MotionCheck` flags a window whose statistic (Eq. (H1)) exceeds this.
+MOTION_LIMIT = 10.0
+#: The share of the measured motion a prediction may miss without counting against it.
+MOTION_REL = 0.3
+#: Floor of the prediction error allowed per frame [m] (ideal sensors).
+MOTION_FLOOR = 1e-9
+
+
+class MotionCheck:
+    """Is ``Ĵ`` still predicting the measured motion? (docs/runtime.md, "Health").
+
+    At each new camera frame ``k`` the motion since the previous frame is predicted with
+    the estimate held *before* it, ``ε_k = Δr_k − Ĵ_{k−1} Δθ_k`` (``Δθ`` between the
+    instants the two frames were taken), and over a window of frames
+
+    ``z = Σ ‖ε_k‖² / Σ (2mσr² + 2σθ²‖Ĵ_{k−1}‖_F² + (c‖Δr_k‖)² + ε₀²)``     (H1)
+
+    is the normalised prediction error: about 1 or less when the estimate is right and the
+    declared noise is what is measured (``c = MOTION_REL`` allows for a Jacobian that
+    changes along the motion, ``ε₀ = MOTION_FLOOR`` for ideal sensors). A full window with
+    ``z > MOTION_LIMIT`` is implausible: the estimate no longer knows how the arm moves.
+
+    Args:
+        dt: sampling gap φ [s].
+        position_noise: declared σr [m].
+        joint_noise: declared σθ [rad].
+        window_s: the window [s] (at least ``MOTION_FRAMES`` frames).
+        limit: the threshold on ``z``.
+    """
+
+    def __init__(
+        self,
+        dt: float,
+        position_noise: float,
+        joint_noise: float,
+        window_s: float = MOTION_WINDOW,
+        limit: float = MOTION_LIMIT,
+    ) -> None:
+        self.window_s = window_s
+        self.limit = limit
+        self._r2 = position_noise**2
+        self._t2 = joint_noise**2
+        self._hist: deque[tuple[float, np.ndarray]] = deque(maxlen=4096)
+        self._terms: deque[tuple[float, float, float]] = deque()
+        self._num = self._den = 0.0
+        self._prev: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._last_pt: float | None = None
+        self._t_first: float | None = None
+        self.z = math.nan
+        self.flagged_s: float | None = None
+
+    def _theta_at(self, tau: float) -> np.ndarray | None:
+        for t, th in reversed(self._hist):
+            if t <= tau + 1e-9:
+                return th
+        return None
+
+    def update(
+        self, t: float, theta: np.ndarray, r: np.ndarray, position_t: float | None, J: np.ndarray
+    ) -> bool:
+        """Take an accepted sample at ``t`` [s] and the estimate after it; True once flagged."""
+        self._hist.append((t, theta.copy()))
+        if position_t is not None:
+            if position_t == self._last_pt:
+                return False
+            self._last_pt = position_t
+        th = self._theta_at(t if position_t is None else min(float(position_t), t))
+        if th is None:
+            return False
+        prev, self._prev = self._prev, (th, r.copy(), J.copy())
+        if prev is None:
+            return False
+        th0, r0, J0 = prev
+        dr = r - r0
+        eps = dr - J0 @ (th - th0)
+        num = float(eps @ eps)
+        den = (
+            2.0 * len(r) * self._r2
+            + 2.0 * self._t2 * float(np.sum(J0 * J0))
+            + MOTION_REL**2 * float(dr @ dr)
+            + MOTION_FLOOR**2
+        )
+        if not math.isfinite(num):
+            num = math.inf
+        if self._t_first is None:
+            self._t_first = t
+        self._terms.append((t, num, den))
+        self._num += num
+        self._den += den
+        while self._terms and self._terms[0][0] < t - self.window_s - 1e-9:
+            _, a, b = self._terms.popleft()
+            self._num -= a
+            self._den -= b
+        if len(self._terms) < MOTION_FRAMES or t - self._t_first < self.window_s - 1e-9:
+            return False  # the window is not full yet
+        self.z = self._num / max(self._den, 1e-300) if math.isfinite(self._num) else math.inf
+        if not self.z <= self.limit and self.flagged_s is None:
+            self.flagged_s = t
+            return True
+        return False
