@@ -177,6 +177,8 @@ class Result:
         thr = hc.threshold_mm(cfg.sensors.position_noise)
         t0 = first_loss(self.t, err, thr, hc.loss_persistence, cfg.dt)
         if t0 is None:
+            if rt is not None and rt.status == "tracking_lost":  # e.g. the motion check
+                return Health("tracking_lost", rt.first_loss_s, rt.reason, tuple(warnings))
             return Health("ok", None, "", tuple(warnings))
         reason = (
             f"measured tracking error above {thr:.3g} mm for {hc.loss_persistence:g} s "

@@ -188,21 +188,24 @@ class HealthMonitor:
 MOTION_WINDOW = 0.5
 MOTION_FRAMES = 5
 #: :class:`MotionCheck` flags a window whose statistic (Eq. (H1)) exceeds this.
-MOTION_LIMIT = 10.0
+MOTION_LIMIT = 3.0
 #: The share of the measured motion a prediction may miss without counting against it.
 MOTION_REL = 0.3
 #: Floor of the prediction error allowed per frame [m] (ideal sensors).
 MOTION_FLOOR = 1e-9
+#: The baseline of each prediction [s]: the frame at least this far back (or the oldest).
+MOTION_LAG = 0.05
 
 
 class MotionCheck:
     """Is ``Ĵ`` still predicting the measured motion? (docs/runtime.md, "Health").
 
-    At each new camera frame ``k`` the motion since the previous frame is predicted with
-    the estimate held *before* it, ``ε_k = Δr_k − Ĵ_{k−1} Δθ_k`` (``Δθ`` between the
+    At each new camera frame ``k`` the motion since frame ``k−1`` (the newest frame at
+    least ``MOTION_LAG`` back, the previous one at slower rates) is predicted with the
+    estimate held then, ``ε_k = Δr_k − Ĵ_{k−1} Δθ_k`` (``Δθ`` between the
     instants the two frames were taken), and over a window of frames
 
-    ``z = Σ ‖ε_k‖² / Σ (2mσr² + 2σθ²‖Ĵ_{k−1}‖_F² + (c‖Δr_k‖)² + ε₀²)``     (H1)
+    ``z = Σ ‖ε_k‖² / Σ (2mσr² + 2σθ²‖Ĵ_{k−1}‖_F² + (c‖Ĵ_{k−1}Δθ_k‖)² + ε₀²)``     (H1)
 
     is the normalised prediction error: about 1 or less when the estimate is right and the
     declared noise is what is measured (``c = MOTION_REL`` allows for a Jacobian that
@@ -232,10 +235,11 @@ class MotionCheck:
         self._hist: deque[tuple[float, np.ndarray]] = deque(maxlen=4096)
         self._terms: deque[tuple[float, float, float]] = deque()
         self._num = self._den = 0.0
-        self._prev: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._frames: deque[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = deque()
         self._last_pt: float | None = None
         self._t_first: float | None = None
         self.z = math.nan
+        self.z_max = 0.0  # the largest windowed statistic so far
         self.flagged_s: float | None = None
 
     def _theta_at(self, tau: float) -> np.ndarray | None:
@@ -256,17 +260,19 @@ class MotionCheck:
         th = self._theta_at(t if position_t is None else min(float(position_t), t))
         if th is None:
             return False
-        prev, self._prev = self._prev, (th, r.copy(), J.copy())
-        if prev is None:
+        self._frames.append((t, th, r.copy(), J.copy()))
+        while len(self._frames) > 2 and self._frames[1][0] <= t - MOTION_LAG + 1e-9:
+            self._frames.popleft()  # keep the newest frame at least MOTION_LAG back
+        t0, th0, r0, J0 = self._frames[0]
+        if t0 >= t:  # only this frame so far
             return False
-        th0, r0, J0 = prev
-        dr = r - r0
-        eps = dr - J0 @ (th - th0)
+        pred = J0 @ (th - th0)
+        eps = (r - r0) - pred
         num = float(eps @ eps)
         den = (
             2.0 * len(r) * self._r2
             + 2.0 * self._t2 * float(np.sum(J0 * J0))
-            + MOTION_REL**2 * float(dr @ dr)
+            + MOTION_REL**2 * float(pred @ pred)
             + MOTION_FLOOR**2
         )
         if not math.isfinite(num):
@@ -283,6 +289,7 @@ class MotionCheck:
         if len(self._terms) < MOTION_FRAMES or t - self._t_first < self.window_s - 1e-9:
             return False  # the window is not full yet
         self.z = self._num / max(self._den, 1e-300) if math.isfinite(self._num) else math.inf
+        self.z_max = max(self.z_max, self.z)
         if not self.z <= self.limit and self.flagged_s is None:
             self.flagged_s = t
             return True

@@ -1,0 +1,68 @@
+"""The health check of Eq. (H1): an estimate whose prediction of the measured motion fails."""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+
+import numpy as np
+
+from dmfftc.runtime.health import MOTION_LIMIT, MotionCheck
+from dmfftc.scenario import get_scenario
+from dmfftc.simulation import simulate
+
+J_TRUE = np.array([[1.0, 0.2, 0.0], [0.0, 1.0, 0.3], [0.1, 0.0, 1.0]])
+
+
+def _feed(
+    check: MotionCheck, J_est: np.ndarray, sigma: float, steps: int = 1000, speed: float = 1.0
+) -> bool:
+    """A linear arm r = J_TRUE θ moving ``speed``·1e-3 rad per step, sampled with noise σ [m]."""
+    rng = np.random.default_rng(0)
+    theta = np.zeros(3)
+    flagged = False
+    for k in range(steps):
+        theta = theta + speed * 1e-3 * np.array([1.0, -0.5, 0.7])
+        r = J_TRUE @ theta + sigma * rng.normal(size=3)
+        flagged |= check.update(k * 1e-3, theta, r, None, J_est)
+    return flagged
+
+
+def test_right_estimate_on_declared_noise_is_not_flagged() -> None:
+    check = MotionCheck(1e-3, position_noise=1e-4, joint_noise=0.0)
+    assert not _feed(check, J_TRUE, 1e-4)
+    assert check.z < 2.0  # about 1 when the declared noise is what is measured
+
+
+def test_wrong_estimate_is_flagged() -> None:
+    rot = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    check = MotionCheck(1e-3, position_noise=1e-6, joint_noise=0.0)
+    assert _feed(check, rot @ J_TRUE, 1e-6)  # 90° off in two axes
+    assert check.z > MOTION_LIMIT
+    assert check.flagged_s is not None and check.flagged_s >= check.window_s - 1e-9
+
+
+def test_noise_far_above_the_declared_is_flagged() -> None:
+    # slow motion (1 µrad per step): the camera noise, 100× the declared, dominates
+    check = MotionCheck(1e-3, position_noise=1e-5, joint_noise=0.0)
+    assert _feed(check, J_TRUE, 1e-3, speed=1e-3)
+    ok = MotionCheck(1e-3, position_noise=1e-3, joint_noise=0.0)
+    assert not _feed(ok, J_TRUE, 1e-3, speed=1e-3)
+
+
+def _run(kind: str) -> object:
+    cfg = get_scenario("paper-B").with_overrides(duration=3.0, position_noise=1e-5)
+    est = dataclasses.replace(cfg.estimator, kind=kind, params={})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return simulate(dataclasses.replace(cfg, estimator=est))
+
+
+def test_hopeless_estimator_setting_is_flagged_and_the_default_is_not() -> None:
+    good = _run("fused")
+    assert good.status == "ok", good.reason  # type: ignore[attr-defined]
+    assert not any("predicts" in w for w in good.warnings)  # type: ignore[attr-defined]
+    bad = _run("ds1")  # differences 10 µm camera noise twice: Ĵ is garbage
+    assert bad.status == "tracking_lost"  # type: ignore[attr-defined]
+    text = "no longer predicts the measured motion"
+    assert any(text in w for w in bad.warnings)  # type: ignore[attr-defined]
