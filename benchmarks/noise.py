@@ -9,9 +9,10 @@ seeds 0–9, it prints the median RMSE [mm] of
 * ``model``: the model-based controller (true DH table) on the same noisy measurements;
 * ``fused``: the default model-free run (``estimator.kind = "auto"`` → ``fused``);
 
-and ``fused/floor``, ``fused/model``, the goal, and how many runs lost the path
-(RMSE > 1 mm). ``--quick``: seeds 0–2, 5 s per run. Serial (the machine is shared); the
-simulation loop time is not what is measured here.
+and ``fused/floor``, ``fused/model``, the goal, how many runs lost the path
+(RMSE > 1 mm) and how many fused runs the health monitor flagged (status not ``ok``,
+e.g. the motion check of docs/runtime.md, Eq. (H1)). ``--quick``: seeds 0–2, 5 s per
+run. Serial (the machine is shared); the simulation loop time is not what is measured.
 
     python benchmarks/noise.py [--quick] [--cases paper-B,iiwa14-B,paper-G]
 """
@@ -82,7 +83,8 @@ def main(argv: list[str] | None = None) -> int:
         + (" (quick)" if args.quick else "")
     )
     print(
-        "case | σr [m] | σθ [rad] | floor | model | fused | fused/floor | fused/model | goal | lost"
+        "case | σr [m] | σθ [rad] | floor | model | fused | fused/floor | fused/model | goal | "
+        "lost | flagged | loop µs (model, fused)"
     )
     failures = 0
     start = time.perf_counter()
@@ -91,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.quick:
             base = base.with_overrides(duration=5.0)
         for sr, st, rel, absolute in SETTINGS:
-            fused, model, lost, t_f, t_m = [], [], 0, [], []
+            fused, model, lost, flagged, t_f, t_m = [], [], 0, 0, [], []
             for seed in seeds:
                 cfg = base.with_overrides(position_noise=sr, joint_noise=st, seed=seed)
                 rf = _run(cfg)
@@ -102,16 +104,17 @@ def main(argv: list[str] | None = None) -> int:
                 t_f.append(1e6 * rf.loop_seconds / rf.steps)
                 t_m.append(1e6 * rm.loop_seconds / rm.steps)
                 lost += int(not (f <= LOST_MM))
+                flagged += int(rf.status != "ok")
             fl = floor_mm(base, sr) if sr > 0 and st == 0 else math.nan
             mf, mm = statistics.median(fused), statistics.median(model)
             goal = rel * fl if rel is not None else absolute
             assert goal is not None
-            ok = mf <= goal and lost == 0
+            ok = mf <= goal and lost == 0 and flagged == 0
             failures += int(not ok)
             goal_txt = f"≤ {rel:g}× floor" if rel is not None else f"≤ {absolute:g} mm"
             print(
                 f"{name} | {sr:g} | {st:g} | {fl:.4f} | {mm:.4f} | {mf:.4f} | {mf / fl:.2f} | "
-                f"{mf / mm:.2f} | {goal_txt} {'ok' if ok else 'MISSED'} | {lost} | "
+                f"{mf / mm:.2f} | {goal_txt} {'ok' if ok else 'MISSED'} | {lost} | {flagged} | "
                 f"{statistics.median(t_m):.0f}, {statistics.median(t_f):.0f}",
                 flush=True,
             )
@@ -133,11 +136,15 @@ def _deliberate_failures() -> None:
             base, trajectory=Paper67(r=2.0, T_d=2.0)
         ),
     }
-    print("deliberate failure | RMSE [mm] | flagged")
+    print("deliberate failure | RMSE [mm] | lost | status | motion check")
     for label, cfg in cases.items():
-        rmse = _run(cfg).rmse_mm
-        lost = not (rmse <= LOST_MM)
-        print(f"{label} | {rmse:.3g} | {'lost (flagged)' if lost else 'NOT FLAGGED'}")
+        res = _run(cfg)
+        lost = not (res.rmse_mm <= LOST_MM)
+        motion = any("no longer predicts" in w for w in res.warnings)
+        print(
+            f"{label} | {res.rmse_mm:.3g} | {'lost' if lost else 'NOT LOST'} | {res.status} | "
+            f"{'flagged' if motion else '-'}"
+        )
 
 
 if __name__ == "__main__":

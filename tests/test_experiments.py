@@ -96,6 +96,6 @@ def test_accuracy_experiment_short_run_stays_on_the_path():
     assert res.estimator_failures == 0
     # r_e is the truth: the camera's samples are in r_measured and differ from it
     assert not np.array_equal(res.r_e, res.r_measured)
-    assert res.rmse_mm < 0.9  # the paper's hardware figure (full run: about 0.17 mm)
+    assert res.rmse_mm < 0.9  # the paper's hardware figure (full run: about 0.15 mm)
     assert res.max_error_mm < 2.0
     assert math.isfinite(res.loop_seconds)

@@ -196,3 +196,45 @@ def test_cli_prints_the_warning_once_and_still_runs(capsys: pytest.CaptureFixtur
     assert main([*argv, "--json"]) == 0  # the default (auto -> fused): no warning
     out = capsys.readouterr()
     assert "warning:" not in out.err and '"estimator": "fused"' in out.out
+
+
+def _encoder_noise_run(commands: bool, slip_joint: int | None = None) -> tuple[float, float]:
+    """Linear arm r = J_TRUE θ, σθ = 1e-4 rad, 2e-4 rad per step, perfect camera.
+
+    Returns the relative error of Ĵ's columns of the joints that move, and the mean gain
+    of Ĵ along the actual motion (1: unbiased) after the first second.
+    """
+    rng = np.random.default_rng(5)
+    dt, st = 1e-3, 1e-4
+    est = FusedEstimator(dt, position_noise=0.0, joint_noise=st)
+    theta = np.zeros(3)
+    est.reset(J_TRUE.copy(), theta + st * rng.normal(size=3), J_TRUE @ theta)
+    gain = []
+    cols = [j for j in range(3) if j != slip_joint]
+    for k in range(3000):
+        u = 0.2 * np.array([np.sin(1e-3 * k), np.cos(2e-3 * k), 0.7])  # [rad/s]
+        if commands:
+            est.commanded(u, dt)
+        moved = u * dt
+        if slip_joint is not None:
+            moved[slip_joint] = 0.0  # a joint that does not follow its command
+        theta = theta + moved
+        est.observe(Measurement(theta + st * rng.normal(size=3), J_TRUE @ theta))
+        v = J_TRUE @ moved
+        gain.append(float(v @ (est.J @ moved)) / float(v @ v))
+    err = float(np.linalg.norm((est.J - J_TRUE)[:, cols]) / np.linalg.norm(J_TRUE[:, cols]))
+    return err, float(np.mean(gain[1000:]))
+
+
+def test_joint_filter_brings_the_estimate_closer_under_encoder_noise() -> None:
+    raw_err, raw_gain = _encoder_noise_run(commands=False)
+    err, gain = _encoder_noise_run(commands=True)
+    # measured: 0.53 without the commands, 0.22 with (F0); both unbiased along the motion
+    assert err < 0.6 * raw_err
+    assert abs(gain - 1.0) < 0.01 and abs(raw_gain - 1.0) < 0.01
+
+
+def test_joint_filter_reanchors_a_joint_that_does_not_follow() -> None:
+    err, gain = _encoder_noise_run(commands=True, slip_joint=2)
+    # joint 3 is commanded but never moves: θ̂ re-anchors on the encoder (measured 0.0017)
+    assert err < 0.02 and abs(gain - 1.0) < 0.01

@@ -7,7 +7,7 @@ import warnings
 
 import numpy as np
 
-from dmfftc.runtime.health import MOTION_LIMIT, MotionCheck
+from dmfftc.runtime.health import MOTION_LIMIT, MOTION_PERSIST, MotionCheck
 from dmfftc.scenario import get_scenario
 from dmfftc.simulation import simulate
 
@@ -15,7 +15,7 @@ J_TRUE = np.array([[1.0, 0.2, 0.0], [0.0, 1.0, 0.3], [0.1, 0.0, 1.0]])
 
 
 def _feed(
-    check: MotionCheck, J_est: np.ndarray, sigma: float, steps: int = 1000, speed: float = 1.0
+    check: MotionCheck, J_est: np.ndarray, sigma: float, steps: int = 2000, speed: float = 1.0
 ) -> bool:
     """A linear arm r = J_TRUE θ moving ``speed``·1e-3 rad per step, sampled with noise σ [m]."""
     rng = np.random.default_rng(0)
@@ -39,7 +39,8 @@ def test_wrong_estimate_is_flagged() -> None:
     check = MotionCheck(1e-3, position_noise=1e-6, joint_noise=0.0)
     assert _feed(check, rot @ J_TRUE, 1e-6)  # 90° off in two axes
     assert check.z > MOTION_LIMIT
-    assert check.flagged_s is not None and check.flagged_s >= check.window_s - 1e-9
+    assert check.flagged_s is not None
+    assert check.flagged_s >= check.window_s + MOTION_PERSIST - 1e-9  # window, then persistence
 
 
 def test_noise_far_above_the_declared_is_flagged() -> None:

@@ -94,6 +94,7 @@ _OPTIONS: Mapping[str, tuple[str, ...]] = MappingProxyType(
             "drift_rate",
             "p_rate",
             "joint_slip",
+            "track",
         ),
     }
 )

@@ -101,6 +101,10 @@ class FusedEstimator(Estimator):
         joint_slip: with encoder noise and the commands known (:meth:`commanded`), the
             joint-angle filter's process noise per step is ``(joint_slip · φ|u_j|)²``
             [rad²] (the fraction of a commanded move the joint may miss, Eq. (F0)).
+        track: what :attr:`position` is: ``"filter"`` the posterior ``r̂`` (Eq. (F5));
+            ``"frame"`` the newest frame carried to now through the encoders and ``Ĵ``
+            (Eq. (F7): white camera noise the loop then averages, for a slow camera whose
+            filter error is too correlated for the loop to attenuate).
 
     Attributes:
         stale_frames: frames older than the replay window (ignored).
@@ -124,6 +128,7 @@ class FusedEstimator(Estimator):
         drift_rate: float = 0.01,
         p_rate: float = 0.01,
         joint_slip: float = 0.02,
+        track: str = "filter",
     ) -> None:
         self.dt = _number(dt, "dt", "s", positive=True)
         self.sigma_r = _number(position_noise, "position_noise", "m")
@@ -142,6 +147,10 @@ class FusedEstimator(Estimator):
         self.drift_rate = _number(drift_rate, "drift_rate", "m/rad/s^1.5")
         self.p_rate = _number(p_rate, "p_rate", "(m/rad/s)²", positive=True)
         self.joint_slip = _number(joint_slip, "joint_slip", "1")
+        if track not in ("filter", "frame"):
+            raise ConfigError(f'estimator.track must be "filter" or "frame", got {track!r}')
+        self.track = track
+        self._track_frame = track == "frame"
         self._len = max(2, math.ceil(self.history / self.dt - 1e-9) + 3)
         self._r_var = self.sigma_r**2 + R_FLOOR
         self._theta_var = self.sigma_theta**2
@@ -187,6 +196,7 @@ class FusedEstimator(Estimator):
         self._h = np.zeros(n)
         self._J = self._x[m : m + m * n].reshape(m, n)  # a view: always the current estimate
         self._rhat = r0.copy()
+        self._offset = np.zeros(m)  # "frame": newest frame minus the posterior then [m]
         self._theta = theta0.copy()
         self._r0 = r0.copy()
         self._last_pt: float | None = None
@@ -315,7 +325,7 @@ class FusedEstimator(Estimator):
         self._predict(self._x, self._P, self._dtheta, q)
         self._t = t
         self._push(t, self._dtheta, q)
-        self._rhat[:] = self._x[: self.m]
+        np.add(self._x[: self.m], self._offset, out=self._rhat)
 
     def _correct_at(self, y: np.ndarray, tau: float) -> None:
         """Apply frame ``y`` taken at ``tau`` and replay the increments since (Eq. (F6))."""
@@ -351,6 +361,8 @@ class FusedEstimator(Estimator):
             self.rejected_frames += 1
             return
         self.nis = nis
+        if self._track_frame:  # the frame's offset from the posterior, carried forward
+            np.subtract(y, x[: self.m], out=self._offset)
         self._X[k] = x
         self._PB[k] = P
         for i in range(back):  # replay the encoder increments recorded since the frame
@@ -362,6 +374,9 @@ class FusedEstimator(Estimator):
         if back:
             self._x[:] = x
             self._P[:] = P
+        if self._track_frame:
+            np.add(self._x[: self.m], self._offset, out=self._rhat)
+        elif back:
             self._rhat[:] = x[: self.m]
         else:
             self._rhat[:] = self._rtmp

@@ -20,6 +20,7 @@ import numpy as np
 __all__ = [
     "ESTIMATE_RESET",
     "MOTION_LIMIT",
+    "MOTION_PERSIST",
     "MOTION_WINDOW",
     "STATUSES",
     "Health",
@@ -152,7 +153,7 @@ class HealthMonitor:
         """Mark the run lost at ``t`` [s]: Ĵ mispredicts the measured motion (Eq. (H1))."""
         msg = (
             f"the Jacobian estimate no longer predicts the measured motion (normalised "
-            f"prediction error {z:.3g} > {limit:g} over {MOTION_WINDOW:g} s from t = {t:.4g} s "
+            f"prediction error {z:.3g} > {limit:g} for {MOTION_PERSIST:g} s up to t = {t:.4g} s "
             f"against the declared sensor noise): the estimate is wrong or the declared noise is"
         )
         self.warn(msg)
@@ -188,7 +189,9 @@ class HealthMonitor:
 MOTION_WINDOW = 0.5
 MOTION_FRAMES = 5
 #: :class:`MotionCheck` flags a window whose statistic (Eq. (H1)) exceeds this.
-MOTION_LIMIT = 3.0
+MOTION_LIMIT = 5.0
+#: ... for this long without a break [s] (a transient after babbling is not a failure).
+MOTION_PERSIST = 1.0
 #: The share of the measured motion a prediction may miss without counting against it.
 MOTION_REL = 0.3
 #: Floor of the prediction error allowed per frame [m] (ideal sensors).
@@ -207,10 +210,11 @@ class MotionCheck:
 
     ``z = Σ ‖ε_k‖² / Σ (2mσr² + 2σθ²‖Ĵ_{k−1}‖_F² + (c‖Ĵ_{k−1}Δθ_k‖)² + ε₀²)``     (H1)
 
-    is the normalised prediction error: about 1 or less when the estimate is right and the
+    is the normalised prediction error: about 1 when the estimate is right and the
     declared noise is what is measured (``c = MOTION_REL`` allows for a Jacobian that
-    changes along the motion, ``ε₀ = MOTION_FLOOR`` for ideal sensors). A full window with
-    ``z > MOTION_LIMIT`` is implausible: the estimate no longer knows how the arm moves.
+    changes along the motion, ``ε₀ = MOTION_FLOOR`` for ideal sensors). ``z > MOTION_LIMIT``
+    on full windows for ``MOTION_PERSIST`` without a break is implausible: the estimate no
+    longer knows how the arm moves (or the sensors are noisier than declared).
 
     Args:
         dt: sampling gap φ [s].
@@ -238,6 +242,7 @@ class MotionCheck:
         self._frames: deque[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = deque()
         self._last_pt: float | None = None
         self._t_first: float | None = None
+        self._above_since: float | None = None
         self.z = math.nan
         self.z_max = 0.0  # the largest windowed statistic so far
         self.flagged_s: float | None = None
@@ -290,7 +295,12 @@ class MotionCheck:
             return False  # the window is not full yet
         self.z = self._num / max(self._den, 1e-300) if math.isfinite(self._num) else math.inf
         self.z_max = max(self.z_max, self.z)
-        if not self.z <= self.limit and self.flagged_s is None:
+        if self.z <= self.limit:
+            self._above_since = None
+            return False
+        if self._above_since is None:
+            self._above_since = t
+        if self.flagged_s is None and t - self._above_since >= MOTION_PERSIST - 1e-9:
             self.flagged_s = t
             return True
         return False

@@ -69,6 +69,11 @@ ACCURACY_FORGETTING = 0.95
 #: the paper; measured: 0.03 → 0.25 mm, 0.1 → 0.165 mm, 0.3 → 0.23 mm; the rate state
 #: D = dJ/dt hurts at this gap, so it is off).
 ACCURACY_DRIFT = 0.1
+#: What the controller tracks (not in the paper): the newest frame carried to now by the
+#: encoders (``track = "frame"``, white noise the slow loop averages) and the Jacobian
+#: variance capped at ``p_max`` = 0.01 (m/rad)². Measured, seeds 0–3, median RMSE:
+#: the filter's posterior 0.168 mm, "frame" 0.148 mm, "frame" + p_max 0.146 mm.
+ACCURACY_FUSED = {"drift": ACCURACY_DRIFT, "drift_rate": 0.0, "track": "frame", "p_max": 0.01}
 #: Prefilter time constant [s] of the estimator's inputs (two stages; for ``rls``).
 ACCURACY_FILTER_TAU = 0.3
 #: Motor-babbling probe [rad], central differences. Each probe is spread over
@@ -132,7 +137,7 @@ def paper_exp_accuracy() -> ScenarioConfig:
         estimator=EstimatorConfig(
             kind="fused",
             mu2=5.0,
-            params={"drift": ACCURACY_DRIFT, "drift_rate": 0.0},
+            params=ACCURACY_FUSED,
             babble_step=ACCURACY_BABBLE_STEP,
             babble_scheme="central",
         ),
