@@ -13,9 +13,11 @@ Encoder noise σθ: the increments are noisy, but the noise of a difference of t
 readings does not accumulate (``Σ Δθ`` telescopes), so the filter does not treat it
 as a random walk. With ``p = f(θ_measured)`` the propagation is exact and the encoder
 noise appears once, in the camera residual ``y = p − J e + v``, as white measurement
-noise ``σθ² J Jᵀ`` (docs/estimators.md, "fused"). Noise levels come from the declared
-sensors (:func:`sensor_options`); the compiled steps are in
-:mod:`dmfftc.estimator.fused_kernels`.
+noise ``σθ² J Jᵀ`` (docs/estimators.md, "fused"). With the commands known
+(:meth:`FusedEstimator.commanded`) the joint-angle filter of
+:mod:`dmfftc.estimator.joint_filter` (Eq. (F0)) replaces the readings by θ̂, which removes
+the errors-in-variables bias of Ĵ. Noise levels come from the declared sensors
+(:func:`sensor_options`); the compiled steps are in :mod:`dmfftc.estimator.fused_kernels`.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from dmfftc.errors import ConfigError, MeasurementError
 from dmfftc.estimator.base import Estimator
 from dmfftc.estimator.broyden import as_number
 from dmfftc.estimator.fused_kernels import fused_correct, fused_predict
+from dmfftc.estimator.joint_filter import JointAngleFilter
 from dmfftc.plant.base import Measurement
 
 if TYPE_CHECKING:
@@ -40,10 +43,6 @@ __all__ = ["FusedEstimator", "sensor_options"]
 R_FLOOR = 1e-18
 #: Time constant [s] of the running mean of ‖Δθ‖² that sets the Jacobian drift.
 MOTION_TAU = 0.02
-#: A joint reading this many σ off the joint-angle filter's prediction re-anchors it.
-JOINT_GATE = 4.0
-#: Floor of the joint-angle filter's process variance per step, as a fraction of σθ².
-JOINT_FLOOR = 1e-4
 _TIME_TOL = 1e-9
 
 
@@ -216,8 +215,8 @@ class FusedEstimator(Estimator):
         self._PB[0] = self._P
         self._dtheta = np.zeros(n)
         self._u: np.ndarray | None = None  # the command sent for the coming gap [rad/s]
-        self._th = theta0.copy()  # the joint-angle filter θ̂ (Eq. (F0))
-        self._pth = np.full(n, self._theta_var)
+        self._joints = JointAngleFilter(self._theta_var, self.joint_slip)  # Eq. (F0)
+        self._joints.reset(theta0)
         self._S = np.zeros((m, m))
         self._K = np.zeros((N, m))
         self._A = np.zeros((N, m))
@@ -291,34 +290,8 @@ class FusedEstimator(Estimator):
         else:
             self._u = None
 
-    def _filter_joints(self, theta: np.ndarray) -> np.ndarray:
-        """The joint-angle filter (Eq. (F0)): θ̂ ← θ̂ + φu, corrected by the encoders.
-
-        Per joint a scalar Kalman filter with process variance ``(joint_slip·φ|u|)²`` and
-        measurement variance σθ²; a reading more than ``JOINT_GATE`` σ off the prediction
-        (a joint that did not follow its command) re-anchors θ̂ to it. Without encoder
-        noise or without a command it is the reading itself.
-        """
-        if self._theta_var == 0.0 or self._u is None:
-            self._th[:] = theta
-            self._pth[:] = self._theta_var
-            return self._th
-        step = self._u
-        self._th += step
-        self._pth += (self.joint_slip * step) ** 2 + JOINT_FLOOR * self._theta_var
-        nu = theta - self._th
-        s = self._pth + self._theta_var
-        jump = nu * nu > JOINT_GATE**2 * s
-        if jump.any():
-            self._pth[jump] = np.maximum(self._pth[jump], nu[jump] ** 2)
-            s = self._pth + self._theta_var
-        k = self._pth / s
-        self._th += k * nu
-        self._pth *= 1.0 - k
-        return self._th
-
     def _advance(self, theta: np.ndarray, t: float) -> None:
-        th = self._filter_joints(theta)
+        th = self._joints.step(theta, self._u)
         np.subtract(th, self._theta, out=self._dtheta)
         self._theta[:] = th
         q = self._noise(self._dtheta)
@@ -350,7 +323,7 @@ class FusedEstimator(Estimator):
             y,
             self.n,
             self._r_var,
-            float(self._pth.mean()),
+            float(self._joints.var.mean()),
             self._S,
             self._K,
             self._A,

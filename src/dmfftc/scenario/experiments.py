@@ -122,7 +122,8 @@ def paper_exp_accuracy() -> ScenarioConfig:
     θ4 locks at 100 s and θ5 at 200 s (paper RMSE 0.9 mm, measured by its camera;
     here ``Result.r_e`` is the true pen tip). Estimator: ``fused`` (the camera frames
     and the encoders in one Kalman filter, the one-frame latency replayed); before it,
-    recursive least squares (λ = 0.95) behind a 0.3 s prefilter gave 0.36 mm.
+    recursive least squares (λ = 0.95) behind a 0.3 s prefilter gave 0.36 mm. The
+    controller tracks the newest frame carried to now (``track = "frame"``): 0.146 mm.
     DS-I/DS-II difference the camera noise twice and lose the path. ``mu2`` is unused
     by ``fused`` (κ = μ2 φ = 0.5 if ds1/ds2 is chosen).
     """
