@@ -13,9 +13,11 @@ Encoder noise σθ: the increments are noisy, but the noise of a difference of t
 readings does not accumulate (``Σ Δθ`` telescopes), so the filter does not treat it
 as a random walk. With ``p = f(θ_measured)`` the propagation is exact and the encoder
 noise appears once, in the camera residual ``y = p − J e + v``, as white measurement
-noise ``σθ² J Jᵀ`` (docs/estimators.md, "fused"). Noise levels come from the declared
-sensors (:func:`sensor_options`); the compiled steps are in
-:mod:`dmfftc.estimator.fused_kernels`.
+noise ``σθ² J Jᵀ`` (docs/estimators.md, "fused"). With the commands known
+(:meth:`FusedEstimator.commanded`) the joint-angle filter of
+:mod:`dmfftc.estimator.joint_filter` (Eq. (F0)) replaces the readings by θ̂, which removes
+the errors-in-variables bias of Ĵ. Noise levels come from the declared sensors
+(:func:`sensor_options`); the compiled steps are in :mod:`dmfftc.estimator.fused_kernels`.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from dmfftc.errors import ConfigError, MeasurementError
 from dmfftc.estimator.base import Estimator
 from dmfftc.estimator.broyden import as_number
 from dmfftc.estimator.fused_kernels import fused_correct, fused_predict
+from dmfftc.estimator.joint_filter import JointAngleFilter
 from dmfftc.plant.base import Measurement
 
 if TYPE_CHECKING:
@@ -94,6 +97,13 @@ class FusedEstimator(Estimator):
             walk of intensity ``drift_rate²`` [(m/rad/s)²/s] (``J ← J + φ D``); 0: none.
         p_rate: initial variance of each entry of ``D`` [(m/rad/s)²] (default 0.01:
             ∂J/∂θ ≈ 0.5 m/rad² at joint speeds of ~0.2 rad/s).
+        joint_slip: with encoder noise and the commands known (:meth:`commanded`), the
+            joint-angle filter's process noise per step is ``(joint_slip · φ|u_j|)²``
+            [rad²] (the fraction of a commanded move the joint may miss, Eq. (F0)).
+        track: what :attr:`position` is: ``"filter"`` the posterior ``r̂`` (Eq. (F5));
+            ``"frame"`` the newest frame carried to now through the encoders and ``Ĵ``
+            (Eq. (F7): white camera noise the loop then averages, for a slow camera whose
+            filter error is too correlated for the loop to attenuate).
 
     Attributes:
         stale_frames: frames older than the replay window (ignored).
@@ -116,6 +126,8 @@ class FusedEstimator(Estimator):
         history: float = 0.0,
         drift_rate: float = 0.01,
         p_rate: float = 0.01,
+        joint_slip: float = 0.02,
+        track: str = "filter",
     ) -> None:
         self.dt = _number(dt, "dt", "s", positive=True)
         self.sigma_r = _number(position_noise, "position_noise", "m")
@@ -133,6 +145,11 @@ class FusedEstimator(Estimator):
         self.history = _number(history, "history", "s")
         self.drift_rate = _number(drift_rate, "drift_rate", "m/rad/s^1.5")
         self.p_rate = _number(p_rate, "p_rate", "(m/rad/s)²", positive=True)
+        self.joint_slip = _number(joint_slip, "joint_slip", "1")
+        if track not in ("filter", "frame"):
+            raise ConfigError(f'estimator.track must be "filter" or "frame", got {track!r}')
+        self.track = track
+        self._track_frame = track == "frame"
         self._len = max(2, math.ceil(self.history / self.dt - 1e-9) + 3)
         self._r_var = self.sigma_r**2 + R_FLOOR
         self._theta_var = self.sigma_theta**2
@@ -178,6 +195,7 @@ class FusedEstimator(Estimator):
         self._h = np.zeros(n)
         self._J = self._x[m : m + m * n].reshape(m, n)  # a view: always the current estimate
         self._rhat = r0.copy()
+        self._offset = np.zeros(m)  # "frame": newest frame minus the posterior then [m]
         self._theta = theta0.copy()
         self._r0 = r0.copy()
         self._last_pt: float | None = None
@@ -196,6 +214,9 @@ class FusedEstimator(Estimator):
         self._X[0] = self._x
         self._PB[0] = self._P
         self._dtheta = np.zeros(n)
+        self._u: np.ndarray | None = None  # the command sent for the coming gap [rad/s]
+        self._joints = JointAngleFilter(self._theta_var, self.joint_slip)  # Eq. (F0)
+        self._joints.reset(theta0)
         self._S = np.zeros((m, m))
         self._K = np.zeros((N, m))
         self._A = np.zeros((N, m))
@@ -224,7 +245,8 @@ class FusedEstimator(Estimator):
         """Process variances of one step (Eq. (F2)): ``q_pos``, ``q_jac``, shrink, ``q_rate``."""
         a = self._alpha
         self._motion2 += a * (float(dtheta @ dtheta) - self._motion2)
-        moved2 = max(self._motion2 - 2.0 * self.n * self._theta_var, 0.0)
+        inc_var = 0.0 if self._u is not None else 2.0 * self._theta_var  # Eq. (F0) filters
+        moved2 = max(self._motion2 - self.n * inc_var, 0.0)
         q_jac = self.drift**2 * math.sqrt(moved2)
         q_pos = self.position_drift**2 * self.dt
         q_rate = self.drift_rate**2 * self.dt
@@ -256,14 +278,27 @@ class FusedEstimator(Estimator):
         self._X[h] = self._x
         self._PB[h] = self._P
 
+    def commanded(self, command: np.ndarray, dt: float) -> None:
+        """Take the joint-velocity command ``u`` [rad/s] sent for the coming gap ``dt`` [s].
+
+        With encoder noise declared, the joint-angle filter (Eq. (F0)) predicts the next
+        reading with it, and the Jacobian filter regresses on filtered increments.
+        """
+        u = np.asarray(command, dtype=float)
+        if u.shape == (self.n,) and np.isfinite(u).all() and math.isfinite(dt):
+            self._u = u * dt
+        else:
+            self._u = None
+
     def _advance(self, theta: np.ndarray, t: float) -> None:
-        np.subtract(theta, self._theta, out=self._dtheta)
-        self._theta[:] = theta
+        th = self._joints.step(theta, self._u)
+        np.subtract(th, self._theta, out=self._dtheta)
+        self._theta[:] = th
         q = self._noise(self._dtheta)
         self._predict(self._x, self._P, self._dtheta, q)
         self._t = t
         self._push(t, self._dtheta, q)
-        self._rhat[:] = self._x[: self.m]
+        np.add(self._x[: self.m], self._offset, out=self._rhat)
 
     def _correct_at(self, y: np.ndarray, tau: float) -> None:
         """Apply frame ``y`` taken at ``tau`` and replay the increments since (Eq. (F6))."""
@@ -288,7 +323,7 @@ class FusedEstimator(Estimator):
             y,
             self.n,
             self._r_var,
-            self._theta_var,
+            float(self._joints.var.mean()),
             self._S,
             self._K,
             self._A,
@@ -299,6 +334,8 @@ class FusedEstimator(Estimator):
             self.rejected_frames += 1
             return
         self.nis = nis
+        if self._track_frame:  # the frame's offset from the posterior, carried forward
+            np.subtract(y, x[: self.m], out=self._offset)
         self._X[k] = x
         self._PB[k] = P
         for i in range(back):  # replay the encoder increments recorded since the frame
@@ -310,6 +347,9 @@ class FusedEstimator(Estimator):
         if back:
             self._x[:] = x
             self._P[:] = P
+        if self._track_frame:
+            np.add(self._x[: self.m], self._offset, out=self._rhat)
+        elif back:
             self._rhat[:] = x[: self.m]
         else:
             self._rhat[:] = self._rtmp

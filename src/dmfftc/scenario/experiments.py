@@ -69,6 +69,11 @@ ACCURACY_FORGETTING = 0.95
 #: the paper; measured: 0.03 → 0.25 mm, 0.1 → 0.165 mm, 0.3 → 0.23 mm; the rate state
 #: D = dJ/dt hurts at this gap, so it is off).
 ACCURACY_DRIFT = 0.1
+#: What the controller tracks (not in the paper): the newest frame carried to now by the
+#: encoders (``track = "frame"``, white noise the slow loop averages) and the Jacobian
+#: variance capped at ``p_max`` = 0.01 (m/rad)². Measured, seeds 0–3, median RMSE:
+#: the filter's posterior 0.168 mm, "frame" 0.148 mm, "frame" + p_max 0.146 mm.
+ACCURACY_FUSED = {"drift": ACCURACY_DRIFT, "drift_rate": 0.0, "track": "frame", "p_max": 0.01}
 #: Prefilter time constant [s] of the estimator's inputs (two stages; for ``rls``).
 ACCURACY_FILTER_TAU = 0.3
 #: Motor-babbling probe [rad], central differences. Each probe is spread over
@@ -117,7 +122,8 @@ def paper_exp_accuracy() -> ScenarioConfig:
     θ4 locks at 100 s and θ5 at 200 s (paper RMSE 0.9 mm, measured by its camera;
     here ``Result.r_e`` is the true pen tip). Estimator: ``fused`` (the camera frames
     and the encoders in one Kalman filter, the one-frame latency replayed); before it,
-    recursive least squares (λ = 0.95) behind a 0.3 s prefilter gave 0.36 mm.
+    recursive least squares (λ = 0.95) behind a 0.3 s prefilter gave 0.36 mm. The
+    controller tracks the newest frame carried to now (``track = "frame"``): 0.146 mm.
     DS-I/DS-II difference the camera noise twice and lose the path. ``mu2`` is unused
     by ``fused`` (κ = μ2 φ = 0.5 if ds1/ds2 is chosen).
     """
@@ -132,7 +138,7 @@ def paper_exp_accuracy() -> ScenarioConfig:
         estimator=EstimatorConfig(
             kind="fused",
             mu2=5.0,
-            params={"drift": ACCURACY_DRIFT, "drift_rate": 0.0},
+            params=ACCURACY_FUSED,
             babble_step=ACCURACY_BABBLE_STEP,
             babble_scheme="central",
         ),
