@@ -138,3 +138,39 @@ def test_public_viperx_arm_with_position_servos_becomes_velocity_driven() -> Non
         plant.step(u, 1e-3)
     # friction loss (30–60 N·m) slows the joints slightly below the command
     np.testing.assert_allclose(plant.velocity, u, rtol=0.1)
+
+
+PYBULLET_DATA = importlib.util.find_spec("pybullet_data")
+
+
+@pytest.mark.skipif(PYBULLET_DATA is None, reason="needs pybullet (in the test extra)")
+def test_public_kuka_iiwa_urdf_is_tracked_model_free() -> None:
+    """The KUKA LBR iiwa URDF that pybullet's PyPI wheel ships (OBJ meshes, URDF limits):
+    loaded by body name, driven by the runtime (babbling, then a 1 cm circle in 1 s)."""
+    import dmfftc
+
+    assert PYBULLET_DATA is not None and PYBULLET_DATA.submodule_search_locations
+    root = Path(next(iter(PYBULLET_DATA.submodule_search_locations)))
+    arm = load_arm(root / "kuka_iiwa" / "model.urdf", "lbr_iiwa_link_7", offset=(0, 0, 0.045))
+    assert arm.joints == tuple(f"lbr_iiwa_joint_{i}" for i in range(1, 8))
+    assert arm.upper[1] == pytest.approx(2.0943951, abs=1e-6)  # 120° from the URDF
+    assert np.all(arm.velocity_limit == 10.0)  # the URDF's <limit velocity="10">
+    plant = arm_plant(arm)
+    limits = dmfftc.JointLimits(arm.joints, arm.lower, arm.upper, 1.0)
+    ctrl = dmfftc.Controller(limits, dt=1e-3)
+    meas = plant.reset(np.array([0.3, 0.5, -0.2, -1.2, 0.3, 0.8, 0.0]))
+    ctrl.start(meas)
+    while ctrl.state == "babbling":
+        meas = plant.step(ctrl.step(meas), 1e-3)
+    c, w, errors = meas.position.copy(), 2 * np.pi, []
+    for k in range(1000):
+        t = k * 1e-3
+        r_d = c + 0.01 * np.array([np.cos(w * t) - 1, np.sin(w * t), 0])
+        v_d = 0.01 * w * np.array([-np.sin(w * t), np.cos(w * t), 0])
+        cmd = ctrl.step(meas, dmfftc.Target(r_d, v_d))
+        assert np.all(np.abs(cmd) <= 1.0)
+        meas = plant.step(cmd, 1e-3)
+        errors.append(np.linalg.norm(meas.position - r_d))
+    assert ctrl.health.status == "ok"
+    # the measured error one gap after each target: the 1 ms feed-forward lag dominates it
+    assert 1e3 * np.sqrt(np.mean(np.square(errors))) < 0.5
