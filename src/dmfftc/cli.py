@@ -156,7 +156,20 @@ def _parser() -> argparse.ArgumentParser:
         "--iterations", type=_positive_int, default=50, help="lvi iterations per step (default: 50)"
     )
     rep.add_argument("--no-figures", action="store_true", help="skip the figures")
+    sub.add_parser(
+        "warmup",
+        help="compile the numba kernels now (or load them from the cache) and say how long it took",
+    )
     return p
+
+
+def _cmd_warmup() -> int:
+    from dmfftc.warmup import warmup
+
+    start = time.perf_counter()
+    warmup(sys.stdout)
+    print(f"warm-up done in {time.perf_counter() - start:.1f} s (numba's cache is now warm)")
+    return 0
 
 
 def _atomic_dir(target: Path, write: Callable[[Path], None]) -> None:
@@ -366,6 +379,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_compare(args)
         if args.command == "sweep":
             return _cmd_sweep(args)
+        if args.command == "warmup":
+            return _cmd_warmup()
         return _cmd_reproduce(args)
     except DmfftcError as exc:
         print(f"dmfftc: error: {exc}", file=sys.stderr)

@@ -23,6 +23,7 @@ there, Python runs the controller's own check (same SVD, same
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import math
@@ -53,6 +54,7 @@ from dmfftc.solver.base import (
 )
 from dmfftc.solver.exact import EXACT_CONVERGED, ExactSolver, exact_kernel
 from dmfftc.solver.lvi import LVISolver, lvi_kernel
+from dmfftc.warmup import compiling, warm_readable
 
 __all__ = ["ENGINES", "run", "simulate_fast", "supports", "unsupported_reason"]
 
@@ -413,15 +415,52 @@ def simulate_fast(config: ScenarioConfig) -> Result:
     reason = unsupported_reason(config)
     if reason is not None:
         raise ConfigError(reason)
+    with compiling() as warm:  # the kernels: compiled, or loaded from numba's cache
+        prep = _prepare(config)
+        _refresh_cache()
+        # A no-op call (step N only records the current measurement, rewritten at the end) so
+        # that compiling the kernel or loading it from numba's cache is not in loop_seconds.
+        _episode_kernel(*prep.args, config.steps, False)  # type: ignore[call-arg]
+    start = time.perf_counter()
+    _run_prepared(prep)
+    loop_seconds = time.perf_counter() - start
+    return prep.result(loop_seconds, warm.seconds)
+
+
+@dataclasses.dataclass
+class _Prepared:
+    """One episode ready for :func:`_episode_kernel`: its arguments and what the Result needs."""
+
+    config: ScenarioConfig
+    controller: DMFFTCController
+    times: np.ndarray
+    J0: np.ndarray
+    args: tuple[Any, ...]
+
+    def result(self, loop_seconds: float, compile_seconds: float) -> Result:
+        """The :class:`~dmfftc.result.Result` once the kernel has run every step."""
+        P, V, locked_tl, limit_tl = self.args[1][:4]
+        theta, r_e, command, J_est, residual = self.args[8]
+        istate = self.args[7][2]
+        return Result(config=self.config, t=self.times, theta=theta, command=command, r_d=P,
+                      rd_dot=V, r_e=r_e, J_est=J_est, J0=self.J0, residual=residual,
+                      locked=locked_tl, speed_limit=limit_tl, loop_seconds=loop_seconds,
+                      rejected_measurements=int(istate[_REJECTED]),
+                      estimator_failures=int(istate[_EST_FAILURES]), theta_measured=theta,
+                      r_measured=r_e, compile_seconds=compile_seconds)  # fmt: skip
+
+
+def _prepare(config: ScenarioConfig) -> _Prepared:
+    """Babble, sample the path, build the controller and the kernel's arguments for ``config``."""
     robot = config.robot
     plant = _RecordingPlant(robot, config.integrator)
     n, m = plant.n_joints, plant.task_dim
     dt, N = config.dt, config.steps
     times = np.arange(N + 1) * dt
     locked_tl, limit_tl, gain_tl, changes = config.schedule().timeline_changes(times)
-    meas = plant.reset(np.array(config.theta0))
     est = config.estimator
     vmax = np.array(robot.velocity_limit)
+    meas = plant.reset(np.array(config.theta0))
     J0, meas = motor_babbling(plant, meas, dt, est.babble_step, vmax, est.babble_scheme)
     traj = config.trajectory
     P, V = (traj.anchored(meas.position) if config.anchor_at_start else traj).sample(times)
@@ -451,28 +490,28 @@ def simulate_fast(config: ScenarioConfig) -> Result:
         (np.zeros(n, bool), np.zeros(2 * n + m), istate, np.array([np.nan]), J0.copy()),
         (theta, r_e, command, J_est, residual),
     )
-    _refresh_cache()
-    # A no-op call (step N only records the current measurement, rewritten at the end) so that
-    # compiling the kernel or loading it from numba's cache is not counted in loop_seconds.
-    _episode_kernel(*args, N, False)
+    return _Prepared(config, controller, times, J0, args)
+
+
+def _rank_check(prep: _Prepared, k: int) -> None:
+    """``DMFFTCController._check_rank`` on the estimate of step ``k`` (the controller is idle)."""
+    Jh, theta_p, pos = prep.args[6][4], prep.args[5][0], prep.args[5][2]
+    estimator = prep.controller.estimator
+    estimator.reset(Jh[0], theta_p, pos)
+    prep.controller._check_rank(prep.args[1][2][k].copy())
+
+
+def _run_prepared(prep: _Prepared) -> None:
+    """Run every step of ``prep`` (the kernel, pausing for the Python rank checks)."""
     k, resume = 0, False
-    start = time.perf_counter()
     while True:
-        code, k, problem = _episode_kernel(*args, k, resume)
+        code, k, problem = _episode_kernel(*prep.args, k, resume)  # type: ignore[call-arg]
         if code == _DONE:
-            break
+            return
         if code == _BAD_PROBLEM:
             raise_for_problem_code(int(problem))
-        # DMFFTCController._check_rank, on the estimate of step k (this controller is idle).
-        estimator.reset(Jh[0], theta_p, pos)
-        controller._check_rank(locked_tl[k].copy())
+        _rank_check(prep, k)
         resume = True
-    loop_seconds = time.perf_counter() - start
-    return Result(config=config, t=times, theta=theta, command=command, r_d=P, rd_dot=V, r_e=r_e,
-                  J_est=J_est, J0=J0, residual=residual, locked=locked_tl, speed_limit=limit_tl,
-                  loop_seconds=loop_seconds, rejected_measurements=int(istate[_REJECTED]),
-                  estimator_failures=int(istate[_EST_FAILURES]), theta_measured=theta,
-                  r_measured=r_e)  # fmt: skip
 
 
 ENGINES = ("auto", "fast", "readable")
@@ -486,16 +525,22 @@ def run(config: ScenarioConfig, engine: str = "auto") -> Result:
         engine: ``fast`` (:func:`simulate_fast`; ConfigError if it cannot run the
             scenario), ``readable`` (:func:`dmfftc.simulation.simulate`) or ``auto``
             (fast when :func:`supports` says so, else readable).
+
+    Returns:
+        The :class:`~dmfftc.result.Result`; its ``compile_seconds`` [s] is the time spent
+        compiling or loading numba's kernels before the loop (the readable loop's kernels
+        are warmed by a two-step run of the scenario first), apart from ``loop_seconds``.
     """
     from dmfftc.simulation import simulate
 
     if engine not in ENGINES:
         raise ConfigError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
-    if engine == "readable":
-        return simulate(config)
     reason = unsupported_reason(config)
-    if reason is None:
+    if engine != "readable" and reason is None:
         return simulate_fast(config)
     if engine == "fast":
         raise ConfigError(f"engine 'fast': {reason}")
-    return simulate(config)
+    compile_seconds = warm_readable(config)  # apart from the loop's time, as simulate_fast
+    result = simulate(config)
+    result.compile_seconds = compile_seconds
+    return result

@@ -33,7 +33,10 @@ class Result:
         residual: ‖e(y)‖ of Eq. (26) left by the solver at each step.
         locked: joints locked at each sample (mask).
         speed_limit: per-joint speed limit in force [rad/s] (inf: none).
-        loop_seconds: wall time of the control loop [s].
+        loop_seconds: wall time of the control loop [s] (numba's compilation excluded).
+        compile_seconds: wall time [s] spent before the loop compiling numba's kernels or
+            loading them from its cache (seconds on a cold cache, milliseconds warm; it
+            includes the few plant steps of the motor babbling); 0 if not measured.
         rejected_measurements: non-finite measurements the controller refused.
         estimator_failures: steps where the estimate became non-finite and was reset to
             the last finite one.
@@ -68,6 +71,7 @@ class Result:
     lambda_tilde: np.ndarray | None = None
     believed_locked: np.ndarray | None = None
     detections: list[Any] = field(default_factory=list)
+    compile_seconds: float = 0.0
     _J_true: np.ndarray | None = field(default=None, repr=False)
 
     @property
@@ -181,6 +185,7 @@ class Result:
             "max_error_mm": self.max_error_mm,
             "paper_rmse_mm": cfg.paper_rmse_mm,
             "loop_seconds": self.loop_seconds,
+            "compile_seconds": self.compile_seconds,
             "residual_median": float(np.median(res)),
             "residual_max": float(np.max(res)),
             "locked_joints": self.locked_motion(),

@@ -1,0 +1,68 @@
+"""Compile time reported apart from the loop time, the first-use notice and ``dmfftc warmup``."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from dmfftc.engine import run
+from dmfftc.scenario import get_scenario
+from dmfftc.warmup import NOTICE, NOTICE_AFTER_S, compiling, warm_readable
+
+SRC = str(Path(__file__).resolve().parents[1] / "src")
+
+
+def test_a_cold_cache_run_reports_its_compile_time_apart(tmp_path: Path):
+    """A fresh NUMBA_CACHE_DIR: the compilation goes into compile_seconds, not loop_seconds."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba"), "PYTHONPATH": SRC}
+    cmd = [sys.executable, "-m", "dmfftc.cli", "run", "paper-B", "--duration", "0.1", "--json"]
+    out = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True)
+    summary = json.loads(out.stdout)  # stdout is the JSON alone: the notice goes to stderr
+    assert any((tmp_path / "numba").rglob("*.nbi")), "the run did not use the fresh cache"
+    # Compiling the engine takes seconds; 100 control steps take well under a millisecond
+    # (about 2 µs each): a factor of 10 between them holds on any machine.
+    assert summary["compile_seconds"] > 10 * summary["loop_seconds"] > 0.0
+    if summary["compile_seconds"] > NOTICE_AFTER_S + 1.0:
+        assert NOTICE in out.stderr
+        assert "dmfftc: compiled in" in out.stderr
+
+
+def test_compiling_announces_a_long_block_once():
+    stream = io.StringIO()
+    with compiling(stream, after=0.0) as watch:
+        deadline = time.monotonic() + 10.0
+        while not watch.announced and time.monotonic() < deadline:
+            time.sleep(0.01)
+    assert watch.announced
+    lines = stream.getvalue().splitlines()
+    assert lines[0] == NOTICE
+    assert lines[1].startswith("dmfftc: compiled in ")
+    assert len(lines) == 2
+    assert watch.seconds > 0.0
+
+
+def test_compiling_is_silent_for_a_short_block():
+    stream = io.StringIO()
+    with compiling(stream, after=60.0) as watch:
+        pass
+    assert stream.getvalue() == ""
+    assert not watch.announced
+    assert 0.0 <= watch.seconds < 60.0
+
+
+@pytest.mark.parametrize("engine", ["fast", "readable"])
+def test_run_reports_compile_seconds_in_the_json(engine: str):
+    config = get_scenario("paper-B").with_overrides(duration=0.05)
+    result = run(config, engine)
+    d = result.to_dict()
+    assert d["compile_seconds"] == result.compile_seconds >= 0.0
+    assert d["loop_seconds"] == result.loop_seconds > 0.0
+    if engine == "readable":
+        assert warm_readable(config) == 0.0  # warmed once per kind of scenario and process
