@@ -77,15 +77,34 @@ def test_start_poses_are_away_from_singularities_and_limits():
 def test_results_do_not_depend_on_the_executor(tmp_path):
     spec = SweepSpec(**{**SMALL, "max_faults": 1})
     serial = run_campaign(spec, tmp_path / "a", workers=1, progress=False)
-    procs = run_campaign(spec, tmp_path / "b", workers=2, progress=False, chunk_size=2)
+    procs = run_campaign(
+        spec, tmp_path / "b", workers=2, progress=False, chunk_size=2, threads=False
+    )
     dask = run_campaign(spec, tmp_path / "c", dask_workers=2, progress=False, chunk_size=2)
+    threads = run_campaign(spec, tmp_path / "d", workers=2, progress=False, chunk_size=4)
 
     def metrics(rows):
-        return {r["key"]: (r["rmse_mm"], r["max_error_mm"], r["success"]) for r in rows}
+        return {r["key"]: {k: v for k, v in r.items() if k != "seconds"} for r in rows}
 
     assert len(serial) == 9
-    assert metrics(serial) == metrics(procs) == metrics(dask)
+    # every column but the wall time, as the CSV text: equal digit for digit
+    assert metrics(serial) == metrics(procs) == metrics(dask) == metrics(threads)
     assert all(math.isfinite(float(r["rmse_mm"])) for r in serial)
+
+
+def test_the_threaded_executor_reports_failures_as_the_serial_one(tmp_path):
+    """An episode the free joints cannot serve fails alike in the parallel kernel."""
+    spec = SweepSpec(**{**SMALL, "fault_joints": (1, 2, 3, 4, 5, 6), "min_faults": 3,
+                        "max_faults": 4, "poses": 1})  # fmt: skip
+    serial = run_campaign(spec, tmp_path / "a", workers=1, progress=False, threads=False)
+    threads = run_campaign(spec, tmp_path / "b", workers=2, progress=False, threads=True)
+
+    def columns(rows):
+        return {r["key"]: {k: v for k, v in r.items() if k != "seconds"} for r in rows}
+
+    assert columns(serial) == columns(threads)
+    assert any(r["error"] for r in serial)  # the case is exercised
+    assert any(r["success"] == "True" for r in serial)
 
 
 def test_resume_skips_finished_episodes_and_drops_a_torn_row(tmp_path):

@@ -293,21 +293,33 @@ def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, k0, res
     return code, k, problem
 
 
-@functools.cache
 def _refresh_cache() -> None:
-    """Flush numba's cache of the fused kernels if a module compiled into them has changed.
+    """Flush numba's cache of the fused kernels if a module compiled into them has changed."""
+    refresh_kernel_cache(
+        (("_plant_step", _plant_step), ("_episode_kernel", _episode_kernel)), _KERNEL_MODULES
+    )
 
-    The sources of :data:`_KERNEL_MODULES` are hashed into a stamp kept beside each cached
-    kernel (``<kernel>.py3X.deps``); a different stamp empties that kernel's cache index, so
+
+@functools.cache
+def refresh_kernel_cache(kernels: tuple[tuple[str, Any], ...], modules: tuple[str, ...]) -> None:
+    """Flush numba's cache of ``kernels`` if one of ``modules`` (compiled into them) changed.
+
+    numba invalidates a cached function when its own file changes, not when a callee's does.
+    The sources of ``modules`` are hashed into a stamp kept beside each cached kernel
+    (``engine.<kernel>.py3X.deps``); a different stamp empties that kernel's cache index, so
     the kernel is compiled again (about 10 s) instead of running stale code. Done once per
-    process, before the first call.
+    process and set of kernels, before the first call.
+
+    Args:
+        kernels: ``(name, dispatcher)`` pairs (``cache=True`` numba functions).
+        modules: Names of the modules whose functions they compile in.
     """
     digest = hashlib.sha256()
-    for name in _KERNEL_MODULES:
+    for name in modules:
         digest.update(Path(sys.modules[name].__file__ or "").read_bytes())
     stamp = digest.hexdigest()
     tag = f"py{sys.version_info.major}{sys.version_info.minor}"
-    for name, kernel in (("_plant_step", _plant_step), ("_episode_kernel", _episode_kernel)):
+    for name, kernel in kernels:
         cache: Any = getattr(kernel, "_cache", None)  # numba's FunctionCache of the dispatcher
         if cache is None or cache.cache_path is None:
             continue

@@ -21,7 +21,8 @@ from pathlib import Path
 from typing import Any
 
 from dmfftc.campaign.spec import Episode, SweepSpec, episodes
-from dmfftc.errors import BackendNotInstalledError, DmfftcError
+from dmfftc.errors import BackendNotInstalledError, ConfigError, DmfftcError
+from dmfftc.result import Result
 from dmfftc.scenario.config import ScenarioConfig
 
 __all__ = ["FIELDS", "read_rows", "run_campaign", "run_episode"]
@@ -47,13 +48,28 @@ FIELDS = (
 )
 
 
-def run_episode(ep: Episode, spec: SweepSpec, base: ScenarioConfig | None = None) -> dict[str, Any]:
-    """Run one episode and return its row (errors become a failed row, not an exception).
-
-    ``base`` is ``spec.base_config()``, passed in to build it once per chunk.
-    """
+def _episode_config(ep: Episode, spec: SweepSpec, base: ScenarioConfig) -> ScenarioConfig:
+    """The scenario of ``ep`` (its encoder noise and seed included)."""
     from dataclasses import replace
 
+    cfg = ep.config(base, spec)
+    if ep.noise > 0:
+        cfg = replace(cfg, sensors=replace(cfg.sensors, joint_noise=ep.noise), seed=ep.seed)
+    return cfg
+
+
+def run_episode(
+    ep: Episode,
+    spec: SweepSpec,
+    base: ScenarioConfig | None = None,
+    outcome: Result | Exception | None = None,
+) -> dict[str, Any]:
+    """Run one episode and return its row (errors become a failed row, not an exception).
+
+    ``base`` is ``spec.base_config()``, passed in to build it once per chunk. ``outcome`` is
+    the episode's result (or the exception its run raised) when it was run already, by the
+    parallel executor; the row is then built from it, as from a run here.
+    """
     from dmfftc.engine import run
 
     t0 = time.perf_counter()
@@ -76,10 +92,12 @@ def run_episode(ep: Episode, spec: SweepSpec, base: ScenarioConfig | None = None
         "error": "",
     }
     try:
-        cfg = ep.config(spec.base_config() if base is None else base, spec)
-        if ep.noise > 0:
-            cfg = replace(cfg, sensors=replace(cfg.sensors, joint_noise=ep.noise), seed=ep.seed)
-        res = run(cfg)
+        if isinstance(outcome, Exception):
+            raise outcome
+        if outcome is None:
+            res = run(_episode_config(ep, spec, spec.base_config() if base is None else base))
+        else:
+            res = outcome
         found = [
             e.latency_s
             for e in res.detections
@@ -92,13 +110,43 @@ def run_episode(ep: Episode, spec: SweepSpec, base: ScenarioConfig | None = None
         row["success"] = bool(math.isfinite(res.rmse_mm) and res.rmse_mm <= spec.success_rmse_mm)
     except DmfftcError as exc:
         row["error"] = str(exc).replace("\n", " ")
-    row["seconds"] = time.perf_counter() - t0
+    ran = outcome.loop_seconds if isinstance(outcome, Result) else 0.0  # in the parallel call
+    row["seconds"] = time.perf_counter() - t0 + ran
     return row
 
 
 def _run_chunk(chunk: Sequence[Episode], spec: SweepSpec) -> list[dict[str, Any]]:
     base = spec.base_config()
     return [run_episode(ep, spec, base) for ep in chunk]
+
+
+def _run_chunk_threads(
+    chunk: Sequence[Episode], spec: SweepSpec, base: ScenarioConfig, threads: int
+) -> list[dict[str, Any]]:
+    """The rows of ``chunk``, its episodes run in one parallel compiled call (numba threads)."""
+    from dmfftc.batch import simulate_many
+
+    configs: list[ScenarioConfig | None] = []
+    for ep in chunk:
+        try:
+            configs.append(_episode_config(ep, spec, base))
+        except DmfftcError:
+            configs.append(None)  # run_episode reports it
+    ready = [i for i, c in enumerate(configs) if c is not None]
+    outcomes = simulate_many([c for c in configs if c is not None], threads)
+    done: dict[int, Result | Exception] = dict(zip(ready, outcomes, strict=True))
+    return [run_episode(ep, spec, base, done.get(i)) for i, ep in enumerate(chunk)]
+
+
+def _threaded(todo: Sequence[Episode], spec: SweepSpec) -> bool:
+    """Whether the fast engine runs every episode of ``todo`` (then threads serve them all)."""
+    from dmfftc.engine import supports
+
+    base = spec.base_config()
+    try:
+        return all(supports(_episode_config(ep, spec, base)) for ep in todo)
+    except DmfftcError:
+        return False
 
 
 def read_rows(path: Path) -> list[dict[str, str]]:
@@ -158,6 +206,7 @@ def _executor_map(
     workers: int | None,
     scheduler: str | None,
     dask_workers: int | None,
+    threads: bool = False,
 ) -> Iterable[list[dict[str, Any]]]:
     if scheduler is not None or dask_workers is not None:
         try:
@@ -185,6 +234,11 @@ def _executor_map(
                 cluster.close()
         return
     n = workers if workers is not None else (os.cpu_count() or 1)
+    if threads:  # one process, the episodes of a chunk on n numba threads
+        base = spec.base_config()
+        for c in chunks:
+            yield _run_chunk_threads(c, spec, base, n)
+        return
     if n <= 1:
         for c in chunks:
             yield _run_chunk(c, spec)
@@ -205,6 +259,7 @@ def run_campaign(
     chunk_size: int = 10,
     progress: bool = True,
     limit: int | None = None,
+    threads: bool | None = None,
 ) -> list[dict[str, str]]:
     """Run (or resume) ``spec`` into ``out/episodes.csv``; return all rows.
 
@@ -217,6 +272,10 @@ def run_campaign(
         chunk_size: episodes per task.
         progress: draw a progress bar on stderr.
         limit: run at most this many new episodes (for tests and trials).
+        threads: run the local episodes in this process, each chunk in one compiled call
+            whose episodes share ``workers`` numba threads (:func:`dmfftc.batch.simulate_many`)
+            instead of in worker processes. ``None`` (default): when the executor is local and
+            the fast engine runs every episode. The rows are the same either way.
     """
     out.mkdir(parents=True, exist_ok=True)
     path = out / "episodes.csv"
@@ -227,10 +286,15 @@ def run_campaign(
     if limit is not None:
         todo = todo[:limit]
     bar = _Progress(len(seen) + len(todo), len(seen), sys.stderr) if progress else None
+    local = scheduler is None and dask_workers is None
+    if threads is None:
+        threads = local and (workers is None or workers > 1) and _threaded(todo, spec)
+    elif threads and not local:
+        raise ConfigError("threads = True runs the episodes locally; drop the Dask scheduler")
     with path.open("a", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=FIELDS)
         for rows in _executor_map(
-            list(_chunks(todo, chunk_size)), spec, workers, scheduler, dask_workers
+            list(_chunks(todo, chunk_size)), spec, workers, scheduler, dask_workers, threads
         ):
             buf = io.StringIO()
             csv.DictWriter(buf, fieldnames=FIELDS).writerows(rows)
