@@ -15,13 +15,14 @@ executor for many machines.
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Sequence
+from typing import Any
 
 import numba
 import numpy as np
 from numba import njit, prange
-from numba.typed import List
 
 from dmfftc.engine import (
     _BAD_PROBLEM,
@@ -44,59 +45,109 @@ __all__ = ["simulate_many"]
 
 
 @njit(cache=True, parallel=True)
-def _batch_kernel(jobs, k0, resume, code, k_out, problem):  # type: ignore[no-untyped-def]
-    """``_episode_kernel`` of every job from its ``k0[i]``, the jobs spread over threads."""
-    for i in prange(len(jobs)):
-        c, k, pr = _episode_kernel(*jobs[np.int64(i)], k0[i], resume[i])
+def _batch_kernel(b, live, k0, resume, code, k_out, problem):  # type: ignore[no-untyped-def]
+    """``_episode_kernel`` of the episodes ``live`` of ``b`` from ``k0``, over the threads.
+
+    ``b`` is the stacked argument tree of :func:`_stack`; it is unpacked into its arrays
+    first (numba's parallel loops take arrays, not tuples of arrays).
+    """
+    dh0, dh1, dh2, dh3, dh4 = b[0]
+    path0, path1, path2, path3, path4, path5 = b[1]
+    lim0, lim1, lim2 = b[2]
+    fpar = b[3]
+    ipar = b[4]
+    plant0, plant1, plant2, plant3, plant4, plant5 = b[5]
+    est0, est1, est2, est3, est4 = b[6]
+    ctrl0, ctrl1, ctrl2, ctrl3, ctrl4 = b[7]
+    out0, out1, out2, out3, out4 = b[8]
+    for t in prange(live.shape[0]):
+        i = live[t]
+        c, k, pr = _episode_kernel(
+            (dh0[i], dh1[i], dh2[i], dh3[i], dh4[i]),
+            (path0[i], path1[i], path2[i], path3[i], path4[i], path5[i]),
+            (lim0[i], lim1[i], lim2[i]),
+            fpar[i],
+            ipar[i],
+            (plant0[i], plant1[i], plant2[i], plant3[i], plant4[i], plant5[i]),
+            (est0[i], est1[i], est2[i], est3[i], est4[i]),
+            (ctrl0[i], ctrl1[i], ctrl2[i], ctrl3[i], ctrl4[i]),
+            (out0[i], out1[i], out2[i], out3[i], out4[i]),
+            k0[i],
+            resume[i],
+        )  # fmt: skip
         code[i] = c
         k_out[i] = k
         problem[i] = pr
 
 
+def _stack(preps: list[_Prepared]) -> tuple[Any, ...]:
+    """The arguments of ``preps`` stacked along a first axis; each ``prep.args`` then views them.
+
+    Args:
+        preps: Episodes whose argument arrays have the same shapes and dtypes.
+
+    Returns:
+        The stacked tuple tree (the structure of one ``args``, each array with a leading axis).
+    """
+    first = preps[0].args
+    stacked = tuple(
+        np.stack([p.args[g] for p in preps])
+        if isinstance(first[g], np.ndarray)
+        else tuple(np.stack([p.args[g][a] for p in preps]) for a in range(len(first[g])))
+        for g in range(len(first))
+    )
+    for i, prep in enumerate(preps):  # the Python side (rank checks, Result) sees the same state
+        prep.args = tuple(
+            stacked[g][i] if isinstance(first[g], np.ndarray) else tuple(x[i] for x in stacked[g])
+            for g in range(len(first))
+        )
+    return stacked
+
+
+def _layout(prep: _Prepared) -> tuple[tuple[tuple[int, ...], str], ...]:
+    """Shapes and dtypes of the argument arrays (episodes alike in these are stacked together)."""
+    leaves: list[np.ndarray] = []
+    for item in prep.args:
+        leaves.extend([item] if isinstance(item, np.ndarray) else item)
+    return tuple((leaf.shape, leaf.dtype.str) for leaf in leaves)
+
+
 def _run_group(preps: list[_Prepared], errors: list[Exception | None], index: list[int]) -> None:
-    """Run the episodes ``preps`` (same argument types) to the end, pausing for rank checks.
+    """Run the episodes ``preps`` (same layout) to the end, pausing for the rank checks.
 
     An episode whose rank check or QP fails gets its exception in ``errors[index[i]]``.
     """
-    jobs = List()
-    for prep in preps:
-        jobs.append(prep.args)
+    b = _stack(preps)
     count = len(preps)
     k0 = np.zeros(count, np.int64)
     resume = np.zeros(count, np.bool_)
-    live = list(range(count))
-    while live:
-        if len(live) < count:  # the episodes that paused go on; the others are done
-            jobs = List()
-            for i in live:
-                jobs.append(preps[i].args)
-        sel = np.array(live)
-        kk, rr = k0[sel].copy(), resume[sel].copy()
-        cc, ko, pp = np.zeros_like(kk), np.zeros_like(kk), np.zeros_like(kk)
-        _batch_kernel(jobs, kk, rr, cc, ko, pp)
-        nxt = []
-        for j, i in enumerate(live):
-            if cc[j] == _DONE:
+    code, k_out, problem = (np.zeros(count, np.int64) for _ in range(3))
+    live = np.arange(count)
+    while live.shape[0]:
+        _batch_kernel(b, live, k0, resume, code, k_out, problem)
+        going = []
+        for i in live:
+            if code[i] == _DONE:
                 continue
             try:
-                if cc[j] == _BAD_PROBLEM:
-                    raise_for_problem_code(int(pp[j]))
-                _rank_check(preps[i], int(ko[j]))
+                if code[i] == _BAD_PROBLEM:
+                    raise_for_problem_code(int(problem[i]))
+                _rank_check(preps[i], int(k_out[i]))
             except Exception as exc:  # reported for this episode only, as simulate_fast raises
                 errors[index[i]] = exc
                 continue
-            k0[i], resume[i] = ko[j], True
-            nxt.append(i)
-        live = nxt
+            k0[i], resume[i] = k_out[i], True
+            going.append(i)
+        live = np.array(going, np.int64)
 
 
 def _noop(prep: _Prepared) -> None:
-    """Call the parallel kernel on ``prep`` at its last step only (it records, changes nothing)."""
-    jobs = List()
-    jobs.append(prep.args)
+    """Call the parallel kernel on a copy of ``prep`` at its last step (compiles or loads it)."""
+    dup = copy.copy(prep)
+    b = _stack([dup])
     last = np.array([prep.config.steps], np.int64)
-    scratch = np.zeros(1, np.int64)
-    _batch_kernel(jobs, last, np.zeros(1, np.bool_), scratch, scratch.copy(), scratch.copy())
+    scratch = [np.zeros(1, np.int64) for _ in range(3)]
+    _batch_kernel(b, np.zeros(1, np.int64), last, np.zeros(1, np.bool_), *scratch)
 
 
 def simulate_many(
@@ -131,9 +182,9 @@ def simulate_many(
             index.append(i)
         except Exception as exc:  # this episode's error, as simulate_fast raises it
             errors[i] = exc
-    groups: dict[str, list[int]] = {}
-    for j, prep in enumerate(preps):  # one typed List per numba type of the arguments
-        groups.setdefault(str(numba.typeof(prep.args)), []).append(j)
+    groups: dict[tuple[object, ...], list[int]] = {}
+    for j, prep in enumerate(preps):  # one stacked batch per layout of the arguments
+        groups.setdefault(_layout(prep), []).append(j)
     previous = numba.get_num_threads()
     if threads is not None:
         most = int(numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
