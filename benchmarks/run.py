@@ -1,4 +1,8 @@
-"""Speed of dmfftc's control loop: the readable path, the fast engine and a qpsolvers baseline.
+"""Speed of dmfftc's control loop: the fast engine against a plain numba loop run beside it.
+
+The reference is ``benchmarks/reference_loop.py``: a plain, untuned numba loop of paper-B
+(forward kinematics, DS-I, the minimum-norm solve of ``[Ĵ; A] θ̇ = d``, the Euler plant); the
+readable path and qpsolvers + daqp are further baselines.
 
 Run from the repository root (the package installed, e.g. ``pip install -e .[qp]``)::
 
@@ -16,10 +20,12 @@ import argparse
 import dataclasses
 import statistics
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numba
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -34,7 +40,10 @@ from bench_util import (
     process_seconds,
 )
 from fused_step import FusedController  # the helpers beside this script
+from reference_loop import reference_seconds
 
+from dmfftc.batch import simulate_many
+from dmfftc.campaign import episodes, load_sweep_spec, run_campaign
 from dmfftc.controller import assemble_qp
 from dmfftc.engine import simulate_fast
 from dmfftc.estimator import motor_babbling
@@ -43,11 +52,16 @@ from dmfftc.result import Result
 from dmfftc.scenario import ScenarioConfig, get_scenario
 from dmfftc.simulation import build_controller, simulate
 
-#: Targets of issue 6.
-TARGET_EXACT_LOOP_MS = 30.0
+#: Targets of issue 13 (and issue 6 for the per-iteration and per-call rows).
+TARGET_EXACT_LOOP_MS = 15.0
+TARGET_EXACT_RATIO = 0.3  # of the plain numba reference loop, same run
+TARGET_LVI50_LOOP_MS = 40.0
 TARGET_LVI_ITER_US = 0.15
 TARGET_STEP_P99_US = 20.0
-TARGET_PROCESS_S = 1.5
+TARGET_PROCESS_S = 0.6
+TARGET_CAMPAIGN_MSTEPS = 2.5
+#: The 1050-episode campaign of the docs.
+SWEEP = Path(__file__).resolve().parents[1] / "examples" / "sweep.toml"
 
 
 def paper_b(solver: str = "exact", iterations: int = 50) -> ScenarioConfig:
@@ -167,6 +181,33 @@ def qpsolvers_rows(table: Table, exact: Result, repeats: int) -> None:
     table.row("readable loop with solver qpsolvers:daqp", f"{readable:.0f} ms")
 
 
+def campaign_rows(table: Table, limit: int | None) -> None:
+    """``examples/sweep.toml`` (1050 episodes of 20 s): threads in one process, then processes."""
+    spec = load_sweep_spec(SWEEP)
+    total = len(episodes(spec)) if limit is None else limit
+    steps = round(spec.duration / 0.001) if spec.duration else paper_b().steps
+    table.section(f"campaign `examples/sweep.toml`, {total} episodes of {steps} steps, 2 cores")
+    walls = {}
+    for label, threads in (("threads (numba prange, one process)", True), ("2 processes", False)):
+        with tempfile.TemporaryDirectory() as out:
+            start = time.perf_counter()
+            rows = run_campaign(
+                spec, Path(out), workers=2, progress=False, limit=limit, threads=threads
+            )
+            walls[label] = wall = time.perf_counter() - start
+            rate = len(rows) * steps / wall / 1e6
+        met = table.verdict(
+            rate >= TARGET_CAMPAIGN_MSTEPS, f"target ≥ {TARGET_CAMPAIGN_MSTEPS} M/s"
+        )
+        table.row(
+            f"{label}: episode-steps per second",
+            f"{rate:.2f} M/s ({wall:.1f} s, {len(rows)} rows)",
+            met if threads else "",
+        )
+    a, b = walls.values()
+    table.row("threads / processes wall time", f"{a / b:.2f}×")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Measure and print the table (Markdown)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -186,14 +227,29 @@ def main(argv: list[str] | None = None) -> int:
     steps = paper_b().steps
 
     table.section("paper-B control loop (20 s at 1 kHz, 20 000 steps), median loop_seconds")
+    ref_s, ref_err = reference_seconds(paper_b(), fast_reps)
+    ref = 1e3 * ref_s
+    table.row(
+        "plain numba reference loop (`benchmarks/reference_loop.py`)",
+        f"{ref:.1f} ms (final error {1e3 * ref_err:.2g} mm)",
+    )
     for label, config in (("exact", paper_b()), ("lvi×50", paper_b("lvi", 50))):
         slow = loop_ms(simulate, config, slow_reps)
         fast = loop_ms(simulate_fast, config, fast_reps)
-        target = f"target ≤ {TARGET_EXACT_LOOP_MS:g} ms" if label == "exact" else ""
+        if label == "exact":
+            verdict = table.verdict(
+                fast <= TARGET_EXACT_LOOP_MS and fast / ref <= TARGET_EXACT_RATIO,
+                f"target ≤ {TARGET_EXACT_LOOP_MS:g} ms and ≤ {TARGET_EXACT_RATIO}× the reference",
+            )
+        else:
+            verdict = table.verdict(
+                fast <= TARGET_LVI50_LOOP_MS, f"target ≤ {TARGET_LVI50_LOOP_MS:g} ms"
+            )
         table.row(
-            f"{label}: readable `simulate` / fast `simulate_fast`",
-            f"{slow:.0f} ms / {fast:.1f} ms = {slow / fast:.0f}×",
-            table.verdict(fast <= TARGET_EXACT_LOOP_MS, target) if target else "",
+            f"{label}: fast `simulate_fast` / reference; readable `simulate`",
+            f"{fast:.1f} ms = {fast / ref:.2f}× the reference; readable {slow:.0f} ms "
+            f"({slow / fast:.0f}× the fast loop)",
+            verdict,
         )
 
     t1 = loop_ms(simulate_fast, paper_b("lvi", 1), fast_reps)
@@ -255,15 +311,25 @@ def main(argv: list[str] | None = None) -> int:
     ]
     wall = time.perf_counter() - start
     table.row(
-        "episode-steps per second, whole `simulate_fast` call",
+        "episode-steps per second, one `simulate_fast` call after another",
         f"{episodes * steps / wall / 1e6:.2f} M/s ({1e3 * wall / episodes:.1f} ms/episode)",
     )
     table.row(
         "episode-steps per second, loop only", f"{episodes * steps / sum(loops) / 1e6:.2f} M/s"
     )
+    simulate_many([config, config])  # warm
+    start = time.perf_counter()
+    simulate_many([dataclasses.replace(config, name=f"b-{i}") for i in range(episodes)])
+    wall = time.perf_counter() - start
+    table.row(
+        f"episode-steps per second, `simulate_many` ({numba.get_num_threads()} threads, one call)",
+        f"{episodes * steps / wall / 1e6:.2f} M/s ({1e3 * wall / episodes:.1f} ms/episode)",
+    )
     traj = config.trajectory.anchored(exact.r_e[0])
     sample = median_seconds(lambda: traj.sample(exact.t), 3)
     table.row("path sampling (Eq. 67, 20 001 instants, once per run)", f"{1e3 * sample:.0f} ms")
+
+    campaign_rows(table, limit=100 if quick else None)
 
     if not quick:
         table.section("cold start: first call with an empty numba cache (NUMBA_CACHE_DIR)")

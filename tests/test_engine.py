@@ -209,3 +209,17 @@ def test_results_do_not_share_the_cached_path():
     second = simulate_fast(config)
     assert_same(second, simulate(config))
     assert second.r_d.flags.writeable
+
+
+def test_kept_path_samples_give_the_bits_of_sampling_the_moved_path():
+    """The engine adds the start to kept origin-free samples of Eq. (67): the same bits."""
+    from dmfftc.engine import _sample
+
+    rng = np.random.default_rng(7)
+    traj = get_scenario("paper-B").trajectory
+    for origin in rng.uniform(-0.8, 0.8, size=(5, 3)):
+        moved = traj.anchored(origin)
+        P, V = _sample(moved, 2000, 0.001)
+        P_ref, V_ref = moved.sample(np.arange(2001) * 0.001)
+        np.testing.assert_array_equal(P, P_ref)
+        np.testing.assert_array_equal(V, V_ref)

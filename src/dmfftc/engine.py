@@ -39,6 +39,7 @@ from dmfftc.controller import DMFFTCController, assemble_qp
 from dmfftc.errors import ConfigError
 from dmfftc.estimator import motor_babbling
 from dmfftc.estimator.zeroing import ZeroingEstimator, zeroing_update
+from dmfftc.faults import FaultSchedule
 from dmfftc.plant.base import Measurement
 from dmfftc.plant.kinematic import INTEGRATORS, KinematicPlant
 from dmfftc.result import Result
@@ -54,6 +55,8 @@ from dmfftc.solver.base import (
 )
 from dmfftc.solver.exact import EXACT_CONVERGED, ExactSolver, exact_kernel
 from dmfftc.solver.lvi import LVISolver, lvi_kernel
+from dmfftc.trajectory.base import Trajectory
+from dmfftc.trajectory.paper import Paper67
 from dmfftc.warmup import compiling, warm_readable
 
 __all__ = ["ENGINES", "run", "simulate_fast", "supports", "unsupported_reason"]
@@ -462,6 +465,31 @@ class _Prepared:
                       r_measured=r_e, compile_seconds=compile_seconds)  # fmt: skip
 
 
+@functools.lru_cache(maxsize=16)
+def _timeline(schedule: FaultSchedule, N: int, dt: float) -> tuple[np.ndarray, ...]:
+    """``schedule.timeline_changes`` at ``k dt``, k = 0..N (kept: a campaign repeats it)."""
+    return schedule.timeline_changes(np.arange(N + 1) * dt)
+
+
+@functools.lru_cache(maxsize=16)
+def _origin_free_samples(traj: Paper67, N: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """``traj.sample`` at ``k dt``, k = 0..N, for ``traj`` at origin 0 (kept for campaigns)."""
+    return traj.sample(np.arange(N + 1) * dt)
+
+
+def _sample(traj: Trajectory, N: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """``traj.sample`` at ``k dt``, k = 0..N; Eq. (67) from the kept origin-free samples.
+
+    Eq. (67) is ``r f(u(t)) + origin`` term by term, and ``r f + 0.0 + x0`` rounds as
+    ``r f + x0``, so adding the origin to the samples at origin 0 gives the same bits as
+    sampling the moved path (the episodes of a campaign differ only in their start).
+    """
+    if type(traj) is Paper67:
+        P0, V0 = _origin_free_samples(dataclasses.replace(traj, origin=(0.0, 0.0, 0.0)), N, dt)
+        return P0 + np.array(traj.origin), V0.copy()
+    return traj.sample(np.arange(N + 1) * dt)
+
+
 def _prepare(config: ScenarioConfig) -> _Prepared:
     """Babble, sample the path, build the controller and the kernel's arguments for ``config``."""
     robot = config.robot
@@ -469,13 +497,13 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
     n, m = plant.n_joints, plant.task_dim
     dt, N = config.dt, config.steps
     times = np.arange(N + 1) * dt
-    locked_tl, limit_tl, gain_tl, changes = config.schedule().timeline_changes(times)
+    locked_tl, limit_tl, gain_tl, changes = (a.copy() for a in _timeline(config.schedule(), N, dt))
     est = config.estimator
     vmax = np.array(robot.velocity_limit)
     meas = plant.reset(np.array(config.theta0))
     J0, meas = motor_babbling(plant, meas, dt, est.babble_step, vmax, est.babble_scheme)
     traj = config.trajectory
-    P, V = (traj.anchored(meas.position) if config.anchor_at_start else traj).sample(times)
+    P, V = _sample(traj.anchored(meas.position) if config.anchor_at_start else traj, N, dt)
     controller = build_controller(config, n, m)
     controller.reset(meas, J0)
     kind, iterations, tol = _solver_settings(controller)
