@@ -131,7 +131,12 @@ def _parser() -> argparse.ArgumentParser:
     sw = sub.add_parser("sweep", help="a fault campaign from a spec file (resumable)")
     sw.add_argument("spec", type=Path, help="campaign spec (.toml)")
     sw.add_argument("--out", type=Path, help="results folder (default: ./<spec name>)")
-    sw.add_argument("--jobs", type=_positive_int, help="local processes (default: one per core)")
+    sw.add_argument(
+        "--jobs",
+        type=_positive_int,
+        help="local workers: numba threads in one process when the fast engine runs every "
+        "episode, else processes (default: one per core)",
+    )
     sw.add_argument(
         "--workers", type=_positive_int, help="start a local Dask cluster with this many workers"
     )
