@@ -25,16 +25,13 @@ import numpy as np
 from numba import njit, prange
 
 from dmfftc.engine import (
-    _BAD_PROBLEM,
-    _DONE,
-    _KERNEL_MODULES,
-    _episode_kernel,
     _prepare,
     _Prepared,
     _rank_check,
     refresh_kernel_cache,
     unsupported_reason,
 )
+from dmfftc.engine_kernel import _BAD_PROBLEM, _DONE, _KERNEL_MODULES, _episode_kernel
 from dmfftc.errors import ConfigError
 from dmfftc.result import Result
 from dmfftc.scenario.config import ScenarioConfig
@@ -196,7 +193,7 @@ def simulate_many(
             group = [preps[j] for j in members]
             with compiling() as warm:  # compile or load the kernel outside the timed loop
                 refresh_kernel_cache(
-                    (("_batch_kernel", _batch_kernel),), (*_KERNEL_MODULES, "dmfftc.engine")
+                    (("_batch_kernel", _batch_kernel),), (*_KERNEL_MODULES, "dmfftc.engine_kernel")
                 )
                 _noop(group[0])
             compile_s += warm.seconds

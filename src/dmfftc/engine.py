@@ -6,7 +6,7 @@ DS-I/DS-II, the ``lvi`` and ``exact`` solvers, the known fault timeline: locks, 
 effectiveness; no observer-based detection) and returns the same
 :class:`~dmfftc.result.Result` as :func:`~dmfftc.simulation.simulate` (the tests check 1e-9;
 on x86-64 the arrays are equal bit for bit). The loop is one ``@njit(cache=True)`` function
-calling the package's kernels (:func:`~dmfftc.robot.dh_position`,
+(:mod:`dmfftc.engine_kernel`) calling the package's kernels (:func:`~dmfftc.robot.dh_position`,
 :func:`~dmfftc.estimator.zeroing.zeroing_update`, :func:`~dmfftc.controller.assemble_qp`,
 :func:`~dmfftc.solver.lvi.lvi_kernel`, :func:`~dmfftc.solver.exact.exact_kernel`), so the
 mathematics is written once; it adds the glue of ``DMFFTCController.step`` (rejected
@@ -26,35 +26,38 @@ from __future__ import annotations
 import dataclasses
 import functools
 import hashlib
-import math
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numba import njit
 
-from dmfftc.controller import DMFFTCController, assemble_qp
+from dmfftc.controller import DMFFTCController
+from dmfftc.engine_kernel import (
+    _BAD_PROBLEM,
+    _DONE,
+    _EST_FAILURES,
+    _EXACT,
+    _KERNEL_MODULES,
+    _LVI,
+    _REJECTED,
+    _episode_kernel,
+    _plant_step,
+)
 from dmfftc.errors import ConfigError
 from dmfftc.estimator import motor_babbling
-from dmfftc.estimator.zeroing import ZeroingEstimator, zeroing_update
+from dmfftc.estimator.zeroing import ZeroingEstimator
 from dmfftc.faults import FaultSchedule
 from dmfftc.plant.base import Measurement
 from dmfftc.plant.kinematic import INTEGRATORS, KinematicPlant
 from dmfftc.result import Result
-from dmfftc.robot import dh_position
 from dmfftc.scenario.config import ScenarioConfig
 from dmfftc.simulation import build_controller
 from dmfftc.solver import SOLVERS
-from dmfftc.solver.base import (
-    PROBLEM_OK,
-    check_problem_kernel,
-    kkt_residual_kernel,
-    raise_for_problem_code,
-)
-from dmfftc.solver.exact import EXACT_CONVERGED, ExactSolver, exact_kernel
-from dmfftc.solver.lvi import LVISolver, lvi_kernel
+from dmfftc.solver.base import raise_for_problem_code
+from dmfftc.solver.exact import ExactSolver
+from dmfftc.solver.lvi import LVISolver
 from dmfftc.trajectory.base import Trajectory
 from dmfftc.trajectory.paper import Paper67
 from dmfftc.warmup import compiling, warm_readable
@@ -65,235 +68,6 @@ __all__ = ["ENGINES", "run", "simulate_fast", "supports", "unsupported_reason"]
 _SOLVERS = {"exact": ExactSolver, "lvi": LVISolver}
 #: Estimator names the engine mirrors (both are ``ZeroingEstimator``).
 _ESTIMATORS = ("ds1", "ds2")
-_LVI, _EXACT = 0, 1
-#: Kernel return codes.
-_DONE, _RANK_CHECK, _BAD_PROBLEM = 0, 1, 2
-#: Slots of the integer state vector (it carries the loop state across a pause).
-_PLANT_K, _EST_K, _RESTART, _REJECTED, _SOL_N, _SOL_P, _EST_FAILURES = range(7)
-#: Modules whose kernels are compiled into the fused loop. numba invalidates its cache of a
-#: function when the function's own file changes, not when a callee's does, so a change in one
-#: of these flushes the engine's cached kernels (see :func:`_refresh_cache`).
-_KERNEL_MODULES = (
-    "dmfftc.robot",
-    "dmfftc.controller",
-    "dmfftc.estimator.zeroing",
-    "dmfftc.solver.base",
-    "dmfftc.solver.lvi",
-    "dmfftc.solver.exact",
-    "dmfftc.solver.exact_kernel",
-)
-
-
-@njit(cache=True)
-def _fault_rows(locked, m):  # type: ignore[no-untyped-def]
-    """``C`` (zeros but the unit rows of Eq. (7) below row ``m``), ``d`` (zeros) and ``H``."""
-    n = locked.shape[0]
-    p = m + int(locked.sum())
-    C = np.zeros((p, n))
-    r = m
-    for j in range(n):
-        if locked[j]:
-            C[r, j] = 1.0
-            r += 1
-    return C, np.zeros(p), np.empty((p, p))
-
-
-@njit(cache=True)
-def _finite(a):  # type: ignore[no-untyped-def]
-    """Whether every entry of the 1-D or 2-D array ``a`` is finite (no temporary array)."""
-    if a.ndim == 1:
-        for i in range(a.shape[0]):  # noqa: SIM110 (no generator expressions in numba)
-            if not math.isfinite(a[i]):
-                return False
-        return True
-    for i in range(a.shape[0]):
-        for j in range(a.shape[1]):
-            if not math.isfinite(a[i, j]):
-                return False
-    return True
-
-
-@njit(cache=True)
-def _copy(src, dst):  # type: ignore[no-untyped-def]
-    """``dst[:] = src`` for 1-D or 2-D arrays, as plain loops (no view objects)."""
-    if src.ndim == 1:
-        for i in range(src.shape[0]):
-            dst[i] = src[i]
-    else:
-        for i in range(src.shape[0]):
-            for j in range(src.shape[1]):
-                dst[i, j] = src[i, j]
-
-
-@njit(cache=True)
-def _same(a, b):  # type: ignore[no-untyped-def]
-    """Whether the 1-D masks ``a`` and ``b`` are equal."""
-    for i in range(a.shape[0]):  # noqa: SIM110 (no generator expressions in numba)
-        if a[i] != b[i]:
-            return False
-    return True
-
-
-@njit(cache=True)
-def _plant_step(cmd, plant, dh, k, dt, taylor_zhang, v):  # type: ignore[no-untyped-def]
-    """``KinematicPlant.step`` in place: ``cmd`` [rad/s] for ``dt`` [s], then measure.
-
-    ``plant`` and ``dh`` are those of :func:`_episode_kernel`, ``k`` the steps done since the
-    reset (the first two are Euler steps under Taylor–Zhang), ``v`` scratch (n,).
-    """
-    theta, hist, pos, locked, limit, gain = plant
-    for j in range(theta.shape[0]):
-        v[j] = 0.0 if locked[j] else min(max(cmd[j] * gain[j], -limit[j]), limit[j])
-    for j in range(theta.shape[0]):
-        th = theta[j]
-        if locked[j]:
-            new = th
-        elif not taylor_zhang or k < 2:
-            new = th + dt * v[j]  # Eq. (41) / (47)
-        else:
-            new = 1.5 * th - hist[0, j] + 0.5 * hist[1, j] + dt * v[j]  # Eq. (48)
-        hist[1, j] = hist[0, j]
-        hist[0, j] = th
-        theta[j] = new
-    dh_position(theta, dh[0], dh[1], dh[2], dh[3], dh[4], pos)
-
-
-@njit(cache=True)
-def _reset_estimator(est, theta, pos, J):  # type: ignore[no-untyped-def]
-    """``ZeroingEstimator.reset(J, θ, r_e)`` in place (``J`` may be ``Jh[0]`` itself)."""
-    est_theta, est_r, Vh, Wh, Jh = est
-    est_theta[:] = theta
-    est_r[:] = pos
-    Vh[:] = 0.0
-    Wh[:] = 0.0
-    for i in (2, 1, 0):  # Jh[0] last: J may be a view of it
-        _copy(J, Jh[i])
-
-
-@njit(cache=True)
-def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, k0, resume):  # type: ignore[no-untyped-def]
-    """Steps ``k0..N`` of :func:`~dmfftc.simulation.simulate`, all state updated in place.
-
-    Args:
-        dh: The plant robot's ``DHRobot.dh_arrays``: ``(a, [cos α; sin α], d, offset, sign)``.
-        path: ``(r_d, ṙ_d, locked, speed_limit, effectiveness, changes)``: the desired path
-            [m], [m/s] (N+1, m), the known joint condition (N+1, n) and where it changes.
-        limits: The controller's ``(θ⁻, θ⁺, θ̇⁺)`` [rad, rad, rad/s], (n,) each.
-        fpar: ``[φ [s], μ1 [1/s], β [1/s], μ2 [1/s], min_speed [rad/s], solver tol]``.
-        ipar: ``[order, feedforward, taylor_zhang, solver (0 lvi, 1 exact), iterations]``.
-        plant: ``(θ [rad], (θ_{k−1}; θ_{k−2}), r_e [m], locked, speed_limit, effectiveness)``.
-        est: ``(θ, r, V, W, Jh)``, the state of ``zeroing_update``.
-        ctrl: ``(locked, ybuf, istate, fstate, J_good)``: the controller's locked set, the
-            solver's warm start (lvi ``[x; u]``, exact ``u``; length 2n + m), the integer
-            state (slots ``_PLANT_K`` ...; ``_SOL_N``, ``_SOL_P``: ``n``, ``p`` of the last
-            solve, ``n = −1`` for none or after a failed exact solve), ``[residual of the last
-            solve]`` and the last finite estimate.
-        out: The Result arrays ``(theta, r_e, command, J_est, residual)``, filled in place.
-        k0: First step.
-        resume: Step ``k0`` passed its rank check (measurement and estimate already done):
-            install the new locked set and go on.
-
-    Returns:
-        ``(code, k, problem)``: ``_DONE``; ``_RANK_CHECK`` at step ``k`` (``Jh[0]`` is its
-        estimate: check it, then call again from ``k`` with ``resume``); or ``_BAD_PROBLEM``
-        and the code of :func:`~dmfftc.solver.base.check_problem_kernel`.
-    """
-    P, Vd, locked_tl, limit_tl, gain_tl, changes = path
-    dt, mu1, beta, mu2, min_speed, tol = fpar[0], fpar[1], fpar[2], fpar[3], fpar[4], fpar[5]
-    order, feedforward, taylor_zhang = ipar[0], ipar[1] != 0, ipar[2] != 0
-    theta, _, pos, plant_locked, plant_limit, plant_gain = plant
-    Jh = est[4]
-    locked, ybuf, istate, fstate, J_good = ctrl
-    theta_out, r_e_out, command, J_est, residual = out
-    n, m, N = theta.shape[0], pos.shape[0], P.shape[0] - 1
-    plant_k, est_k, restart = istate[_PLANT_K], istate[_EST_K], istate[_RESTART] != 0
-    rejected, failures = istate[_REJECTED], istate[_EST_FAILURES]
-    sol = istate[_SOL_N : _SOL_P + 1]
-    last_res = fstate[0]
-    C, d, H = _fault_rows(locked, m)
-    lo, hi, x, v = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-    work = np.empty(7 * n + 4 * (m + n))  # enough for either solver
-    code, problem, k = _DONE, PROBLEM_OK, k0
-    while True:
-        ok = True
-        if not (resume and k == k0):
-            _copy(theta, theta_out[k])
-            _copy(pos, r_e_out[k])
-            if k == N:
-                break
-            if changes[k]:  # KinematicPlant.set_faults
-                plant_locked[:] = locked_tl[k]
-                plant_limit[:] = limit_tl[k]
-                plant_gain[:] = gain_tl[k]
-            ok = _finite(theta) and _finite(pos)
-            if not ok:  # DMFFTCController.step: command 0, restart the differences later
-                rejected += 1
-                restart = True
-            elif restart:  # ZeroingEstimator.restart_differences
-                _reset_estimator(est, theta, pos, Jh[0])
-                est_k, restart = 0, False
-            else:
-                est_k = zeroing_update(theta, pos, *est, est_k, order, dt, mu2, min_speed,
-                                       feedforward)  # fmt: skip
-            if ok and _finite(Jh[0]):
-                _copy(Jh[0], J_good)
-            elif ok:  # DMFFTCController.step: back to the last finite estimate
-                failures += 1
-                _reset_estimator(est, theta, pos, J_good)
-                est_k = 0
-            if ok and not _same(locked_tl[k], locked):
-                code = _RANK_CHECK
-                break
-        else:  # the rank check passed: DMFFTCController._set_locked
-            locked[:] = locked_tl[k]
-            C, d, H = _fault_rows(locked, m)
-        if ok:
-            assemble_qp(Jh[0], locked, P[k], Vd[k], pos, theta, mu1, beta, *limits,
-                        limit_tl[k], C, d, lo, hi)  # fmt: skip
-            # C, d, ξ± are finite and ordered by construction here (validated scenario, the
-            # finite-estimate fall-back and assemble_qp), so the wrappers' check_problem_kernel
-            # is not repeated; only a non-finite right-hand side is caught
-            if not _finite(d):
-                problem = check_problem_kernel(C, d, lo, hi)
-                code = _BAD_PROBLEM
-                break
-            p = C.shape[0]
-            if ipar[3] == _LVI:  # LVISolver.solve: keep x, restart u when p changes
-                if sol[0] != n:
-                    ybuf[: n + p] = 0.0
-                elif sol[1] != p:
-                    ybuf[n : n + p] = 0.0
-                sol[0], sol[1] = n, p
-                y = ybuf[: n + p]
-                _, last_res, finite = lvi_kernel(C, d, lo, hi, y, ipar[4], tol, work)
-                if not finite:
-                    y[:] = 0.0
-                    for j in range(n):
-                        y[j] = min(max(0.0, lo[j]), hi[j])
-                    last_res = kkt_residual_kernel(C, d, lo, hi, y[:n], y[n:])
-                x[:] = y[:n]
-            else:  # ExactSolver.solve: warm start unless n, p changed or the last call failed
-                if sol[0] != n or sol[1] != p:
-                    ybuf[:p] = 0.0
-                    sol[0], sol[1] = n, p
-                _, last_res, status = exact_kernel(C, d, lo, hi, ybuf[:p], x, ipar[4], tol, work, H)
-                if status != EXACT_CONVERGED:
-                    sol[0] = -1
-            for j in range(n):
-                if locked[j]:
-                    x[j] = 0.0
-        if not (ok and _finite(x)):
-            x[:] = 0.0
-        _copy(x, command[k])
-        residual[k] = last_res
-        _copy(Jh[0], J_est[k + 1])
-        _plant_step(x, plant, dh, plant_k, dt, taylor_zhang, v)
-        plant_k += 1
-        k += 1
-    istate[_PLANT_K], istate[_EST_K], istate[_RESTART] = plant_k, est_k, 1 if restart else 0
-    istate[_REJECTED], istate[_EST_FAILURES] = rejected, failures
-    fstate[0] = last_res
-    return code, k, problem
 
 
 def _refresh_cache() -> None:
