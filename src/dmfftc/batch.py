@@ -197,9 +197,15 @@ def simulate_many(
                 )
                 _noop(group[0])
             compile_s += warm.seconds
+            # episodes differ in cost (one that loses its path takes more Newton steps): hand
+            # them to the threads one at a time instead of in equal static blocks
+            chunk = numba.set_parallel_chunksize(1)
             start = time.perf_counter()
-            _run_group(group, errors, [index[j] for j in members])
-            loop_s += time.perf_counter() - start
+            try:
+                _run_group(group, errors, [index[j] for j in members])
+            finally:
+                loop_s += time.perf_counter() - start
+                numba.set_parallel_chunksize(chunk)
     finally:
         numba.set_num_threads(previous)
     share = loop_s * used / max(len(preps), 1)
