@@ -27,7 +27,7 @@ from dmfftc.scenario.config import ScenarioConfig
 __all__ = ["NOTICE_AFTER_S", "Stopwatch", "compiling", "warm_readable", "warmup"]
 
 #: A compilation (or cache load) still running after this long [s] is announced on stderr.
-NOTICE_AFTER_S = 1.0
+NOTICE_AFTER_S = 2.5  # a warm cache loads in 0.3-0.6 s (up to 2 s on a loaded machine)
 #: The notice line (printed once per compilation that takes long).
 NOTICE = (
     "dmfftc: compiling the numba kernels (first use after an install or a change; "

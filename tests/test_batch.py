@@ -1,0 +1,65 @@
+"""Episodes in parallel (:func:`dmfftc.batch.simulate_many`) against one at a time."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from dmfftc import ConfigError, InfeasibleError
+from dmfftc.batch import simulate_many
+from dmfftc.engine import simulate_fast
+from dmfftc.faults import Fault
+from dmfftc.result import Result
+from dmfftc.scenario import get_scenario
+
+ARRAYS = ("theta", "command", "r_e", "J_est", "r_d", "rd_dot", "J0", "residual", "locked")
+
+
+def _configs() -> list:
+    e = get_scenario("paper-E")
+    early = tuple(dataclasses.replace(f, start=f.start * 0.1, end=f.end * 0.1) for f in e.faults)
+    return [
+        get_scenario("paper-B").with_overrides(duration=1.5),
+        dataclasses.replace(e, faults=early, duration=2.5),  # pauses twice for rank checks
+        get_scenario("paper-B").with_overrides(duration=1.5, solver="lvi", iterations=20),
+        get_scenario("paper-B").with_overrides(duration=1.5, joint_noise=1e-4),  # unsupported
+        get_scenario("paper-A").with_overrides(duration=1.5, estimator="ds2"),
+    ]
+
+
+def test_results_equal_simulate_fast_bit_for_bit_whatever_the_threads():
+    configs = _configs()
+    one, two = simulate_many(configs, threads=1), simulate_many(configs, threads=2)
+    assert len(one) == len(two) == len(configs)
+    for config, a, b in zip(configs, one, two, strict=True):
+        try:
+            ref = simulate_fast(config)
+        except ConfigError as exc:
+            assert isinstance(a, ConfigError) and isinstance(b, ConfigError)
+            assert str(a) == str(b) == str(exc)
+            continue
+        for res in (a, b):
+            assert isinstance(res, Result)
+            assert res.config is config
+            for name in ARRAYS:
+                np.testing.assert_array_equal(getattr(res, name), getattr(ref, name), name)
+            assert res.rejected_measurements == ref.rejected_measurements
+            assert res.estimator_failures == ref.estimator_failures
+            assert res.loop_seconds > 0.0
+
+
+def test_an_infeasible_episode_fails_alone():
+    """θ1-θ3 locked at 0.5 s (the wrist alone cannot move r_e in 3-D): that episode's
+    InfeasibleError, from its paused rank check; the others run to the end."""
+    base = get_scenario("paper-B").with_overrides(duration=1.0)
+    bad = dataclasses.replace(base, faults=(Fault("lock", (1, 2, 3), 0.5),))
+    with pytest.raises(InfeasibleError) as raised:
+        simulate_fast(bad)
+    out = simulate_many([base, bad, base], threads=2)
+    assert isinstance(out[0], Result) and isinstance(out[2], Result)
+    np.testing.assert_array_equal(out[0].theta, out[2].theta)
+    np.testing.assert_array_equal(out[0].theta, simulate_fast(base).theta)
+    assert type(out[1]) is InfeasibleError
+    assert str(out[1]) == str(raised.value)
