@@ -10,12 +10,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from dmfftc import ConfigError, InfeasibleError, simulate
+from dmfftc import ConfigError, InfeasibleError
 from dmfftc.engine import simulate_fast, supports, unsupported_reason
 from dmfftc.estimator import available_estimators
 from dmfftc.faults import Fault
 from dmfftc.result import Result
 from dmfftc.scenario import SCENARIOS, ScenarioConfig, get_scenario
+from dmfftc.simulation import simulate  # the readable loop (dmfftc.simulate picks the fast one)
 
 TOL = 1e-9
 SOLVERS = [("lvi", 50), ("exact", None)]
@@ -162,7 +163,9 @@ def test_unsupported_solver_is_a_clear_config_error():
 
 
 def test_unsupported_estimators_are_refused():
-    others = [k for k in available_estimators() if k not in ESTIMATORS] + ["no-such-estimator"]
+    others = [k for k in available_estimators() if k not in ESTIMATORS]
+    with pytest.raises(ConfigError, match="estimator 'no-such-estimator' is unknown"):
+        get_scenario("paper-B").with_overrides(estimator="no-such-estimator")  # refused up front
     for kind in others:
         config = get_scenario("paper-B").with_overrides(estimator=kind)
         assert not supports(config), kind

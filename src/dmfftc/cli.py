@@ -1,26 +1,91 @@
 """The ``dmfftc`` command line: ``list``, ``run``, ``reproduce``.
 
 Errors in the input print one line (``dmfftc: error: ...``) and exit with code 2;
-outputs are written to a temporary folder and moved into place only when
-complete, so a failed command leaves nothing half-written.
+``run`` exits with :data:`EXIT_NOT_OK` (3) when the run's status is not ``ok`` (the path
+was lost or the runtime aborted; every result is still written, and each warning is a
+``warning:`` line on stderr). Outputs are written to a temporary folder and moved into
+place only when complete, so a failed command leaves nothing half-written.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import shutil
+import signal
 import sys
 import tempfile
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any, NoReturn
 
 from dmfftc.errors import ConfigError, DmfftcError
+from dmfftc.outputs import check_output
 from dmfftc.scenario.config import CONTROLLER_KINDS, PLANT_KINDS
+from dmfftc.validation import one_line
 
-__all__ = ["main"]
+__all__ = ["EXIT_NOT_OK", "main"]
+
+#: Exit code of ``dmfftc run`` when the run's status is not ``ok`` (2 stays "bad input").
+EXIT_NOT_OK = 3
+
+
+#: Warning texts printed by this invocation (each is printed once).
+_SHOWN: set[str] = set()
+
+
+def _warn(text: str) -> None:
+    """One ``warning: ...`` line on stderr, once per text and invocation."""
+    text = one_line(text)
+    if text not in _SHOWN:
+        _SHOWN.add(text)
+        print(f"warning: {text}", file=sys.stderr)
+
+
+def _show_warning(message: Warning | str, *_: object, **__: object) -> None:
+    """``warnings.showwarning`` on the command line: one line, no source line."""
+    _warn(str(message))
+
+
+def _report_health(result: object) -> int:
+    """Print the run's warnings on stderr; the exit code for its status."""
+    health = result.health  # type: ignore[attr-defined]
+    for w in health.warnings:
+        _warn(w)
+    if health.status != "ok":
+        _warn(f"status {health.status}: {health.reason}")
+        return EXIT_NOT_OK
+    return 0
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``dmfftc: error: ...; see dmfftc run --help``."""
+
+    def error(self, message: str) -> NoReturn:
+        prog = self.prog.split()[0]
+        self.exit(2, f"{prog}: error: {one_line(message)}; see {self.prog} --help\n")
+
+
+def _nonnegative_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got '{text}'") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {v}")
+    return v
+
+
+def _path(text: str) -> Path:
+    if not text.strip():
+        raise argparse.ArgumentTypeError("must be a path, got an empty string")
+    if "\0" in text:
+        raise argparse.ArgumentTypeError("must be a path without NUL characters")
+    return Path(text)
 
 
 def _positive_int(text: str) -> int:
@@ -54,12 +119,14 @@ def _nonnegative_float(text: str) -> float:
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="dmfftc",
         description="Model-free fault-tolerant tracking control of redundant manipulators.",
     )
     sub = p.add_subparsers(dest="command", required=True)
-    sub.add_parser("list", help="list scenarios, solvers, estimators and robots")
+    sub.add_parser(
+        "list", help="list scenarios, controllers, solvers, estimators, plants and robots"
+    )
 
     run = sub.add_parser("run", help="run one scenario (a name or a .toml file)")
     run.add_argument("scenario", help="scenario name (see 'dmfftc list') or path of a .toml file")
@@ -68,7 +135,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--solver", help="QP solver (overrides the scenario's)")
     run.add_argument("--iterations", type=_positive_int, help="lvi iterations per step")
-    run.add_argument("--estimator", help="Jacobian estimator: ds1, ds2, broyden, kalman, rls")
+    run.add_argument(
+        "--estimator",
+        help="Jacobian estimator: auto (fused with noisy sensors, else ds1), ds1, ds2, "
+        "broyden, kalman, rls, fused",
+    )
     run.add_argument("--duration", type=_positive_float, help="task duration [s]")
     run.add_argument("--plant", choices=PLANT_KINDS, help="simulated robot (default: kinematic)")
     run.add_argument(
@@ -83,7 +154,7 @@ def _parser() -> argparse.ArgumentParser:
         metavar="M",
         help="end-effector measurement noise σ [m] (Gaussian, seeded)",
     )
-    run.add_argument("--seed", type=int, help="seed of the sensor noise")
+    run.add_argument("--seed", type=_nonnegative_int, help="seed of the sensor noise (>= 0)")
     run.add_argument(
         "--detect",
         action="store_true",
@@ -99,11 +170,11 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--json", action="store_true", help="print one JSON object")
     run.add_argument(
         "--video",
-        type=Path,
+        type=_path,
         metavar="FILE",
-        help="write a video of the run (.mp4 with ffmpeg, else .gif)",
+        help="write a video of the run (.mp4 through imageio-ffmpeg, or .gif)",
     )
-    run.add_argument("--out", type=Path, help="save the time series, summary and figures here")
+    run.add_argument("--out", type=_path, help="save the time series, summary and figures here")
 
     cmp_ = sub.add_parser(
         "compare", help="one scenario under several controllers/estimators/solvers"
@@ -111,9 +182,9 @@ def _parser() -> argparse.ArgumentParser:
     cmp_.add_argument("scenario", help="scenario name or .toml file")
     cmp_.add_argument(
         "--controllers",
-        default="model-free",
+        default=None,
         help="comma-separated: model-free, model-based, model-based-open, "
-        "pseudoinverse, pseudoinverse-open (default: model-free)",
+        "pseudoinverse, pseudoinverse-open (default: the scenario's)",
     )
     cmp_.add_argument(
         "--estimators",
@@ -126,11 +197,11 @@ def _parser() -> argparse.ArgumentParser:
         help="comma-separated solver names; lvi:N for N iterations (default: the scenario's)",
     )
     cmp_.add_argument("--duration", type=_positive_float, help="task duration [s]")
-    cmp_.add_argument("--out", type=Path, help="save compare.csv, compare.md, errors.png here")
+    cmp_.add_argument("--out", type=_path, help="save compare.csv, compare.md, errors.png here")
 
     sw = sub.add_parser("sweep", help="a fault campaign from a spec file (resumable)")
-    sw.add_argument("spec", type=Path, help="campaign spec (.toml)")
-    sw.add_argument("--out", type=Path, help="results folder (default: ./<spec name>)")
+    sw.add_argument("spec", type=_path, help="campaign spec (.toml)")
+    sw.add_argument("--out", type=_path, help="results folder (default: ./<spec name>)")
     sw.add_argument(
         "--jobs",
         type=_positive_int,
@@ -153,7 +224,7 @@ def _parser() -> argparse.ArgumentParser:
     rep = sub.add_parser("reproduce", help="run every paper scenario and write a report")
     rep.add_argument(
         "--out",
-        type=Path,
+        type=_path,
         default=Path("dmfftc-report"),
         help="report folder (default: ./dmfftc-report)",
     )
@@ -164,6 +235,14 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_parser(
         "warmup",
         help="compile the numba kernels now (or load them from the cache) and say how long it took",
+    )
+
+    sch = sub.add_parser("schema", help="print the JSON Schema of scenario files (or sweep specs)")
+    sch.add_argument(
+        "kind", nargs="?", choices=("scenario", "sweep"), default="scenario", help="which file"
+    )
+    sch.add_argument(
+        "--markdown", action="store_true", help="print the key reference (docs/scenario-keys.md)"
     )
     return p
 
@@ -196,17 +275,9 @@ def _atomic_dir(target: Path, write: Callable[[Path], None]) -> None:
 
 
 def _cmd_list() -> int:
-    from dmfftc.estimator import available_estimators
-    from dmfftc.robot import available_robots
-    from dmfftc.scenario import SCENARIOS
-    from dmfftc.solver import available_solvers
+    from dmfftc.catalog import catalog_lines
 
-    print("scenarios:")
-    for name, make in SCENARIOS.items():
-        print(f"  {name:10s} {make().description}")
-    print("solvers:    " + ", ".join(available_solvers()))
-    print("estimators: " + ", ".join(available_estimators()))
-    print("robots:     " + ", ".join(available_robots()))
+    print("\n".join(catalog_lines()))
     return 0
 
 
@@ -217,6 +288,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from dmfftc.simulation import build_controller
     from dmfftc.task import task_dim
 
+    if args.out is not None:
+        check_output(args.out, "--out")
+    if args.video is not None:
+        check_output(args.video, "--video", file=True)
     config = load_scenario(args.scenario).with_overrides(
         controller=args.controller,
         solver=args.solver,
@@ -229,33 +304,54 @@ def _cmd_run(args: argparse.Namespace) -> int:
         seed=args.seed,
         detect=True if args.detect else None,
     )
+    if args.iterations is not None and config.controller.solver != "lvi":
+        raise ConfigError(
+            f"--iterations applies to the lvi solver only, and the solver is "
+            f"{config.controller.solver!r}: add --solver lvi"
+        )
     # fail on unknown names and options before the run, not after it
     build_controller(config, config.robot.n, task_dim(config.task))
+    if args.video is not None:
+        _prepare_video(args.video, config.plant.kind)
     result = run(config, args.engine)
     if args.out is not None:
 
         def write(tmp: Path) -> None:
-            from dmfftc.animation import plot_stroboscopic
+            from dmfftc.scenario.dump import write_config
 
             result.save(tmp)
-            result.plot(tmp)
-            plot_stroboscopic(result).savefig(tmp / "stroboscopic.png", dpi=110)
+            write_config(config, tmp)
+            result.plot(tmp)  # every figure, as dmfftc.simulate(...).plot(dir) writes them
 
         _atomic_dir(args.out, write)
     video = None
     if args.video is not None:
         from dmfftc.animation import save_video
 
-        video = save_video(result, args.video)
+        video = save_video(result, args.video)  # its warnings: one line each (main)
     if args.json:
-        print(json.dumps(_jsonable(result.to_dict())))
+        from dmfftc.scenario.dump import scenario_to_dict
+
+        print(json.dumps(_jsonable({**result.to_dict(), "config": scenario_to_dict(config)})))
     else:
         print(result.summary())
         if args.out is not None:
             print(f"  saved to {args.out}")
     if video is not None:
         print(f"  video: {video}", file=sys.stderr if args.json else sys.stdout)
-    return 0
+    return _report_health(result)
+
+
+def _prepare_video(path: Path, plant_kind: str) -> None:
+    """Check ``--video`` before the run; for a MuJoCo run, pick the OpenGL backend while
+    ``mujoco`` is not imported yet (it fixes the backend of ``mujoco.Renderer``)."""
+    from dmfftc.animation import check_video_path
+
+    check_video_path(path)
+    if plant_kind == "mujoco":
+        from dmfftc.render import prepare_gl
+
+        prepare_gl()
 
 
 def _split(text: str | None, default: str) -> list[str]:
@@ -264,9 +360,18 @@ def _split(text: str | None, default: str) -> list[str]:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from dmfftc.compare import CompareRow, compare, markdown_table, plot_overlay, write_table
+    from dmfftc.compare import (
+        CompareRow,
+        compare,
+        markdown_table,
+        own_controller,
+        plot_overlay,
+        write_table,
+    )
     from dmfftc.scenario import load_scenario
 
+    if args.out is not None:
+        check_output(args.out, "--out")
     base = load_scenario(args.scenario).with_overrides(duration=args.duration)
     default_solver = (
         f"lvi:{base.controller.iterations}"
@@ -284,7 +389,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
     rows, results = compare(
         base,
-        controllers=_split(args.controllers, "model-free"),
+        controllers=_split(args.controllers, own_controller(base)),
         estimators=_split(args.estimators, base.estimator.kind),
         solvers=_split(args.solvers, default_solver),
         progress=progress,
@@ -293,7 +398,10 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     if args.out is not None:
 
         def write(tmp: Path) -> None:
+            from dmfftc.scenario.dump import write_config
+
             write_table(rows, tmp, base.name)
+            write_config(base, tmp)
             plot_overlay(results, [r.label for r in rows]).savefig(tmp / "errors.png", dpi=110)
 
         _atomic_dir(args.out, write)
@@ -313,8 +421,14 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     spec = load_sweep_spec(args.spec)
     if args.scheduler is not None and args.workers is not None:
         raise ConfigError("give --scheduler (join a cluster) or --workers (start one), not both")
-    total = len(episodes(spec))  # validates the whole campaign before anything runs
+    from dmfftc.campaign.runner import _check_executor, _check_resume
+
     out: Path = args.out if args.out is not None else Path(spec.name)
+    check_output(out, "--out")
+    _check_executor(args.scheduler, args.workers)
+    planned = episodes(spec)  # validates the whole campaign before anything runs
+    total = len(planned)
+    _check_resume(spec, out)
     print(f"{spec.name}: {total} episodes -> {out / 'episodes.csv'}", file=sys.stderr)
     start = time.perf_counter()
     rows = run_campaign(
@@ -326,6 +440,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         limit=args.limit,
         chunk_size=args.chunk,
+        planned=planned,
     )
     elapsed = time.perf_counter() - start
     summary = summarize(rows)
@@ -344,16 +459,17 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
     def progress(row: Row) -> None:
         if row.skipped:
-            print(f"  {row.scenario:8s} skipped: {row.skipped}", flush=True)
+            print(f"  {row.scenario:20s} skipped: {row.skipped}", flush=True)
             return
         print(
-            f"  {row.scenario:8s} {row.solver:8s} RMSE {row.rmse_mm:.2g} mm "
+            f"  {row.scenario:20s} {row.solver:18s} RMSE {row.rmse_mm:.2g} mm "
             f"(paper {row.paper_rmse_mm if row.paper_rmse_mm is not None else '–'}), "
             f"max {row.max_error_mm:.2g} mm, loop {row.loop_seconds:.2f} s",
             flush=True,
         )
 
     out: Path = args.out
+    check_output(out, "--out")
 
     def write(tmp: Path) -> None:
         rows = reproduce(
@@ -372,12 +488,40 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_schema(args: argparse.Namespace) -> int:
+    from dmfftc.scenario.schema import json_schema, markdown_reference
+
+    if args.markdown:
+        sys.stdout.write(markdown_reference())
+    else:
+        print(json.dumps(json_schema(args.kind), indent=2, ensure_ascii=False))
+    return 0
+
+
+def _terminated(signum: int, frame: Any) -> NoReturn:
+    """SIGTERM: unwind like Ctrl-C, so temporary folders are removed."""
+    raise KeyboardInterrupt
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``dmfftc`` command."""
     args = _parser().parse_args(argv)
+    _SHOWN.clear()
+    with warnings.catch_warnings():  # restored on return (main may be called in-process)
+        warnings.simplefilter("always")
+        warnings.showwarning = _show_warning
+        return _dispatch(args)
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    previous = None
+    with contextlib.suppress(ValueError):  # not the main thread: leave the handler alone
+        previous = signal.signal(signal.SIGTERM, _terminated)
     try:
         if args.command == "list":
             return _cmd_list()
+        if args.command == "schema":
+            return _cmd_schema(args)
         if args.command == "run":
             return _cmd_run(args)
         if args.command == "compare":
@@ -388,14 +532,21 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_warmup()
         return _cmd_reproduce(args)
     except DmfftcError as exc:
-        print(f"dmfftc: error: {exc}", file=sys.stderr)
+        print(f"dmfftc: error: {one_line(str(exc))}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # `dmfftc run ... | head`
         sys.stderr.close()
         return 0
+    except OSError as exc:  # an output that failed while writing (disk full, ...)
+        where = f" {one_line(str(exc.filename))}" if exc.filename else ""
+        print(f"dmfftc: error: cannot write{where}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("dmfftc: interrupted", file=sys.stderr)
         return 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

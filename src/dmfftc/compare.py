@@ -17,11 +17,19 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from dmfftc.errors import ConfigError
-from dmfftc.result import Result
+from dmfftc.estimator import resolve_estimator
+from dmfftc.result import Result, controller_name
 from dmfftc.scenario.config import CONTROLLER_KINDS, ScenarioConfig
-from dmfftc.simulation import simulate
 
-__all__ = ["CONTROLLERS", "CompareRow", "compare", "parse_solver", "plot_overlay", "write_table"]
+__all__ = [
+    "CONTROLLERS",
+    "CompareRow",
+    "compare",
+    "own_controller",
+    "parse_solver",
+    "plot_overlay",
+    "write_table",
+]
 
 #: Controller names accepted by ``compare``: the kinds, and the model-based ones
 #: without end-effector feedback (``-open``).
@@ -41,6 +49,13 @@ class CompareRow:
     step_us: float
     residual_median: float
     residual_max: float
+    status: str = "ok"
+
+
+def own_controller(config: ScenarioConfig) -> str:
+    """The scenario's own controller as a ``compare`` name (``model-based-open`` for a
+    model-based kind with ``feedback = "model"``)."""
+    return controller_name(config)
 
 
 def parse_solver(spec: str) -> tuple[str, int | None]:
@@ -78,7 +93,7 @@ def _configs(
                 if kind == "pseudoinverse":
                     label = ctrl
                 elif kind == "model-free":
-                    label = f"{est}/{solver_label}"
+                    label = f"{resolve_estimator(est, c.sensors)}/{solver_label}"
                 else:
                     label = f"{ctrl}/{solver_label}"
                 out.append((label, c))
@@ -87,15 +102,31 @@ def _configs(
 
 def compare(
     base: ScenarioConfig,
-    controllers: Sequence[str] = ("model-free",),
+    controllers: Sequence[str] | None = None,
     estimators: Sequence[str] = ("ds1",),
     solvers: Sequence[str] = ("exact",),
     progress: Callable[[CompareRow], None] | None = None,
 ) -> tuple[list[CompareRow], list[Result]]:
-    """Run every combination (unknown names fail before anything runs)."""
+    """Run every combination (unknown names fail before anything runs).
+
+    Args:
+        base: the scenario; every run shares its plant, start pose, path and faults.
+        controllers: :data:`CONTROLLERS` names (default: the scenario's own controller,
+            :func:`own_controller`).
+        estimators: estimator names for the model-free controller (the baselines use
+            their model's Jacobian).
+        solvers: QP solver names, ``lvi:N`` for N iterations.
+        progress: called with each row as it is done.
+
+    Each run takes the loop :func:`dmfftc.simulate` picks (the fast engine when it
+    supports the combination).
+    """
+    from dmfftc.api import simulate
     from dmfftc.simulation import build_controller
     from dmfftc.task import task_dim
 
+    if controllers is None:
+        controllers = (own_controller(base),)
     combos = _configs(base, controllers, estimators, solvers)
     for _, c in combos:  # validate every name and option up front
         build_controller(c, c.robot.n, task_dim(c.task))
@@ -105,14 +136,15 @@ def compare(
         d = res.to_dict()
         row = CompareRow(
             label,
-            c.controller.kind,
-            c.estimator.kind,
+            d["controller"],
+            d["estimator"],
             c.controller.label(),
             res.rmse_mm,
             res.max_error_mm,
             1e6 * res.loop_seconds / res.steps,
             d["residual_median"],
             d["residual_max"],
+            res.status,
         )
         rows.append(row)
         results.append(res)
@@ -145,30 +177,51 @@ def markdown_table(rows: Sequence[CompareRow]) -> str:
     """The table as Markdown."""
     lines = [
         "| run | controller | estimator | solver | RMSE [mm] | max error [mm] | "
-        "time/step [µs] | residual median | residual max |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "time/step [µs] | residual median | residual max | status |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        est = r.estimator if r.controller == "model-free" else "(model)"
+        est = r.estimator if r.estimator != "model" else "(model)"
         lines.append(
             f"| {r.label} | {r.controller} | {est} | {r.solver} | {_g(r.rmse_mm)} | "
             f"{_g(r.max_error_mm)} | {r.step_us:.1f} | {_g(r.residual_median)} | "
-            f"{_g(r.residual_max)} |"
+            f"{_g(r.residual_max)} | {r.status} |"
         )
     return "\n".join(lines)
 
 
 def plot_overlay(results: Sequence[Result], labels: Sequence[str]) -> Figure:
-    """Tracking error ‖r_d − r_e‖ [mm] of every run, log scale."""
-    fig = Figure(figsize=(9, 4.5))
+    """Tracking error ‖r_d − r_e‖ [mm] of every run, log scale, faults in lanes on top.
+
+    Runs that coincide (e.g. a model-based QP and the pseudoinverse when no bound is
+    active) stay visible: each run has its own dash pattern and width, drawn widest
+    first. Exactly zero errors (t = 0) are left out rather than clamped. The legend
+    sits outside the axes.
+    """
+    from dmfftc.fault_lanes import draw_fault_lanes, outside_legend
+
+    fig = Figure(figsize=(9.5, 4.5), layout="constrained")
     ax = fig.add_subplot()
-    for res, label in zip(results, labels, strict=True):
+    styles = ("-", "--", "-.", ":", (0, (5, 1, 1, 1)), (0, (3, 1, 1, 1, 1, 1)))
+    for i, (res, label) in enumerate(zip(results, labels, strict=True)):
         step = max(1, len(res.t) // 4000)
-        ax.semilogy(res.t[::step], np.maximum(res.error_mm[::step], 1e-9), label=label, lw=1)
+        err = np.asarray(res.error_mm[::step], dtype=float)
+        for j in range(i):  # say so when this curve hides under an earlier one (within 1 %)
+            other = np.asarray(results[j].error_mm, dtype=float)
+            mine = np.asarray(res.error_mm, dtype=float)
+            if other.shape == mine.shape and np.max(np.abs(mine - other)) <= 0.01 * np.max(other):
+                label = f"{label} (≈ {labels[j]})"
+                break
+        width = 1.0 + 1.2 * (len(results) - 1 - i) / max(len(results) - 1, 1)
+        ax.semilogy(
+            res.t[::step], np.where(err > 0, err, np.nan), label=label,
+            lw=width, ls=styles[i % len(styles)], alpha=0.9,
+        )  # fmt: skip
     ax.set_xlabel("t [s]")
     ax.set_ylabel("‖r_d − r_e‖ [mm]")
     ax.set_title(f"{results[0].name}: tracking error" if results else "tracking error")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
+    if results:
+        draw_fault_lanes(ax, results[0])  # every run shares the scenario's faults
+    outside_legend(ax)
     return fig

@@ -45,8 +45,8 @@ from dmfftc.engine_kernel import (
     _episode_kernel,
     _plant_step,
 )
-from dmfftc.errors import ConfigError
-from dmfftc.estimator import motor_babbling
+from dmfftc.errors import ConfigError, EstimatorDivergedError
+from dmfftc.estimator import motor_babbling, resolve_estimator
 from dmfftc.estimator.zeroing import ZeroingEstimator
 from dmfftc.faults import FaultSchedule
 from dmfftc.plant.base import Measurement
@@ -137,7 +137,8 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
     Returns:
         A one-line message naming the unsupported component, or ``None``.
     """
-    solver, kind = config.controller.solver, config.estimator.kind
+    solver = config.controller.solver
+    kind = resolve_estimator(config.estimator.kind, config.sensors)
     hint = "; run this scenario with dmfftc.simulate"
     ctrl_kind = config.controller.kind
     if ctrl_kind != "model-free":
@@ -150,6 +151,8 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
         return f"the fast engine runs the position task only, not {config.task!r}{hint}"
     if config.detect:
         return f"the fast engine runs the known fault timeline only, not detect = true{hint}"
+    if config.health.on_loss != "continue":
+        return f"the health policy on_loss = {config.health.on_loss!r} acts inside the loop{hint}"
     if SOLVERS.get(solver) is not _SOLVERS.get(solver, False):
         return f"the fast engine supports the solvers {', '.join(_SOLVERS)}, not {solver!r}{hint}"
     if config.estimator.filter_tau > 0:
@@ -338,7 +341,12 @@ def run(config: ScenarioConfig, engine: str = "auto") -> Result:
         config: the scenario.
         engine: ``fast`` (:func:`simulate_fast`; ConfigError if it cannot run the
             scenario), ``readable`` (:func:`dmfftc.simulation.simulate`) or ``auto``
-            (fast when :func:`supports` says so, else readable).
+            (fast when :func:`supports` says so, else readable; also readable when the
+            Jacobian estimate blows up at a fault change, so that the run is reported
+            ``aborted`` by the runtime instead of raising).
+
+    Both loops report the same :attr:`~dmfftc.result.Result.status`: it is computed from
+    the logged series (see :mod:`dmfftc.runtime.health`).
 
     Returns:
         The :class:`~dmfftc.result.Result`; its ``compile_seconds`` [s] is the time spent
@@ -351,7 +359,13 @@ def run(config: ScenarioConfig, engine: str = "auto") -> Result:
         raise ConfigError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
     reason = unsupported_reason(config)
     if engine != "readable" and reason is None:
-        return simulate_fast(config)
+        if engine == "fast":
+            return simulate_fast(config)
+        try:
+            return simulate_fast(config)
+        except EstimatorDivergedError:
+            # the runtime holds and reports an aborted run; the fused kernel cannot hold
+            pass
     if engine == "fast":
         raise ConfigError(f"engine 'fast': {reason}")
     compile_seconds = warm_readable(config)  # apart from the loop's time, as simulate_fast

@@ -15,12 +15,16 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
+from dmfftc.fault_lanes import draw_fault_lanes as _shade
+from dmfftc.fault_lanes import fault_spans as fault_spans  # re-exported (public here before)
+from dmfftc.fault_lanes import outside_legend as _legend
+
 MAX_POINTS = 4000
 """Largest number of samples drawn per series (long runs are subsampled)."""
 
-_LOCK_COLOR = "tab:red"
-_LIMIT_COLOR = "tab:orange"
 _AXES = ("x", "y", "z")
+_ROUNDOFF = float(np.finfo(float).eps)
+_ROUNDOFF_FACTOR = 1e3  # |ỹ| below 1000 ε·max|θ| is reported as round-off
 
 
 class RunLike(Protocol):
@@ -49,33 +53,6 @@ class RunLike(Protocol):
     def true_jacobian(self) -> np.ndarray: ...  # (N+1, 3, n) true Jacobian
 
 
-def fault_spans(mask: np.ndarray, t: np.ndarray) -> list[tuple[float, float]]:
-    """Time intervals of the contiguous ``True`` runs of a sampled boolean mask.
-
-    A run covering samples ``i..j`` (inclusive) is reported as the half-open interval
-    ``[t[i], t[j + 1])``, i.e. it ends at the first sample where the mask is ``False``
-    again; a run reaching the last sample ends at ``t[-1]``.
-
-    Args:
-        mask: (N+1,) boolean mask (e.g. ``res.locked[:, j]``).
-        t: (N+1,) sample times [s].
-
-    Returns:
-        List of ``(start, end)`` times [s] in increasing order (empty if never ``True``).
-
-    Raises:
-        ValueError: If ``mask`` and ``t`` are not 1-D arrays of the same length.
-    """
-    m = np.asarray(mask, dtype=bool)
-    tt = np.asarray(t, dtype=float)
-    if m.ndim != 1 or tt.shape != m.shape:
-        raise ValueError(f"mask and t must be 1-D of equal length, got {m.shape} and {tt.shape}")
-    edges = np.diff(np.concatenate(([0], m.astype(np.int8), [0])))
-    starts = np.flatnonzero(edges == 1)
-    stops = np.minimum(np.flatnonzero(edges == -1), len(tt) - 1)  # first index after a run
-    return list(zip(tt[starts].tolist(), tt[stops].tolist(), strict=True))
-
-
 def _indices(res: RunLike) -> np.ndarray:
     """Sample indices to draw: at most ~MAX_POINTS, first/last and fault switches kept."""
     n_samples = len(res.t)
@@ -90,39 +67,6 @@ def _indices(res: RunLike) -> np.ndarray:
 def _jlabel(j: int) -> str:
     """User-facing (1-based) label of the joint with array index ``j``."""
     return f"θ{j + 1}"
-
-
-def _shade(
-    ax: Axes, t: np.ndarray, masks: np.ndarray, what: str, color: str, joint: int = 0
-) -> None:
-    """Shade the spans where any column of ``masks`` (N+1, n) is True and label the joints.
-
-    Each span is labelled with the joints (1-based) that are affected somewhere in it,
-    e.g. ``"θ3 locked"``; the label goes on the patch (legend) and as text at the top.
-    A 1-D ``masks`` is the single column of the joint with array index ``joint``.
-    """
-    y = 0.98 if what == "locked" else 0.88  # keep the two kinds of text apart
-    masks = np.asarray(masks, dtype=bool)
-    cols = np.arange(masks.shape[1]) if masks.ndim == 2 else np.array([joint])
-    masks = masks.reshape(len(t), -1)
-    any_mask = np.asarray(masks.any(axis=1))
-    for start, end in fault_spans(any_mask, t):
-        inside = (t >= start) & (t <= end) & any_mask
-        joints = cols[masks[inside].any(axis=0)]
-        label = ", ".join(_jlabel(int(j)) for j in joints) + f" {what}"
-        ax.axvspan(start, end, color=color, alpha=0.15, lw=0, label=label)
-        ax.text(
-            start, y, f" {label}", transform=ax.get_xaxis_transform(), va="top",
-            ha="left", fontsize=7, color=color, clip_on=True,
-        )  # fmt: skip
-
-
-def _legend(ax: Axes, **kwargs: Any) -> None:
-    """Legend without duplicated labels (several spans may share one label)."""
-    handles, labels = ax.get_legend_handles_labels()
-    unique = dict(zip(labels, handles, strict=True))
-    if unique:
-        ax.legend(list(unique.values()), list(unique.keys()), **kwargs)
 
 
 def _time_axes(title: str) -> tuple[Figure, Axes]:
@@ -148,9 +92,11 @@ def plot_path(res: RunLike) -> Figure:
     rd = 1e3 * np.asarray(res.r_d)[idx, :3]
     re = 1e3 * np.asarray(res.r_e)[idx, :3]
     fig = Figure(figsize=(6.4, 5.6))
-    ax = fig.add_subplot(projection="3d")
-    ax.plot(rd[:, 0], rd[:, 1], rd[:, 2], "k--", lw=1.2, label="desired $r_d$")
-    ax.plot(re[:, 0], re[:, 1], re[:, 2], color="tab:blue", lw=1.0, label="actual $r_e$")
+    ax = fig.add_subplot(projection="3d", computed_zorder=False)
+    # r_e underneath (wide, translucent), r_d dashed on top: both visible where they coincide
+    ax.plot(re[:, 0], re[:, 1], re[:, 2], color="tab:blue", lw=2.4, alpha=0.5,
+            label="actual $r_e$", zorder=1)  # fmt: skip
+    ax.plot(rd[:, 0], rd[:, 1], rd[:, 2], "k--", lw=1.0, label="desired $r_d$", zorder=2)
     both = np.vstack([rd, re])
     lo, hi = np.nanmin(both, axis=0), np.nanmax(both, axis=0)
     center, half = (lo + hi) / 2, max(float(np.max(hi - lo)) / 2, 1.0)
@@ -185,13 +131,12 @@ def plot_error(res: RunLike) -> Figure:
     for k, c in enumerate(("tab:blue", "tab:green", "tab:purple")):
         ax1.plot(t[idx], err[:, k], color=c, lw=1.0, label=f"$e_{_AXES[k]}$")
     for ax in (ax0, ax1):
-        _shade(ax, t, res.locked, "locked", _LOCK_COLOR)
-        _shade(ax, t, np.isfinite(res.speed_limit), "speed-limited", _LIMIT_COLOR)
+        _shade(ax, res)
         ax.grid(True, alpha=0.3)
     ax0.set(ylabel="tracking error [mm]", title=f"{res.name}: tracking error")
     ax1.set(ylabel="axis error $r_d - r_e$ [mm]", xlabel="t [s]")
-    _legend(ax0, loc="upper right", fontsize=8)
-    ax1.legend(handles=ax1.get_lines(), loc="upper right", fontsize=8, ncols=3)
+    _legend(ax0)
+    _legend(ax1)
     return fig
 
 
@@ -210,14 +155,15 @@ def plot_joint_angles(res: RunLike) -> Figure:
     fig, ax = _time_axes(f"{res.name}: joint angles")
     for j in range(theta.shape[1]):
         ax.plot(t[idx], theta[:, j], lw=1.0, label=_jlabel(j))
-    _shade(ax, t, res.locked, "locked", _LOCK_COLOR)
+    _shade(ax, res)
     ax.set_ylabel("joint angle [rad]")
-    _legend(ax, loc="upper right", fontsize=8, ncols=2)
+    _legend(ax)
     return fig
 
 
 def plot_joint_velocities(res: RunLike) -> Figure:
-    """Commanded joint velocities θ̇1..θ̇n over time, finite speed limits as dotted ±lines.
+    """Commanded joint velocities θ̇1..θ̇n over time, finite speed limits as dotted ±lines
+    and the fault windows in lanes at the top (as in :func:`plot_error`).
 
     The last sample (a zero placeholder, no command is issued there) shows the previous
     command, consistent with the zero-order hold of the commands.
@@ -244,8 +190,9 @@ def plot_joint_velocities(res: RunLike) -> Figure:
             kw: dict[str, Any] = {"color": line.get_color(), "ls": ":", "lw": 1.2}
             ax.plot(t, bound, label=f"{_jlabel(j)} speed limit", **kw)
             ax.plot(t, -bound, **kw)
+    _shade(ax, res)
     ax.set_ylabel("commanded joint velocity [rad/s]")
-    _legend(ax, loc="upper right", fontsize=8, ncols=2)
+    _legend(ax)
     return fig
 
 
@@ -284,9 +231,9 @@ def plot_jacobian_column(
         name = f"$J_{{{_AXES[k]},{j + 1}}}$"
         ax.plot(t[idx], J_est[idx, k, j], color=c, lw=1.2, label=f"{name} estimated")
         ax.plot(t[idx], J_true[idx, k, j], color=c, lw=1.2, ls="--", label=f"{name} true")
-    _shade(ax, t, np.asarray(res.locked)[:, j], "locked", _LOCK_COLOR, joint=j)
+    _shade(ax, res, joints=[j])
     ax.set_ylabel(f"Jacobian column {j + 1} [m/rad]")
-    _legend(ax, loc="upper right", fontsize=8, ncols=3)
+    _legend(ax)
     return fig
 
 
@@ -309,18 +256,39 @@ def plot_observer(res: Any) -> Figure:
     ax0.plot(t[idx], np.asarray(res.error_mm)[idx], color="k", lw=1.0)
     ax0.set(ylabel="tracking error [mm]", title=f"{res.name}: joint-state observer")
     n = np.asarray(res.theta).shape[1]
+    y = np.abs(np.asarray(res.y_tilde, dtype=float))[idx]
+    floor = _ROUNDOFF * max(float(np.abs(np.asarray(res.theta)).max()), 1.0)
+    at_roundoff = float(y.max(initial=0.0)) <= _ROUNDOFF_FACTOR * floor
+    if at_roundoff:  # six lines of noise say less than their envelope
+        top = y.max(axis=1)
+        ax1.semilogy(t[idx], np.where(top > 0, top, np.nan), color="0.2", lw=0.8,
+                     label=r"$\max_j |\tilde y_{r,j}|$")  # fmt: skip
     for j in range(n):
-        ax1.plot(t[idx], 1e3 * np.asarray(res.y_tilde)[idx, j], lw=1.0, label=_jlabel(j))
+        if not at_roundoff:
+            line = np.where(y[:, j] > 0, y[:, j], np.nan)
+            ax1.semilogy(t[idx], line, lw=1.0, label=_jlabel(j))
         ax2.plot(t[idx], np.asarray(res.lambda_tilde)[idx, j], lw=1.0, label=_jlabel(j))
-    ax1.set(ylabel=r"$\tilde y_r$ [mrad]")
+    ax1.axhline(floor, color="0.4", lw=0.8, ls="--", label="round-off of θ (ε·max|θ|)")
+    positive = y[y > 0]
+    low = min(floor, float(np.percentile(positive, 1)) if positive.size else floor)
+    ax1.set_ylim(low / 30, max(float(y.max(initial=0.0)), floor) * 30)
+    if at_roundoff:
+        ax1.text(
+            0.01, 0.05, f"|ỹ_r| ≤ {float(y.max(initial=0.0)):.1g} rad: round-off, the observer's "
+            "θ̂ equals θ_r (ideal encoders)", transform=ax1.transAxes, fontsize=8,
+            ha="left", va="bottom", bbox={"facecolor": "white", "alpha": 0.85, "lw": 0},
+        )  # fmt: skip
+    ax1.set(ylabel=r"$|\tilde y_r|$ [rad] (log)")
     ax2.set(ylabel=r"diag $\tilde\Lambda$ = 1 − σ̂", xlabel="t [s]")
     for ax in (ax0, ax1, ax2):
-        _shade(ax, t, res.locked, "locked", _LOCK_COLOR)
-        for ev in res.detections:
-            ax.axvline(ev.detected_s, color="tab:red", lw=0.8, ls=":")
+        _shade(ax, res)
+        for ev in res.detections:  # listed once, in the top legend
+            text = f"θ{ev.joint} detected {ev.kind} at {ev.detected_s:g} s"
+            ax.axvline(
+                ev.detected_s, color="k", lw=0.9, ls="--", label=text if ax is ax0 else "_",
+            )  # fmt: skip
         ax.grid(True, alpha=0.3)
-    ax1.legend(loc="upper right", fontsize=7, ncols=n)
-    ax2.legend(loc="upper right", fontsize=7, ncols=n)
+        _legend(ax)
     return fig
 
 

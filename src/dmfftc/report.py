@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from dmfftc.errors import BackendNotInstalledError
+from dmfftc.estimator import resolve_estimator
 from dmfftc.result import Result
 from dmfftc.scenario import get_scenario
 from dmfftc.simulation import simulate
@@ -51,6 +52,7 @@ class Row:
     figures: dict[str, Path]
     detections: str = ""
     skipped: str = ""
+    status: str = "ok"
 
     @property
     def target_mm(self) -> float | None:
@@ -76,13 +78,14 @@ def _row(result: Result, figures: dict[str, Path]) -> Row:
         result.max_error_mm,
         max(motions) if motions else None,
         result.loop_seconds,
-        cfg.estimator.kind,
+        result.jacobian_source,  # "model" for the model-based baselines
         figures,
         "; ".join(
             f"θ{e.joint} {e.kind}"
             + (f" +{1e3 * e.latency_s:.0f} ms" if e.latency_s is not None else "")
             for e in result.detections
         ),
+        status=result.status,
     )
 
 
@@ -118,7 +121,7 @@ def reproduce(
                         nan,
                         None,
                         nan,
-                        base.estimator.kind,
+                        resolve_estimator(base.estimator.kind, base.sensors),
                         {},
                         skipped=str(exc),
                     )
@@ -126,6 +129,10 @@ def reproduce(
                 if progress is not None:
                     progress(rows[-1])
                 break
+            from dmfftc.scenario.dump import scenario_to_toml
+
+            (out / name).mkdir(parents=True, exist_ok=True)  # the resolved config of the run
+            (out / name / f"config-{solver}.toml").write_text(scenario_to_toml(cfg), "utf-8")
             figs: dict[str, Path] = {}
             if figures and solver == "lvi":
                 figs = result.plot(out / name)
@@ -153,20 +160,22 @@ def write_report(
         f"‖r_d − r_e‖ over all samples; the target is {FACTOR:g}× the paper's value.",
         "",
         "| scenario | setting | solver | paper RMSE [mm] | RMSE [mm] | target [mm] | "
-        "max error [mm] | locked-joint motion [rad] | detections | loop [s] | meets target |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "max error [mm] | locked-joint motion [rad] | detections | loop [s] | meets target | "
+        "status |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         if r.skipped:
             lines.append(
-                f"| {r.scenario} | {r.description} | skipped: {r.skipped} | | | | | | | | |"
+                f"| {r.scenario} | {r.description} | skipped: {r.skipped} | | | | | | | | | |"
             )
             continue
         ok = {True: "yes", False: "**no**", None: "–"}[r.passed]
         lines.append(
             f"| {r.scenario} | {r.description} | {r.solver} | {_fmt(r.paper_rmse_mm, 'g')} | "
             f"{r.rmse_mm:.2g} | {_fmt(r.target_mm, 'g')} | {r.max_error_mm:.2g} | "
-            f"{_fmt(r.locked_motion_rad)} | {r.detections or '–'} | {r.loop_seconds:.3f} | {ok} |"
+            f"{_fmt(r.locked_motion_rad)} | {r.detections or '–'} | {r.loop_seconds:.3f} | {ok} | "
+            f"{r.status} |"
         )
     lines += ["", "## Figures", ""]
     for r in rows:

@@ -11,10 +11,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from dmfftc.runtime.health import Health
+
 if TYPE_CHECKING:
     from dmfftc.scenario.config import ScenarioConfig
 
-__all__ = ["Result"]
+__all__ = ["Result", "controller_name"]
 
 
 @dataclass
@@ -47,6 +49,9 @@ class Result:
         believed_locked: for ``detect`` runs, the joints the detector believed locked.
         detections: for ``detect`` runs, the detector's
             :class:`~dmfftc.detector.DetectionEvent` list (onsets from the schedule).
+        outlier_measurements, stale_measurements: samples the runtime's gate rejected.
+        runtime_health: what the runtime reported in the loop (warnings, an abort);
+            :attr:`health` adds what the logged series show (the same rule for both engines).
     """
 
     config: ScenarioConfig
@@ -72,12 +77,32 @@ class Result:
     believed_locked: np.ndarray | None = None
     detections: list[Any] = field(default_factory=list)
     compile_seconds: float = 0.0
+    outlier_measurements: int = 0
+    stale_measurements: int = 0
+    runtime_health: Health | None = None
     _J_true: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def name(self) -> str:
         """Scenario name."""
         return self.config.name
+
+    @property
+    def controller_name(self) -> str:
+        """The controller that ran: ``model-free``, ``model-based``, ``pseudoinverse``, or a
+        model-based kind with ``-open`` when it used the model's position (feedback =
+        ``model``) instead of the measured one (the names of ``dmfftc compare``)."""
+        return controller_name(self.config)
+
+    @property
+    def jacobian_source(self) -> str:
+        """Where the controller's Jacobian came from: the estimator's name for the
+        model-free controller, ``model`` for the baselines (a DH model's Jacobian)."""
+        from dmfftc.estimator import resolve_estimator
+
+        if self.config.controller.kind == "model-free":  # "auto" resolved against the sensors
+            return resolve_estimator(self.config.estimator.kind, self.config.sensors)
+        return "model"
 
     @property
     def steps(self) -> int:
@@ -94,11 +119,12 @@ class Result:
         """For the pose task: the angle of ``R_d R_eᵀ`` [deg] at each sample."""
         if self.r_d.shape[1] != 6:
             return None
-        from dmfftc.task import rotation_angle
+        from scipy.spatial.transform import Rotation
 
-        return np.degrees(
-            [rotation_angle(a, b) for a, b in zip(self.r_d[:, 3:], self.r_e[:, 3:], strict=True)]
+        relative = (
+            Rotation.from_rotvec(self.r_d[:, 3:]) * Rotation.from_rotvec(self.r_e[:, 3:]).inv()
         )
+        return np.degrees(relative.magnitude())
 
     @property
     def rmse_mm(self) -> float:
@@ -109,6 +135,82 @@ class Result:
     def max_error_mm(self) -> float:
         """Largest tracking error [mm]."""
         return float(self.error_mm.max())
+
+    @functools.cached_property
+    def health(self) -> Health:
+        """The run's :class:`~dmfftc.runtime.health.Health` (docs/runtime.md, "Health").
+
+        From the logged series, so the readable loop and the fast engine agree: the
+        measured error ``‖r_d − r_measured‖`` against the loss threshold of the scenario's
+        :class:`~dmfftc.runtime.config.HealthConfig` (following the declared camera
+        noise), the Jacobian estimates against ``J0`` (blow-up), the rejection counters,
+        plus the runtime's own warnings and abort.
+        """
+        from dmfftc.runtime.core import config_warnings
+        from dmfftc.runtime.health import count_warnings, first_loss
+
+        cfg = self.config
+        hc = cfg.health
+        rt = self.runtime_health
+        warnings: list[str] = list(rt.warnings) if rt is not None else []
+        for w in config_warnings(cfg.estimator, cfg.dt, cfg.sensors):
+            if w not in warnings:
+                warnings.insert(0, w)
+        if rt is None:  # the fast engine: the counters the runtime would have turned into lines
+            warnings += count_warnings(
+                {
+                    "nonfinite": self.rejected_measurements,
+                    "estimator_failures": self.estimator_failures,
+                }
+            )
+        norms = np.sqrt(np.sum(self.J_est**2, axis=(1, 2)))
+        j0 = max(float(np.linalg.norm(self.J0)), 1e-12)
+        blown = np.flatnonzero(~(norms <= hc.blowup_ratio * j0))
+        blow_note = ""
+        if blown.size:
+            k = int(blown[0])
+            blow_note = (
+                f"the Jacobian estimate blew up (‖Ĵ‖_F > {hc.blowup_ratio:g}·‖J0‖_F from "
+                f"t = {self.t[min(k, self.steps)]:.4g} s)"
+            )
+            warnings.append(blow_note)
+        if rt is not None and rt.status == "aborted":
+            return Health("aborted", rt.first_loss_s, rt.reason, tuple(warnings))
+        r_meas = self.r_measured if self.r_measured is not None else self.r_e
+        err = 1e3 * np.linalg.norm(self.r_d[:, :3] - r_meas[:, :3], axis=1)
+        thr = hc.threshold_mm(cfg.sensors.position_noise)
+        t0 = first_loss(self.t, err, thr, hc.loss_persistence, cfg.dt)
+        if t0 is None:
+            return Health("ok", None, "", tuple(warnings))
+        reason = (
+            f"measured tracking error above {thr:.3g} mm for {hc.loss_persistence:g} s "
+            f"from t = {t0:.4g} s (max {float(np.max(err)):.3g} mm)"
+        )
+        if blow_note:
+            reason += "; " + blow_note
+        elif self.estimator_failures:
+            reason += "; the Jacobian estimate became non-finite during the run"
+        return Health("tracking_lost", t0, reason, tuple(warnings))
+
+    @property
+    def status(self) -> str:
+        """``ok``, ``tracking_lost`` or ``aborted`` (see :attr:`health`)."""
+        return self.health.status
+
+    @property
+    def first_loss_s(self) -> float | None:
+        """Time of the first loss [s], or ``None``."""
+        return self.health.first_loss_s
+
+    @property
+    def reason(self) -> str:
+        """Why the status is not ``ok`` (``""`` when it is)."""
+        return self.health.reason
+
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        """Warnings of the run, one line each."""
+        return self.health.warnings
 
     def true_jacobian(self) -> np.ndarray:
         """The plant robot's position Jacobian along the run (evaluation only), (N+1, 3, n)."""
@@ -172,12 +274,18 @@ class Result:
         """The JSON summary (see the README for the fields)."""
         cfg = self.config
         res = self.residual[:-1] if self.steps else self.residual
+        h = self.health
         return {
             "scenario": cfg.name,
+            "status": h.status,
+            "first_loss_s": h.first_loss_s,
+            "reason": h.reason,
+            "warnings": list(h.warnings),
             "robot": cfg.robot.name,
             "solver": cfg.controller.solver,
             "iterations": cfg.controller.iterations if cfg.controller.solver == "lvi" else None,
-            "estimator": cfg.estimator.kind,
+            "controller": self.controller_name,
+            "estimator": self.jacobian_source,
             "dt": cfg.dt,
             "duration": cfg.duration,
             "steps": self.steps,
@@ -193,6 +301,8 @@ class Result:
             "faults": [f.describe() for f in cfg.faults],
             "rejected_measurements": self.rejected_measurements,
             "estimator_failures": self.estimator_failures,
+            "outlier_measurements": self.outlier_measurements,
+            "stale_measurements": self.stale_measurements,
             "detect": cfg.detect,
             "task": cfg.task,
             "orientation_rmse_deg": None
@@ -215,14 +325,25 @@ class Result:
     def summary(self) -> str:
         """A few human-readable lines."""
         d = self.to_dict()
-        solver = self.config.controller.label()
+        ctrl = self.config.controller
+        if ctrl.kind == "pseudoinverse":  # no QP: the label is the controller
+            how = f"controller {ctrl.label()}"
+        else:
+            solver = f"lvi×{ctrl.iterations}" if ctrl.solver == "lvi" else ctrl.solver
+            how = f"controller {d['controller']}, solver {solver}"
+        jac = "model Jacobian" if d["estimator"] == "model" else f"estimator {d['estimator']}"
+        paper = d["paper_rmse_mm"]
+        nominal = float(self.config.trajectory.nominal_duration)
+        if paper is not None and abs(self.config.duration - nominal) > 0.5 * self.config.dt:
+            paper = None  # the paper's figure is over the whole task, not comparable
         lines = [
             f"{d['scenario']}: {self.steps} steps of {self.config.dt:g} s on {d['robot']}, "
-            f"solver {solver}, estimator {d['estimator']}",
+            f"{how}, {jac}",
             f"  RMSE {d['rmse_mm']:.3g} mm"
-            + (f" (paper {d['paper_rmse_mm']:g} mm)" if d["paper_rmse_mm"] is not None else "")
+            + (f" (paper {paper:g} mm)" if paper is not None else "")
             + f", max error {d['max_error_mm']:.3g} mm, loop {d['loop_seconds']:.3f} s",
             f"  solver residual median {d['residual_median']:.2g}, max {d['residual_max']:.2g}",
+            f"  status {d['status']}" + (f": {d['reason']}" if d["reason"] else ""),
         ]
         if d["orientation_rmse_deg"] is not None:
             lines.insert(
@@ -233,8 +354,9 @@ class Result:
         for f in d["faults"]:
             lines.append(f"  fault: {f}")
         for lm in d["locked_joints"]:
+            end = "∞" if lm["end_s"] >= float(self.t[-1]) else f"{lm['end_s']:g}"
             lines.append(
-                f"  θ{lm['joint']} locked [{lm['start_s']:g}, {lm['end_s']:g}] s: "
+                f"  θ{lm['joint']} locked [{lm['start_s']:g}, {end}) s: "
                 f"moved {lm['max_motion_rad']:.3g} rad"
             )
         for sl in d["speed_limits"]:
@@ -276,12 +398,32 @@ class Result:
         return {"timeseries": npz, "summary": js}
 
     def plot(self, directory: str | Path, jacobian_joint: int | None = None) -> dict[str, Path]:
-        """Write the PNG figures into ``directory`` (see :mod:`dmfftc.plotting`)."""
+        """Write the PNG figures of ``dmfftc run --out`` into ``directory``.
+
+        The figures of :func:`dmfftc.plotting.save_figures` (path, error, joint angles and
+        velocities, a Jacobian column, and the observer for a ``detect`` run) and
+        ``stroboscopic.png`` (:func:`dmfftc.animation.plot_stroboscopic`, the arm every 1 s).
+
+        Returns:
+            Figure name → file written.
+        """
+        from dmfftc.animation import plot_stroboscopic
         from dmfftc.plotting import save_figures
 
         directory = Path(directory)
         directory.mkdir(parents=True, exist_ok=True)
-        return save_figures(self, directory, jacobian_joint=jacobian_joint)
+        out = save_figures(self, directory, jacobian_joint=jacobian_joint)
+        out["stroboscopic"] = directory / "stroboscopic.png"
+        plot_stroboscopic(self).savefig(out["stroboscopic"], dpi=110)
+        return out
+
+
+def controller_name(config: ScenarioConfig) -> str:
+    """The controller of ``config`` by its ``dmfftc compare`` name: the kind, with
+    ``-open`` for a baseline that uses its model's position (``feedback = "model"``)."""
+    ctrl = config.controller
+    open_loop = ctrl.kind != "model-free" and ctrl.feedback == "model"
+    return f"{ctrl.kind}-open" if open_loop else ctrl.kind
 
 
 def _jsonable(obj: Any) -> Any:

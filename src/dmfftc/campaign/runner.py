@@ -11,19 +11,23 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 import os
 import sys
+import threading
 import time
 from collections.abc import Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
-from dmfftc.campaign.spec import Episode, SweepSpec, episodes
-from dmfftc.errors import BackendNotInstalledError, ConfigError, DmfftcError
+from dmfftc.campaign.progress import Progress
+from dmfftc.campaign.spec import Episode, SweepSpec, episodes, spec_digest
+from dmfftc.errors import BackendNotInstalledError, ConfigError, DmfftcError, EstimatorDivergedError
 from dmfftc.result import Result
 from dmfftc.scenario.config import ScenarioConfig
+from dmfftc.validation import one_line
 
 __all__ = ["FIELDS", "read_rows", "run_campaign", "run_episode"]
 
@@ -43,19 +47,10 @@ FIELDS = (
     "max_error_mm",
     "detection_latency_s",
     "success",
+    "status",
     "error",
     "seconds",
 )
-
-
-def _episode_config(ep: Episode, spec: SweepSpec, base: ScenarioConfig) -> ScenarioConfig:
-    """The scenario of ``ep`` (its encoder noise and seed included)."""
-    from dataclasses import replace
-
-    cfg = ep.config(base, spec)
-    if ep.noise > 0:
-        cfg = replace(cfg, sensors=replace(cfg.sensors, joint_noise=ep.noise), seed=ep.seed)
-    return cfg
 
 
 def run_episode(
@@ -68,7 +63,8 @@ def run_episode(
 
     ``base`` is ``spec.base_config()``, passed in to build it once per chunk. ``outcome`` is
     the episode's result (or the exception its run raised) when it was run already, by the
-    parallel executor; the row is then built from it, as from a run here.
+    parallel executor; the row is then built from it, as from a run here (an estimate that
+    blew up is run again by :func:`dmfftc.engine.run`, which reports it ``aborted``).
     """
     from dmfftc.engine import run
 
@@ -89,13 +85,16 @@ def run_episode(
         "max_error_mm": math.nan,
         "detection_latency_s": "",
         "success": False,
+        "status": "aborted",
         "error": "",
     }
     try:
+        if isinstance(outcome, EstimatorDivergedError):
+            outcome = None  # run() falls back to the readable loop, as on one process
         if isinstance(outcome, Exception):
             raise outcome
         if outcome is None:
-            res = run(_episode_config(ep, spec, spec.base_config() if base is None else base))
+            res = run(ep.config(spec.base_config() if base is None else base, spec))
         else:
             res = outcome
         found = [
@@ -108,6 +107,7 @@ def run_episode(
         row["rmse_mm"] = res.rmse_mm
         row["max_error_mm"] = res.max_error_mm
         row["success"] = bool(math.isfinite(res.rmse_mm) and res.rmse_mm <= spec.success_rmse_mm)
+        row["status"] = res.status
     except DmfftcError as exc:
         row["error"] = str(exc).replace("\n", " ")
     ran = outcome.loop_seconds if isinstance(outcome, Result) else 0.0  # in the parallel call
@@ -129,7 +129,7 @@ def _run_chunk_threads(
     configs: list[ScenarioConfig | None] = []
     for ep in chunk:
         try:
-            configs.append(_episode_config(ep, spec, base))
+            configs.append(ep.config(base, spec))
         except DmfftcError:
             configs.append(None)  # run_episode reports it
     ready = [i for i, c in enumerate(configs) if c is not None]
@@ -144,7 +144,7 @@ def _threaded(todo: Sequence[Episode], spec: SweepSpec) -> bool:
 
     base = spec.base_config()
     try:
-        return all(supports(_episode_config(ep, spec, base)) for ep in todo)
+        return all(supports(ep.config(base, spec)) for ep in todo)
     except DmfftcError:
         return False
 
@@ -174,30 +174,75 @@ def _chunks(items: Sequence[Episode], size: int) -> Iterator[list[Episode]]:
         yield list(items[i : i + size])
 
 
-class _Progress:
-    def __init__(self, total: int, done: int, stream: Any) -> None:
-        self.total, self.done, self.stream = total, done, stream
-        self.start = time.perf_counter()
-        self.new = 0
-        self.last = 0.0
+def _die_with_parent(parent: int) -> None:
+    """Pool-worker initializer: exit when the main process dies (even by SIGKILL).
 
-    def update(self, n: int) -> None:
-        self.done += n
-        self.new += n
-        now = time.perf_counter()
-        if now - self.last < 0.5 and self.done < self.total:
-            return
-        self.last = now
-        rate = self.new / max(now - self.start, 1e-9)
-        eta = (self.total - self.done) / rate if rate > 0 else math.inf
-        width = 30
-        fill = int(width * self.done / max(self.total, 1))
-        bar = "#" * fill + "." * (width - fill)
-        end = "\n" if self.done >= self.total else ""
-        self.stream.write(
-            f"\r[{bar}] {self.done}/{self.total} episodes, {rate:.1f}/s, ETA {eta:.0f} s{end}"
+    Linux: ``prctl(PR_SET_PDEATHSIG, SIGKILL)``; everywhere: a thread that watches
+    the parent's pid.
+    """
+    try:
+        import ctypes
+        import signal
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != parent:  # already orphaned
+        os._exit(1)
+
+    def watch() -> None:
+        while True:
+            time.sleep(0.5)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
+def _check_executor(scheduler: str | None, dask_workers: int | None) -> None:
+    """Fail on a missing Dask before anything is written."""
+    if scheduler is not None or dask_workers is not None:
+        try:
+            import distributed  # noqa: F401
+        except ImportError:
+            raise BackendNotInstalledError(
+                "the Dask executor needs dask.distributed: pip install 'dmfftc[dask]' "
+                "(or run without --workers/--scheduler)"
+            ) from None
+
+
+SPEC_FILE = "sweep.json"
+
+
+def _check_resume(spec: SweepSpec, out: Path) -> dict[str, object]:
+    """Refuse to resume into ``out`` a campaign of another spec (never mix their rows)."""
+    current = spec_digest(spec)
+    current["spec"].pop("name", None)
+    record = out / SPEC_FILE
+    rows = read_rows(out / "episodes.csv")
+    if not rows:
+        return current
+    shown = one_line(str(out))
+    if not record.is_file():
+        raise ConfigError(
+            f"{shown} holds episodes.csv of an unknown spec (no {SPEC_FILE}; an older dmfftc "
+            f"or another tool); use another --out, or delete {shown}"
         )
-        self.stream.flush()
+    try:
+        stored = json.loads(record.read_text())
+    except (OSError, ValueError):
+        stored = {}
+    if stored != current:
+        old = stored.get("spec", {}) if isinstance(stored, dict) else {}
+        changed = sorted(k for k, v in current["spec"].items() if old.get(k) != v)
+        if stored.get("base_config") != current["base_config"]:
+            changed.append("the base scenario's settings")
+        raise ConfigError(
+            f"{shown} holds a campaign of another spec (changed: {', '.join(changed) or '?'}); "
+            f"a resumed campaign must have the same spec: use another --out, or delete {shown}"
+        )
+    return current
 
 
 def _executor_map(
@@ -243,7 +288,9 @@ def _executor_map(
         for c in chunks:
             yield _run_chunk(c, spec)
         return
-    with ProcessPoolExecutor(max_workers=n) as pool:
+    with ProcessPoolExecutor(
+        max_workers=n, initializer=_die_with_parent, initargs=(os.getpid(),)
+    ) as pool:
         futs = [pool.submit(_run_chunk, c, spec) for c in chunks]
         for f in as_completed(futs):
             yield f.result()
@@ -260,6 +307,7 @@ def run_campaign(
     progress: bool = True,
     limit: int | None = None,
     threads: bool | None = None,
+    planned: list[Episode] | None = None,
 ) -> list[dict[str, str]]:
     """Run (or resume) ``spec`` into ``out/episodes.csv``; return all rows.
 
@@ -276,16 +324,27 @@ def run_campaign(
             whose episodes share ``workers`` numba threads (:func:`dmfftc.batch.simulate_many`)
             instead of in worker processes. ``None`` (default): when the executor is local and
             the fast engine runs every episode. The rows are the same either way.
+        planned: ``episodes(spec)`` if the caller has it already (it is not rebuilt).
     """
+    _check_executor(scheduler, dask_workers)
+    # every name and setting checked before anything is written
+    todo_all = episodes(spec) if planned is None else planned
+    record = _check_resume(spec, out)
     out.mkdir(parents=True, exist_ok=True)
+    tmp = out / f".{SPEC_FILE}.tmp"
+    tmp.write_text(json.dumps(record, indent=1, sort_keys=True))
+    os.replace(tmp, out / SPEC_FILE)
+    from dmfftc.scenario.dump import write_config
+
+    write_config(spec.base_config(), out)
     path = out / "episodes.csv"
     done = read_rows(path)
     seen = {r["key"] for r in done}
     _rewrite(path, done)  # drop a torn line and normalise before appending
-    todo = [ep for ep in episodes(spec) if ep.key not in seen]
+    todo = [ep for ep in todo_all if ep.key not in seen]
     if limit is not None:
         todo = todo[:limit]
-    bar = _Progress(len(seen) + len(todo), len(seen), sys.stderr) if progress else None
+    bar = Progress(len(seen) + len(todo), len(seen), sys.stderr) if progress else None
     local = scheduler is None and dask_workers is None
     if threads is None:
         threads = local and (workers is None or workers > 1) and _threaded(todo, spec)
@@ -293,14 +352,18 @@ def run_campaign(
         raise ConfigError("threads = True runs the episodes locally; drop the Dask scheduler")
     with path.open("a", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=FIELDS)
-        for rows in _executor_map(
-            list(_chunks(todo, chunk_size)), spec, workers, scheduler, dask_workers, threads
-        ):
-            buf = io.StringIO()
-            csv.DictWriter(buf, fieldnames=FIELDS).writerows(rows)
-            fh.write(buf.getvalue())  # one write per chunk
-            fh.flush()
+        try:
+            for rows in _executor_map(
+                list(_chunks(todo, chunk_size)), spec, workers, scheduler, dask_workers, threads
+            ):
+                buf = io.StringIO()
+                csv.DictWriter(buf, fieldnames=FIELDS).writerows(rows)
+                fh.write(buf.getvalue())  # one write per chunk
+                fh.flush()
+                if bar is not None:
+                    bar.update(len(rows))
+        finally:
             if bar is not None:
-                bar.update(len(rows))
+                bar.close()
         del writer
     return read_rows(path)
