@@ -57,6 +57,8 @@ def _batch_kernel(b, live, k0, resume, code, k_out, problem):  # type: ignore[no
     est0, est1, est2, est3, est4 = b[6]
     ctrl0, ctrl1, ctrl2, ctrl3, ctrl4 = b[7]
     out0, out1, out2, out3, out4 = b[8]
+    s0, s1, s2, s3, s4, s5, s6, s7, s8, s9 = b[9][:10]
+    s10, s11, s12, s13, s14, s15, s16, s17, s18 = b[9][10:]
     for t in prange(live.shape[0]):
         i = live[t]
         c, k, pr = _episode_kernel(
@@ -69,6 +71,8 @@ def _batch_kernel(b, live, k0, resume, code, k_out, problem):  # type: ignore[no
             (est0[i], est1[i], est2[i], est3[i], est4[i]),
             (ctrl0[i], ctrl1[i], ctrl2[i], ctrl3[i], ctrl4[i]),
             (out0[i], out1[i], out2[i], out3[i], out4[i]),
+            (s0[i], s1[i], s2[i], s3[i], s4[i], s5[i], s6[i], s7[i], s8[i], s9[i], s10[i], s11[i],
+             s12[i], s13[i], s14[i], s15[i], s16[i], s17[i], s18[i]),
             k0[i],
             resume[i],
         )  # fmt: skip

@@ -45,14 +45,18 @@ from dmfftc.engine_kernel import (
     _episode_kernel,
     _plant_step,
 )
+from dmfftc.engine_prepare import sense_arguments
+from dmfftc.engine_sensors import S_OUTLIERS, S_STALE
 from dmfftc.errors import ConfigError, EstimatorDivergedError
 from dmfftc.estimator import motor_babbling, resolve_estimator
+from dmfftc.estimator.babbling import babble_samples
 from dmfftc.estimator.zeroing import ZeroingEstimator
 from dmfftc.faults import FaultSchedule
-from dmfftc.plant.base import Measurement
+from dmfftc.plant.base import Measurement, Plant
 from dmfftc.plant.kinematic import INTEGRATORS, KinematicPlant
 from dmfftc.result import Result
 from dmfftc.scenario.config import ScenarioConfig
+from dmfftc.sensors import SensedPlant
 from dmfftc.simulation import build_controller
 from dmfftc.solver import SOLVERS
 from dmfftc.solver.base import raise_for_problem_code
@@ -145,8 +149,9 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
         return f"the fast engine runs the model-free controller only, not {ctrl_kind!r}{hint}"
     if config.plant.kind != "kinematic":
         return f"the fast engine runs the kinematic plant only, not {config.plant.kind!r}{hint}"
-    if not config.sensors.ideal:
-        return f"the fast engine runs ideal sensors only (no noise, no camera model){hint}"
+    if not config.sensors.ideal and kind not in _ESTIMATORS:
+        return (f"the fast engine runs noisy sensors with the estimators "
+                f"{', '.join(_ESTIMATORS)} only, not {kind!r}{hint}")  # fmt: skip
     if config.task != "position":
         return f"the fast engine runs the position task only, not {config.task!r}{hint}"
     if config.detect:
@@ -234,12 +239,19 @@ class _Prepared:
         P, V, locked_tl, limit_tl = self.args[1][:4]
         theta, r_e, command, J_est, residual = self.args[8]
         istate = self.args[7][2]
+        sense = self.args[9]
+        sensed = not self.config.sensors.ideal
+        si = sense[2]
         return Result(config=self.config, t=self.times, theta=theta, command=command, r_d=P,
                       rd_dot=V, r_e=r_e, J_est=J_est, J0=self.J0, residual=residual,
                       locked=locked_tl, speed_limit=limit_tl, loop_seconds=loop_seconds,
                       rejected_measurements=int(istate[_REJECTED]),
-                      estimator_failures=int(istate[_EST_FAILURES]), theta_measured=theta,
-                      r_measured=r_e, compile_seconds=compile_seconds)  # fmt: skip
+                      estimator_failures=int(istate[_EST_FAILURES]),
+                      theta_measured=sense[17] if sensed else theta,
+                      r_measured=sense[18] if sensed else r_e,
+                      outlier_measurements=int(si[S_OUTLIERS]),
+                      stale_measurements=int(si[S_STALE]),
+                      compile_seconds=compile_seconds)  # fmt: skip
 
 
 @functools.lru_cache(maxsize=16)
@@ -277,8 +289,14 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
     locked_tl, limit_tl, gain_tl, changes = (a.copy() for a in _timeline(config.schedule(), N, dt))
     est = config.estimator
     vmax = np.array(robot.velocity_limit)
-    meas = plant.reset(np.array(config.theta0))
-    J0, meas = motor_babbling(plant, meas, dt, est.babble_step, vmax, est.babble_scheme)
+    sensors = config.sensors
+    sensed = None if sensors.ideal else SensedPlant(plant, sensors, seed=config.seed)
+    probe: Plant = plant if sensed is None else sensed
+    meas = probe.reset(np.array(config.theta0))
+    samples = babble_samples(
+        est.babble_samples, sensors.joint_noise, sensors.position_noise, sensors.camera_rate is None
+    )
+    J0, meas = motor_babbling(probe, meas, dt, est.babble_step, vmax, est.babble_scheme, samples)
     traj = config.trajectory
     P, V = _sample(traj.anchored(meas.position) if config.anchor_at_start else traj, N, dt)
     controller = build_controller(config, n, m)
@@ -288,7 +306,9 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
     assert isinstance(estimator, ZeroingEstimator)  # checked by _solver_settings
 
     hist, plant_k = plant.history()
-    theta_p, pos = meas.theta.copy(), meas.position.copy()
+    true = meas if sensed is None else sensed.true_measurement
+    assert true is not None
+    theta_p, pos = true.theta.copy(), true.position.copy()
     Jh = np.empty((3, m, n))
     Jh[:] = J0
     istate = np.array([plant_k, 0, 0, 0, -1, 0, 0], dtype=np.int64)
@@ -303,9 +323,10 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
         np.array([dt, controller.mu1, controller.beta, estimator.mu2, estimator.min_speed, tol]),
         np.array([estimator.order, estimator.feedforward, tz, kind, iterations], dtype=np.int64),
         (theta_p, hist, pos, np.zeros(n, bool), np.full(n, np.inf), np.ones(n)),
-        (theta_p.copy(), pos.copy(), np.zeros((3, n)), np.zeros((3, m)), Jh),
+        (meas.theta.copy(), meas.position.copy(), np.zeros((3, n)), np.zeros((3, m)), Jh),
         (np.zeros(n, bool), np.zeros(2 * n + m), istate, np.array([np.nan]), J0.copy()),
         (theta, r_e, command, J_est, residual),
+        sense_arguments(config, sensed, meas, N),
     )
     return _Prepared(config, controller, times, J0, args)
 

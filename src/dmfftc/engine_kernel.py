@@ -17,8 +17,10 @@ import numpy as np
 from numba import njit
 
 from dmfftc.controller import assemble_qp
+from dmfftc.engine_sensors import ACCEPTED, NONFINITE, gate_kernel, sense_kernel, sent_kernel
 from dmfftc.estimator.zeroing import zeroing_update
 from dmfftc.robot import dh_position
+from dmfftc.runtime.safety import clamp_kernel
 from dmfftc.solver.base import PROBLEM_OK, check_problem_kernel, kkt_residual_kernel
 from dmfftc.solver.exact import EXACT_CONVERGED, exact_kernel
 from dmfftc.solver.lvi import lvi_kernel
@@ -40,6 +42,9 @@ _KERNEL_MODULES = (
     "dmfftc.solver.lvi",
     "dmfftc.solver.exact",
     "dmfftc.solver.exact_kernel",
+    "dmfftc.engine_sensors",
+    "dmfftc.runtime.guard",
+    "dmfftc.runtime.safety",
 )
 
 
@@ -130,7 +135,7 @@ def _reset_estimator(est, theta, pos, J):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, k0, resume):  # type: ignore[no-untyped-def]
+def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, k0, resume):  # type: ignore[no-untyped-def]
     """Steps ``k0..N`` of :func:`~dmfftc.simulation.simulate`, all state updated in place.
 
     Args:
@@ -148,6 +153,11 @@ def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, k0, res
             solve, ``n = −1`` for none or after a failed exact solve), ``[residual of the last
             solve]`` and the last finite estimate.
         out: The Result arrays ``(theta, r_e, command, J_est, residual)``, filled in place.
+        sense: The sensors, the runtime's measurement gate and safety clamp
+            (:mod:`dmfftc.engine_sensors`): ``(σθ z, σr z, si, sf, pending times, pending
+            samples, held sample, measured θ, measured r, gate θ, gate r, gate |motion|,
+            gate Σ motion, gate speeds, clamp θ, known locked, known speed limits,
+            measured θ log, measured r log)``.
         k0: First step.
         resume: Step ``k0`` passed its rank check (measurement and estimate already done):
             install the new locked set and go on.
@@ -164,6 +174,9 @@ def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, k0, res
     Jh = est[4]
     locked, ybuf, istate, fstate, J_good = ctrl
     theta_out, r_e_out, command, J_est, residual = out
+    mtheta, mpos, theta_ref = sense[7], sense[8], sense[14]
+    known_locked, known_limit = sense[15], sense[16]
+    theta_meas_out, r_meas_out = sense[17], sense[18]
     n, m, N = theta.shape[0], pos.shape[0], P.shape[0] - 1
     plant_k, est_k, restart = istate[_PLANT_K], istate[_EST_K], istate[_RESTART] != 0
     rejected, failures = istate[_REJECTED], istate[_EST_FAILURES]
@@ -178,27 +191,37 @@ def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, k0, res
         if not (resume and k == k0):
             _copy(theta, theta_out[k])
             _copy(pos, r_e_out[k])
+            if theta_meas_out.shape[0] > 0:  # sensors that are not ideal: log what they gave
+                _copy(mtheta, theta_meas_out[k])
+                _copy(mpos, r_meas_out[k])
             if k == N:
                 break
-            if changes[k]:  # KinematicPlant.set_faults
+            if changes[k]:  # KinematicPlant.set_faults, Controller.set_known_faults
                 plant_locked[:] = locked_tl[k]
                 plant_limit[:] = limit_tl[k]
                 plant_gain[:] = gain_tl[k]
-            ok = _finite(theta) and _finite(pos)
-            if not ok:  # DMFFTCController.step: command 0, restart the differences later
+                known_locked[:] = locked_tl[k]
+                known_limit[:] = limit_tl[k]
+            verdict = gate_kernel(mtheta, mpos, dt, sense)  # Controller.step: the gate
+            if verdict == ACCEPTED:
+                _copy(mtheta, theta_ref)
+            ok = verdict == ACCEPTED
+            if verdict == NONFINITE:  # DMFFTCController.step: command 0, restart later
                 rejected += 1
                 restart = True
+            elif not ok:  # an outlier or a stale sample: Controller.step rejects it
+                restart = True
             elif restart:  # ZeroingEstimator.restart_differences
-                _reset_estimator(est, theta, pos, Jh[0])
+                _reset_estimator(est, mtheta, mpos, Jh[0])
                 est_k, restart = 0, False
             else:
-                est_k = zeroing_update(theta, pos, *est, est_k, order, dt, mu2, min_speed,
+                est_k = zeroing_update(mtheta, mpos, *est, est_k, order, dt, mu2, min_speed,
                                        feedforward)  # fmt: skip
             if ok and _finite(Jh[0]):
                 _copy(Jh[0], J_good)
             elif ok:  # DMFFTCController.step: back to the last finite estimate
                 failures += 1
-                _reset_estimator(est, theta, pos, J_good)
+                _reset_estimator(est, mtheta, mpos, J_good)
                 est_k = 0
             if ok and not _same(locked_tl[k], locked):
                 code = _RANK_CHECK
@@ -207,7 +230,7 @@ def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, k0, res
             locked[:] = locked_tl[k]
             C, d, H = _fault_rows(locked, m)
         if ok:
-            assemble_qp(Jh[0], locked, P[k], Vd[k], pos, theta, mu1, beta, *limits,
+            assemble_qp(Jh[0], locked, P[k], Vd[k], mpos, mtheta, mu1, beta, *limits,
                         limit_tl[k], C, d, lo, hi)  # fmt: skip
             # C, d, ξ± are finite and ordered by construction here (validated scenario, the
             # finite-estimate fall-back and assemble_qp), so the wrappers' check_problem_kernel
@@ -243,10 +266,14 @@ def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, k0, res
                     x[j] = 0.0
         if not (ok and _finite(x)):
             x[:] = 0.0
+        # Controller._send: the safety clamp at the last accepted sample, then the gate's record
+        clamp_kernel(x, theta_ref, limits[0], limits[1], limits[2], known_limit, known_locked)
+        sent_kernel(x, dt, sense)
         _copy(x, command[k])
         residual[k] = last_res
         _copy(Jh[0], J_est[k + 1])
         _plant_step(x, plant, dh, plant_k, dt, taylor_zhang, v)
+        sense_kernel(theta, pos, dt, sense)
         plant_k += 1
         k += 1
     istate[_PLANT_K], istate[_EST_K], istate[_RESTART] = plant_k, est_k, 1 if restart else 0

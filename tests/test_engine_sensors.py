@@ -1,0 +1,82 @@
+"""The fast engine on noisy sensors and a slow, late camera equals the readable loop (1e-9)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from dmfftc import get_scenario
+from dmfftc.batch import simulate_many
+from dmfftc.engine import simulate_fast, unsupported_reason
+from dmfftc.scenario.config import ScenarioConfig
+from dmfftc.simulation import simulate
+
+TOL = 1e-9
+
+
+def _noisy(estimator: str = "ds1", duration: float = 2.0, faults: bool = True, **sensors):
+    base = get_scenario("paper-B").with_overrides(duration=duration)
+    if not faults:
+        base = replace(base, faults=())
+    cfg = replace(base, sensors=replace(base.sensors, **sensors), seed=7)
+    return cfg.with_overrides(estimator=estimator)
+
+
+def _assert_same(a, b) -> None:
+    for name in ("theta", "command", "r_e", "J_est", "residual", "theta_measured", "r_measured"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert x.shape == y.shape, name
+        assert float(np.max(np.abs(x - y))) <= TOL, name
+    assert a.rejected_measurements == b.rejected_measurements
+    assert a.outlier_measurements == b.outlier_measurements
+    assert a.stale_measurements == b.stale_measurements
+    assert a.status == b.status
+
+
+def test_drawing_the_noise_at_once_equals_drawing_it_per_step():
+    ss = np.random.SeedSequence(11).spawn(2)[0]
+    per_step = np.random.default_rng(ss)
+    steps = np.array([per_step.standard_normal(7) for _ in range(500)])
+    at_once = np.random.default_rng(ss).standard_normal((500, 7))
+    assert np.array_equal(steps, at_once)  # bit for bit
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+@pytest.mark.parametrize(
+    ("sensors", "faults"),
+    [
+        (dict(position_noise=1e-4), True),
+        (dict(joint_noise=1e-4), True),
+        (dict(joint_noise=1e-5, position_noise=1e-4, camera_rate=10.0, camera_latency=0.03), False),
+        (dict(position_noise=1e-4, camera_rate=30.0, camera_latency_samples=2), False),
+    ],
+)
+def test_noisy_paper_b_fast_equals_readable(sensors, faults):
+    cfg = _noisy(faults=faults, **sensors)
+    assert unsupported_reason(cfg) is None
+    fast, readable = simulate_fast(cfg), simulate(cfg)
+    _assert_same(fast, readable)
+    # the sensors really act: what the controller saw is not the truth
+    seen = max(np.max(np.abs(fast.r_measured - fast.r_e)), np.max(fast.theta_measured - fast.theta))
+    assert float(seen) > 1e-6
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_a_noisy_campaign_chunk_in_one_parallel_call_equals_the_readable_runs():
+    base = _noisy(duration=1.0, position_noise=1e-4)
+    rng = np.random.default_rng(0)
+    configs: list[ScenarioConfig] = []
+    for i in range(4):
+        theta0 = tuple(np.array(base.theta0) + rng.uniform(-0.05, 0.05, len(base.theta0)))
+        configs.append(replace(base, theta0=theta0, seed=100 + i))
+    for cfg, out in zip(configs, simulate_many(configs, 2), strict=True):
+        assert not isinstance(out, Exception)
+        _assert_same(out, simulate(cfg))
+
+
+def test_noisy_sensors_with_the_fused_estimator_stay_readable():
+    cfg = _noisy(estimator="auto", position_noise=1e-4)
+    reason = unsupported_reason(cfg)
+    assert reason is not None and "'fused'" in reason
