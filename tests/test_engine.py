@@ -169,7 +169,9 @@ def test_unsupported_estimators_are_refused():
     for kind in others:
         config = get_scenario("paper-B").with_overrides(estimator=kind)
         assert not supports(config), kind
-        with pytest.raises(ConfigError, match=f"not '{kind}'"):
+        # fused runs compiled on declared sensors only (tests/test_engine_sensors.py)
+        match = "fused estimator on declared" if kind == "fused" else f"not '{kind}'"
+        with pytest.raises(ConfigError, match=match):
             simulate_fast(config)
 
 
@@ -194,8 +196,7 @@ def test_every_built_in_scenario_is_run_or_refused_with_a_reason(name: str):
 def test_unsupported_controller_plant_and_sensors():
     base = get_scenario("paper-B")
     for config in (
-        base.with_overrides(controller="model-based"),
-        base.with_overrides(joint_noise=1e-4),
+        base.with_overrides(controller="model-based"),  # (noisy sensors run compiled now)
         dataclasses.replace(base, plant=dataclasses.replace(base.plant, kind="mujoco")),
         dataclasses.replace(base, detect=True),
     ):

@@ -44,6 +44,7 @@ def test_drawing_the_noise_at_once_equals_drawing_it_per_step():
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")
+@pytest.mark.parametrize("estimator", ["ds1", "fused"])
 @pytest.mark.parametrize(
     ("sensors", "faults"),
     [
@@ -53,8 +54,8 @@ def test_drawing_the_noise_at_once_equals_drawing_it_per_step():
         (dict(position_noise=1e-4, camera_rate=30.0, camera_latency_samples=2), False),
     ],
 )
-def test_noisy_paper_b_fast_equals_readable(sensors, faults):
-    cfg = _noisy(faults=faults, **sensors)
+def test_noisy_paper_b_fast_equals_readable(sensors, faults, estimator):
+    cfg = _noisy(estimator, faults=faults, **sensors)
     assert unsupported_reason(cfg) is None
     fast, readable = simulate_fast(cfg), simulate(cfg)
     _assert_same(fast, readable)
@@ -64,8 +65,9 @@ def test_noisy_paper_b_fast_equals_readable(sensors, faults):
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")
-def test_a_noisy_campaign_chunk_in_one_parallel_call_equals_the_readable_runs():
-    base = _noisy(duration=1.0, position_noise=1e-4)
+@pytest.mark.parametrize("estimator", ["ds2", "auto"])
+def test_a_noisy_campaign_chunk_in_one_parallel_call_equals_the_readable_runs(estimator):
+    base = _noisy(estimator, duration=1.0, position_noise=1e-4, joint_noise=1e-5)
     rng = np.random.default_rng(0)
     configs: list[ScenarioConfig] = []
     for i in range(4):
@@ -76,7 +78,16 @@ def test_a_noisy_campaign_chunk_in_one_parallel_call_equals_the_readable_runs():
         _assert_same(out, simulate(cfg))
 
 
-def test_noisy_sensors_with_the_fused_estimator_stay_readable():
-    cfg = _noisy(estimator="auto", position_noise=1e-4)
-    reason = unsupported_reason(cfg)
-    assert reason is not None and "'fused'" in reason
+def test_auto_on_noisy_sensors_is_the_fused_filter_and_runs_compiled():
+    assert unsupported_reason(_noisy("auto", position_noise=1e-4)) is None
+    ideal = get_scenario("paper-B").with_overrides(estimator="fused")
+    reason = unsupported_reason(ideal)  # fused on ideal sensors: frames without stamps
+    assert reason is not None and "fused estimator on declared" in reason
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_a_fused_run_tracks_through_a_lock_in_the_compiled_loop():
+    cfg = _noisy("fused", duration=20.0, position_noise=1e-4)
+    fast = simulate_fast(cfg)
+    _assert_same(fast, simulate(cfg))
+    assert fast.rmse_mm < 1.0  # [mm] the filtered run tracks (ds1 on this noise does not)

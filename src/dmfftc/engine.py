@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from dmfftc.controller import DMFFTCController
+from dmfftc.engine_fused import fused_arguments
 from dmfftc.engine_kernel import (
     _BAD_PROBLEM,
     _DONE,
@@ -50,6 +51,7 @@ from dmfftc.engine_sensors import S_OUTLIERS, S_STALE
 from dmfftc.errors import ConfigError, EstimatorDivergedError
 from dmfftc.estimator import motor_babbling, resolve_estimator
 from dmfftc.estimator.babbling import babble_samples
+from dmfftc.estimator.fused import FusedEstimator
 from dmfftc.estimator.zeroing import ZeroingEstimator
 from dmfftc.faults import FaultSchedule
 from dmfftc.plant.base import Measurement, Plant
@@ -70,8 +72,9 @@ __all__ = ["ENGINES", "run", "simulate_fast", "supports", "unsupported_reason"]
 
 #: Solver names the engine mirrors, with the class each must be registered as.
 _SOLVERS = {"exact": ExactSolver, "lvi": LVISolver}
-#: Estimator names the engine mirrors (both are ``ZeroingEstimator``).
-_ESTIMATORS = ("ds1", "ds2")
+#: Estimator names the engine mirrors (``ZeroingEstimator``, and ``FusedEstimator`` on
+#: declared sensors).
+_ESTIMATORS = ("ds1", "ds2", "fused")
 
 
 def _refresh_cache() -> None:
@@ -149,9 +152,8 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
         return f"the fast engine runs the model-free controller only, not {ctrl_kind!r}{hint}"
     if config.plant.kind != "kinematic":
         return f"the fast engine runs the kinematic plant only, not {config.plant.kind!r}{hint}"
-    if not config.sensors.ideal and kind not in _ESTIMATORS:
-        return (f"the fast engine runs noisy sensors with the estimators "
-                f"{', '.join(_ESTIMATORS)} only, not {kind!r}{hint}")  # fmt: skip
+    if kind == "fused" and config.sensors.ideal:
+        return f"the fast engine runs the fused estimator on declared (non-ideal) sensors{hint}"
     if config.task != "position":
         return f"the fast engine runs the position task only, not {config.task!r}{hint}"
     if config.detect:
@@ -181,8 +183,9 @@ def _solver_settings(controller: DMFFTCController) -> tuple[int, int, float]:
     solver = controller.solver
     if type(controller) is not DMFFTCController or controller.position_model is not None:
         raise ConfigError("the fast engine mirrors DMFFTCController only; use dmfftc.simulate")
-    if type(controller.estimator) is not ZeroingEstimator:
-        raise ConfigError("the fast engine mirrors ZeroingEstimator only; use dmfftc.simulate")
+    if type(controller.estimator) not in (ZeroingEstimator, FusedEstimator):
+        raise ConfigError("the fast engine mirrors ZeroingEstimator and FusedEstimator only; "
+                          "use dmfftc.simulate")  # fmt: skip
     if type(solver) is LVISolver and solver.warm_start:
         return _LVI, solver.iterations_per_call, solver.tol
     if type(solver) is ExactSolver and not solver.strict:
@@ -303,7 +306,12 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
     controller.reset(meas, J0)
     kind, iterations, tol = _solver_settings(controller)
     estimator = controller.estimator
-    assert isinstance(estimator, ZeroingEstimator)  # checked by _solver_settings
+    fused = estimator if isinstance(estimator, FusedEstimator) else None
+    # (the zeroing estimator's settings; unread when the fused one runs)
+    order, feedforward, mu2, min_speed = 0, False, 0.0, 0.0
+    if isinstance(estimator, ZeroingEstimator):
+        order, feedforward = estimator.order, estimator.feedforward
+        mu2, min_speed = estimator.mu2, estimator.min_speed
 
     hist, plant_k = plant.history()
     true = meas if sensed is None else sensed.true_measurement
@@ -320,13 +328,14 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
         robot.dh_arrays,
         (P, V, locked_tl, limit_tl, gain_tl, changes),
         (controller.theta_lo, controller.theta_hi, controller.vmax),
-        np.array([dt, controller.mu1, controller.beta, estimator.mu2, estimator.min_speed, tol]),
-        np.array([estimator.order, estimator.feedforward, tz, kind, iterations], dtype=np.int64),
+        np.array([dt, controller.mu1, controller.beta, mu2, min_speed, tol]),
+        np.array([order, feedforward, tz, kind, iterations, fused is not None], dtype=np.int64),
         (theta_p, hist, pos, np.zeros(n, bool), np.full(n, np.inf), np.ones(n)),
         (meas.theta.copy(), meas.position.copy(), np.zeros((3, n)), np.zeros((3, m)), Jh),
         (np.zeros(n, bool), np.zeros(2 * n + m), istate, np.array([np.nan]), J0.copy()),
         (theta, r_e, command, J_est, residual),
         sense_arguments(config, sensed, meas, N),
+        fused_arguments(fused, n, m),
     )
     return _Prepared(config, controller, times, J0, args)
 

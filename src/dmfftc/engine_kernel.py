@@ -17,7 +17,16 @@ import numpy as np
 from numba import njit
 
 from dmfftc.controller import assemble_qp
-from dmfftc.engine_sensors import ACCEPTED, NONFINITE, gate_kernel, sense_kernel, sent_kernel
+from dmfftc.engine_fused import fused_jacobian, fused_observe, fused_reset, fused_restart
+from dmfftc.engine_sensors import (
+    ACCEPTED,
+    F_HELD_T,
+    F_TIME,
+    NONFINITE,
+    gate_kernel,
+    sense_kernel,
+    sent_kernel,
+)
 from dmfftc.estimator.zeroing import zeroing_update
 from dmfftc.robot import dh_position
 from dmfftc.runtime.safety import clamp_kernel
@@ -43,6 +52,8 @@ _KERNEL_MODULES = (
     "dmfftc.solver.exact",
     "dmfftc.solver.exact_kernel",
     "dmfftc.engine_sensors",
+    "dmfftc.engine_fused",
+    "dmfftc.estimator.fused_kernels",
     "dmfftc.runtime.guard",
     "dmfftc.runtime.safety",
 )
@@ -135,7 +146,7 @@ def _reset_estimator(est, theta, pos, J):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, k0, resume):  # type: ignore[no-untyped-def]
+def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, fz, k0, resume):  # type: ignore[no-untyped-def]
     """Steps ``k0..N`` of :func:`~dmfftc.simulation.simulate`, all state updated in place.
 
     Args:
@@ -144,7 +155,8 @@ def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, 
             [m], [m/s] (N+1, m), the known joint condition (N+1, n) and where it changes.
         limits: The controller's ``(θ⁻, θ⁺, θ̇⁺)`` [rad, rad, rad/s], (n,) each.
         fpar: ``[φ [s], μ1 [1/s], β [1/s], μ2 [1/s], min_speed [rad/s], solver tol]``.
-        ipar: ``[order, feedforward, taylor_zhang, solver (0 lvi, 1 exact), iterations]``.
+        ipar: ``[order, feedforward, taylor_zhang, solver (0 lvi, 1 exact), iterations,
+            fused]``: ``fused`` 1 runs the fused estimator (``fz``) instead of ``est``.
         plant: ``(θ [rad], (θ_{k−1}; θ_{k−2}), r_e [m], locked, speed_limit, effectiveness)``.
         est: ``(θ, r, V, W, Jh)``, the state of ``zeroing_update``.
         ctrl: ``(locked, ybuf, istate, fstate, J_good)``: the controller's locked set, the
@@ -158,6 +170,7 @@ def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, 
             samples, held sample, measured θ, measured r, gate θ, gate r, gate |motion|,
             gate Σ motion, gate speeds, clamp θ, known locked, known speed limits,
             measured θ log, measured r log)``.
+        fz: The ``fused`` estimator's state (:mod:`dmfftc.engine_fused`), when ``ipar[5]``.
         k0: First step.
         resume: Step ``k0`` passed its rank check (measurement and estimate already done):
             install the new locked set and go on.
@@ -176,6 +189,9 @@ def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, 
     theta_out, r_e_out, command, J_est, residual = out
     mtheta, mpos, theta_ref = sense[7], sense[8], sense[14]
     known_locked, known_limit = sense[15], sense[16]
+    sf = sense[3]
+    fused_on = ipar[5] != 0
+    rpos = fz[8] if fused_on else mpos  # the position the controller tracks
     theta_meas_out, r_meas_out = sense[17], sense[18]
     n, m, N = theta.shape[0], pos.shape[0], P.shape[0] - 1
     plant_k, est_k, restart = istate[_PLANT_K], istate[_EST_K], istate[_RESTART] != 0
@@ -211,9 +227,16 @@ def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, 
                 restart = True
             elif not ok:  # an outlier or a stale sample: Controller.step rejects it
                 restart = True
-            elif restart:  # ZeroingEstimator.restart_differences
-                _reset_estimator(est, mtheta, mpos, Jh[0])
+            elif restart:  # Estimator.restart_differences
+                if fused_on:
+                    fused_restart(fz, mtheta, m)
+                    fused_jacobian(fz, Jh[0])
+                else:
+                    _reset_estimator(est, mtheta, mpos, Jh[0])
                 est_k, restart = 0, False
+            elif fused_on:  # FusedEstimator.observe
+                fused_observe(fz, mtheta, mpos, sf[F_TIME], sf[F_HELD_T])
+                fused_jacobian(fz, Jh[0])
             else:
                 est_k = zeroing_update(mtheta, mpos, *est, est_k, order, dt, mu2, min_speed,
                                        feedforward)  # fmt: skip
@@ -221,7 +244,11 @@ def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, 
                 _copy(Jh[0], J_good)
             elif ok:  # DMFFTCController.step: back to the last finite estimate
                 failures += 1
-                _reset_estimator(est, mtheta, mpos, J_good)
+                if fused_on:
+                    fused_reset(fz, J_good, mtheta, mpos)
+                    fused_jacobian(fz, Jh[0])
+                else:
+                    _reset_estimator(est, mtheta, mpos, J_good)
                 est_k = 0
             if ok and not _same(locked_tl[k], locked):
                 code = _RANK_CHECK
@@ -230,7 +257,7 @@ def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, 
             locked[:] = locked_tl[k]
             C, d, H = _fault_rows(locked, m)
         if ok:
-            assemble_qp(Jh[0], locked, P[k], Vd[k], mpos, mtheta, mu1, beta, *limits,
+            assemble_qp(Jh[0], locked, P[k], Vd[k], rpos, mtheta, mu1, beta, *limits,
                         limit_tl[k], C, d, lo, hi)  # fmt: skip
             # C, d, ξ± are finite and ordered by construction here (validated scenario, the
             # finite-estimate fall-back and assemble_qp), so the wrappers' check_problem_kernel

@@ -1,0 +1,244 @@
+"""The ``fused`` estimator in the compiled loop: the glue of ``FusedEstimator``.
+
+The mathematics (Eqs. (F1)–(F6)) is :func:`~dmfftc.estimator.fused_kernels.fused_predict` and
+:func:`~dmfftc.estimator.fused_kernels.fused_correct`, called as the class calls them; what
+is here is the class's bookkeeping (the ring of past states for late frames, the motion
+average of Eq. (F2), which frame is new) on the arrays of :func:`fused_arguments`, for
+:mod:`dmfftc.engine_kernel`. Hand-written loops, as everything that runs inside numba.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from dmfftc.estimator.fused import FusedEstimator
+from dmfftc.estimator.fused_kernels import fused_correct, fused_predict
+
+__all__ = ["fused_arguments", "fused_observe", "fused_reset", "fused_restart"]
+
+#: Slots of the integer state ``fi``.
+I_HEAD, I_COUNT, I_FIRST, I_HAS_LAST, I_STALE, I_REJECTED, I_RATE, I_ON = range(8)
+#: Slots of the float state ``ff``.
+(G_T, G_MOTION2, G_LAST_PT, G_NIS, G_DT, G_ALPHA, G_THETA_VAR, G_DRIFT, G_POS_DRIFT,
+ G_DRIFT_RATE, G_P_MAX, G_R_VAR, G_P_POS, G_P0, G_P_RATE) = range(15)  # fmt: skip
+_TIME_TOL = 1e-9
+
+
+def fused_arguments(est: FusedEstimator | None, n: int, m: int) -> tuple[np.ndarray, ...]:
+    """The fused filter's state for the kernel: a copy of ``est`` just after its reset.
+
+    ``est`` ``None`` (another estimator): placeholders the kernel does not read.
+    """
+    if est is None:
+        z1, z2 = np.zeros(1), np.zeros((1, 1))
+        return (z1, z2, z1, z2, np.zeros((1, 1, 1)), np.zeros((1, n)), np.zeros((1, 4)),
+                np.zeros(n), np.zeros(m), np.zeros(n), np.zeros(n), np.zeros((m, m)),
+                np.zeros((1, m)), np.zeros((1, m)), np.zeros(m), np.zeros(m),
+                np.zeros(8, dtype=np.int64), np.zeros(15), np.zeros(m))  # fmt: skip
+    fi = np.zeros(8, dtype=np.int64)
+    fi[I_HEAD], fi[I_COUNT], fi[I_FIRST] = est._head, est._count, 1 if est._first else 0
+    fi[I_RATE], fi[I_ON] = 1 if est._rate else 0, 1
+    ff = np.zeros(15)
+    ff[G_T], ff[G_MOTION2], ff[G_NIS] = est._t, est._motion2, est.nis
+    ff[G_DT], ff[G_ALPHA], ff[G_THETA_VAR] = est.dt, est._alpha, est._theta_var
+    ff[G_DRIFT], ff[G_POS_DRIFT], ff[G_DRIFT_RATE] = est.drift, est.position_drift, est.drift_rate
+    ff[G_P_MAX], ff[G_R_VAR], ff[G_P_POS] = est.p_max, est._r_var, est.p_position
+    ff[G_P0], ff[G_P_RATE] = est.p0, est.p_rate
+    return (est._x.copy(), est._P.copy(), est._T.copy(), est._X.copy(), est._PB.copy(),
+            est._D.copy(), est._Q.copy(), est._theta.copy(), est._rhat.copy(),
+            est._dtheta.copy(), est._h.copy(), est._S.copy(), est._K.copy(), est._A.copy(),
+            est._nu.copy(), est._rtmp.copy(), fi, ff, est._r0.copy())  # fmt: skip
+
+
+@njit(cache=True)
+def fused_reset(fz, J0, theta0, r0):  # type: ignore[no-untyped-def]
+    """``FusedEstimator.reset(J0, θ0, r0)`` in place (same sizes as before)."""
+    x, P, T, X, PB, D, Q, ftheta, rhat = (
+        fz[0],
+        fz[1],
+        fz[2],
+        fz[3],
+        fz[4],
+        fz[5],
+        fz[6],
+        fz[7],
+        fz[8],
+    )
+    fi, ff, fr0 = fz[16], fz[17], fz[18]
+    m, n = J0.shape
+    P[:, :] = 0.0
+    x[:] = 0.0
+    for i in range(m):
+        P[i, i] = ff[G_P_POS]
+        x[i] = r0[i]
+    for i in range(m * n):
+        P[m + i, m + i] = ff[G_P0]
+    if fi[I_RATE] != 0:
+        for i in range(m * n):
+            P[m + m * n + i, m + m * n + i] = ff[G_P_RATE]
+    for i in range(m):
+        for j in range(n):
+            x[m + i * n + j] = J0[i, j]
+        rhat[i] = r0[i]
+        fr0[i] = r0[i]
+    ftheta[:] = theta0
+    fi[I_HAS_LAST], fi[I_FIRST] = 0, 1
+    ff[G_T], ff[G_MOTION2] = 0.0, 0.0
+    T[:] = -math.inf
+    X[:, :] = 0.0
+    PB[:, :, :] = 0.0
+    D[:, :] = 0.0
+    Q[:, :] = 0.0
+    fi[I_HEAD], fi[I_COUNT] = 0, 1
+    T[0] = 0.0
+    X[0, :] = x
+    PB[0, :, :] = P
+    fz[9][:] = 0.0
+    fi[I_STALE], fi[I_REJECTED] = 0, 0
+    ff[G_NIS] = math.nan
+
+
+@njit(cache=True)
+def _predict(fz, x, P, dtheta, q, m):  # type: ignore[no-untyped-def]
+    fused_predict(x, P, dtheta, m, q[0], q[1], q[2], fz[17][G_DT], q[3], fz[16][I_RATE] != 0,
+                  0.0, fz[10])  # fmt: skip
+
+
+@njit(cache=True)
+def _advance(fz, theta, t, m):  # type: ignore[no-untyped-def]
+    """``FusedEstimator._advance``: the encoder increment to ``theta`` at time ``t`` [s]."""
+    x, P, T, X, PB, D, Q, ftheta, rhat = (
+        fz[0],
+        fz[1],
+        fz[2],
+        fz[3],
+        fz[4],
+        fz[5],
+        fz[6],
+        fz[7],
+        fz[8],
+    )
+    dtheta, fi, ff = fz[9], fz[16], fz[17]
+    n = theta.shape[0]
+    for j in range(n):
+        dtheta[j] = theta[j] - ftheta[j]
+        ftheta[j] = theta[j]
+    a = ff[G_ALPHA]  # _noise: Eq. (F2)
+    ff[G_MOTION2] += a * (np.dot(dtheta, dtheta) - ff[G_MOTION2])
+    moved2 = max(ff[G_MOTION2] - 2.0 * n * ff[G_THETA_VAR], 0.0)
+    q_jac = ff[G_DRIFT] ** 2 * math.sqrt(moved2)
+    q_pos = ff[G_POS_DRIFT] ** 2 * ff[G_DT]
+    q_rate = ff[G_DRIFT_RATE] ** 2 * ff[G_DT]
+    shrink = 1.0 - min(q_jac / ff[G_P_MAX], 0.5)
+    q = np.array([q_pos, q_jac, shrink, q_rate])
+    _predict(fz, x, P, dtheta, q, m)
+    ff[G_T] = t
+    L = T.shape[0]  # _push
+    h = (fi[I_HEAD] + 1) % L
+    fi[I_HEAD] = h
+    fi[I_COUNT] = min(fi[I_COUNT] + 1, L)
+    T[h] = t
+    D[h, :] = dtheta
+    Q[h, :] = q
+    X[h, :] = x
+    PB[h, :, :] = P
+    for i in range(m):
+        rhat[i] = x[i]
+
+
+@njit(cache=True)
+def _correct_at(fz, y, tau, m):  # type: ignore[no-untyped-def]
+    """``FusedEstimator._correct_at``: frame ``y`` taken at ``tau`` [s], replayed (Eq. (F6))."""
+    x0, P0, T, X, PB, D, Q, rhat = fz[0], fz[1], fz[2], fz[3], fz[4], fz[5], fz[6], fz[8]
+    fi, ff = fz[16], fz[17]
+    L, h = T.shape[0], fi[I_HEAD]
+    n = fz[7].shape[0]
+    back = -1
+    if T[h] <= tau + _TIME_TOL:
+        back = 0
+    else:
+        for i in range(1, fi[I_COUNT]):
+            if T[(h - i) % L] <= tau + _TIME_TOL:
+                back = i
+                break
+    if back < 0:
+        fi[I_STALE] += 1
+        return
+    k = (h - back) % L
+    if back == 0:
+        x, P = x0, P0
+    else:
+        x, P = X[k].copy(), PB[k].copy()
+    nis = fused_correct(x, P, y, n, ff[G_R_VAR], ff[G_THETA_VAR], fz[11], fz[12], fz[13],
+                        fz[14], fz[15])  # fmt: skip
+    if nis < 0.0:
+        fi[I_REJECTED] += 1
+        return
+    ff[G_NIS] = nis
+    X[k, :] = x
+    PB[k, :, :] = P
+    for i in range(back):
+        j = (k + 1 + i) % L
+        _predict(fz, x, P, D[j], Q[j], m)
+        X[j, :] = x
+        PB[j, :, :] = P
+    if back:
+        x0[:] = x
+        P0[:, :] = P
+        for i in range(m):
+            rhat[i] = x[i]
+    else:
+        for i in range(m):
+            rhat[i] = fz[15][i]
+
+
+@njit(cache=True)
+def fused_observe(fz, theta, y, t, pt):  # type: ignore[no-untyped-def]
+    """``FusedEstimator.observe(Measurement(θ, y, t, position_t = pt))`` in place."""
+    fi, ff, r0 = fz[16], fz[17], fz[18]
+    m = y.shape[0]
+    for j in range(theta.shape[0]):
+        if not math.isfinite(theta[j]):
+            return
+    if fi[I_FIRST] != 0:
+        fz[2][fi[I_HEAD]] = t - ff[G_DT]
+    _advance(fz, theta, t, m)
+    tau = pt
+    if fi[I_FIRST] == 0:
+        new = fi[I_HAS_LAST] == 0 or pt != ff[G_LAST_PT]
+    else:
+        new = False
+        for i in range(m):
+            if y[i] != r0[i]:
+                new = True
+    ff[G_LAST_PT] = tau
+    fi[I_HAS_LAST] = 1
+    fi[I_FIRST] = 0
+    finite = True
+    for i in range(m):
+        if not math.isfinite(y[i]):
+            finite = False
+    if new and finite:
+        _correct_at(fz, y, min(tau, t), m)
+
+
+@njit(cache=True)
+def fused_restart(fz, theta, m):  # type: ignore[no-untyped-def]
+    """``FusedEstimator.restart_differences``: advance with the encoders only."""
+    for j in range(theta.shape[0]):
+        if not math.isfinite(theta[j]):
+            return
+    _advance(fz, theta, fz[17][G_T] + fz[17][G_DT], m)
+
+
+@njit(cache=True)
+def fused_jacobian(fz, J):  # type: ignore[no-untyped-def]
+    """``FusedEstimator.J`` (the view into the state) copied into ``J`` (m×n)."""
+    x = fz[0]
+    m, n = J.shape
+    for i in range(m):
+        for j in range(n):
+            J[i, j] = x[m + i * n + j]
