@@ -41,7 +41,7 @@ from dmfftc.warmup import compiling
 __all__ = ["simulate_many"]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, nogil=True)
 def _batch_kernel(b, live, k0, resume, code, k_out, problem):  # type: ignore[no-untyped-def]
     """``_episode_kernel`` of the episodes ``live`` of ``b`` from ``k0``, over the threads.
 

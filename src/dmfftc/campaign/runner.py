@@ -16,7 +16,7 @@ import os
 import sys
 import time
 from collections.abc import Iterable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
@@ -236,8 +236,14 @@ def _executor_map(
     n = workers if workers is not None else (os.cpu_count() or 1)
     if threads:  # one process, the episodes of a chunk on n numba threads
         base = spec.base_config()
-        for c in chunks:
-            yield _run_chunk_threads(c, spec, base, n)
+        if chunks:  # the first alone: it compiles or loads the parallel kernel
+            yield _run_chunk_threads(chunks[0], spec, base, n)
+        # Two chunks in flight: one prepares its episodes in Python while the other's compiled
+        # call (which releases the GIL) runs, so that the cores do not wait for the Python part.
+        with ThreadPoolExecutor(max_workers=2) as tpool:
+            tfuts = [tpool.submit(_run_chunk_threads, c, spec, base, n) for c in chunks[1:]]
+            for tf in as_completed(tfuts):
+                yield tf.result()
         return
     if n <= 1:
         for c in chunks:
