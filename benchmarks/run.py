@@ -24,6 +24,7 @@ import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numba
 import numpy as np
@@ -60,6 +61,7 @@ TARGET_LVI_ITER_US = 0.15
 TARGET_STEP_P99_US = 20.0
 TARGET_PROCESS_S = 0.6
 TARGET_CAMPAIGN_MSTEPS = 2.5
+TARGET_NOISY_CAMPAIGN_MSTEPS = 1.0  # 1e-4 m camera noise, fused estimator (detect: not yet)
 #: The 1050-episode campaign of the docs.
 SWEEP = Path(__file__).resolve().parents[1] / "examples" / "sweep.toml"
 
@@ -208,6 +210,54 @@ def campaign_rows(table: Table, limit: int | None) -> None:
     table.row("threads / processes wall time", f"{a / b:.2f}×")
 
 
+def noisy_campaign_rows(table: Table, limit: int) -> None:
+    """The first ``limit`` episodes of ``examples/sweep.toml`` with 1e-4 m camera noise, fused.
+
+    One :func:`~dmfftc.batch.simulate_many` call (compiled, both cores) beside the readable
+    loop on the first two episodes (one process), steps per second each.
+    """
+    import warnings
+
+    spec = load_sweep_spec(SWEEP)
+    base = spec.base_config()
+
+    def noisy(ep: Any) -> ScenarioConfig:
+        cfg = ep.config(base, spec)
+        sensors = dataclasses.replace(cfg.sensors, position_noise=1e-4)
+        return dataclasses.replace(cfg, sensors=sensors, seed=ep.seed).with_overrides(
+            estimator="auto"  # the fused filter on noisy sensors
+        )
+
+    configs = [noisy(ep) for ep in episodes(spec)[:limit]]
+    steps = configs[0].steps
+    table.section(
+        f"noisy campaign: {limit} episodes of `examples/sweep.toml`, σr = 1e-4 m, fused, "
+        f"{steps} steps each (detect = true not included)"
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        simulate_many(configs[:2])  # compile or load the kernels first
+        start = time.perf_counter()
+        out = simulate_many(configs)
+        wall = time.perf_counter() - start
+        t0 = time.perf_counter()
+        for cfg in configs[:2]:
+            simulate(cfg)
+        readable = (time.perf_counter() - t0) / 2
+    failed = sum(isinstance(o, Exception) for o in out)
+    rate = len(configs) * steps / wall / 1e6
+    met = table.verdict(
+        rate >= TARGET_NOISY_CAMPAIGN_MSTEPS, f"target ≥ {TARGET_NOISY_CAMPAIGN_MSTEPS} M/s"
+    )
+    table.row(
+        "compiled (`simulate_many`, both cores): episode-steps per second",
+        f"{rate:.3f} M/s ({wall:.1f} s, {failed} failed)",
+        met,
+    )
+    table.row("readable loop, one process", f"{steps / readable / 1e6:.3f} M/s")
+    table.row("compiled / readable (steps per second)", f"{rate / (steps / readable / 1e6):.1f}×")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Measure and print the table (Markdown)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -330,6 +380,7 @@ def main(argv: list[str] | None = None) -> int:
     table.row("path sampling (Eq. 67, 20 001 instants, once per run)", f"{1e3 * sample:.0f} ms")
 
     campaign_rows(table, limit=100 if quick else None)
+    noisy_campaign_rows(table, limit=10 if quick else 100)
 
     if not quick:
         table.section("cold start: first call with an empty numba cache (NUMBA_CACHE_DIR)")

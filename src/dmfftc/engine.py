@@ -1,9 +1,11 @@
 """The fast engine: the control loop of :func:`dmfftc.simulation.simulate` in one numba call.
 
 :func:`simulate_fast` runs a scenario made of the built-in components (the model-free
-controller on the position task, the kinematic plant (Euler or Taylor–Zhang) with ideal sensors,
-DS-I/DS-II, the ``lvi`` and ``exact`` solvers, the known fault timeline: locks, speed limits,
-effectiveness; no observer-based detection) and returns the same
+controller on the position task, the kinematic plant (Euler or Taylor–Zhang) with ideal or
+declared sensors (:mod:`dmfftc.engine_sensors`: encoder and camera noise, camera rate and
+latency, the runtime's gate and clamp), DS-I/DS-II and, on declared sensors, the fused
+filter (:mod:`dmfftc.engine_fused`), the ``lvi`` and ``exact`` solvers, the known fault
+timeline: locks, speed limits, effectiveness; no observer-based detection) and returns the same
 :class:`~dmfftc.result.Result` as :func:`~dmfftc.simulation.simulate` (the tests check 1e-9;
 on x86-64 the arrays are equal bit for bit). The loop is one ``@njit(cache=True)`` function
 (:mod:`dmfftc.engine_kernel`) calling the package's kernels (:func:`~dmfftc.robot.dh_position`,
@@ -15,10 +17,11 @@ solver wrappers (warm starts, the exact solver's reset after a failure) and of
 ``KinematicPlant.step``.
 
 Left in Python: the motor babbling (the readable :func:`~dmfftc.estimator.motor_babbling`, a
-few dozen plant steps), the sampling of the desired path (cached for the built-in path types)
-and the controller's rank check when the set of locked joints changes: the kernel pauses
-there, Python runs the controller's own check (same SVD, same
-:class:`~dmfftc.errors.InfeasibleError`) and the kernel resumes.
+few dozen plant steps, through the scenario's :class:`~dmfftc.sensors.SensedPlant`), drawing
+the loop's sensor noise from that plant's generators (all at once), the sampling of the
+desired path (cached for the built-in path types) and the controller's rank check when the set
+of locked joints changes: the kernel pauses there, Python runs the controller's own check (same
+SVD, same :class:`~dmfftc.errors.InfeasibleError`) and the kernel resumes.
 """
 
 from __future__ import annotations

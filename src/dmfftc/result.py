@@ -160,6 +160,8 @@ class Result:
             warnings += count_warnings(
                 {
                     "nonfinite": self.rejected_measurements,
+                    "outlier": self.outlier_measurements,
+                    "stale": self.stale_measurements,
                     "estimator_failures": self.estimator_failures,
                 }
             )
