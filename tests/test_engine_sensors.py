@@ -91,3 +91,15 @@ def test_a_fused_run_tracks_through_a_lock_in_the_compiled_loop():
     fast = simulate_fast(cfg)
     _assert_same(fast, simulate(cfg))
     assert fast.rmse_mm < 1.0  # [mm] the filtered run tracks (ds1 on this noise does not)
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+@pytest.mark.parametrize("estimator", ["ds1", "fused"])
+def test_the_gate_rejects_the_same_outliers_in_both_loops(estimator):
+    cfg = _noisy(estimator, joint_noise=1e-4, position_noise=1e-4)
+    # a gate far tighter than the noise: many outliers, runs of them re-acquired
+    safety = replace(cfg.safety, outlier_sigmas=1.0, max_ee_speed=0.05, reacquire_after=3)
+    cfg = replace(cfg, safety=safety)
+    fast, readable = simulate_fast(cfg), simulate(cfg)
+    assert fast.outlier_measurements > 100  # the path is exercised
+    _assert_same(fast, readable)
