@@ -33,6 +33,7 @@ def _assert_same(a, b) -> None:
     assert a.outlier_measurements == b.outlier_measurements
     assert a.stale_measurements == b.stale_measurements
     assert a.status == b.status
+    assert a.health == b.health  # the runtime's warnings too (late samples, re-acquisitions)
 
 
 def test_drawing_the_noise_at_once_equals_drawing_it_per_step():
@@ -98,8 +99,10 @@ def test_a_fused_run_tracks_through_a_lock_in_the_compiled_loop():
 def test_the_gate_rejects_the_same_outliers_in_both_loops(estimator):
     cfg = _noisy(estimator, joint_noise=1e-4, position_noise=1e-4)
     # a gate far tighter than the noise: many outliers, runs of them re-acquired
-    safety = replace(cfg.safety, outlier_sigmas=1.0, max_ee_speed=0.05, reacquire_after=3)
+    safety = replace(cfg.safety, outlier_sigmas=1.0, max_ee_speed=0.05, motion_slack=0.01)
     cfg = replace(cfg, safety=safety)
     fast, readable = simulate_fast(cfg), simulate(cfg)
     assert fast.outlier_measurements > 100  # the path is exercised
+    assert any("arrived late" in w for w in fast.health.warnings)  # gaps > stale_after
+    assert any("re-acquired" in w for w in fast.health.warnings)
     _assert_same(fast, readable)

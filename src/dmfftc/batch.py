@@ -58,7 +58,7 @@ def _batch_kernel(b, live, k0, resume, code, k_out, problem):  # type: ignore[no
     ctrl0, ctrl1, ctrl2, ctrl3, ctrl4 = b[7]
     out0, out1, out2, out3, out4 = b[8]
     s0, s1, s2, s3, s4, s5, s6, s7, s8, s9 = b[9][:10]
-    s10, s11, s12, s13, s14, s15, s16, s17, s18 = b[9][10:]
+    s10, s11, s12, s13, s14, s15, s16, s17, s18, s19 = b[9][10:]
     f0, f1, f2, f3, f4, f5, f6, f7, f8, f9 = b[10][:10]
     f10, f11, f12, f13, f14, f15, f16, f17, f18 = b[10][10:]
     for t in prange(live.shape[0]):
@@ -74,7 +74,7 @@ def _batch_kernel(b, live, k0, resume, code, k_out, problem):  # type: ignore[no
             (ctrl0[i], ctrl1[i], ctrl2[i], ctrl3[i], ctrl4[i]),
             (out0[i], out1[i], out2[i], out3[i], out4[i]),
             (s0[i], s1[i], s2[i], s3[i], s4[i], s5[i], s6[i], s7[i], s8[i], s9[i], s10[i], s11[i],
-             s12[i], s13[i], s14[i], s15[i], s16[i], s17[i], s18[i]),
+             s12[i], s13[i], s14[i], s15[i], s16[i], s17[i], s18[i], s19[i]),
             (f0[i], f1[i], f2[i], f3[i], f4[i], f5[i], f6[i], f7[i], f8[i], f9[i], f10[i], f11[i],
              f12[i], f13[i], f14[i], f15[i], f16[i], f17[i], f18[i]),
             k0[i],

@@ -50,7 +50,7 @@ from dmfftc.engine_kernel import (
     _plant_step,
 )
 from dmfftc.engine_prepare import sense_arguments
-from dmfftc.engine_sensors import S_OUTLIERS, S_STALE
+from dmfftc.engine_sensors import F_STALE_AFTER, S_OUTLIERS, S_REACQUIRED, S_STALE
 from dmfftc.errors import ConfigError, EstimatorDivergedError
 from dmfftc.estimator import motor_babbling, resolve_estimator
 from dmfftc.estimator.babbling import babble_samples
@@ -60,6 +60,7 @@ from dmfftc.faults import FaultSchedule
 from dmfftc.plant.base import Measurement, Plant
 from dmfftc.plant.kinematic import INTEGRATORS, KinematicPlant
 from dmfftc.result import Result
+from dmfftc.runtime.health import Health
 from dmfftc.scenario.config import ScenarioConfig
 from dmfftc.sensors import SensedPlant
 from dmfftc.simulation import build_controller
@@ -257,7 +258,26 @@ class _Prepared:
                       r_measured=sense[18] if sensed else r_e,
                       outlier_measurements=int(si[S_OUTLIERS]),
                       stale_measurements=int(si[S_STALE]),
-                      compile_seconds=compile_seconds)  # fmt: skip
+                      runtime_health=self._health(), compile_seconds=compile_seconds)  # fmt: skip
+
+    def _health(self) -> Health:
+        """The runtime's warnings (``Controller.health``); the status comes from the series."""
+        from dmfftc.runtime.core import config_warnings
+        from dmfftc.runtime.health import count_warnings
+
+        cfg = self.config
+        istate, sense = self.args[7][2], self.args[9]
+        si, stale_after = sense[2], float(sense[3][F_STALE_AFTER])
+        warnings = config_warnings(cfg.estimator, cfg.dt, cfg.sensors)
+        for gap in sense[19][np.isfinite(sense[19])].tolist():
+            line = (f"measurements arrived late: a gap of {gap:.3g} s > safety.stale_after = "
+                    f"{stale_after:.3g} s (see counts['late'])")  # fmt: skip
+            if line not in warnings:
+                warnings.append(line)
+        counts = {"nonfinite": int(istate[_REJECTED]), "outlier": int(si[S_OUTLIERS]),
+                  "stale": int(si[S_STALE]), "reacquired": int(si[S_REACQUIRED]),
+                  "estimator_failures": int(istate[_EST_FAILURES])}  # fmt: skip
+        return Health("ok", None, "", tuple(warnings + count_warnings(counts)))
 
 
 @functools.lru_cache(maxsize=16)

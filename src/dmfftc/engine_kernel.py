@@ -21,6 +21,8 @@ from dmfftc.engine_fused import fused_jacobian, fused_observe, fused_reset, fuse
 from dmfftc.engine_sensors import (
     ACCEPTED,
     F_HELD_T,
+    F_LAST_GAP,
+    F_STALE_AFTER,
     F_TIME,
     NONFINITE,
     gate_kernel,
@@ -169,7 +171,7 @@ def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, 
             (:mod:`dmfftc.engine_sensors`): ``(σθ z, σr z, si, sf, pending times, pending
             samples, held sample, measured θ, measured r, gate θ, gate r, gate |motion|,
             gate Σ motion, gate speeds, clamp θ, known locked, known speed limits,
-            measured θ log, measured r log)``.
+            measured θ log, measured r log, gap before each late sample)``.
         fz: The ``fused`` estimator's state (:mod:`dmfftc.engine_fused`), when ``ipar[5]``.
         k0: First step.
         resume: Step ``k0`` passed its rank check (measurement and estimate already done):
@@ -221,6 +223,8 @@ def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, 
             verdict = gate_kernel(mtheta, mpos, dt, sense)  # Controller.step: the gate
             if verdict == ACCEPTED:
                 _copy(mtheta, theta_ref)
+                if sf[F_LAST_GAP] > sf[F_STALE_AFTER]:  # Controller.step: "arrived late"
+                    sense[19][k] = sf[F_LAST_GAP]
             ok = verdict == ACCEPTED
             if verdict == NONFINITE:  # DMFFTCController.step: command 0, restart later
                 rejected += 1

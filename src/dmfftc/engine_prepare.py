@@ -26,6 +26,7 @@ from dmfftc.engine_sensors import (
     F_R_TOL0,
     F_RATE,
     F_SLACK,
+    F_STALE_AFTER,
     F_TIME,
     F_TOL,
     S_CAM,
@@ -61,8 +62,8 @@ def sense_arguments(
     robot: DHRobot = config.robot
     n, m = robot.n, 3
     sensors = config.sensors
-    si = np.zeros(14, dtype=np.int64)
-    sf = np.zeros(12)
+    si = np.zeros(15, dtype=np.int64)
+    sf = np.zeros(14)
     velocity = np.array(robot.velocity_limit, dtype=float)
     gate = MeasurementGate(
         config.dt, velocity, sensors.joint_noise, sensors.position_noise, config.safety
@@ -72,6 +73,8 @@ def sense_arguments(
     sf[F_SLACK] = safety.motion_slack
     sf[F_R_TOL0] = safety.outlier_sigmas * math.sqrt(2.0 * m) * gate.position_noise
     sf[F_EE_SPEED] = safety.max_ee_speed
+    st = safety.stale_after  # as dmfftc.Controller
+    sf[F_STALE_AFTER] = st if st > 0 else 10 * config.dt
     sf[F_GATE_T] = math.nan  # Controller.start: the reference sample has no stamp
     sf[F_R_TIME] = sf[F_CLOCK] = 0.0
     si[S_REACQUIRE] = safety.reacquire_after
@@ -133,4 +136,5 @@ def sense_arguments(
         np.full(n, np.inf),
         np.empty((N + 1, n)) if sensed is not None else np.empty((0, n)),
         np.empty((N + 1, m)) if sensed is not None else np.empty((0, m)),
+        np.full(N + 1, np.nan),  # the gap [s] before each late accepted sample
     )

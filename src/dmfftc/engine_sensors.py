@@ -22,10 +22,10 @@ from dmfftc.runtime.guard import _gate_kernel, _sent_kernel
 
 #: Slots of the sensors' integer state ``si``.
 (S_SENSED, S_ENC, S_CAM, S_HAS_RATE, S_LAT_SAMPLES, S_NEXT, S_USED, S_HEAD, S_LEN, S_RUN,
- S_OUTLIERS, S_STALE, S_REACQUIRE, S_EROW) = range(14)  # fmt: skip
+ S_OUTLIERS, S_STALE, S_REACQUIRE, S_EROW, S_REACQUIRED) = range(15)  # fmt: skip
 #: Slots of the sensors' float state ``sf``.
 (F_TIME, F_HELD_T, F_GATE_T, F_R_TIME, F_CLOCK, F_JOINT_TOL, F_SLACK, F_R_TOL0, F_EE_SPEED,
- F_RATE, F_LATENCY, F_TOL) = range(12)  # fmt: skip
+ F_RATE, F_LATENCY, F_TOL, F_LAST_GAP, F_STALE_AFTER) = range(14)  # fmt: skip
 #: Gate verdicts (those of :mod:`dmfftc.runtime.guard`).
 ACCEPTED, NONFINITE, OUTLIER, STALE = 0, 1, 2, 3
 
@@ -116,7 +116,10 @@ def gate_kernel(mtheta, mpos, dt, sense):  # type: ignore[no-untyped-def]
         if si[S_RUN] < si[S_REACQUIRE]:
             si[S_OUTLIERS] += 1
             return OUTLIER
+        si[S_REACQUIRED] += 1
         code = 4  # reacquired: taken as it is
+    # the gap since the last accepted sample (MeasurementGate.last_gap)
+    sf[F_LAST_GAP] = t - g_t if not (math.isnan(t) or math.isnan(g_t)) else sf[F_CLOCK]
     for j in range(g_theta.shape[0]):
         g_theta[j] = mtheta[j]
     sf[F_GATE_T] = t
