@@ -106,3 +106,25 @@ def test_the_gate_rejects_the_same_outliers_in_both_loops(estimator):
     assert any("arrived late" in w for w in fast.health.warnings)  # gaps > stale_after
     assert any("re-acquired" in w for w in fast.health.warnings)
     _assert_same(fast, readable)
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_a_noisy_campaign_gives_the_readable_rows_on_threads(tmp_path):
+    """Encoder noise, ds1 and auto (fused): the threaded compiled rows are the readable runs'."""
+    from dmfftc.campaign import SweepSpec, episodes, run_campaign
+
+    spec = SweepSpec(name="noisy", base="paper-B", duration=0.5, min_faults=1, max_faults=1,
+                     fault_joints=(3, 4), poses=2, min_sigma=0.02, noise=(1e-4,),
+                     estimators=("ds1", "auto"))  # fmt: skip
+    rows = run_campaign(spec, tmp_path / "t", workers=2, progress=False, threads=True)
+    by_key = {r["key"]: r for r in rows}
+    base = spec.base_config()
+    planned = episodes(spec)
+    assert len(rows) == len(planned) == 8
+    for ep in planned:
+        cfg = ep.config(base, spec)
+        assert cfg.sensors.joint_noise == 1e-4 and unsupported_reason(cfg) is None
+        ref = simulate(cfg)
+        row = by_key[ep.key]
+        assert abs(float(row["rmse_mm"]) - ref.rmse_mm) <= 1e-9 * max(1.0, ref.rmse_mm)
+        assert row["status"] == ref.status
