@@ -31,6 +31,7 @@ def _spy(monkeypatch: pytest.MonkeyPatch) -> list[str]:
 
     monkeypatch.setattr(engine, "simulate_fast", spy_fast)
     monkeypatch.setattr("dmfftc.simulation.simulate", spy_readable)
+    monkeypatch.setattr(engine, "warm_readable", lambda config: 0.0)  # its 2-step run
     return calls
 
 

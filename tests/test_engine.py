@@ -169,7 +169,9 @@ def test_unsupported_estimators_are_refused():
     for kind in others:
         config = get_scenario("paper-B").with_overrides(estimator=kind)
         assert not supports(config), kind
-        with pytest.raises(ConfigError, match=f"not '{kind}'"):
+        # fused runs compiled on declared sensors only (tests/test_engine_sensors.py)
+        match = "fused estimator on declared" if kind == "fused" else f"not '{kind}'"
+        with pytest.raises(ConfigError, match=match):
             simulate_fast(config)
 
 
@@ -194,8 +196,7 @@ def test_every_built_in_scenario_is_run_or_refused_with_a_reason(name: str):
 def test_unsupported_controller_plant_and_sensors():
     base = get_scenario("paper-B")
     for config in (
-        base.with_overrides(controller="model-based"),
-        base.with_overrides(joint_noise=1e-4),
+        base.with_overrides(controller="model-based"),  # (noisy sensors run compiled now)
         dataclasses.replace(base, plant=dataclasses.replace(base.plant, kind="mujoco")),
         dataclasses.replace(base, detect=True),
     ):
@@ -212,3 +213,17 @@ def test_results_do_not_share_the_cached_path():
     second = simulate_fast(config)
     assert_same(second, simulate(config))
     assert second.r_d.flags.writeable
+
+
+def test_kept_path_samples_give_the_bits_of_sampling_the_moved_path():
+    """The engine adds the start to kept origin-free samples of Eq. (67): the same bits."""
+    from dmfftc.engine import _sample
+
+    rng = np.random.default_rng(7)
+    traj = get_scenario("paper-B").trajectory
+    for origin in rng.uniform(-0.8, 0.8, size=(5, 3)):
+        moved = traj.anchored(origin)
+        P, V = _sample(moved, 2000, 0.001)
+        P_ref, V_ref = moved.sample(np.arange(2001) * 0.001)
+        np.testing.assert_array_equal(P, P_ref)
+        np.testing.assert_array_equal(V, V_ref)

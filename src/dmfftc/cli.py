@@ -205,7 +205,12 @@ def _parser() -> argparse.ArgumentParser:
     sw = sub.add_parser("sweep", help="a fault campaign from a spec file (resumable)")
     sw.add_argument("spec", type=_path, help="campaign spec (.toml)")
     sw.add_argument("--out", type=_path, help="results folder (default: ./<spec name>)")
-    sw.add_argument("--jobs", type=_positive_int, help="local processes (default: one per core)")
+    sw.add_argument(
+        "--jobs",
+        type=_positive_int,
+        help="local workers: numba threads in one process when the fast engine runs every "
+        "episode, else processes (default: one per core)",
+    )
     sw.add_argument(
         "--workers", type=_positive_int, help="start a local Dask cluster with this many workers"
     )
@@ -230,6 +235,10 @@ def _parser() -> argparse.ArgumentParser:
         "--iterations", type=_positive_int, default=50, help="lvi iterations per step (default: 50)"
     )
     rep.add_argument("--no-figures", action="store_true", help="skip the figures")
+    sub.add_parser(
+        "warmup",
+        help="compile the numba kernels now (or load them from the cache) and say how long it took",
+    )
 
     sch = sub.add_parser("schema", help="print the JSON Schema of scenario files (or sweep specs)")
     sch.add_argument(
@@ -243,6 +252,15 @@ def _parser() -> argparse.ArgumentParser:
 
     add_ros2_parsers(sub)
     return p
+
+
+def _cmd_warmup() -> int:
+    from dmfftc.warmup import warmup
+
+    start = time.perf_counter()
+    warmup(sys.stdout)
+    print(f"warm-up done in {time.perf_counter() - start:.1f} s (numba's cache is now warm)")
+    return 0
 
 
 def _atomic_dir(target: Path, write: Callable[[Path], None]) -> None:
@@ -536,6 +554,8 @@ def _dispatch(args: argparse.Namespace) -> int:
             return (
                 ros2_cli.cmd_ros2(args) if args.command == "ros2" else ros2_cli.cmd_ros2_sim(args)
             )
+        if args.command == "warmup":
+            return _cmd_warmup()
         return _cmd_reproduce(args)
     except DmfftcError as exc:
         print(f"dmfftc: error: {one_line(str(exc))}", file=sys.stderr)

@@ -1,12 +1,14 @@
 """The fast engine: the control loop of :func:`dmfftc.simulation.simulate` in one numba call.
 
 :func:`simulate_fast` runs a scenario made of the built-in components (the model-free
-controller on the position task, the kinematic plant (Euler or Taylor–Zhang) with ideal sensors,
-DS-I/DS-II, the ``lvi`` and ``exact`` solvers, the known fault timeline: locks, speed limits,
-effectiveness; no observer-based detection) and returns the same
+controller on the position task, the kinematic plant (Euler or Taylor–Zhang) with ideal or
+declared sensors (:mod:`dmfftc.engine_sensors`: encoder and camera noise, camera rate and
+latency, the runtime's gate and clamp), DS-I/DS-II and, on declared sensors, the fused
+filter (:mod:`dmfftc.engine_fused`), the ``lvi`` and ``exact`` solvers, the known fault
+timeline: locks, speed limits, effectiveness; no observer-based detection) and returns the same
 :class:`~dmfftc.result.Result` as :func:`~dmfftc.simulation.simulate` (the tests check 1e-9;
 on x86-64 the arrays are equal bit for bit). The loop is one ``@njit(cache=True)`` function
-calling the package's kernels (:func:`~dmfftc.robot.dh_position`,
+(:mod:`dmfftc.engine_kernel`) calling the package's kernels (:func:`~dmfftc.robot.dh_position`,
 :func:`~dmfftc.estimator.zeroing.zeroing_update`, :func:`~dmfftc.controller.assemble_qp`,
 :func:`~dmfftc.solver.lvi.lvi_kernel`, :func:`~dmfftc.solver.exact.exact_kernel`), so the
 mathematics is written once; it adds the glue of ``DMFFTCController.step`` (rejected
@@ -15,297 +17,97 @@ solver wrappers (warm starts, the exact solver's reset after a failure) and of
 ``KinematicPlant.step``.
 
 Left in Python: the motor babbling (the readable :func:`~dmfftc.estimator.motor_babbling`, a
-few dozen plant steps), the sampling of the desired path (cached for the built-in path types)
-and the controller's rank check when the set of locked joints changes: the kernel pauses
-there, Python runs the controller's own check (same SVD, same
-:class:`~dmfftc.errors.InfeasibleError`) and the kernel resumes.
+few dozen plant steps, through the scenario's :class:`~dmfftc.sensors.SensedPlant`), drawing
+the loop's sensor noise from that plant's generators (all at once), the sampling of the
+desired path (cached for the built-in path types) and the controller's rank check when the set
+of locked joints changes: the kernel pauses there, Python runs the controller's own check (same
+SVD, same :class:`~dmfftc.errors.InfeasibleError`) and the kernel resumes.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
-import math
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numba import njit
 
-from dmfftc.controller import DMFFTCController, assemble_qp
+from dmfftc.controller import DMFFTCController
+from dmfftc.engine_fused import fused_arguments
+from dmfftc.engine_kernel import (
+    _BAD_PROBLEM,
+    _DONE,
+    _EST_FAILURES,
+    _EXACT,
+    _KERNEL_MODULES,
+    _LVI,
+    _REJECTED,
+    _episode_kernel,
+    _plant_step,
+)
+from dmfftc.engine_prepare import sense_arguments
+from dmfftc.engine_sensors import F_STALE_AFTER, S_OUTLIERS, S_REACQUIRED, S_STALE
 from dmfftc.errors import ConfigError, EstimatorDivergedError
 from dmfftc.estimator import motor_babbling, resolve_estimator
-from dmfftc.estimator.zeroing import ZeroingEstimator, zeroing_update
-from dmfftc.plant.base import Measurement
+from dmfftc.estimator.babbling import babble_samples
+from dmfftc.estimator.fused import FusedEstimator
+from dmfftc.estimator.zeroing import ZeroingEstimator
+from dmfftc.faults import FaultSchedule
+from dmfftc.plant.base import Measurement, Plant
 from dmfftc.plant.kinematic import INTEGRATORS, KinematicPlant
 from dmfftc.result import Result
-from dmfftc.robot import dh_position
+from dmfftc.runtime.health import Health
 from dmfftc.scenario.config import ScenarioConfig
+from dmfftc.sensors import SensedPlant
 from dmfftc.simulation import build_controller
 from dmfftc.solver import SOLVERS
-from dmfftc.solver.base import (
-    PROBLEM_OK,
-    check_problem_kernel,
-    kkt_residual_kernel,
-    raise_for_problem_code,
-)
-from dmfftc.solver.exact import EXACT_CONVERGED, ExactSolver, exact_kernel
-from dmfftc.solver.lvi import LVISolver, lvi_kernel
+from dmfftc.solver.base import raise_for_problem_code
+from dmfftc.solver.exact import ExactSolver
+from dmfftc.solver.lvi import LVISolver
+from dmfftc.trajectory.base import Trajectory
+from dmfftc.trajectory.paper import Paper67
+from dmfftc.warmup import compiling, warm_readable
 
 __all__ = ["ENGINES", "run", "simulate_fast", "supports", "unsupported_reason"]
 
 #: Solver names the engine mirrors, with the class each must be registered as.
 _SOLVERS = {"exact": ExactSolver, "lvi": LVISolver}
-#: Estimator names the engine mirrors (both are ``ZeroingEstimator``).
-_ESTIMATORS = ("ds1", "ds2")
-_LVI, _EXACT = 0, 1
-#: Kernel return codes.
-_DONE, _RANK_CHECK, _BAD_PROBLEM = 0, 1, 2
-#: Slots of the integer state vector (it carries the loop state across a pause).
-_PLANT_K, _EST_K, _RESTART, _REJECTED, _SOL_N, _SOL_P, _EST_FAILURES = range(7)
-#: Modules whose kernels are compiled into the fused loop. numba invalidates its cache of a
-#: function when the function's own file changes, not when a callee's does, so a change in one
-#: of these flushes the engine's cached kernels (see :func:`_refresh_cache`).
-_KERNEL_MODULES = (
-    "dmfftc.robot",
-    "dmfftc.controller",
-    "dmfftc.estimator.zeroing",
-    "dmfftc.solver.base",
-    "dmfftc.solver.lvi",
-    "dmfftc.solver.exact",
-    "dmfftc.solver.exact_kernel",
-)
+#: Estimator names the engine mirrors (``ZeroingEstimator``, and ``FusedEstimator`` on
+#: declared sensors).
+_ESTIMATORS = ("ds1", "ds2", "fused")
 
 
-@njit(cache=True)
-def _fault_rows(locked, m):  # type: ignore[no-untyped-def]
-    """``C`` (zeros but the unit rows of Eq. (7) below row ``m``), ``d`` (zeros) and ``H``."""
-    n = locked.shape[0]
-    p = m + int(locked.sum())
-    C = np.zeros((p, n))
-    r = m
-    for j in range(n):
-        if locked[j]:
-            C[r, j] = 1.0
-            r += 1
-    return C, np.zeros(p), np.empty((p, p))
-
-
-@njit(cache=True)
-def _finite(a):  # type: ignore[no-untyped-def]
-    """Whether every entry of the 1-D or 2-D array ``a`` is finite (no temporary array)."""
-    if a.ndim == 1:
-        for i in range(a.shape[0]):  # noqa: SIM110 (no generator expressions in numba)
-            if not math.isfinite(a[i]):
-                return False
-        return True
-    for i in range(a.shape[0]):
-        for j in range(a.shape[1]):
-            if not math.isfinite(a[i, j]):
-                return False
-    return True
-
-
-@njit(cache=True)
-def _copy(src, dst):  # type: ignore[no-untyped-def]
-    """``dst[:] = src`` for 1-D or 2-D arrays, as plain loops (no view objects)."""
-    if src.ndim == 1:
-        for i in range(src.shape[0]):
-            dst[i] = src[i]
-    else:
-        for i in range(src.shape[0]):
-            for j in range(src.shape[1]):
-                dst[i, j] = src[i, j]
-
-
-@njit(cache=True)
-def _same(a, b):  # type: ignore[no-untyped-def]
-    """Whether the 1-D masks ``a`` and ``b`` are equal."""
-    for i in range(a.shape[0]):  # noqa: SIM110 (no generator expressions in numba)
-        if a[i] != b[i]:
-            return False
-    return True
-
-
-@njit(cache=True)
-def _plant_step(cmd, plant, dh, k, dt, taylor_zhang, v):  # type: ignore[no-untyped-def]
-    """``KinematicPlant.step`` in place: ``cmd`` [rad/s] for ``dt`` [s], then measure.
-
-    ``plant`` and ``dh`` are those of :func:`_episode_kernel`, ``k`` the steps done since the
-    reset (the first two are Euler steps under Taylor–Zhang), ``v`` scratch (n,).
-    """
-    theta, hist, pos, locked, limit, gain = plant
-    for j in range(theta.shape[0]):
-        v[j] = 0.0 if locked[j] else min(max(cmd[j] * gain[j], -limit[j]), limit[j])
-    for j in range(theta.shape[0]):
-        th = theta[j]
-        if locked[j]:
-            new = th
-        elif not taylor_zhang or k < 2:
-            new = th + dt * v[j]  # Eq. (41) / (47)
-        else:
-            new = 1.5 * th - hist[0, j] + 0.5 * hist[1, j] + dt * v[j]  # Eq. (48)
-        hist[1, j] = hist[0, j]
-        hist[0, j] = th
-        theta[j] = new
-    dh_position(theta, dh[0], dh[1], dh[2], dh[3], dh[4], pos)
-
-
-@njit(cache=True)
-def _reset_estimator(est, theta, pos, J):  # type: ignore[no-untyped-def]
-    """``ZeroingEstimator.reset(J, θ, r_e)`` in place (``J`` may be ``Jh[0]`` itself)."""
-    est_theta, est_r, Vh, Wh, Jh = est
-    est_theta[:] = theta
-    est_r[:] = pos
-    Vh[:] = 0.0
-    Wh[:] = 0.0
-    for i in (2, 1, 0):  # Jh[0] last: J may be a view of it
-        _copy(J, Jh[i])
-
-
-@njit(cache=True)
-def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, k0, resume):  # type: ignore[no-untyped-def]
-    """Steps ``k0..N`` of :func:`~dmfftc.simulation.simulate`, all state updated in place.
-
-    Args:
-        dh: The plant robot's ``DHRobot.dh_arrays``: ``(a, [cos α; sin α], d, offset, sign)``.
-        path: ``(r_d, ṙ_d, locked, speed_limit, effectiveness, changes)``: the desired path
-            [m], [m/s] (N+1, m), the known joint condition (N+1, n) and where it changes.
-        limits: The controller's ``(θ⁻, θ⁺, θ̇⁺)`` [rad, rad, rad/s], (n,) each.
-        fpar: ``[φ [s], μ1 [1/s], β [1/s], μ2 [1/s], min_speed [rad/s], solver tol]``.
-        ipar: ``[order, feedforward, taylor_zhang, solver (0 lvi, 1 exact), iterations]``.
-        plant: ``(θ [rad], (θ_{k−1}; θ_{k−2}), r_e [m], locked, speed_limit, effectiveness)``.
-        est: ``(θ, r, V, W, Jh)``, the state of ``zeroing_update``.
-        ctrl: ``(locked, ybuf, istate, fstate, J_good)``: the controller's locked set, the
-            solver's warm start (lvi ``[x; u]``, exact ``u``; length 2n + m), the integer
-            state (slots ``_PLANT_K`` ...; ``_SOL_N``, ``_SOL_P``: ``n``, ``p`` of the last
-            solve, ``n = −1`` for none or after a failed exact solve), ``[residual of the last
-            solve]`` and the last finite estimate.
-        out: The Result arrays ``(theta, r_e, command, J_est, residual)``, filled in place.
-        k0: First step.
-        resume: Step ``k0`` passed its rank check (measurement and estimate already done):
-            install the new locked set and go on.
-
-    Returns:
-        ``(code, k, problem)``: ``_DONE``; ``_RANK_CHECK`` at step ``k`` (``Jh[0]`` is its
-        estimate: check it, then call again from ``k`` with ``resume``); or ``_BAD_PROBLEM``
-        and the code of :func:`~dmfftc.solver.base.check_problem_kernel`.
-    """
-    P, Vd, locked_tl, limit_tl, gain_tl, changes = path
-    dt, mu1, beta, mu2, min_speed, tol = fpar[0], fpar[1], fpar[2], fpar[3], fpar[4], fpar[5]
-    order, feedforward, taylor_zhang = ipar[0], ipar[1] != 0, ipar[2] != 0
-    theta, _, pos, plant_locked, plant_limit, plant_gain = plant
-    Jh = est[4]
-    locked, ybuf, istate, fstate, J_good = ctrl
-    theta_out, r_e_out, command, J_est, residual = out
-    n, m, N = theta.shape[0], pos.shape[0], P.shape[0] - 1
-    plant_k, est_k, restart = istate[_PLANT_K], istate[_EST_K], istate[_RESTART] != 0
-    rejected, failures = istate[_REJECTED], istate[_EST_FAILURES]
-    sol = istate[_SOL_N : _SOL_P + 1]
-    last_res = fstate[0]
-    C, d, H = _fault_rows(locked, m)
-    lo, hi, x, v = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-    work = np.empty(7 * n + 4 * (m + n))  # enough for either solver
-    code, problem, k = _DONE, PROBLEM_OK, k0
-    while True:
-        ok = True
-        if not (resume and k == k0):
-            _copy(theta, theta_out[k])
-            _copy(pos, r_e_out[k])
-            if k == N:
-                break
-            if changes[k]:  # KinematicPlant.set_faults
-                plant_locked[:] = locked_tl[k]
-                plant_limit[:] = limit_tl[k]
-                plant_gain[:] = gain_tl[k]
-            ok = _finite(theta) and _finite(pos)
-            if not ok:  # DMFFTCController.step: command 0, restart the differences later
-                rejected += 1
-                restart = True
-            elif restart:  # ZeroingEstimator.restart_differences
-                _reset_estimator(est, theta, pos, Jh[0])
-                est_k, restart = 0, False
-            else:
-                est_k = zeroing_update(theta, pos, *est, est_k, order, dt, mu2, min_speed,
-                                       feedforward)  # fmt: skip
-            if ok and _finite(Jh[0]):
-                _copy(Jh[0], J_good)
-            elif ok:  # DMFFTCController.step: back to the last finite estimate
-                failures += 1
-                _reset_estimator(est, theta, pos, J_good)
-                est_k = 0
-            if ok and not _same(locked_tl[k], locked):
-                code = _RANK_CHECK
-                break
-        else:  # the rank check passed: DMFFTCController._set_locked
-            locked[:] = locked_tl[k]
-            C, d, H = _fault_rows(locked, m)
-        if ok:
-            assemble_qp(Jh[0], locked, P[k], Vd[k], pos, theta, mu1, beta, *limits,
-                        limit_tl[k], C, d, lo, hi)  # fmt: skip
-            # C, d, ξ± are finite and ordered by construction here (validated scenario, the
-            # finite-estimate fall-back and assemble_qp), so the wrappers' check_problem_kernel
-            # is not repeated; only a non-finite right-hand side is caught
-            if not _finite(d):
-                problem = check_problem_kernel(C, d, lo, hi)
-                code = _BAD_PROBLEM
-                break
-            p = C.shape[0]
-            if ipar[3] == _LVI:  # LVISolver.solve: keep x, restart u when p changes
-                if sol[0] != n:
-                    ybuf[: n + p] = 0.0
-                elif sol[1] != p:
-                    ybuf[n : n + p] = 0.0
-                sol[0], sol[1] = n, p
-                y = ybuf[: n + p]
-                _, last_res, finite = lvi_kernel(C, d, lo, hi, y, ipar[4], tol, work)
-                if not finite:
-                    y[:] = 0.0
-                    for j in range(n):
-                        y[j] = min(max(0.0, lo[j]), hi[j])
-                    last_res = kkt_residual_kernel(C, d, lo, hi, y[:n], y[n:])
-                x[:] = y[:n]
-            else:  # ExactSolver.solve: warm start unless n, p changed or the last call failed
-                if sol[0] != n or sol[1] != p:
-                    ybuf[:p] = 0.0
-                    sol[0], sol[1] = n, p
-                _, last_res, status = exact_kernel(C, d, lo, hi, ybuf[:p], x, ipar[4], tol, work, H)
-                if status != EXACT_CONVERGED:
-                    sol[0] = -1
-            for j in range(n):
-                if locked[j]:
-                    x[j] = 0.0
-        if not (ok and _finite(x)):
-            x[:] = 0.0
-        _copy(x, command[k])
-        residual[k] = last_res
-        _copy(Jh[0], J_est[k + 1])
-        _plant_step(x, plant, dh, plant_k, dt, taylor_zhang, v)
-        plant_k += 1
-        k += 1
-    istate[_PLANT_K], istate[_EST_K], istate[_RESTART] = plant_k, est_k, 1 if restart else 0
-    istate[_REJECTED], istate[_EST_FAILURES] = rejected, failures
-    fstate[0] = last_res
-    return code, k, problem
+def _refresh_cache() -> None:
+    """Flush numba's cache of the fused kernels if a module compiled into them has changed."""
+    refresh_kernel_cache(
+        (("_plant_step", _plant_step), ("_episode_kernel", _episode_kernel)), _KERNEL_MODULES
+    )
 
 
 @functools.cache
-def _refresh_cache() -> None:
-    """Flush numba's cache of the fused kernels if a module compiled into them has changed.
+def refresh_kernel_cache(kernels: tuple[tuple[str, Any], ...], modules: tuple[str, ...]) -> None:
+    """Flush numba's cache of ``kernels`` if one of ``modules`` (compiled into them) changed.
 
-    The sources of :data:`_KERNEL_MODULES` are hashed into a stamp kept beside each cached
-    kernel (``<kernel>.py3X.deps``); a different stamp empties that kernel's cache index, so
+    numba invalidates a cached function when its own file changes, not when a callee's does.
+    The sources of ``modules`` are hashed into a stamp kept beside each cached kernel
+    (``engine.<kernel>.py3X.deps``); a different stamp empties that kernel's cache index, so
     the kernel is compiled again (about 10 s) instead of running stale code. Done once per
-    process, before the first call.
+    process and set of kernels, before the first call.
+
+    Args:
+        kernels: ``(name, dispatcher)`` pairs (``cache=True`` numba functions).
+        modules: Names of the modules whose functions they compile in.
     """
     digest = hashlib.sha256()
-    for name in _KERNEL_MODULES:
+    for name in modules:
         digest.update(Path(sys.modules[name].__file__ or "").read_bytes())
     stamp = digest.hexdigest()
     tag = f"py{sys.version_info.major}{sys.version_info.minor}"
-    for name, kernel in (("_plant_step", _plant_step), ("_episode_kernel", _episode_kernel)):
+    for name, kernel in kernels:
         cache: Any = getattr(kernel, "_cache", None)  # numba's FunctionCache of the dispatcher
         if cache is None or cache.cache_path is None:
             continue
@@ -356,8 +158,8 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
         return f"the fast engine runs the min-norm objective only{hint}"
     if config.plant.kind != "kinematic":
         return f"the fast engine runs the kinematic plant only, not {config.plant.kind!r}{hint}"
-    if not config.sensors.ideal:
-        return f"the fast engine runs ideal sensors only (no noise, no camera model){hint}"
+    if kind == "fused" and config.sensors.ideal:
+        return f"the fast engine runs the fused estimator on declared (non-ideal) sensors{hint}"
     if config.task != "position":
         return f"the fast engine runs the position task only, not {config.task!r}{hint}"
     if config.detect:
@@ -387,8 +189,9 @@ def _solver_settings(controller: DMFFTCController) -> tuple[int, int, float]:
     solver = controller.solver
     if type(controller) is not DMFFTCController or controller.position_model is not None:
         raise ConfigError("the fast engine mirrors DMFFTCController only; use dmfftc.simulate")
-    if type(controller.estimator) is not ZeroingEstimator:
-        raise ConfigError("the fast engine mirrors ZeroingEstimator only; use dmfftc.simulate")
+    if type(controller.estimator) not in (ZeroingEstimator, FusedEstimator):
+        raise ConfigError("the fast engine mirrors ZeroingEstimator and FusedEstimator only; "
+                          "use dmfftc.simulate")  # fmt: skip
     if type(solver) is LVISolver and solver.warm_start:
         return _LVI, solver.iterations_per_call, solver.tol
     if type(solver) is ExactSolver and not solver.strict:
@@ -418,26 +221,127 @@ def simulate_fast(config: ScenarioConfig) -> Result:
     reason = unsupported_reason(config)
     if reason is not None:
         raise ConfigError(reason)
+    with compiling() as warm:  # the kernels: compiled, or loaded from numba's cache
+        prep = _prepare(config)
+        _refresh_cache()
+        # A no-op call (step N only records the current measurement, rewritten at the end) so
+        # that compiling the kernel or loading it from numba's cache is not in loop_seconds.
+        _episode_kernel(*prep.args, config.steps, False)  # type: ignore[call-arg]
+    start = time.perf_counter()
+    _run_prepared(prep)
+    loop_seconds = time.perf_counter() - start
+    return prep.result(loop_seconds, warm.seconds)
+
+
+@dataclasses.dataclass
+class _Prepared:
+    """One episode ready for :func:`_episode_kernel`: its arguments and what the Result needs."""
+
+    config: ScenarioConfig
+    controller: DMFFTCController
+    times: np.ndarray
+    J0: np.ndarray
+    args: tuple[Any, ...]
+
+    def result(self, loop_seconds: float, compile_seconds: float) -> Result:
+        """The :class:`~dmfftc.result.Result` once the kernel has run every step."""
+        P, V, locked_tl, limit_tl = self.args[1][:4]
+        theta, r_e, command, J_est, residual = self.args[8]
+        istate = self.args[7][2]
+        sense = self.args[9]
+        sensed = not self.config.sensors.ideal
+        si = sense[2]
+        return Result(config=self.config, t=self.times, theta=theta, command=command, r_d=P,
+                      rd_dot=V, r_e=r_e, J_est=J_est, J0=self.J0, residual=residual,
+                      locked=locked_tl, speed_limit=limit_tl, loop_seconds=loop_seconds,
+                      rejected_measurements=int(istate[_REJECTED]),
+                      estimator_failures=int(istate[_EST_FAILURES]),
+                      theta_measured=sense[17] if sensed else theta,
+                      r_measured=sense[18] if sensed else r_e,
+                      outlier_measurements=int(si[S_OUTLIERS]),
+                      stale_measurements=int(si[S_STALE]),
+                      runtime_health=self._health(), compile_seconds=compile_seconds)  # fmt: skip
+
+    def _health(self) -> Health:
+        """The runtime's warnings (``Controller.health``); the status comes from the series."""
+        from dmfftc.runtime.core import config_warnings
+        from dmfftc.runtime.health import count_warnings
+
+        cfg = self.config
+        istate, sense = self.args[7][2], self.args[9]
+        si, stale_after = sense[2], float(sense[3][F_STALE_AFTER])
+        warnings = config_warnings(cfg.estimator, cfg.dt, cfg.sensors)
+        for gap in sense[19][np.isfinite(sense[19])].tolist():
+            line = (f"measurements arrived late: a gap of {gap:.3g} s > safety.stale_after = "
+                    f"{stale_after:.3g} s (see counts['late'])")  # fmt: skip
+            if line not in warnings:
+                warnings.append(line)
+        counts = {"nonfinite": int(istate[_REJECTED]), "outlier": int(si[S_OUTLIERS]),
+                  "stale": int(si[S_STALE]), "reacquired": int(si[S_REACQUIRED]),
+                  "estimator_failures": int(istate[_EST_FAILURES])}  # fmt: skip
+        return Health("ok", None, "", tuple(warnings + count_warnings(counts)))
+
+
+@functools.lru_cache(maxsize=16)
+def _timeline(schedule: FaultSchedule, N: int, dt: float) -> tuple[np.ndarray, ...]:
+    """``schedule.timeline_changes`` at ``k dt``, k = 0..N (kept: a campaign repeats it)."""
+    return schedule.timeline_changes(np.arange(N + 1) * dt)
+
+
+@functools.lru_cache(maxsize=16)
+def _origin_free_samples(traj: Paper67, N: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """``traj.sample`` at ``k dt``, k = 0..N, for ``traj`` at origin 0 (kept for campaigns)."""
+    return traj.sample(np.arange(N + 1) * dt)
+
+
+def _sample(traj: Trajectory, N: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """``traj.sample`` at ``k dt``, k = 0..N; Eq. (67) from the kept origin-free samples.
+
+    Eq. (67) is ``r f(u(t)) + origin`` term by term, and ``r f + 0.0 + x0`` rounds as
+    ``r f + x0``, so adding the origin to the samples at origin 0 gives the same bits as
+    sampling the moved path (the episodes of a campaign differ only in their start).
+    """
+    if type(traj) is Paper67:
+        P0, V0 = _origin_free_samples(dataclasses.replace(traj, origin=(0.0, 0.0, 0.0)), N, dt)
+        return P0 + np.array(traj.origin), V0.copy()
+    return traj.sample(np.arange(N + 1) * dt)
+
+
+def _prepare(config: ScenarioConfig) -> _Prepared:
+    """Babble, sample the path, build the controller and the kernel's arguments for ``config``."""
     robot = config.robot
     plant = _RecordingPlant(robot, config.integrator)
     n, m = plant.n_joints, plant.task_dim
     dt, N = config.dt, config.steps
     times = np.arange(N + 1) * dt
-    locked_tl, limit_tl, gain_tl, changes = config.schedule().timeline_changes(times)
-    meas = plant.reset(np.array(config.theta0))
+    locked_tl, limit_tl, gain_tl, changes = (a.copy() for a in _timeline(config.schedule(), N, dt))
     est = config.estimator
     vmax = np.array(robot.velocity_limit)
-    J0, meas = motor_babbling(plant, meas, dt, est.babble_step, vmax, est.babble_scheme)
+    sensors = config.sensors
+    sensed = None if sensors.ideal else SensedPlant(plant, sensors, seed=config.seed)
+    probe: Plant = plant if sensed is None else sensed
+    meas = probe.reset(np.array(config.theta0))
+    samples = babble_samples(
+        est.babble_samples, sensors.joint_noise, sensors.position_noise, sensors.camera_rate is None
+    )
+    J0, meas = motor_babbling(probe, meas, dt, est.babble_step, vmax, est.babble_scheme, samples)
     traj = config.trajectory
-    P, V = (traj.anchored(meas.position) if config.anchor_at_start else traj).sample(times)
+    P, V = _sample(traj.anchored(meas.position) if config.anchor_at_start else traj, N, dt)
     controller = build_controller(config, n, m)
     controller.reset(meas, J0)
     kind, iterations, tol = _solver_settings(controller)
     estimator = controller.estimator
-    assert isinstance(estimator, ZeroingEstimator)  # checked by _solver_settings
+    fused = estimator if isinstance(estimator, FusedEstimator) else None
+    # (the zeroing estimator's settings; unread when the fused one runs)
+    order, feedforward, mu2, min_speed = 0, False, 0.0, 0.0
+    if isinstance(estimator, ZeroingEstimator):
+        order, feedforward = estimator.order, estimator.feedforward
+        mu2, min_speed = estimator.mu2, estimator.min_speed
 
     hist, plant_k = plant.history()
-    theta_p, pos = meas.theta.copy(), meas.position.copy()
+    true = meas if sensed is None else sensed.true_measurement
+    assert true is not None
+    theta_p, pos = true.theta.copy(), true.position.copy()
     Jh = np.empty((3, m, n))
     Jh[:] = J0
     istate = np.array([plant_k, 0, 0, 0, -1, 0, 0], dtype=np.int64)
@@ -449,35 +353,37 @@ def simulate_fast(config: ScenarioConfig) -> Result:
         robot.dh_arrays,
         (P, V, locked_tl, limit_tl, gain_tl, changes),
         (controller.theta_lo, controller.theta_hi, controller.vmax),
-        np.array([dt, controller.mu1, controller.beta, estimator.mu2, estimator.min_speed, tol]),
-        np.array([estimator.order, estimator.feedforward, tz, kind, iterations], dtype=np.int64),
+        np.array([dt, controller.mu1, controller.beta, mu2, min_speed, tol]),
+        np.array([order, feedforward, tz, kind, iterations, fused is not None], dtype=np.int64),
         (theta_p, hist, pos, np.zeros(n, bool), np.full(n, np.inf), np.ones(n)),
-        (theta_p.copy(), pos.copy(), np.zeros((3, n)), np.zeros((3, m)), Jh),
+        (meas.theta.copy(), meas.position.copy(), np.zeros((3, n)), np.zeros((3, m)), Jh),
         (np.zeros(n, bool), np.zeros(2 * n + m), istate, np.array([np.nan]), J0.copy()),
         (theta, r_e, command, J_est, residual),
+        sense_arguments(config, sensed, meas, N),
+        fused_arguments(fused, n, m),
     )
-    _refresh_cache()
-    # A no-op call (step N only records the current measurement, rewritten at the end) so that
-    # compiling the kernel or loading it from numba's cache is not counted in loop_seconds.
-    _episode_kernel(*args, N, False)
+    return _Prepared(config, controller, times, J0, args)
+
+
+def _rank_check(prep: _Prepared, k: int) -> None:
+    """``DMFFTCController._check_rank`` on the estimate of step ``k`` (the controller is idle)."""
+    Jh, theta_p, pos = prep.args[6][4], prep.args[5][0], prep.args[5][2]
+    estimator = prep.controller.estimator
+    estimator.reset(Jh[0], theta_p, pos)
+    prep.controller._check_rank(prep.args[1][2][k].copy())
+
+
+def _run_prepared(prep: _Prepared) -> None:
+    """Run every step of ``prep`` (the kernel, pausing for the Python rank checks)."""
     k, resume = 0, False
-    start = time.perf_counter()
     while True:
-        code, k, problem = _episode_kernel(*args, k, resume)
+        code, k, problem = _episode_kernel(*prep.args, k, resume)  # type: ignore[call-arg]
         if code == _DONE:
-            break
+            return
         if code == _BAD_PROBLEM:
             raise_for_problem_code(int(problem))
-        # DMFFTCController._check_rank, on the estimate of step k (this controller is idle).
-        estimator.reset(Jh[0], theta_p, pos)
-        controller._check_rank(locked_tl[k].copy())
+        _rank_check(prep, k)
         resume = True
-    loop_seconds = time.perf_counter() - start
-    return Result(config=config, t=times, theta=theta, command=command, r_d=P, rd_dot=V, r_e=r_e,
-                  J_est=J_est, J0=J0, residual=residual, locked=locked_tl, speed_limit=limit_tl,
-                  loop_seconds=loop_seconds, rejected_measurements=int(istate[_REJECTED]),
-                  estimator_failures=int(istate[_EST_FAILURES]), theta_measured=theta,
-                  r_measured=r_e)  # fmt: skip
 
 
 ENGINES = ("auto", "fast", "readable")
@@ -496,22 +402,28 @@ def run(config: ScenarioConfig, engine: str = "auto") -> Result:
 
     Both loops report the same :attr:`~dmfftc.result.Result.status`: it is computed from
     the logged series (see :mod:`dmfftc.runtime.health`).
+
+    Returns:
+        The :class:`~dmfftc.result.Result`; its ``compile_seconds`` [s] is the time spent
+        compiling or loading numba's kernels before the loop (the readable loop's kernels
+        are warmed by a two-step run of the scenario first), apart from ``loop_seconds``.
     """
     from dmfftc.simulation import simulate
 
     if engine not in ENGINES:
         raise ConfigError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
-    if engine == "readable":
-        return simulate(config)
     reason = unsupported_reason(config)
-    if reason is None:
+    if engine != "readable" and reason is None:
         if engine == "fast":
             return simulate_fast(config)
         try:
             return simulate_fast(config)
         except EstimatorDivergedError:
             # the runtime holds and reports an aborted run; the fused kernel cannot hold
-            return simulate(config)
+            pass
     if engine == "fast":
         raise ConfigError(f"engine 'fast': {reason}")
-    return simulate(config)
+    compile_seconds = warm_readable(config)  # apart from the loop's time, as simulate_fast
+    result = simulate(config)
+    result.compile_seconds = compile_seconds
+    return result

@@ -18,13 +18,14 @@ import sys
 import threading
 import time
 from collections.abc import Iterable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
 from dmfftc.campaign.progress import Progress
 from dmfftc.campaign.spec import Episode, SweepSpec, episodes, spec_digest
-from dmfftc.errors import BackendNotInstalledError, ConfigError, DmfftcError
+from dmfftc.errors import BackendNotInstalledError, ConfigError, DmfftcError, EstimatorDivergedError
+from dmfftc.result import Result
 from dmfftc.scenario.config import ScenarioConfig
 from dmfftc.validation import one_line
 
@@ -59,10 +60,18 @@ FIELDS = (
 )
 
 
-def run_episode(ep: Episode, spec: SweepSpec, base: ScenarioConfig | None = None) -> dict[str, Any]:
+def run_episode(
+    ep: Episode,
+    spec: SweepSpec,
+    base: ScenarioConfig | None = None,
+    outcome: Result | Exception | None = None,
+) -> dict[str, Any]:
     """Run one episode and return its row (errors become a failed row, not an exception).
 
-    ``base`` is ``spec.base_config()``, passed in to build it once per chunk.
+    ``base`` is ``spec.base_config()``, passed in to build it once per chunk. ``outcome`` is
+    the episode's result (or the exception its run raised) when it was run already, by the
+    parallel executor; the row is then built from it, as from a run here (an estimate that
+    blew up is run again by :func:`dmfftc.engine.run`, which reports it ``aborted``).
     """
     from dmfftc.engine import run
 
@@ -89,8 +98,14 @@ def run_episode(ep: Episode, spec: SweepSpec, base: ScenarioConfig | None = None
     }
     res = None
     try:
-        cfg = ep.config(spec.base_config() if base is None else base, spec)
-        res = run(cfg)
+        if isinstance(outcome, EstimatorDivergedError):
+            outcome = None  # run() falls back to the readable loop, as on one process
+        if isinstance(outcome, Exception):
+            raise outcome
+        if outcome is None:
+            res = run(ep.config(spec.base_config() if base is None else base, spec))
+        else:
+            res = outcome
         found = [
             e.latency_s
             for e in res.detections
@@ -108,13 +123,43 @@ def run_episode(ep: Episode, spec: SweepSpec, base: ScenarioConfig | None = None
         from dmfftc.campaign.coverage import coverage_columns
 
         row.update(coverage_columns(ep, spec, base, res))
-    row["seconds"] = time.perf_counter() - t0
+    ran = outcome.loop_seconds if isinstance(outcome, Result) else 0.0  # in the parallel call
+    row["seconds"] = time.perf_counter() - t0 + ran
     return row
 
 
 def _run_chunk(chunk: Sequence[Episode], spec: SweepSpec) -> list[dict[str, Any]]:
     base = spec.base_config()
     return [run_episode(ep, spec, base) for ep in chunk]
+
+
+def _run_chunk_threads(
+    chunk: Sequence[Episode], spec: SweepSpec, base: ScenarioConfig, threads: int
+) -> list[dict[str, Any]]:
+    """The rows of ``chunk``, its episodes run in one parallel compiled call (numba threads)."""
+    from dmfftc.batch import simulate_many
+
+    configs: list[ScenarioConfig | None] = []
+    for ep in chunk:
+        try:
+            configs.append(ep.config(base, spec))
+        except DmfftcError:
+            configs.append(None)  # run_episode reports it
+    ready = [i for i, c in enumerate(configs) if c is not None]
+    outcomes = simulate_many([c for c in configs if c is not None], threads)
+    done: dict[int, Result | Exception] = dict(zip(ready, outcomes, strict=True))
+    return [run_episode(ep, spec, base, done.get(i)) for i, ep in enumerate(chunk)]
+
+
+def _threaded(todo: Sequence[Episode], spec: SweepSpec) -> bool:
+    """Whether the fast engine runs every episode of ``todo`` (then threads serve them all)."""
+    from dmfftc.engine import supports
+
+    base = spec.base_config()
+    try:
+        return all(supports(ep.config(base, spec)) for ep in todo)
+    except DmfftcError:
+        return False
 
 
 def read_rows(path: Path) -> list[dict[str, str]]:
@@ -225,6 +270,7 @@ def _executor_map(
     workers: int | None,
     scheduler: str | None,
     dask_workers: int | None,
+    threads: bool = False,
 ) -> Iterable[list[dict[str, Any]]]:
     if scheduler is not None or dask_workers is not None:
         try:
@@ -252,6 +298,17 @@ def _executor_map(
                 cluster.close()
         return
     n = workers if workers is not None else (os.cpu_count() or 1)
+    if threads:  # one process, the episodes of a chunk on n numba threads
+        base = spec.base_config()
+        if chunks:  # the first alone: it compiles or loads the parallel kernel
+            yield _run_chunk_threads(chunks[0], spec, base, n)
+        # Two chunks in flight: one prepares its episodes in Python while the other's compiled
+        # call (which releases the GIL) runs, so that the cores do not wait for the Python part.
+        with ThreadPoolExecutor(max_workers=2) as tpool:
+            tfuts = [tpool.submit(_run_chunk_threads, c, spec, base, n) for c in chunks[1:]]
+            for tf in as_completed(tfuts):
+                yield tf.result()
+        return
     if n <= 1:
         for c in chunks:
             yield _run_chunk(c, spec)
@@ -274,6 +331,7 @@ def run_campaign(
     chunk_size: int = 10,
     progress: bool = True,
     limit: int | None = None,
+    threads: bool | None = None,
     planned: list[Episode] | None = None,
 ) -> list[dict[str, str]]:
     """Run (or resume) ``spec`` into ``out/episodes.csv``; return all rows.
@@ -287,6 +345,10 @@ def run_campaign(
         chunk_size: episodes per task.
         progress: draw a progress bar on stderr.
         limit: run at most this many new episodes (for tests and trials).
+        threads: run the local episodes in this process, each chunk in one compiled call
+            whose episodes share ``workers`` numba threads (:func:`dmfftc.batch.simulate_many`)
+            instead of in worker processes. ``None`` (default): when the executor is local and
+            the fast engine runs every episode. The rows are the same either way.
         planned: ``episodes(spec)`` if the caller has it already (it is not rebuilt).
     """
     _check_executor(scheduler, dask_workers)
@@ -308,11 +370,16 @@ def run_campaign(
     if limit is not None:
         todo = todo[:limit]
     bar = Progress(len(seen) + len(todo), len(seen), sys.stderr) if progress else None
+    local = scheduler is None and dask_workers is None
+    if threads is None:
+        threads = local and (workers is None or workers > 1) and _threaded(todo, spec)
+    elif threads and not local:
+        raise ConfigError("threads = True runs the episodes locally; drop the Dask scheduler")
     with path.open("a", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=FIELDS)
         try:
             for rows in _executor_map(
-                list(_chunks(todo, chunk_size)), spec, workers, scheduler, dask_workers
+                list(_chunks(todo, chunk_size)), spec, workers, scheduler, dask_workers, threads
             ):
                 buf = io.StringIO()
                 csv.DictWriter(buf, fieldnames=FIELDS).writerows(rows)

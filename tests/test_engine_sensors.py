@@ -1,0 +1,130 @@
+"""The fast engine on noisy sensors and a slow, late camera equals the readable loop (1e-9)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from dmfftc import get_scenario
+from dmfftc.batch import simulate_many
+from dmfftc.engine import simulate_fast, unsupported_reason
+from dmfftc.scenario.config import ScenarioConfig
+from dmfftc.simulation import simulate
+
+TOL = 1e-9
+
+
+def _noisy(estimator: str = "ds1", duration: float = 2.0, faults: bool = True, **sensors):
+    base = get_scenario("paper-B").with_overrides(duration=duration)
+    if not faults:
+        base = replace(base, faults=())
+    cfg = replace(base, sensors=replace(base.sensors, **sensors), seed=7)
+    return cfg.with_overrides(estimator=estimator)
+
+
+def _assert_same(a, b) -> None:
+    for name in ("theta", "command", "r_e", "J_est", "residual", "theta_measured", "r_measured"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert x.shape == y.shape, name
+        assert float(np.max(np.abs(x - y))) <= TOL, name
+    assert a.rejected_measurements == b.rejected_measurements
+    assert a.outlier_measurements == b.outlier_measurements
+    assert a.stale_measurements == b.stale_measurements
+    assert a.status == b.status
+    assert a.health == b.health  # the runtime's warnings too (late samples, re-acquisitions)
+
+
+def test_drawing_the_noise_at_once_equals_drawing_it_per_step():
+    ss = np.random.SeedSequence(11).spawn(2)[0]
+    per_step = np.random.default_rng(ss)
+    steps = np.array([per_step.standard_normal(7) for _ in range(500)])
+    at_once = np.random.default_rng(ss).standard_normal((500, 7))
+    assert np.array_equal(steps, at_once)  # bit for bit
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+@pytest.mark.parametrize("estimator", ["ds1", "fused"])
+@pytest.mark.parametrize(
+    ("sensors", "faults"),
+    [
+        (dict(position_noise=1e-4), True),
+        (dict(joint_noise=1e-4), True),
+        (dict(joint_noise=1e-5, position_noise=1e-4, camera_rate=10.0, camera_latency=0.03), False),
+        (dict(position_noise=1e-4, camera_rate=30.0, camera_latency_samples=2), False),
+    ],
+)
+def test_noisy_paper_b_fast_equals_readable(sensors, faults, estimator):
+    cfg = _noisy(estimator, faults=faults, **sensors)
+    assert unsupported_reason(cfg) is None
+    fast, readable = simulate_fast(cfg), simulate(cfg)
+    _assert_same(fast, readable)
+    # the sensors really act: what the controller saw is not the truth
+    seen = max(np.max(np.abs(fast.r_measured - fast.r_e)), np.max(fast.theta_measured - fast.theta))
+    assert float(seen) > 1e-6
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+@pytest.mark.parametrize("estimator", ["ds2", "auto"])
+def test_a_noisy_campaign_chunk_in_one_parallel_call_equals_the_readable_runs(estimator):
+    base = _noisy(estimator, duration=1.0, position_noise=1e-4, joint_noise=1e-5)
+    rng = np.random.default_rng(0)
+    configs: list[ScenarioConfig] = []
+    for i in range(4):
+        theta0 = tuple(np.array(base.theta0) + rng.uniform(-0.05, 0.05, len(base.theta0)))
+        configs.append(replace(base, theta0=theta0, seed=100 + i))
+    for cfg, out in zip(configs, simulate_many(configs, 2), strict=True):
+        assert not isinstance(out, Exception)
+        _assert_same(out, simulate(cfg))
+
+
+def test_auto_on_noisy_sensors_is_the_fused_filter_and_runs_compiled():
+    assert unsupported_reason(_noisy("auto", position_noise=1e-4)) is None
+    ideal = get_scenario("paper-B").with_overrides(estimator="fused")
+    reason = unsupported_reason(ideal)  # fused on ideal sensors: frames without stamps
+    assert reason is not None and "fused estimator on declared" in reason
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_a_fused_run_tracks_through_a_lock_in_the_compiled_loop():
+    cfg = _noisy("fused", duration=20.0, position_noise=1e-4)
+    fast = simulate_fast(cfg)
+    _assert_same(fast, simulate(cfg))
+    assert fast.rmse_mm < 1.0  # [mm] the filtered run tracks (ds1 on this noise does not)
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+@pytest.mark.parametrize("estimator", ["ds1", "fused"])
+def test_the_gate_rejects_the_same_outliers_in_both_loops(estimator):
+    cfg = _noisy(estimator, joint_noise=1e-4, position_noise=1e-4)
+    # a gate far tighter than the noise: many outliers, runs of them re-acquired
+    safety = replace(cfg.safety, outlier_sigmas=1.0, max_ee_speed=0.05, motion_slack=0.01)
+    cfg = replace(cfg, safety=safety)
+    fast, readable = simulate_fast(cfg), simulate(cfg)
+    assert fast.outlier_measurements > 100  # the path is exercised
+    assert any("arrived late" in w for w in fast.health.warnings)  # gaps > stale_after
+    assert any("re-acquired" in w for w in fast.health.warnings)
+    _assert_same(fast, readable)
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_a_noisy_campaign_gives_the_readable_rows_on_threads(tmp_path):
+    """Encoder noise, ds1 and auto (fused): the threaded compiled rows are the readable runs'."""
+    from dmfftc.campaign import SweepSpec, episodes, run_campaign
+
+    spec = SweepSpec(name="noisy", base="paper-B", duration=0.5, min_faults=1, max_faults=1,
+                     fault_joints=(3, 4), poses=2, min_sigma=0.02, noise=(1e-4,),
+                     estimators=("ds1", "auto"))  # fmt: skip
+    rows = run_campaign(spec, tmp_path / "t", workers=2, progress=False, threads=True)
+    by_key = {r["key"]: r for r in rows}
+    base = spec.base_config()
+    planned = episodes(spec)
+    assert len(rows) == len(planned) == 8
+    for ep in planned:
+        cfg = ep.config(base, spec)
+        assert cfg.sensors.joint_noise == 1e-4 and unsupported_reason(cfg) is None
+        ref = simulate(cfg)
+        row = by_key[ep.key]
+        assert abs(float(row["rmse_mm"]) - ref.rmse_mm) <= 1e-9 * max(1.0, ref.rmse_mm)
+        assert row["status"] == ref.status
