@@ -45,18 +45,16 @@ def test_drawing_the_noise_at_once_equals_drawing_it_per_step():
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")
-@pytest.mark.parametrize("estimator", ["ds1", "fused"])
 @pytest.mark.parametrize(
     ("sensors", "faults"),
     [
         (dict(position_noise=1e-4), True),
-        (dict(joint_noise=1e-4), True),
-        (dict(joint_noise=1e-5, position_noise=1e-4, camera_rate=10.0, camera_latency=0.03), False),
+        (dict(position_noise=1e-4, camera_rate=10.0, camera_latency=0.03), False),
         (dict(position_noise=1e-4, camera_rate=30.0, camera_latency_samples=2), False),
     ],
 )
-def test_noisy_paper_b_fast_equals_readable(sensors, faults, estimator):
-    cfg = _noisy(estimator, faults=faults, **sensors)
+def test_noisy_paper_b_fast_equals_readable(sensors, faults):
+    cfg = _noisy("fused", faults=faults, **sensors)
     assert unsupported_reason(cfg) is None
     fast, readable = simulate_fast(cfg), simulate(cfg)
     _assert_same(fast, readable)
@@ -66,9 +64,8 @@ def test_noisy_paper_b_fast_equals_readable(sensors, faults, estimator):
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")
-@pytest.mark.parametrize("estimator", ["ds2", "auto"])
-def test_a_noisy_campaign_chunk_in_one_parallel_call_equals_the_readable_runs(estimator):
-    base = _noisy(estimator, duration=1.0, position_noise=1e-4, joint_noise=1e-5)
+def test_a_noisy_campaign_chunk_in_one_parallel_call_equals_the_readable_runs():
+    base = _noisy("auto", duration=1.0, position_noise=1e-4)
     rng = np.random.default_rng(0)
     configs: list[ScenarioConfig] = []
     for i in range(4):
@@ -77,6 +74,21 @@ def test_a_noisy_campaign_chunk_in_one_parallel_call_equals_the_readable_runs(es
     for cfg, out in zip(configs, simulate_many(configs, 2), strict=True):
         assert not isinstance(out, Exception)
         _assert_same(out, simulate(cfg))
+
+
+@pytest.mark.parametrize(
+    ("estimator", "sensors", "words"),
+    [
+        ("fused", dict(joint_noise=1e-4), "joint-angle filter"),
+        ("ds1", dict(position_noise=1e-4), "motion check"),
+        ("ds2", dict(joint_noise=1e-5), "motion check"),
+    ],
+)
+def test_what_the_compiled_loop_leaves_to_the_readable_one(estimator, sensors, words):
+    """Encoder noise under the fused filter (its joint-angle filter) and differencing
+    estimators on noise (the motion check that flags them) run in the readable loop."""
+    reason = unsupported_reason(_noisy(estimator, **sensors))
+    assert reason is not None and words in reason
 
 
 def test_auto_on_noisy_sensors_is_the_fused_filter_and_runs_compiled():
@@ -95,9 +107,8 @@ def test_a_fused_run_tracks_through_a_lock_in_the_compiled_loop():
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")
-@pytest.mark.parametrize("estimator", ["ds1", "fused"])
-def test_the_gate_rejects_the_same_outliers_in_both_loops(estimator):
-    cfg = _noisy(estimator, joint_noise=1e-4, position_noise=1e-4)
+def test_the_gate_rejects_the_same_outliers_in_both_loops():
+    cfg = _noisy("fused", position_noise=1e-4)
     # a gate far tighter than the noise: many outliers, runs of them re-acquired
     safety = replace(cfg.safety, outlier_sigmas=1.0, max_ee_speed=0.05, motion_slack=0.01)
     cfg = replace(cfg, safety=safety)
@@ -110,7 +121,8 @@ def test_the_gate_rejects_the_same_outliers_in_both_loops(estimator):
 
 @pytest.mark.filterwarnings("ignore::UserWarning")
 def test_a_noisy_campaign_gives_the_readable_rows_on_threads(tmp_path):
-    """Encoder noise, ds1 and auto (fused): the threaded compiled rows are the readable runs'."""
+    """Encoder noise, ds1 and auto (fused): episodes the compiled loop leaves to the readable
+    one (the motion check, the joint-angle filter) give the readable runs' rows on threads."""
     from dmfftc.campaign import SweepSpec, episodes, run_campaign
 
     spec = SweepSpec(name="noisy", base="paper-B", duration=0.5, min_faults=1, max_faults=1,
@@ -123,7 +135,7 @@ def test_a_noisy_campaign_gives_the_readable_rows_on_threads(tmp_path):
     assert len(rows) == len(planned) == 8
     for ep in planned:
         cfg = ep.config(base, spec)
-        assert cfg.sensors.joint_noise == 1e-4 and unsupported_reason(cfg) is None
+        assert cfg.sensors.joint_noise == 1e-4 and unsupported_reason(cfg) is not None
         ref = simulate(cfg)
         row = by_key[ep.key]
         assert abs(float(row["rmse_mm"]) - ref.rmse_mm) <= 1e-9 * max(1.0, ref.rmse_mm)

@@ -160,6 +160,16 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
         return f"the fast engine runs the kinematic plant only, not {config.plant.kind!r}{hint}"
     if kind == "fused" and config.sensors.ideal:
         return f"the fast engine runs the fused estimator on declared (non-ideal) sensors{hint}"
+    if kind == "fused" and config.sensors.joint_noise > 0:
+        return (
+            "the fused estimator's joint-angle filter (Eq. (F0), driven by the commands sent) "
+            f"runs in the readable loop only{hint}"
+        )
+    if kind in ("ds1", "ds2") and not config.sensors.ideal:
+        return (
+            f"{kind} on noisy sensors: the runtime's motion check (Eq. (H1)), which flags it, "
+            f"runs in the readable loop only{hint}"
+        )
     if config.task != "position":
         return f"the fast engine runs the position task only, not {config.task!r}{hint}"
     if config.detect:

@@ -138,13 +138,16 @@ def _run_chunk_threads(
 ) -> list[dict[str, Any]]:
     """The rows of ``chunk``, its episodes run in one parallel compiled call (numba threads)."""
     from dmfftc.batch import simulate_many
+    from dmfftc.engine import supports
 
     configs: list[ScenarioConfig | None] = []
     for ep in chunk:
         try:
-            configs.append(ep.config(base, spec))
+            cfg = ep.config(base, spec)
         except DmfftcError:
-            configs.append(None)  # run_episode reports it
+            cfg = None  # run_episode reports it
+        # an episode the compiled loop does not cover runs alone through run() (readable)
+        configs.append(cfg if cfg is not None and supports(cfg) else None)
     ready = [i for i, c in enumerate(configs) if c is not None]
     outcomes = simulate_many([c for c in configs if c is not None], threads)
     done: dict[int, Result | Exception] = dict(zip(ready, outcomes, strict=True))
