@@ -62,7 +62,7 @@ def sense_arguments(
     robot: DHRobot = config.robot
     n, m = robot.n, 3
     sensors = config.sensors
-    si = np.zeros(15, dtype=np.int64)
+    si = np.zeros(16, dtype=np.int64)
     sf = np.zeros(14)
     velocity = np.array(robot.velocity_limit, dtype=float)
     gate = MeasurementGate(

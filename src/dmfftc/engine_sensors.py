@@ -22,7 +22,7 @@ from dmfftc.runtime.guard import _gate_kernel, _sent_kernel
 
 #: Slots of the sensors' integer state ``si``.
 (S_SENSED, S_ENC, S_CAM, S_HAS_RATE, S_LAT_SAMPLES, S_NEXT, S_USED, S_HEAD, S_LEN, S_RUN,
- S_OUTLIERS, S_STALE, S_REACQUIRE, S_EROW, S_REACQUIRED) = range(15)  # fmt: skip
+ S_OUTLIERS, S_STALE, S_REACQUIRE, S_EROW, S_REACQUIRED, S_STALE_RUN) = range(16)  # fmt: skip
 #: Slots of the sensors' float state ``sf``.
 (F_TIME, F_HELD_T, F_GATE_T, F_R_TIME, F_CLOCK, F_JOINT_TOL, F_SLACK, F_R_TOL0, F_EE_SPEED,
  F_RATE, F_LATENCY, F_TOL, F_LAST_GAP, F_STALE_AFTER) = range(14)  # fmt: skip
@@ -108,9 +108,14 @@ def gate_kernel(mtheta, mpos, dt, sense):  # type: ignore[no-untyped-def]
                         sf[F_SLACK], r_tol)  # fmt: skip
     if code == 1:
         return NONFINITE
-    if code == 2:
-        si[S_STALE] += 1
-        return STALE
+    if code == 2:  # a bit-identical repeat while commanded (MeasurementGate.check)
+        si[S_STALE_RUN] += 1
+        if math.isnan(t) and si[S_STALE_RUN] < si[S_REACQUIRE]:
+            si[S_STALE] += 1
+            return STALE
+        if math.isnan(t):
+            si[S_REACQUIRED] += 1
+        code = 0
     if code == 3:
         si[S_RUN] += 1
         if si[S_RUN] < si[S_REACQUIRE]:
@@ -133,6 +138,7 @@ def gate_kernel(mtheta, mpos, dt, sense):  # type: ignore[no-untyped-def]
     sf[F_R_TIME] -= sf[F_CLOCK]
     sf[F_CLOCK] = 0.0
     si[S_RUN] = 0
+    si[S_STALE_RUN] = 0
     return ACCEPTED
 
 
