@@ -38,8 +38,10 @@ def test_sigterm_leaves_no_hidden_temporary_folder(tmp_path):
     assert _wait(lambda: bool(hidden())), "the atomic write's temporary folder never appeared"
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130
-    assert err.decode().strip().splitlines()[-1] == "dmfftc: interrupted"
+    lines = err.decode().strip().splitlines()
+    assert proc.returncode == 130, lines
+    # the interrupt's line (a compile notice may print around it, from its own thread)
+    assert "dmfftc: interrupted" in lines, lines
     assert hidden() == [] and not out.exists()
 
 

@@ -153,3 +153,26 @@ def test_measurements_carry_their_sample_times():
         assert m.position_t == pytest.approx(frame_ms * 1e-3, abs=1e-9)
     ideal = KinematicPlant(jaco2()).reset(THETA0)
     assert ideal.t is None and ideal.position_t is None  # no clock: the reader's own
+
+
+@pytest.mark.parametrize(
+    "cfg",
+    [
+        SensorConfig(camera_rate=30.0, camera_latency_samples=2),
+        SensorConfig(camera_rate=50.0, camera_latency=0.01),
+        SensorConfig(camera_rate=100.0),
+    ],
+)
+def test_babbling_waits_for_a_frame_taken_after_each_probe(cfg):
+    """A slow or late camera answers a probe with a frame older than the probe's end: the
+    babbling holds until a newer frame arrives, so J0 is the Jacobian (it was all zeros)."""
+    from dmfftc.estimator.babbling import motor_babbling
+
+    robot = jaco2()
+    plant = SensedPlant(KinematicPlant(robot), cfg)
+    start = plant.reset(THETA0)
+    J0, back = motor_babbling(plant, start, DT, 1e-3, np.array(robot.velocity_limit))
+    J = robot.jacobian(THETA0)
+    # forward differences of 1 mrad: the second-order term, ~1e-3 of the column
+    np.testing.assert_allclose(J0[:, :5], J[:, :5], atol=2e-3)
+    np.testing.assert_allclose(back.theta, THETA0, atol=1e-12)

@@ -126,7 +126,24 @@ class Babbling:
             return None
 
     def _settle(self, last: Measurement) -> Generator[np.ndarray, Measurement, tuple]:
-        """Hold still for ``samples − 1`` gaps; the mean (θ, r) at this pose."""
+        """Hold still for ``samples − 1`` gaps; the mean (θ, r) at this pose.
+
+        A slow or late camera answers with a frame taken before the arm got here (its
+        ``position_t`` is older than the joint sample's ``t``): hold still until a frame
+        taken at or after ``last.t`` arrives (at most ``MAX_FRAME_WAIT`` [s]), so each
+        probe's Δr_e belongs to its Δθ.
+        """
+        if last.position_t is not None and last.t is not None:
+            arrived = float(last.t)
+            zero = np.zeros(self.n)
+            waited = 0
+            while (
+                last.position_t is not None
+                and last.position_t < arrived - 1e-9
+                and waited * self.dt < MAX_FRAME_WAIT
+            ):
+                last = yield zero
+                waited += 1
         if self.samples == 1:
             return last.theta, last.position
         theta = last.theta.astype(float)
@@ -168,6 +185,10 @@ class Babbling:
                 yield from self._move(i, step)
             # measured joint displacement; a joint that did not move (locked) gives a zero column
             self.J0[:, i] = dr / dq if abs(dq) > 0.5 * step else 0.0
+
+
+#: Longest hold for a camera frame newer than a probe's end [s] (then the last one is used).
+MAX_FRAME_WAIT = 2.0
 
 
 def motor_babbling(
