@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import field
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -76,38 +76,42 @@ def _positive(value: float, name: str, unit: str) -> float:
     return v
 
 
-def _solver_name(name: str) -> str:
+def _registered(key: str, what: str, valid: Callable[[], Sequence[str]]) -> Callable[[str], str]:
+    """An ``AfterValidator`` function: ``name`` must be one of ``valid()`` (a registry read
+    when the value is checked, so registries import lazily)."""
+
+    def check(name: str) -> str:
+        names = list(valid())
+        if name not in names:
+            raise UnknownNameError(
+                f"{key}: {what}{one_line(repr(name))} is unknown; valid: {', '.join(names)}"
+            )
+        return name
+
+    return check
+
+
+def _solvers() -> list[str]:
     from dmfftc.solver import SOLVERS
 
-    if name not in SOLVERS:
-        raise UnknownNameError(
-            f"controller.solver: solver {one_line(repr(name))} is unknown; "
-            f"valid: {', '.join(sorted(SOLVERS))}"
-        )
-    return name
+    return sorted(SOLVERS)
 
 
-def _estimator_name(name: str) -> str:
+def _estimators() -> list[str]:
     from dmfftc.estimator import AUTO, available_estimators
 
-    valid = [AUTO, *available_estimators()]
-    if name not in valid:
-        raise UnknownNameError(
-            f"estimator.kind: estimator {one_line(repr(name))} is unknown; "
-            f"valid: {', '.join(valid)}"
-        )
-    return name
+    return [AUTO, *available_estimators()]
 
 
-def _objective_name(name: str) -> str:
+def _objectives() -> list[str]:
     from dmfftc.objective import objective_names
 
-    if name not in objective_names():
-        raise UnknownNameError(
-            f"controller.objective: {one_line(repr(name))} is unknown; "
-            f"valid: {', '.join(objective_names())}"
-        )
-    return name
+    return list(objective_names())
+
+
+_solver_name = _registered("controller.solver", "solver ", _solvers)
+_estimator_name = _registered("estimator.kind", "estimator ", _estimators)
+_objective_name = _registered("controller.objective", "", _objectives)
 
 
 @config_errors("controller")
