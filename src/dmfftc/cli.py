@@ -70,14 +70,25 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{prog}: error: {one_line(message)}; see {self.prog} --help\n")
 
 
-def _nonnegative_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got '{text}'") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {v}")
-    return v
+def _int_at_least(lowest: int) -> Callable[[str], int]:
+    """An argparse ``type``: an integer >= ``lowest``, else a one-line error."""
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"must be an integer >= {lowest}, got '{text}'"
+            ) from None
+        if v < lowest:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {lowest}, got {v}")
+        return v
+
+    return parse
+
+
+_nonnegative_int = _int_at_least(0)
+_positive_int = _int_at_least(1)
 
 
 def _path(text: str) -> Path:
@@ -86,16 +97,6 @@ def _path(text: str) -> Path:
     if "\0" in text:
         raise argparse.ArgumentTypeError("must be a path without NUL characters")
     return Path(text)
-
-
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got '{text}'") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {v}")
-    return v
 
 
 def _positive_float(text: str) -> float:
