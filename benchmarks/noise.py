@@ -14,7 +14,12 @@ and ``fused/floor``, ``fused/model``, the goal, how many runs lost the path
 e.g. the motion check of docs/runtime.md, Eq. (H1)). ``--quick``: seeds 0–2, 5 s per
 run. Serial (the machine is shared); the simulation loop time is not what is measured.
 
-    python benchmarks/noise.py [--quick] [--cases paper-B,iiwa14-B,paper-G]
+``--variant hessian`` runs the fused filter with the Hessian state and a partial frame
+weight (:data:`VARIANTS`, docs/estimators.md, Eqs. (F1h), (F7)) instead of its defaults;
+``--seeds N`` runs seeds 0…N−1 (default 10, 3 with ``--quick``).
+
+    python benchmarks/noise.py [--quick] [--seeds N] [--variant default|hessian]
+        [--cases paper-B,iiwa14-B,paper-G]
 """
 
 from __future__ import annotations
@@ -42,6 +47,18 @@ SETTINGS: tuple[tuple[float, float, float | None, float | None], ...] = (
     (1e-4, 1e-4, None, 0.02),
 )
 LOST_MM = 1.0
+#: Fused-filter settings beyond the defaults, by ``--variant`` name (``estimator.params``).
+VARIANTS: dict[str, dict[str, float | str]] = {
+    "default": {},
+    "hessian": {
+        "hessian": 0.03,
+        "p_hessian": 0.1,
+        "drift": 0.001,
+        "drift_rate": 0.0,
+        "track": "frame",
+        "frame_weight": 0.15,
+    },
+}
 
 
 def _iiwa_b() -> ScenarioConfig:
@@ -76,11 +93,15 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="seeds 0-2, 5 s per run")
     ap.add_argument("--cases", default=",".join(CASES), help="comma-separated case names")
+    ap.add_argument("--seeds", type=int, default=None, help="seeds 0..N-1 (default 10)")
+    ap.add_argument("--variant", default="default", choices=sorted(VARIANTS))
     args = ap.parse_args(argv)
-    seeds = range(3) if args.quick else range(10)
+    seeds = range(args.seeds if args.seeds else (3 if args.quick else 10))
+    extra = VARIANTS[args.variant]
     print(
         f"# noise benchmark, seeds {seeds.start}–{seeds.stop - 1}"
         + (" (quick)" if args.quick else "")
+        + f", fused variant {args.variant!r} {extra if extra else ''}"
     )
     print(
         "case | σr [m] | σθ [rad] | floor | model | fused | fused/floor | fused/model | goal | "
@@ -96,8 +117,14 @@ def main(argv: list[str] | None = None) -> int:
             fused, model, lost, flagged, t_f, t_m = [], [], 0, 0, [], []
             for seed in seeds:
                 cfg = base.with_overrides(position_noise=sr, joint_noise=st, seed=seed)
-                rf = _run(cfg)
                 rm = _run(cfg.with_overrides(controller="model-based"))
+                if extra:
+                    est = cfg.estimator
+                    params = {**est.params, **extra}
+                    cfg = dataclasses.replace(
+                        cfg, estimator=dataclasses.replace(est, kind="fused", params=params)
+                    )
+                rf = _run(cfg)
                 f = rf.rmse_mm
                 fused.append(f)
                 model.append(rm.rmse_mm)

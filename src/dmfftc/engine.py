@@ -165,6 +165,11 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
             "the fused estimator's joint-angle filter (Eq. (F0), driven by the commands sent) "
             f"runs in the readable loop only{hint}"
         )
+    if kind == "fused" and _fused_beyond_kernel(config.estimator.params):
+        return (
+            'the fused estimator\'s Hessian state (hessian > 0) and track = "frame" '
+            f"run in the readable loop only{hint}"
+        )
     if kind in ("ds1", "ds2") and not config.sensors.ideal:
         return (
             f"{kind} on noisy sensors: the runtime's motion check (Eq. (H1)), which flags it, "
@@ -187,6 +192,11 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
         names = ", ".join(INTEGRATORS)
         return f"the fast engine supports the integrators {names}, not {config.integrator!r}"
     return None
+
+
+def _fused_beyond_kernel(params: Any) -> bool:
+    """Whether fused ``params`` ask for what :mod:`dmfftc.engine_fused` does not mirror."""
+    return float(params.get("hessian", 0.0)) > 0.0 or params.get("track", "filter") != "filter"
 
 
 def supports(config: ScenarioConfig) -> bool:

@@ -95,6 +95,9 @@ _OPTIONS: Mapping[str, tuple[str, ...]] = MappingProxyType(
             "p_rate",
             "joint_slip",
             "track",
+            "hessian",
+            "p_hessian",
+            "frame_weight",
         ),
     }
 )

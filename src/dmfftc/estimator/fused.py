@@ -30,7 +30,12 @@ import numpy as np
 from dmfftc.errors import ConfigError, MeasurementError
 from dmfftc.estimator.base import Estimator
 from dmfftc.estimator.broyden import as_number
-from dmfftc.estimator.fused_kernels import fused_correct, fused_predict
+from dmfftc.estimator.fused_kernels import (
+    fused_correct,
+    fused_predict,
+    fused_predict_hessian,
+    hessian_noise,
+)
 from dmfftc.estimator.joint_filter import JointAngleFilter
 from dmfftc.plant.base import Measurement
 
@@ -104,6 +109,14 @@ class FusedEstimator(Estimator):
             ``"frame"`` the newest frame carried to now through the encoders and ``Ĵ``
             (Eq. (F7): white camera noise the loop then averages, for a slow camera whose
             filter error is too correlated for the loop to attenuate).
+        frame_weight: with ``track = "frame"``, the share ``w`` in [0, 1] of the frame's
+            offset from the posterior that is tracked (Eq. (F7): ``r̂ = p̂ + w (y − p̂⁺)``;
+            1: the frame itself, 0: the posterior).
+        hessian: > 0 adds the Hessian ``H = ∂J/∂θ`` [m/rad²] to the state (symmetric,
+            ``J ← J + H[Δθ]``, Eq. (F1h)), a random walk along the motion of intensity
+            ``hessian²`` [(m/rad²)²/rad] like ``drift``; it replaces ``D`` (needs
+            ``drift_rate = 0``). 0: none (N = m + m·n(1 + n) otherwise).
+        p_hessian: initial variance of each entry of ``H`` [(m/rad²)²] (default 0.1).
 
     Attributes:
         stale_frames: frames older than the replay window (ignored).
@@ -128,6 +141,9 @@ class FusedEstimator(Estimator):
         p_rate: float = 0.01,
         joint_slip: float = 0.02,
         track: str = "filter",
+        hessian: float = 0.0,
+        p_hessian: float = 0.1,
+        frame_weight: float = 1.0,
     ) -> None:
         self.dt = _number(dt, "dt", "s", positive=True)
         self.sigma_r = _number(position_noise, "position_noise", "m")
@@ -149,6 +165,16 @@ class FusedEstimator(Estimator):
         if track not in ("filter", "frame"):
             raise ConfigError(f'estimator.track must be "filter" or "frame", got {track!r}')
         self.track = track
+        self.frame_weight = _number(frame_weight, "frame_weight", "1")
+        if self.frame_weight > 1.0:
+            raise ConfigError(f"estimator.frame_weight must be in [0, 1], got {frame_weight}")
+        self.hessian = _number(hessian, "hessian", "m/rad^2.5")
+        self.p_hessian = _number(p_hessian, "p_hessian", "(m/rad²)²", positive=True)
+        if self.hessian > 0 and self.drift_rate > 0:
+            raise ConfigError(
+                "estimator.hessian > 0 replaces the drift state D: set estimator.drift_rate = 0 "
+                f"(got drift_rate = {self.drift_rate:g})"
+            )
         self._track_frame = track == "frame"
         self._len = max(2, math.ceil(self.history / self.dt - 1e-9) + 3)
         self._r_var = self.sigma_r**2 + R_FLOOR
@@ -180,18 +206,22 @@ class FusedEstimator(Estimator):
             raise MeasurementError("the start measurement must be finite")
         self.m, self.n = m, n
         rate = self.drift_rate > 0
-        enc = False  # encoder noise as camera noise σθ²ĴĴᵀ, not as a state (see fused_correct)
-        N = m + (2 if rate else 1) * m * n + (n if enc else 0)
+        hess = self.hessian > 0
+        # encoder noise enters as camera noise σθ²ĴĴᵀ, not as a state (see fused_correct)
+        N = m + (2 if rate else 1) * m * n + (m * n * n if hess else 0)
         diag = [np.full(m, self.p_position), np.full(m * n, self.p0)]
         if rate:
             diag.append(np.full(m * n, self.p_rate))
-        if enc:
-            diag.append(np.full(n, self._theta_var))
+        if hess:
+            diag.append(np.zeros(m * n * n))
         self._P = np.diag(np.concatenate(diag))
+        if hess:  # a symmetric prior of H (Eq. (F2h))
+            hessian_noise(self._P, m, n, self.p_hessian)
         self._x = np.zeros(N)
         self._x[:m] = r0
         self._x[m : m + m * n] = J0.ravel()
         self._rate = rate
+        self._hess = hess
         self._h = np.zeros(n)
         self._J = self._x[m : m + m * n].reshape(m, n)  # a view: always the current estimate
         self._rhat = r0.copy()
@@ -250,9 +280,14 @@ class FusedEstimator(Estimator):
         q_jac = self.drift**2 * math.sqrt(moved2)
         q_pos = self.position_drift**2 * self.dt
         q_rate = self.drift_rate**2 * self.dt
+        if self.hessian > 0:  # the 4th slot is q_hess (Eq. (F2h)): H walks along the path
+            q_rate = self.hessian**2 * math.sqrt(moved2)
         return q_pos, q_jac, 1.0 - min(q_jac / self.p_max, 0.5), q_rate
 
     def _predict(self, x: np.ndarray, P: np.ndarray, dtheta: np.ndarray, q: Any) -> None:
+        if self._hess:
+            fused_predict_hessian(x, P, dtheta, self.m, q[0], q[1], q[3], q[2])
+            return
         fused_predict(
             x,
             P,
@@ -336,6 +371,7 @@ class FusedEstimator(Estimator):
         self.nis = nis
         if self._track_frame:  # the frame's offset from the posterior, carried forward
             np.subtract(y, x[: self.m], out=self._offset)
+            self._offset *= self.frame_weight  # Eq. (F7)
         self._X[k] = x
         self._PB[k] = P
         for i in range(back):  # replay the encoder increments recorded since the frame

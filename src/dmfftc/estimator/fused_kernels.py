@@ -17,7 +17,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["fused_correct", "fused_predict"]
+__all__ = ["fused_correct", "fused_predict", "fused_predict_hessian", "hessian_noise"]
 
 
 @njit(cache=True)
@@ -263,3 +263,127 @@ def fused_correct(
             P[r, c] = v
             P[c, r] = v
     return nis
+
+
+@njit(cache=True)
+def fused_predict_hessian(
+    x: np.ndarray,
+    P: np.ndarray,
+    dtheta: np.ndarray,
+    m: int,
+    q_pos: float,
+    q_jac: float,
+    q_hess: float,
+    shrink: float,
+) -> None:
+    """Time update with a Hessian state, in place (Eqs. (F1h), (F2h) of docs/estimators.md).
+
+    State ``x = [p; vec(J); vec(H)]`` (``N = m + m·n + m·n²``): ``H_ijl = ∂J_ij/∂θ_l``
+    [m/rad²] (row-major, ``x[m + m·n + (i·n + j)·n + l]``). Over the increment ``Δθ``
+
+    ``p ← p + J Δθ + ½ H[Δθ] Δθ``,  ``J ← J + H[Δθ]``,  ``H ← H``,
+
+    i.e. ``f`` and ``J`` follow their second-order Taylor expansion along the motion, and
+    the Jacobian no longer needs a random walk to follow the arm. ``P ← F P Fᵀ`` with
+    ``∂p_i/∂J_ij = Δθ_j``, ``∂p_i/∂H_ijl = ½Δθ_jΔθ_l``, ``∂J_ij/∂H_ijl = Δθ_l`` (two
+    structured passes, O(N·m·n²)); the rows and columns of ``J`` and ``H`` are scaled by
+    ``√shrink`` and ``diag(q_pos I, q_jac I, q_hess I)`` is added.
+
+    Args:
+        x: state (N,) updated in place.
+        P: covariance (N, N) updated in place (kept exactly symmetric).
+        dtheta: encoder increment (n,) [rad].
+        m: task dimension.
+        q_pos: process variance of each position entry over this step [m²].
+        q_jac: process variance of each Jacobian entry over this step [(m/rad)²].
+        q_hess: process variance of each Hessian entry over this step [(m/rad²)²].
+        shrink: factor in (0, 1] applied to the Jacobian and Hessian blocks of ``P``.
+    """
+    n = dtheta.shape[0]
+    N = x.shape[0]
+    mn = m * n
+    o_h = m + mn
+    for i in range(m):  # rows of p, with the old rows of J
+        for c in range(N):
+            s = 0.0
+            for j in range(n):
+                a = o_h + (i * n + j) * n
+                s += dtheta[j] * P[m + i * n + j, c]
+                u = 0.0
+                for lx in range(n):
+                    u += dtheta[lx] * P[a + lx, c]
+                s += 0.5 * dtheta[j] * u
+            P[i, c] += s
+    for b in range(mn):  # rows of J
+        a = o_h + b * n
+        for c in range(N):
+            s = 0.0
+            for lx in range(n):
+                s += dtheta[lx] * P[a + lx, c]
+            P[m + b, c] += s
+    for r in range(N):  # columns, the same transform
+        for i in range(m):
+            s = 0.0
+            for j in range(n):
+                a = o_h + (i * n + j) * n
+                s += dtheta[j] * P[r, m + i * n + j]
+                u = 0.0
+                for lx in range(n):
+                    u += dtheta[lx] * P[r, a + lx]
+                s += 0.5 * dtheta[j] * u
+            P[r, i] += s
+        for b in range(mn):
+            a = o_h + b * n
+            s = 0.0
+            for lx in range(n):
+                s += dtheta[lx] * P[r, a + lx]
+            P[r, m + b] += s
+    for i in range(m):  # the mean, p with the old J
+        s = 0.0
+        for j in range(n):
+            a = o_h + (i * n + j) * n
+            u = 0.0
+            for lx in range(n):
+                u += x[a + lx] * dtheta[lx]
+            s += (x[m + i * n + j] + 0.5 * u) * dtheta[j]
+        x[i] += s
+    for b in range(mn):
+        a = o_h + b * n
+        s = 0.0
+        for lx in range(n):
+            s += x[a + lx] * dtheta[lx]
+        x[m + b] += s
+    if shrink < 1.0:
+        g = math.sqrt(shrink)
+        for a in range(m, N):
+            for b in range(N):
+                P[a, b] *= g
+                P[b, a] *= g
+    for a in range(N):
+        for b in range(a + 1, N):
+            v = 0.5 * (P[a, b] + P[b, a])
+            P[a, b] = v
+            P[b, a] = v
+    for i in range(m):
+        P[i, i] += q_pos
+    for a in range(m, o_h):
+        P[a, a] += q_jac
+    hessian_noise(P, m, n, q_hess)
+
+
+@njit(cache=True)
+def hessian_noise(P: np.ndarray, m: int, n: int, q: float) -> None:
+    """Add ``q`` [(m/rad²)²] to the Hessian block of ``P``, keeping ``H`` symmetric.
+
+    ``H_ijl = ∂²f_i/∂θ_j∂θ_l = H_ilj``: the variance ``q`` enters each pair ``(j, l)``,
+    ``(l, j)`` fully correlated, so the two entries move together and their difference
+    keeps its (zero) prior variance (used for the prior too, Eq. (F2h)).
+    """
+    o_h = m + m * n
+    for i in range(m):
+        for j in range(n):
+            for lx in range(n):
+                a = o_h + (i * n + j) * n + lx
+                P[a, a] += q
+                if lx != j:
+                    P[a, o_h + (i * n + lx) * n + j] += q
