@@ -66,14 +66,28 @@ ACCURACY_MU1 = 1.0
 #: RLS forgetting factor λ: memory φ / (1 − λ) = 2 s at φ = 0.1 s.
 ACCURACY_FORGETTING = 0.95
 #: Jacobian drift of the fused filter along the motion [m/rad^1.5] at φ = 0.1 s (not in
-#: the paper; measured: 0.03 → 0.25 mm, 0.1 → 0.165 mm, 0.3 → 0.23 mm; the rate state
-#: D = dJ/dt hurts at this gap, so it is off).
-ACCURACY_DRIFT = 0.1
-#: What the controller tracks (not in the paper): the newest frame carried to now by the
-#: encoders (``track = "frame"``, white noise the slow loop averages) and the Jacobian
-#: variance capped at ``p_max`` = 0.01 (m/rad)². Measured, seeds 0–3, median RMSE:
-#: the filter's posterior 0.168 mm, "frame" 0.148 mm, "frame" + p_max 0.146 mm.
-ACCURACY_FUSED = {"drift": ACCURACY_DRIFT, "drift_rate": 0.0, "track": "frame", "p_max": 0.01}
+#: the paper; with the Hessian state the Jacobian needs little walk of its own; before
+#: it, 0.03 → 0.25 mm, 0.1 → 0.165 mm, 0.3 → 0.23 mm; the rate state D = dJ/dt hurts at
+#: this gap, so it is off).
+ACCURACY_DRIFT = 0.003
+#: The fused filter's settings beyond the sensors (none of them in the paper; measured on
+#: seed 0, RMSE mm, docs/experiments.md): the symmetric Hessian state ``H = ∂J/∂θ``
+#: (``hessian`` 0.003/0.01/0.03/0.3 → 0.111/0.109/0.112/0.135 with ``p_hessian`` 0.02–0.05;
+#: ``p_hessian`` 0.25 → 0.124), so that J follows the arm's curvature instead of a random
+#: walk (0.145 → 0.109); the controller tracks the newest frame carried to now
+#: (``track = "frame"``) with ``frame_weight`` 0.7 of its offset from the posterior
+#: (1/0.8/0.6/0.4 → 0.109/0.107/0.107/0.110); a looser start ``p0`` = 1e-4 (m/rad)²
+#: than the babbling's (0.107 → 0.104); the Jacobian variance capped at ``p_max`` = 0.01.
+ACCURACY_FUSED = {
+    "drift": ACCURACY_DRIFT,
+    "drift_rate": 0.0,
+    "track": "frame",
+    "p_max": 0.01,
+    "hessian": 0.01,
+    "p_hessian": 0.02,
+    "frame_weight": 0.7,
+    "p0": 1e-4,
+}
 #: Prefilter time constant [s] of the estimator's inputs (two stages; for ``rls``).
 ACCURACY_FILTER_TAU = 0.3
 #: Motor-babbling probe [rad], central differences. Each probe is spread over
