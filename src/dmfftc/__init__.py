@@ -19,7 +19,12 @@ In one's own loop (docs/runtime.md)::
     cmd = ctrl.step(measurement, dmfftc.Target(r_d, rd_dot))
 """
 
-from dmfftc.api import simulate
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+from dmfftc import numba_startup as _numba_startup
 from dmfftc.errors import (
     BackendNotInstalledError,
     ConfigError,
@@ -29,24 +34,73 @@ from dmfftc.errors import (
     MeasurementError,
     UnknownNameError,
 )
-from dmfftc.faults import Fault, FaultSchedule
-from dmfftc.plant.base import Measurement, Plant
-from dmfftc.plant.kinematic import KinematicPlant
-from dmfftc.robot import DHRobot, jaco2, make_robot
-from dmfftc.runtime.config import HealthConfig, JointLimits, SafetyConfig
-from dmfftc.runtime.controller import Controller
-from dmfftc.runtime.health import Health
-from dmfftc.runtime.target import Target
-from dmfftc.scenario import (
-    ControllerConfig,
-    EstimatorConfig,
-    ScenarioConfig,
-    available_scenarios,
-    get_scenario,
-    load_scenario,
-)
-from dmfftc.scenario.parts import ObserverConfig
-from dmfftc.sensors import SensedPlant, SensorConfig
+
+if TYPE_CHECKING:  # the names below are imported on first use (module __getattr__)
+    from dmfftc.api import simulate
+    from dmfftc.faults import Fault, FaultSchedule
+    from dmfftc.plant.base import Measurement, Plant
+    from dmfftc.plant.kinematic import KinematicPlant
+    from dmfftc.robot import DHRobot, jaco2, make_robot
+    from dmfftc.runtime.config import HealthConfig, JointLimits, SafetyConfig
+    from dmfftc.runtime.controller import Controller
+    from dmfftc.runtime.health import Health
+    from dmfftc.runtime.target import Target
+    from dmfftc.scenario import (
+        ControllerConfig,
+        EstimatorConfig,
+        ScenarioConfig,
+        available_scenarios,
+        get_scenario,
+        load_scenario,
+    )
+    from dmfftc.scenario.parts import ObserverConfig
+    from dmfftc.sensors import SensedPlant, SensorConfig
+
+_numba_startup.install()
+
+#: Where each lazily imported public name lives: ``import dmfftc`` stays light (no numba,
+#: pydantic, scipy or matplotlib) and the first use of a name imports its module.
+_LAZY = {
+    "simulate": "dmfftc.api",
+    "Fault": "dmfftc.faults",
+    "FaultSchedule": "dmfftc.faults",
+    "Measurement": "dmfftc.plant.base",
+    "Plant": "dmfftc.plant.base",
+    "KinematicPlant": "dmfftc.plant.kinematic",
+    "DHRobot": "dmfftc.robot",
+    "jaco2": "dmfftc.robot",
+    "make_robot": "dmfftc.robot",
+    "HealthConfig": "dmfftc.runtime.config",
+    "JointLimits": "dmfftc.runtime.config",
+    "SafetyConfig": "dmfftc.runtime.config",
+    "Controller": "dmfftc.runtime.controller",
+    "Health": "dmfftc.runtime.health",
+    "Target": "dmfftc.runtime.target",
+    "ControllerConfig": "dmfftc.scenario",
+    "EstimatorConfig": "dmfftc.scenario",
+    "ScenarioConfig": "dmfftc.scenario",
+    "available_scenarios": "dmfftc.scenario",
+    "get_scenario": "dmfftc.scenario",
+    "load_scenario": "dmfftc.scenario",
+    "ObserverConfig": "dmfftc.scenario.parts",
+    "SensedPlant": "dmfftc.sensors",
+    "SensorConfig": "dmfftc.sensors",
+}
+
+
+def __getattr__(name: str) -> Any:
+    """Import a public name's module on first use (PEP 562) and keep the name here."""
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'dmfftc' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
+
 
 __version__ = "0.1.0"
 
