@@ -12,6 +12,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import dmfftc
@@ -97,3 +98,64 @@ def test_the_blas_check_finds_scipys_extension_without_importing_scipy_linalg():
         "print(_blas_file_exists(), 'scipy.linalg' in sys.modules)"
     )
     assert _python(code).split() == ["True", "False"]
+
+
+def test_console_freezes_the_collector_after_main_and_main_does_not(monkeypatch, capsys):
+    from dmfftc import cli
+
+    frozen: list[bool] = []
+    monkeypatch.setattr(cli.gc, "freeze", lambda: frozen.append(True))
+    assert cli.main(["list"]) == 0 and frozen == []
+    assert cli.console(["list"]) == 0 and frozen == [True]
+    assert cli.console(["run", "no-such-scenario"]) == 2  # main's exit code, unchanged
+    assert "dmfftc: error:" in capsys.readouterr().err
+
+
+def test_python_m_dmfftc_is_the_command():
+    environ = {k: v for k, v in os.environ.items() if k != numba_startup.ENV_OFF}
+    environ["PYTHONPATH"] = SRC
+    cmd = [sys.executable, "-m", "dmfftc", "run", "paper-B", "--duration", "0.05", "--json"]
+    out = subprocess.run(cmd, capture_output=True, text=True, env=environ, check=True)
+    assert json.loads(out.stdout)["status"] == "ok"
+
+
+def _windows_by_scan(locked: np.ndarray, N: int) -> list[tuple[int, int, int]]:
+    """(joint index, first locked sample, first sample after) by a plain scan (reference)."""
+    out = []
+    for j in range(locked.shape[1]):
+        k = 0
+        while k < N:
+            if not locked[k, j]:
+                k += 1
+                continue
+            k0 = k
+            while k < N and locked[k, j]:
+                k += 1
+            out.append((j, k0, k))
+    return out
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_locked_motion_finds_every_window_a_plain_scan_finds(seed: int):
+    """The vectorised window search of ``Result.locked_motion`` against a sample-by-sample scan
+    (locks from the first sample, to the last, single samples, random runs)."""
+    from dmfftc.result import Result
+
+    rng = np.random.default_rng(seed)
+    N, n = 200, 4
+    locked = rng.random((N + 1, n)) < 0.5
+    locked[:, 0] = True  # locked throughout
+    locked[:, 1] = False  # never
+    locked[::7, 2] = True  # isolated samples, the first one included
+    theta = rng.standard_normal((N + 1, n))
+    res = Result.__new__(Result)  # only the fields locked_motion reads
+    object.__setattr__(res, "t", np.arange(N + 1) * 0.01)
+    object.__setattr__(res, "theta", theta)
+    object.__setattr__(res, "locked", locked)
+    expected = [
+        {"joint": j + 1, "start_s": float(res.t[k0]), "end_s": float(res.t[k]),
+         "max_motion_rad": float(np.max(np.abs(theta[k0 : k + 1, j] - theta[k0, j])))}
+        for j, k0, k in _windows_by_scan(locked, N)
+    ]  # fmt: skip
+    assert res.locked_motion() == expected
+    assert any(w["joint"] == 1 and w["start_s"] == 0.0 and w["end_s"] == 2.0 for w in expected)

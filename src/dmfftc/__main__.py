@@ -2,6 +2,6 @@
 
 import sys
 
-from dmfftc.cli import main
+from dmfftc.cli import console
 
-sys.exit(main())
+sys.exit(console())

@@ -232,15 +232,9 @@ class Result:
         out = []
         N = self.steps
         for j in range(self.locked.shape[1]):
-            mask = self.locked[:N, j]
-            k = 0
-            while k < N:
-                if not mask[k]:
-                    k += 1
-                    continue
-                k0 = k
-                while k < N and mask[k]:
-                    k += 1
+            # lock windows [k0, k) of the samples 0..N-1, found at once (not sample by sample)
+            edges = np.diff(np.concatenate(([0], self.locked[:N, j].astype(np.int8), [0])))
+            for k0, k in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
                 seg = self.theta[k0 : k + 1, j]
                 out.append(
                     {
