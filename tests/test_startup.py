@@ -6,6 +6,7 @@ process imports and that the lean cache loading gives the very results of numba'
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import subprocess
@@ -100,15 +101,16 @@ def test_the_blas_check_finds_scipys_extension_without_importing_scipy_linalg():
     assert _python(code).split() == ["True", "False"]
 
 
-def test_console_freezes_the_collector_after_main_and_main_does_not(monkeypatch, capsys):
-    from dmfftc import cli
+def test_the_command_freezes_the_collector_after_main_and_main_does_not(monkeypatch, capsys):
+    from dmfftc import cli, console
 
     frozen: list[bool] = []
-    monkeypatch.setattr(cli.gc, "freeze", lambda: frozen.append(True))
+    monkeypatch.setattr(console.gc, "freeze", lambda: frozen.append(True))
     assert cli.main(["list"]) == 0 and frozen == []
-    assert cli.console(["list"]) == 0 and frozen == [True]
-    assert cli.console(["run", "no-such-scenario"]) == 2  # main's exit code, unchanged
+    assert console.main(["list"]) == 0 and frozen == [True]
+    assert console.main(["run", "no-such-scenario"]) == 2  # main's exit code, unchanged
     assert "dmfftc: error:" in capsys.readouterr().err
+    assert gc.isenabled()  # back on after the imports
 
 
 def test_python_m_dmfftc_is_the_command():

@@ -2,6 +2,6 @@
 
 import sys
 
-from dmfftc.cli import console
+from dmfftc.console import main
 
-sys.exit(console())
+sys.exit(main())

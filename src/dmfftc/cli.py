@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import gc
 import json
 import os
 import shutil
@@ -29,7 +28,7 @@ from dmfftc.outputs import check_output
 from dmfftc.scenario.config import CONTROLLER_KINDS, PLANT_KINDS
 from dmfftc.validation import one_line
 
-__all__ = ["EXIT_NOT_OK", "console", "main"]
+__all__ = ["EXIT_NOT_OK", "main"]
 
 #: Exit code of ``dmfftc run`` when the run's status is not ``ok`` (2 stays "bad input").
 EXIT_NOT_OK = 3
@@ -535,22 +534,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _dispatch(args)
 
 
-def console(argv: Sequence[str] | None = None) -> int:
-    """The ``dmfftc`` command as a whole process (console script, ``python -m dmfftc``).
-
-    :func:`main`, then the cyclic garbage collector frozen (``gc.freeze``) before the
-    interpreter exits: at exit it would walk every object of the process (numba's type
-    system and LLVM handles among them) to find no garbage worth the time, about 0.15 s of
-    a 0.6 s ``dmfftc run``. Outputs are complete by then (files are closed where written,
-    standard streams are flushed by the interpreter), and objects are still freed as their
-    last reference goes. In-process callers (tests, notebooks) use :func:`main`, which
-    leaves the collector alone.
-    """
-    code = main(argv)
-    gc.freeze()
-    return code
-
-
 def _dispatch(args: argparse.Namespace) -> int:
     previous = None
     with contextlib.suppress(ValueError):  # not the main thread: leave the handler alone
@@ -594,4 +577,6 @@ def _dispatch(args: argparse.Namespace) -> int:
 
 
 if __name__ == "__main__":
+    from dmfftc.console import main as console
+
     sys.exit(console())
