@@ -35,13 +35,22 @@ from pathlib import Path
 #: Target of issue 13: the whole ``dmfftc run paper-B`` process, warm [s].
 TARGET_RUN_S = 0.6
 
-#: In-process stages of one ``dmfftc run paper-B`` (printed by ``--stages``).
+#: In-process stages of one ``dmfftc run paper-B``, as ``dmfftc.console.main`` runs it where
+#: the package has that module (``--stages``): CPU and wall time of each, then the total CPU
+#: time at the end (the parent subtracts it from the child's to get the interpreter's exit).
 STAGES = r"""
-import time
-t0 = time.perf_counter(); marks = []
-def mark(name): marks.append((name, time.perf_counter()))
+import gc, os, sys, time
+marks = []
+def mark(name): marks.append((name, time.process_time(), time.perf_counter()))
+mark("interpreter start-up")
+# the package has dmfftc.console (looked up without importing the package)
+lean = any(os.path.isfile(os.path.join(p, "dmfftc", "console.py")) for p in sys.path if p)
 import numpy; mark("import numpy")
-import dmfftc.cli as cli; mark("import dmfftc.cli (numba, pydantic, the package)")
+gc.disable() if lean else None
+import numba; mark("import numba")
+import pydantic; mark("import pydantic")
+import dmfftc.cli as cli; mark("import dmfftc.cli (the package, pydantic schemas)")
+gc.enable()
 from dmfftc.engine import run
 from dmfftc.scenario import load_scenario
 from dmfftc.simulation import build_controller
@@ -51,13 +60,15 @@ args = cli._parser().parse_args(["run", "paper-B"])
 config = load_scenario("paper-B")
 build_controller(config, config.robot.n, task_dim(config.task)); mark("parse, scenario, checks")
 result = run(config)
-mark("engine.run (kernels loaded, babbling, loop)")
+loop = result.loop_seconds
+mark("engine.run: kernels loaded, babbling, loop")
 text = result.summary(); code = cli._report_health(result); mark("summary")
-prev = t0
-for name, t in marks:
-    print(f"{name}\t{t - prev}"); prev = t
-print(f"  of which kernels loaded + babbling (compile_seconds)\t{result.compile_seconds}")
-print(f"  of which the control loop (loop_seconds)\t{result.loop_seconds}")
+gc.freeze() if lean else None
+prev_c, prev_w = 0.0, marks[0][2]
+for name, c, w in marks:
+    print(f"{name}\t{c - prev_c}\t{w - prev_w}"); prev_c, prev_w = c, w
+print(f"  of which the control loop (loop_seconds, wall)\t{loop}\t{loop}")
+print(f"cpu\t{time.process_time()}")
 """
 
 
@@ -86,18 +97,31 @@ def _warm(env: dict[str, str]) -> str:
             f"first run (numba cache filled if cold) {first:.1f} s")  # fmt: skip
 
 
-def _stages(env: dict[str, str], rounds: int) -> None:
-    """Median of each in-process stage of ``dmfftc run paper-B`` over ``rounds`` processes."""
-    samples: dict[str, list[float]] = {}
-    for _ in range(rounds):
-        out = subprocess.run([sys.executable, "-c", STAGES], check=True, capture_output=True,
-                             text=True, env=env).stdout  # fmt: skip
-        for line in out.splitlines():
-            name, value = line.rsplit("\t", 1)
-            samples.setdefault(name, []).append(float(value))
-    print(f"\nwhere the time of one run goes (in-process, medians of {rounds}):")
-    for name, values in samples.items():
-        print(f"  {name:60s} {1e3 * statistics.median(values):7.1f} ms")
+def _stages(commands: dict[str, dict[str, str]], rounds: int) -> None:
+    """Medians of each in-process stage of ``dmfftc run paper-B`` for each environment."""
+    for label, env in commands.items():
+        cpu: dict[str, list[float]] = {}
+        wall: dict[str, list[float]] = {}
+        for _ in range(rounds):
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            out = subprocess.run([sys.executable, "-c", STAGES], check=True,
+                                 capture_output=True, text=True, env=env).stdout  # fmt: skip
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            child = after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
+            for line in out.splitlines():
+                name, *values = line.split("\t")
+                if name == "cpu":
+                    cpu.setdefault("interpreter exit", []).append(child - float(values[0]))
+                    wall.setdefault("interpreter exit", []).append(float("nan"))
+                    continue
+                cpu.setdefault(name, []).append(float(values[0]))
+                wall.setdefault(name, []).append(float(values[1]))
+        print(f"\nwhere the time of one run goes, {label} (medians of {rounds}):")
+        print(f"  {'stage':55s} {'cpu':>9s} {'wall':>9s}")
+        for name in cpu:
+            c, w = statistics.median(cpu[name]), statistics.median(wall[name])
+            shown = "" if w != w else f"{1e3 * w:7.1f}ms"
+            print(f"  {name:55s} {1e3 * c:7.1f}ms {shown:>9s}")
 
 
 def main() -> None:
@@ -154,7 +178,11 @@ def main() -> None:
     verdict = "met" if run_w <= TARGET_RUN_S else "missed (on this machine and load)"
     print(f"target: dmfftc run paper-B <= {TARGET_RUN_S} s warm: {run_w:.3f} s, {verdict}")
     if args.stages:
-        _stages(env, args.runs)
+        stage_envs = {"this package": env}
+        if args.baseline_src is not None:
+            stage_envs[str(args.baseline_src)] = commands[
+                f"dmfftc run paper-B from {args.baseline_src}"][1]  # fmt: skip
+        _stages(stage_envs, args.runs)
     load = os.getloadavg()
     print(f"\nload average at the end: {load[0]:.2f}, {load[1]:.2f}, {load[2]:.2f}")
 
