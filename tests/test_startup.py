@@ -107,7 +107,7 @@ def test_the_command_freezes_the_collector_after_main_and_main_does_not(monkeypa
     frozen: list[bool] = []
     monkeypatch.setattr(console.gc, "freeze", lambda: frozen.append(True))
     assert cli.main(["list"]) == 0 and frozen == []
-    assert console.main(["list"]) == 0 and frozen == [True]
+    assert console.main(["list"]) == 0 and frozen == [True, True]  # after imports, at the end
     assert console.main(["run", "no-such-scenario"]) == 2  # main's exit code, unchanged
     assert "dmfftc: error:" in capsys.readouterr().err
     assert gc.isenabled()  # back on after the imports

@@ -5,8 +5,10 @@ call :func:`dmfftc.cli.main`, which leaves the garbage collector alone. Two thin
 here, both about Python's cyclic garbage collector, none about what the command does:
 
 * while the command's modules are imported (numba, numpy, pydantic, the package: a few
-  hundred thousand objects, no garbage) the collector is off: each of its passes there walks
-  every object imported so far, 0.04 s in all of a ``dmfftc run``;
+  hundred thousand objects, no garbage) the collector is off, and those objects are then
+  frozen (``gc.freeze``: kept out of every later pass; they live until the exit anyway):
+  each pass would walk all of them again, 0.07 s in all of a ``dmfftc run``. The
+  collector runs as usual on what the command creates after that;
 * after the command, before the interpreter exits, it is frozen (``gc.freeze``): the exit's
   last collection would walk every object of the process (numba's type system and LLVM
   handles among them), about 0.15 s of a 0.6 s ``dmfftc run``, to free what the process is
@@ -29,6 +31,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     gc.disable()
     try:
         from dmfftc.cli import main as cli_main
+
+        gc.freeze()
     finally:
         if collecting:
             gc.enable()
