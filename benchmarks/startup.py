@@ -45,11 +45,12 @@ def mark(name): marks.append((name, time.process_time(), time.perf_counter()))
 mark("interpreter start-up")
 # the package has dmfftc.console (looked up without importing the package)
 lean = any(os.path.isfile(os.path.join(p, "dmfftc", "console.py")) for p in sys.path if p)
+gc.disable() if lean else None  # what dmfftc.console.main does around its imports
 import numpy; mark("import numpy")
-gc.disable() if lean else None
 import numba; mark("import numba")
 import pydantic; mark("import pydantic")
 import dmfftc.cli as cli; mark("import dmfftc.cli (the package, pydantic schemas)")
+gc.freeze() if lean else None
 gc.enable()
 from dmfftc.engine import run
 from dmfftc.scenario import load_scenario
