@@ -577,6 +577,4 @@ def _dispatch(args: argparse.Namespace) -> int:
 
 
 if __name__ == "__main__":
-    from dmfftc.console import main as console
-
-    sys.exit(console())
+    sys.exit(main())
