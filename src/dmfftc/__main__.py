@@ -2,6 +2,6 @@
 
 import sys
 
-from dmfftc.cli import main
+from dmfftc.console import main
 
 sys.exit(main())

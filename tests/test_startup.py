@@ -1,0 +1,163 @@
+"""Start-up: ``import dmfftc`` stays light, public names load on use, numba's lean cache loads.
+
+No timing is asserted (timings live in ``benchmarks/startup.py``): these tests check what a
+process imports and that the lean cache loading gives the very results of numba's own.
+"""
+
+from __future__ import annotations
+
+import gc
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import dmfftc
+from dmfftc import numba_startup
+
+SRC = str(Path(__file__).resolve().parents[1] / "src")
+HEAVY = ("matplotlib", "scipy", "mujoco", "cyclonedds", "dask", "numba", "pydantic")
+
+
+def _python(code: str, **env: str) -> str:
+    """Run ``code`` in a fresh interpreter on this checkout's package; its stdout."""
+    environ = {k: v for k, v in os.environ.items() if k != numba_startup.ENV_OFF}
+    environ.update(PYTHONPATH=SRC, **env)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=environ, check=True)  # fmt: skip
+    return out.stdout
+
+
+def test_import_dmfftc_imports_no_heavy_library():
+    """matplotlib, scipy, mujoco, cyclonedds, dask (and numba, which imports scipy) stay out."""
+    code = (
+        "import sys, json, dmfftc\n"
+        f"print(json.dumps(sorted(m for m in sys.modules if m.split('.')[0] in {HEAVY!r})))"
+    )
+    assert json.loads(_python(code)) == []
+
+
+def test_every_public_name_resolves_to_its_module_object():
+    code = "import json, dmfftc as d\nprint(json.dumps([n for n in d.__all__ if getattr(d, n)]))"
+    assert json.loads(_python(code)) == list(dmfftc.__all__)  # in a fresh interpreter too
+    for name in dmfftc.__all__:
+        value = getattr(dmfftc, name)
+        if name in dmfftc._LAZY:  # the very object of the module it comes from
+            assert value is getattr(sys.modules[dmfftc._LAZY[name]], name)
+    assert set(dmfftc.__all__) <= set(dir(dmfftc))
+
+
+def test_an_unknown_name_is_an_attribute_error():
+    with pytest.raises(AttributeError, match="module 'dmfftc' has no attribute 'simulat'"):
+        dmfftc.simulat  # noqa: B018
+    assert not hasattr(dmfftc, "no_such_name")
+
+
+def test_submodules_still_import_with_from():
+    code = "from dmfftc import errors, robot\nprint(robot.jaco2().n, errors.ConfigError.__name__)"
+    assert _python(code).split() == ["6", "ConfigError"]
+
+
+_RUN = """
+import hashlib, json, sys
+import dmfftc
+from dmfftc import numba_startup
+from dmfftc.engine import run
+res = run(dmfftc.get_scenario("paper-B").with_overrides(duration=0.3))
+digest = hashlib.sha256()
+for a in (res.theta, res.r_e, res.command, res.J_est):
+    digest.update(a.tobytes())
+print(json.dumps({"lean": numba_startup.installed(), "digest": digest.hexdigest(),
+                  "scipy.linalg": "scipy.linalg" in sys.modules,
+                  "matplotlib": "matplotlib" in sys.modules}))
+"""
+
+
+def test_a_warm_run_loads_kernels_without_scipy_linalg_and_gives_numbas_own_results():
+    """The lean cache load (no registry refresh, no scipy.linalg) = numba's own, bit for bit."""
+    _python(_RUN)  # fills numba's cache if it is cold (then this process compiled)
+    lean = json.loads(_python(_RUN))
+    full = json.loads(_python(_RUN, **{numba_startup.ENV_OFF: "1"}))
+    assert lean["lean"] is True and full["lean"] is False
+    assert lean["digest"] == full["digest"]
+    assert not lean["scipy.linalg"] and not lean["matplotlib"]
+    assert full["scipy.linalg"]  # what numba's own start-up imports (its BLAS check)
+
+
+def test_lean_loading_is_installed_when_numba_was_imported_first():
+    code = "import numba, dmfftc\nfrom dmfftc import numba_startup as s\nprint(s.installed())"
+    assert _python(code).strip() == "True"
+
+
+def test_the_blas_check_finds_scipys_extension_without_importing_scipy_linalg():
+    code = (
+        "import sys, numba\nfrom dmfftc.numba_startup import _blas_file_exists\n"
+        "print(_blas_file_exists(), 'scipy.linalg' in sys.modules)"
+    )
+    assert _python(code).split() == ["True", "False"]
+
+
+def test_the_command_freezes_the_collector_after_main_and_main_does_not(monkeypatch, capsys):
+    from dmfftc import cli, console
+
+    frozen: list[bool] = []
+    monkeypatch.setattr(console.gc, "freeze", lambda: frozen.append(True))
+    assert cli.main(["list"]) == 0 and frozen == []
+    assert console.main(["list"]) == 0 and frozen == [True, True]  # after imports, at the end
+    assert console.main(["run", "no-such-scenario"]) == 2  # main's exit code, unchanged
+    assert "dmfftc: error:" in capsys.readouterr().err
+    assert gc.isenabled()  # back on after the imports
+
+
+def test_python_m_dmfftc_is_the_command():
+    environ = {k: v for k, v in os.environ.items() if k != numba_startup.ENV_OFF}
+    environ["PYTHONPATH"] = SRC
+    cmd = [sys.executable, "-m", "dmfftc", "run", "paper-B", "--duration", "0.05", "--json"]
+    out = subprocess.run(cmd, capture_output=True, text=True, env=environ, check=True)
+    assert json.loads(out.stdout)["status"] == "ok"
+
+
+def _windows_by_scan(locked: np.ndarray, N: int) -> list[tuple[int, int, int]]:
+    """(joint index, first locked sample, first sample after) by a plain scan (reference)."""
+    out = []
+    for j in range(locked.shape[1]):
+        k = 0
+        while k < N:
+            if not locked[k, j]:
+                k += 1
+                continue
+            k0 = k
+            while k < N and locked[k, j]:
+                k += 1
+            out.append((j, k0, k))
+    return out
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_locked_motion_finds_every_window_a_plain_scan_finds(seed: int):
+    """The vectorised window search of ``Result.locked_motion`` against a sample-by-sample scan
+    (locks from the first sample, to the last, single samples, random runs)."""
+    from dmfftc.result import Result
+
+    rng = np.random.default_rng(seed)
+    N, n = 200, 4
+    locked = rng.random((N + 1, n)) < 0.5
+    locked[:, 0] = True  # locked throughout
+    locked[:, 1] = False  # never
+    locked[::7, 2] = True  # isolated samples, the first one included
+    theta = rng.standard_normal((N + 1, n))
+    res = Result.__new__(Result)  # only the fields locked_motion reads
+    object.__setattr__(res, "t", np.arange(N + 1) * 0.01)
+    object.__setattr__(res, "theta", theta)
+    object.__setattr__(res, "locked", locked)
+    expected = [
+        {"joint": j + 1, "start_s": float(res.t[k0]), "end_s": float(res.t[k]),
+         "max_motion_rad": float(np.max(np.abs(theta[k0 : k + 1, j] - theta[k0, j])))}
+        for j, k0, k in _windows_by_scan(locked, N)
+    ]  # fmt: skip
+    assert res.locked_motion() == expected
+    assert any(w["joint"] == 1 and w["start_s"] == 0.0 and w["end_s"] == 2.0 for w in expected)
