@@ -66,6 +66,7 @@ _RUN = """
 import hashlib, json, sys
 import dmfftc
 from dmfftc import numba_startup
+numba_startup.install()  # what the dmfftc command does for its process
 from dmfftc.engine import run
 res = run(dmfftc.get_scenario("paper-B").with_overrides(duration=0.3))
 digest = hashlib.sha256()
@@ -89,8 +90,13 @@ def test_a_warm_run_loads_kernels_without_scipy_linalg_and_gives_numbas_own_resu
 
 
 def test_lean_loading_is_installed_when_numba_was_imported_first():
-    code = "import numba, dmfftc\nfrom dmfftc import numba_startup as s\nprint(s.installed())"
+    code = "import numba\nfrom dmfftc import numba_startup as s\ns.install()\nprint(s.installed())"
     assert _python(code).strip() == "True"
+
+
+def test_importing_the_library_leaves_numba_alone():
+    code = "import dmfftc, numba\nfrom dmfftc import numba_startup as s\nprint(s.installed())"
+    assert _python(code).strip() == "False"
 
 
 def test_the_blas_check_finds_scipys_extension_without_importing_scipy_linalg():

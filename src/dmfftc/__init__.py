@@ -24,7 +24,6 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-from dmfftc import numba_startup as _numba_startup
 from dmfftc.errors import (
     BackendNotInstalledError,
     ConfigError,
@@ -55,8 +54,6 @@ if TYPE_CHECKING:  # the names below are imported on first use (module __getattr
     )
     from dmfftc.scenario.parts import ObserverConfig
     from dmfftc.sensors import SensedPlant, SensorConfig
-
-_numba_startup.install()
 
 #: Where each lazily imported public name lives: ``import dmfftc`` stays light (no numba,
 #: pydantic, scipy or matplotlib) and the first use of a name imports its module.

@@ -2,7 +2,10 @@
 
 This is the console script and ``python -m dmfftc``; in-process callers (tests, notebooks)
 call :func:`dmfftc.cli.main`, which leaves the garbage collector alone. Two things differ
-here, both about Python's cyclic garbage collector, none about what the command does:
+here, none about what the command does: numba loads its cached kernels the lean way
+(:mod:`dmfftc.numba_startup`; a library's import does not patch numba in its user's
+process, the command's process is its own), and two things about Python's cyclic garbage
+collector:
 
 * while the command's modules are imported (numba, numpy, pydantic, the package: a few
   hundred thousand objects, no garbage) the collector is off, and those objects are then
@@ -27,6 +30,9 @@ __all__ = ["main"]
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``dmfftc`` command (``argv`` as :func:`dmfftc.cli.main` takes it); its exit code."""
+    from dmfftc import numba_startup
+
+    numba_startup.install()  # this process is the command's own (a library user opts in)
     collecting = gc.isenabled()
     gc.disable()
     try:

@@ -16,8 +16,10 @@ check looks for the extension's file instead; numba's BLAS users (``np.dot``, ``
 keep the real check, which runs when they are compiled, and the runtime imports the extension
 when compiled code first calls BLAS.
 
-Both are installed by import hooks when numba imports those modules (so that ``import dmfftc``
-itself does not import numba), only where numba has the functions described above;
+Both are installed by import hooks when numba imports those modules (so that installing
+does not import numba), by the ``dmfftc`` command (:mod:`dmfftc.console`) for its own
+process; ``import dmfftc`` does not patch numba in a library user's process (call
+:func:`install` to opt in), only where numba has the functions described above;
 ``DMFFTC_NUMBA_FULL_STARTUP=1`` turns them off (numba's own path, for a comparison or a bug
 report).
 """
