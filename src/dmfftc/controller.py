@@ -38,6 +38,7 @@ from numba import njit
 
 from dmfftc.errors import ConfigError, EstimatorDivergedError, InfeasibleError, MeasurementError
 from dmfftc.estimator.base import Estimator
+from dmfftc.kernel_options import LEAF
 from dmfftc.objective import Objective, solve_with_objective
 from dmfftc.plant.base import Measurement
 from dmfftc.runtime.guard import as_vector
@@ -59,7 +60,7 @@ def all_finite(a: FloatArray) -> bool:
     return True
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def assemble_qp(
     J: FloatArray,
     locked: npt.NDArray[np.bool_],

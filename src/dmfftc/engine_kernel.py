@@ -30,6 +30,7 @@ from dmfftc.engine_sensors import (
     sent_kernel,
 )
 from dmfftc.estimator.zeroing import zeroing_update
+from dmfftc.kernel_options import LEAF
 from dmfftc.robot import dh_position
 from dmfftc.runtime.safety import clamp_kernel
 from dmfftc.solver.base import PROBLEM_OK, check_problem_kernel, kkt_residual_kernel
@@ -46,6 +47,7 @@ _PLANT_K, _EST_K, _RESTART, _REJECTED, _SOL_N, _SOL_P, _EST_FAILURES = range(7)
 #: function when the function's own file changes, not when a callee's does, so a change in one
 #: of these flushes the engine's cached kernels (see :func:`dmfftc.engine.refresh_kernel_cache`).
 _KERNEL_MODULES = (
+    "dmfftc.kernel_options",
     "dmfftc.robot",
     "dmfftc.controller",
     "dmfftc.estimator.zeroing",
@@ -75,7 +77,7 @@ def _fault_rows(locked, m):  # type: ignore[no-untyped-def]
     return C, np.zeros(p), np.empty((p, p))
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _finite(a):  # type: ignore[no-untyped-def]
     """Whether every entry of the 1-D or 2-D array ``a`` is finite (no temporary array)."""
     if a.ndim == 1:
@@ -90,7 +92,7 @@ def _finite(a):  # type: ignore[no-untyped-def]
     return True
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _copy(src, dst):  # type: ignore[no-untyped-def]
     """``dst[:] = src`` for 1-D or 2-D arrays, as plain loops (no view objects)."""
     if src.ndim == 1:
@@ -102,7 +104,39 @@ def _copy(src, dst):  # type: ignore[no-untyped-def]
                 dst[i, j] = src[i, j]
 
 
-@njit(cache=True)
+@njit(**LEAF)
+def _put(src, dst, k):  # type: ignore[no-untyped-def]
+    """``dst[k] = src`` for a 1-D ``src`` and 2-D ``dst`` or a 2-D ``src`` and 3-D ``dst``.
+
+    Written as loops on ``dst`` itself: a view ``dst[k]`` handed to a function costs more than
+    the copy (numba builds and reference-counts it at every step).
+    """
+    if src.ndim == 1:
+        for i in range(src.shape[0]):
+            dst[k, i] = src[i]
+    else:
+        for i in range(src.shape[0]):
+            for j in range(src.shape[1]):
+                dst[k, i, j] = src[i, j]
+
+
+@njit(**LEAF)
+def _take(src, k, dst):  # type: ignore[no-untyped-def]
+    """``dst[:] = src[k]`` for a 2-D ``src`` (loops, no view: see :func:`_put`)."""
+    for i in range(dst.shape[0]):
+        dst[i] = src[k, i]
+
+
+@njit(**LEAF)
+def _same_row(a, k, b):  # type: ignore[no-untyped-def]
+    """Whether row ``k`` of the 2-D mask ``a`` equals the 1-D mask ``b`` (no view)."""
+    for i in range(b.shape[0]):  # noqa: SIM110 (no generator expressions in numba)
+        if a[k, i] != b[i]:
+            return False
+    return True
+
+
+@njit(**LEAF)
 def _same(a, b):  # type: ignore[no-untyped-def]
     """Whether the 1-D masks ``a`` and ``b`` are equal."""
     for i in range(a.shape[0]):  # noqa: SIM110 (no generator expressions in numba)
@@ -111,7 +145,7 @@ def _same(a, b):  # type: ignore[no-untyped-def]
     return True
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _plant_step(cmd, plant, dh, k, dt, taylor_zhang, v):  # type: ignore[no-untyped-def]
     """``KinematicPlant.step`` in place: ``cmd`` [rad/s] for ``dt`` [s], then measure.
 
@@ -135,12 +169,12 @@ def _plant_step(cmd, plant, dh, k, dt, taylor_zhang, v):  # type: ignore[no-unty
     dh_position(theta, dh[0], dh[1], dh[2], dh[3], dh[4], pos)
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _reset_estimator(est, theta, pos, J):  # type: ignore[no-untyped-def]
     """``ZeroingEstimator.reset(J, θ, r_e)`` in place (``J`` may be ``Jh[0]`` itself)."""
     est_theta, est_r, Vh, Wh, Jh = est
-    est_theta[:] = theta
-    est_r[:] = pos
+    _copy(theta, est_theta)
+    _copy(pos, est_r)
     Vh[:] = 0.0
     Wh[:] = 0.0
     for i in (2, 1, 0):  # Jh[0] last: J may be a view of it
@@ -187,6 +221,7 @@ def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, 
     order, feedforward, taylor_zhang = ipar[0], ipar[1] != 0, ipar[2] != 0
     theta, _, pos, plant_locked, plant_limit, plant_gain = plant
     Jh = est[4]
+    J = Jh[0]  # the estimate Ĵ_k (a view, made once: see _put)
     locked, ybuf, istate, fstate, J_good = ctrl
     theta_out, r_e_out, command, J_est, residual = out
     mtheta, mpos, theta_ref = sense[7], sense[8], sense[14]
@@ -202,16 +237,18 @@ def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, 
     last_res = fstate[0]
     C, d, H = _fault_rows(locked, m)
     lo, hi, x, v = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    rd, vd, slim = np.empty(m), np.empty(m), np.empty(n)  # this step's r_d, ṙ_d, speed limits
+    u = ybuf[: C.shape[0]]  # the exact solver's multipliers (p changes only at a resume)
     work = np.empty(7 * n + 4 * (m + n))  # enough for either solver
     code, problem, k = _DONE, PROBLEM_OK, k0
     while True:
         ok = True
         if not (resume and k == k0):
-            _copy(theta, theta_out[k])
-            _copy(pos, r_e_out[k])
+            _put(theta, theta_out, k)
+            _put(pos, r_e_out, k)
             if theta_meas_out.shape[0] > 0:  # sensors that are not ideal: log what they gave
-                _copy(mtheta, theta_meas_out[k])
-                _copy(mpos, r_meas_out[k])
+                _put(mtheta, theta_meas_out, k)
+                _put(mpos, r_meas_out, k)
             if k == N:
                 break
             if changes[k]:  # KinematicPlant.set_faults, Controller.set_known_faults
@@ -234,35 +271,38 @@ def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, 
             elif restart:  # Estimator.restart_differences
                 if fused_on:
                     fused_restart(fz, mtheta, m)
-                    fused_jacobian(fz, Jh[0])
+                    fused_jacobian(fz, J)
                 else:
-                    _reset_estimator(est, mtheta, mpos, Jh[0])
+                    _reset_estimator(est, mtheta, mpos, J)
                 est_k, restart = 0, False
             elif fused_on:  # FusedEstimator.observe
                 fused_observe(fz, mtheta, mpos, sf[F_TIME], sf[F_HELD_T])
-                fused_jacobian(fz, Jh[0])
+                fused_jacobian(fz, J)
             else:
                 est_k = zeroing_update(mtheta, mpos, *est, est_k, order, dt, mu2, min_speed,
                                        feedforward)  # fmt: skip
-            if ok and _finite(Jh[0]):
-                _copy(Jh[0], J_good)
+            if ok and _finite(J):
+                _copy(J, J_good)
             elif ok:  # DMFFTCController.step: back to the last finite estimate
                 failures += 1
                 if fused_on:
                     fused_reset(fz, J_good, mtheta, mpos)
-                    fused_jacobian(fz, Jh[0])
+                    fused_jacobian(fz, J)
                 else:
                     _reset_estimator(est, mtheta, mpos, J_good)
                 est_k = 0
-            if ok and not _same(locked_tl[k], locked):
+            if ok and not _same_row(locked_tl, k, locked):
                 code = _RANK_CHECK
                 break
         else:  # the rank check passed: DMFFTCController._set_locked
             locked[:] = locked_tl[k]
             C, d, H = _fault_rows(locked, m)
+            u = ybuf[: C.shape[0]]
         if ok:
-            assemble_qp(Jh[0], locked, P[k], Vd[k], rpos, mtheta, mu1, beta, *limits,
-                        limit_tl[k], C, d, lo, hi)  # fmt: skip
+            _take(P, k, rd)
+            _take(Vd, k, vd)
+            _take(limit_tl, k, slim)
+            assemble_qp(J, locked, rd, vd, rpos, mtheta, mu1, beta, *limits, slim, C, d, lo, hi)
             # C, d, ξ± are finite and ordered by construction here (validated scenario, the
             # finite-estimate fall-back and assemble_qp), so the wrappers' check_problem_kernel
             # is not repeated; only a non-finite right-hand side is caught
@@ -287,9 +327,9 @@ def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, 
                 x[:] = y[:n]
             else:  # ExactSolver.solve: warm start unless n, p changed or the last call failed
                 if sol[0] != n or sol[1] != p:
-                    ybuf[:p] = 0.0
+                    u[:] = 0.0
                     sol[0], sol[1] = n, p
-                _, last_res, status = exact_kernel(C, d, lo, hi, ybuf[:p], x, ipar[4], tol, work, H)
+                _, last_res, status = exact_kernel(C, d, lo, hi, u, x, ipar[4], tol, work, H)
                 if status != EXACT_CONVERGED:
                     sol[0] = -1
             for j in range(n):
@@ -300,9 +340,9 @@ def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, 
         # Controller._send: the safety clamp at the last accepted sample, then the gate's record
         clamp_kernel(x, theta_ref, limits[0], limits[1], limits[2], known_limit, known_locked)
         sent_kernel(x, dt, sense)
-        _copy(x, command[k])
+        _put(x, command, k)
         residual[k] = last_res
-        _copy(Jh[0], J_est[k + 1])
+        _put(J, J_est, k + 1)
         _plant_step(x, plant, dh, plant_k, dt, taylor_zhang, v)
         sense_kernel(theta, pos, dt, sense)
         plant_k += 1

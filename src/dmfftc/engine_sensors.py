@@ -18,6 +18,7 @@ import math
 
 from numba import njit
 
+from dmfftc.kernel_options import LEAF
 from dmfftc.runtime.guard import _gate_kernel, _sent_kernel
 
 #: Slots of the sensors' integer state ``si``.
@@ -30,7 +31,7 @@ from dmfftc.runtime.guard import _gate_kernel, _sent_kernel
 ACCEPTED, NONFINITE, OUTLIER, STALE = 0, 1, 2, 3
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def sense_kernel(theta, pos, dt, sense):  # type: ignore[no-untyped-def]
     """``SensedPlant.step``'s sensing after a plant step of ``dt`` [s], into ``sense``'s buffers.
 
@@ -89,7 +90,7 @@ def sense_kernel(theta, pos, dt, sense):  # type: ignore[no-untyped-def]
             mtheta[j] = theta[j]
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def gate_kernel(mtheta, mpos, dt, sense):  # type: ignore[no-untyped-def]
     """``MeasurementGate.check`` on the sample ``(mtheta, mpos)``: a verdict above.
 
@@ -142,7 +143,7 @@ def gate_kernel(mtheta, mpos, dt, sense):  # type: ignore[no-untyped-def]
     return ACCEPTED
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def sent_kernel(cmd, dt, sense):  # type: ignore[no-untyped-def]
     """``MeasurementGate.sent``: record the command [rad/s] sent for the coming gap."""
     _sent_kernel(cmd, dt, sense[13], sense[12], sense[11])

@@ -27,6 +27,7 @@ import numpy.typing as npt
 from numba import njit
 
 from dmfftc.errors import ConfigError, UnknownNameError
+from dmfftc.kernel_options import LEAF
 
 FloatArray = npt.NDArray[np.float64]
 DHArrays = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
@@ -89,7 +90,7 @@ def dh_frames(
         frames[i + 1, 3, 3] = 1.0
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def dh_position(
     q: FloatArray,
     a: FloatArray,

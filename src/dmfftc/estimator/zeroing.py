@@ -44,6 +44,7 @@ from numba import njit
 
 from dmfftc.errors import ConfigError, MeasurementError
 from dmfftc.estimator.base import Estimator
+from dmfftc.kernel_options import LEAF
 
 __all__ = ["ZeroingEstimator", "zeroing_update"]
 
@@ -52,7 +53,7 @@ FloatArray = npt.NDArray[np.float64]
 
 # Hand-written on purpose (issue 12): this update runs inside compiled (numba) loops (the
 # fast engine, once per control step), where scipy or filterpy cannot be called.
-@njit(cache=True)
+@njit(**LEAF)
 def zeroing_update(
     theta: FloatArray,
     r: FloatArray,

@@ -20,6 +20,7 @@ import numpy as np
 from numba import njit
 
 from dmfftc.errors import DmfftcError, MeasurementError
+from dmfftc.kernel_options import LEAF
 from dmfftc.runtime.config import SafetyConfig
 
 __all__ = ["ACCEPTED", "NONFINITE", "OUTLIER", "STALE", "MeasurementGate", "as_vector"]
@@ -28,7 +29,7 @@ ACCEPTED, NONFINITE, OUTLIER, STALE = "accepted", "nonfinite", "outlier", "stale
 _ACCEPT, _NONFINITE, _STALE, _OUTLIER, _ACCEPT_MOVED = range(5)
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _gate_kernel(theta, r, ref_theta, ref_r, moved, cmd_sum, joint_tol, slack, r_tol):  # type: ignore[no-untyped-def]
     """The gate's test on one sample (hand-written numba: it runs every control step).
 
@@ -65,7 +66,7 @@ def _gate_kernel(theta, r, ref_theta, ref_r, moved, cmd_sum, joint_tol, slack, r
     return 0 if same_r else 4
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _sent_kernel(cmd, dt, speed, cmd_sum, moved):  # type: ignore[no-untyped-def]
     for i in range(cmd.shape[0]):
         cmd_sum[i] += cmd[i] * dt

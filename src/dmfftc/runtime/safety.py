@@ -22,10 +22,12 @@ import math
 import numpy as np
 from numba import njit
 
+from dmfftc.kernel_options import LEAF
+
 __all__ = ["clamp_command", "clamp_kernel", "violations"]
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def clamp_kernel(cmd, theta, lower, upper, velocity, speed_limit, locked):  # type: ignore[no-untyped-def]
     """:func:`clamp_command` in place on float64 arrays (hand-written: called by compiled loops)."""
     for i in range(cmd.shape[0]):

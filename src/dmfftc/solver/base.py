@@ -35,6 +35,7 @@ from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from dmfftc.errors import ConfigError
+from dmfftc.kernel_options import LEAF
 
 __all__ = [
     "PROBLEM_OK",
@@ -58,7 +59,7 @@ _PROBLEM_MESSAGES = {
 }
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def check_problem_kernel(C: FloatArray, d: FloatArray, lower: FloatArray, upper: FloatArray) -> int:
     """Check the values of a QP2 instance (shapes are the caller's business).
 
@@ -89,7 +90,7 @@ def check_problem_kernel(C: FloatArray, d: FloatArray, lower: FloatArray, upper:
     return 0
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def kkt_residual_kernel(
     C: FloatArray,
     d: FloatArray,

@@ -11,6 +11,7 @@ import math
 import numpy as np
 from numba import njit
 
+from dmfftc.kernel_options import LEAF
 from dmfftc.solver.base import (
     PROBLEM_OK,
     FloatArray,
@@ -58,7 +59,7 @@ def make_exact_workspace(n: int, p: int) -> tuple[FloatArray, FloatArray]:
     return np.empty(7 * n + 4 * p), np.empty((p, p))
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _cholesky(H: FloatArray, delta: float, pivot_tol: float) -> bool:
     """Factor ``H + δI = L Lᵀ`` in place (``L`` in the lower triangle); False on breakdown."""
     p = H.shape[0]
@@ -78,7 +79,7 @@ def _cholesky(H: FloatArray, delta: float, pivot_tol: float) -> bool:
     return True
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _cholesky_substitute(L: FloatArray, b: FloatArray, out: FloatArray) -> None:
     """Solve ``L Lᵀ out = b`` with the factor of :func:`_cholesky` (``out`` may be ``b``)."""
     p = L.shape[0]
@@ -115,7 +116,7 @@ def cholesky_solve(A: FloatArray, b: FloatArray, delta: float) -> tuple[FloatArr
     return x, True
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _clip_integral(a: float, b: float, lo: float, hi: float) -> float:
     """``∫_a^b clip(s, lo, hi) ds`` computed piecewise (exact up to rounding of each piece)."""
     if a == b:
@@ -136,7 +137,7 @@ def _clip_integral(a: float, b: float, lo: float, hi: float) -> float:
     return sign * total
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _dual_point(
     C: FloatArray,
     d: FloatArray,
@@ -206,14 +207,13 @@ def _dual_point(
     return fmax, sx, su
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _trial(
     C: FloatArray,
     d: FloatArray,
     lower: FloatArray,
     upper: FloatArray,
     u: FloatArray,
-    v: FloatArray,
     step: FloatArray,
     t: float,
     ut: FloatArray,
@@ -221,29 +221,42 @@ def _trial(
     xt: FloatArray,
     Ft: FloatArray,
     xa: FloatArray,
-) -> tuple[float, float, float, float]:
-    """Evaluate ``u + tΔ``: fill ``ut, vt, xt, Ft``.
+) -> tuple[float, float]:
+    """Evaluate ``u + tΔ``: fill ``ut, vt, xt, Ft``; return ``(‖Ft‖_∞, s_x)``.
+
+    The scales are those of :func:`_dual_point`; φ's decrease is :func:`_decrease`.
+    """
+    for j in range(C.shape[0]):
+        ut[j] = u[j] + t * step[j]
+    ft, sx, _ = _dual_point(C, d, lower, upper, ut, vt, xt, Ft, xa, False)
+    return ft, sx
+
+
+@njit(**LEAF)
+def _decrease(
+    d: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    u: FloatArray,
+    v: FloatArray,
+    ut: FloatArray,
+    vt: FloatArray,
+) -> float:
+    """``φ(u') − φ(u)`` for the trial point ``u' = ut`` of :func:`_trial` (``vt = Cᵀu'``).
 
     ``φ(u') − φ(u) = Σ_i ∫_{v_i}^{v'_i} clip_i(s) ds − (u' − u)ᵀd`` with ``v = Cᵀu``, since
     ``∂φ/∂v_i = clip_i(v_i)`` (``φ = −D``); computed so, it keeps its relative accuracy for
-    small steps.
-
-    Returns:
-        ``(‖Ft‖_∞, φ(u + tΔ) − φ(u), s_x, s_u)`` (scales as in :func:`_dual_point`).
+    small steps. Only needed when the trial point has not converged already.
     """
-    p, n = C.shape
-    for j in range(p):
-        ut[j] = u[j] + t * step[j]
-    ft, sx, su = _dual_point(C, d, lower, upper, ut, vt, xt, Ft, xa, False)
     dphi = 0.0
-    for i in range(n):
+    for i in range(v.shape[0]):
         dphi += _clip_integral(v[i], vt[i], lower[i], upper[i])
-    for j in range(p):
+    for j in range(u.shape[0]):
         dphi -= (ut[j] - u[j]) * d[j]
-    return ft, dphi, sx, su
+    return dphi
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _directional_slope(
     v: FloatArray, w: FloatArray, lower: FloatArray, upper: FloatArray, t: float, wd: float
 ) -> float:
@@ -256,7 +269,7 @@ def _directional_slope(
     return s
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _exact_line_search(
     v: FloatArray,
     w: FloatArray,
@@ -324,7 +337,7 @@ def _exact_line_search(
     return math.inf, g_prev
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _certifies_infeasibility(
     v: FloatArray, u: FloatArray, d: FloatArray, lower: FloatArray, upper: FloatArray, thr: float
 ) -> bool:
@@ -348,25 +361,31 @@ def _certifies_infeasibility(
     return g < -thr * unorm
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _free_hessian(
     C: FloatArray, lower: FloatArray, upper: FloatArray, v: FloatArray, H: FloatArray
 ) -> float:
-    """Lower triangle of ``H = C_𝓕 C_𝓕ᵀ`` on the free set of ``v = Cᵀu``; return ``max H_jj``."""
+    """Lower triangle of ``H = C_𝓕 C_𝓕ᵀ`` on the free set of ``v = Cᵀu``; return ``max H_jj``.
+
+    Each ``H_ab`` is summed over the free ``i`` in increasing order (one free test per ``i``).
+    """
     p, n = C.shape
-    hmax = 0.0
     for a in range(p):
         for b in range(a + 1):
-            s = 0.0
-            for i in range(n):
-                if lower[i] < v[i] < upper[i]:
-                    s += C[a, i] * C[b, i]
-            H[a, b] = s
+            H[a, b] = 0.0
+    for i in range(n):
+        if lower[i] < v[i] < upper[i]:
+            for a in range(p):
+                ca = C[a, i]
+                for b in range(a + 1):
+                    H[a, b] += ca * C[b, i]
+    hmax = 0.0
+    for a in range(p):
         hmax = max(hmax, H[a, a])
     return hmax
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def exact_kernel(
     C: FloatArray,
     d: FloatArray,
@@ -456,8 +475,9 @@ def exact_kernel(
                 step[j] = -F[j]
                 slope -= F[j] * F[j]
         # The full step if it passes the Armijo test on φ = −D ...
-        ft, dphi, sxt, sut = _trial(C, d, lower, upper, u, v, step, 1.0, ut, vt, xt, Ft, xa)
-        accepted = ft <= tol * sxt or dphi <= _ARMIJO * slope
+        # (φ's decrease is only computed when the trial point has not converged)
+        ft, sxt = _trial(C, d, lower, upper, u, step, 1.0, ut, vt, xt, Ft, xa)
+        accepted = ft <= tol * sxt or _decrease(d, lower, upper, u, v, ut, vt) <= _ARMIJO * slope
         if not accepted:
             # ... otherwise the exact minimiser of φ along Δ.
             wd = 0.0
@@ -470,8 +490,8 @@ def exact_kernel(
                 w[i] = s
             t, g_inf = _exact_line_search(v, w, lower, upper, wd, slope, breaks)
             if t < math.inf:
-                ft, dphi, sxt, sut = _trial(C, d, lower, upper, u, v, step, t, ut, vt, xt, Ft, xa)
-                accepted = ft <= tol * sxt or dphi < 0.0
+                ft, sxt = _trial(C, d, lower, upper, u, step, t, ut, vt, xt, Ft, xa)
+                accepted = ft <= tol * sxt or _decrease(d, lower, upper, u, v, ut, vt) < 0.0
             else:
                 wabs = 0.0
                 for j in range(p):
@@ -497,7 +517,6 @@ def exact_kernel(
             x[i] = xt[i]
         fmax = ft
         sx = sxt
-        su = sut
         k += 1
 
     if status == EXACT_NONFINITE:
@@ -510,7 +529,7 @@ def exact_kernel(
     return k, math.sqrt(res), status
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _exact_entry(
     C: FloatArray,
     d: FloatArray,

@@ -33,6 +33,7 @@ from numba import njit
 from numpy.typing import ArrayLike
 
 from dmfftc.errors import ConfigError
+from dmfftc.kernel_options import LEAF
 from dmfftc.solver.base import (
     PROBLEM_OK,
     FloatArray,
@@ -60,7 +61,7 @@ def make_lvi_workspace(n: int, p: int) -> FloatArray:
     return np.empty(3 * n + 2 * p)
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _lvi_error(
     C: FloatArray,
     d: FloatArray,
@@ -98,7 +99,7 @@ def _lvi_error(
     return ee
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def lvi_kernel(
     C: FloatArray,
     d: FloatArray,
@@ -182,7 +183,7 @@ def lvi_kernel(
     return k, math.sqrt(ee), finite
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _lvi_entry(
     C: FloatArray,
     d: FloatArray,
