@@ -12,6 +12,7 @@ runs beside the engine and divides by.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 import numpy as np
 from numba import njit
@@ -73,11 +74,15 @@ def reference_loop(dh, theta0, J0, P, V, locked, dt, mu1, mu2, out_theta):  # ty
     return r
 
 
-def reference_seconds(config: ScenarioConfig, repeats: int) -> tuple[float, float]:
+def reference_seconds(
+    config: ScenarioConfig, repeats: int, clock: Callable[[], float] = time.perf_counter
+) -> tuple[float, float]:
     """Median loop time [s] of :func:`reference_loop` on ``config``, and its final error [m].
 
     Babbling and path sampling (as the engine does them) are outside the timed call; one
-    unmeasured call compiles the loop (or loads it from numba's cache).
+    unmeasured call compiles the loop (or loads it from numba's cache). ``clock`` is the
+    timer (``time.thread_time``: the CPU time of this thread, which a loaded machine inflates
+    less than the wall time).
     """
     robot = config.robot
     plant = KinematicPlant(robot, config.integrator)
@@ -95,7 +100,7 @@ def reference_seconds(config: ScenarioConfig, repeats: int) -> tuple[float, floa
     times_s = []
     r = np.zeros(3)
     for _ in range(repeats):
-        start = time.perf_counter()
+        start = clock()
         r = reference_loop(*args)
-        times_s.append(time.perf_counter() - start)
+        times_s.append(clock() - start)
     return float(np.median(times_s)), float(np.linalg.norm(r - P[-1]))

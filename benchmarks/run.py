@@ -77,6 +77,56 @@ def loop_ms(run: Callable[[ScenarioConfig], Result], config: ScenarioConfig, rep
     return 1e3 * statistics.median(run(config).loop_seconds for _ in range(repeats))
 
 
+def loop_cpu_ms(config: ScenarioConfig, repeats: int) -> float:
+    """Median CPU time [ms] of this thread in the compiled loop of ``config`` (warm).
+
+    As ``loop_seconds`` (the engine's own preparation and ``_run_prepared``, compilation
+    outside), timed by ``time.thread_time``: on a machine shared with other work the wall
+    time also counts the time the thread waited for a core.
+    """
+    from dmfftc.engine import _prepare, _run_prepared
+
+    simulate_fast(config)  # warm: compile or load every kernel
+    times = []
+    for _ in range(repeats):
+        prep = _prepare(config)
+        start = time.thread_time()
+        _run_prepared(prep)
+        times.append(time.thread_time() - start)
+    return 1e3 * statistics.median(times)
+
+
+def cpu_rows(table: Table, repeats: int) -> None:
+    """paper-B loops by CPU time: the reference, exact and lvi×50 in alternating rounds."""
+    table.section(
+        "paper-B control loop by CPU time of the loop's thread (`time.thread_time`), "
+        f"median of {repeats} alternating rounds"
+    )
+    configs = {"exact": paper_b(), "lvi×50": paper_b("lvi", 50)}
+    ref: list[float] = []
+    fast: dict[str, list[float]] = {label: [] for label in configs}
+    for _ in range(repeats):
+        ref.append(1e3 * reference_seconds(paper_b(), 1, time.thread_time)[0])
+        for label, config in configs.items():
+            fast[label].append(loop_cpu_ms(config, 1))
+    r = statistics.median(ref)
+    table.row("plain numba reference loop", f"{r:.1f} ms")
+    for label, values in fast.items():
+        f = statistics.median(values)
+        if label == "exact":
+            verdict = table.verdict(
+                f <= TARGET_EXACT_LOOP_MS and f / r <= TARGET_EXACT_RATIO,
+                f"target ≤ {TARGET_EXACT_LOOP_MS:g} ms and ≤ {TARGET_EXACT_RATIO}× the reference",
+            )
+        else:
+            verdict = table.verdict(
+                f <= TARGET_LVI50_LOOP_MS, f"target ≤ {TARGET_LVI50_LOOP_MS:g} ms"
+            )
+        table.row(
+            f"{label}: fast loop / reference", f"{f:.1f} ms = {f / r:.2f}× the reference", verdict
+        )
+
+
 def controller_latency_us(
     config: ScenarioConfig, calls: int, fused: bool = False
 ) -> tuple[float, float, np.ndarray]:
@@ -301,6 +351,8 @@ def main(argv: list[str] | None = None) -> int:
             f"({slow / fast:.0f}× the fast loop)",
             verdict,
         )
+
+    cpu_rows(table, fast_reps)
 
     t1 = loop_ms(simulate_fast, paper_b("lvi", 1), fast_reps)
     t200 = loop_ms(simulate_fast, paper_b("lvi", 200), fast_reps)
