@@ -216,26 +216,6 @@ def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, 
         estimate: check it, then call again from ``k`` with ``resume``); or ``_BAD_PROBLEM``
         and the code of :func:`~dmfftc.solver.base.check_problem_kernel`.
     """
-    locked, m = ctrl[0], plant[2].shape[0]
-    n = locked.shape[0]
-    if resume:  # the rank check passed: DMFFTCController._set_locked
-        _take(path[2], k0, locked)
-    qp = _fault_rows(locked, m)
-    scratch = (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(m), np.empty(m),
-               np.empty(n), np.empty(7 * n + 4 * (m + n)))  # fmt: skip
-    return _steps(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, fz, k0, resume,
-                  qp, scratch)  # fmt: skip
-
-
-@njit(**LEAF)
-def _steps(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, fz, k0, resume, qp, scratch):  # type: ignore[no-untyped-def]
-    """The loop of :func:`_episode_kernel` (same arguments), allocating nothing.
-
-    ``qp`` is ``(C, d, H)`` of :func:`_fault_rows` for the controller's locked set, ``scratch``
-    the vectors ``(ξ⁻, ξ⁺, x, v, r_d, ṙ_d, speed limits, solver work)``. Compiled without
-    numba's reference counting (:data:`~dmfftc.kernel_options.LEAF`): the arrays of the
-    argument tree are handed to the package's kernels at every step.
-    """
     P, Vd, locked_tl, limit_tl, gain_tl, changes = path
     dt, mu1, beta, mu2, min_speed, tol = fpar[0], fpar[1], fpar[2], fpar[3], fpar[4], fpar[5]
     order, feedforward, taylor_zhang = ipar[0], ipar[1] != 0, ipar[2] != 0
@@ -255,9 +235,11 @@ def _steps(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, fz, k0, r
     rejected, failures = istate[_REJECTED], istate[_EST_FAILURES]
     sol = istate[_SOL_N : _SOL_P + 1]
     last_res = fstate[0]
-    C, d, H = qp
-    lo, hi, x, v, rd, vd, slim, work = scratch
+    C, d, H = _fault_rows(locked, m)
+    lo, hi, x, v = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    rd, vd, slim = np.empty(m), np.empty(m), np.empty(n)  # this step's r_d, ṙ_d, speed limits
     u = ybuf[: C.shape[0]]  # the exact solver's multipliers (p changes only at a resume)
+    work = np.empty(7 * n + 4 * (m + n))  # enough for either solver
     code, problem, k = _DONE, PROBLEM_OK, k0
     while True:
         ok = True
@@ -270,11 +252,11 @@ def _steps(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, fz, k0, r
             if k == N:
                 break
             if changes[k]:  # KinematicPlant.set_faults, Controller.set_known_faults
-                _take(locked_tl, k, plant_locked)
-                _take(limit_tl, k, plant_limit)
-                _take(gain_tl, k, plant_gain)
-                _take(locked_tl, k, known_locked)
-                _take(limit_tl, k, known_limit)
+                plant_locked[:] = locked_tl[k]
+                plant_limit[:] = limit_tl[k]
+                plant_gain[:] = gain_tl[k]
+                known_locked[:] = locked_tl[k]
+                known_limit[:] = limit_tl[k]
             verdict = gate_kernel(mtheta, mpos, dt, sense)  # Controller.step: the gate
             if verdict == ACCEPTED:
                 _copy(mtheta, theta_ref)
@@ -312,7 +294,11 @@ def _steps(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, fz, k0, r
             if ok and not _same_row(locked_tl, k, locked):
                 code = _RANK_CHECK
                 break
-        if ok:  # (on a resume, _episode_kernel has installed the new locked set and C, d, H)
+        else:  # the rank check passed: DMFFTCController._set_locked
+            locked[:] = locked_tl[k]
+            C, d, H = _fault_rows(locked, m)
+            u = ybuf[: C.shape[0]]
+        if ok:
             _take(P, k, rd)
             _take(Vd, k, vd)
             _take(limit_tl, k, slim)
@@ -338,8 +324,7 @@ def _steps(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, fz, k0, r
                     for j in range(n):
                         y[j] = min(max(0.0, lo[j]), hi[j])
                     last_res = kkt_residual_kernel(C, d, lo, hi, y[:n], y[n:])
-                for j in range(n):
-                    x[j] = y[j]
+                x[:] = y[:n]
             else:  # ExactSolver.solve: warm start unless n, p changed or the last call failed
                 if sol[0] != n or sol[1] != p:
                     u[:] = 0.0
@@ -351,8 +336,7 @@ def _steps(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, fz, k0, r
                 if locked[j]:
                     x[j] = 0.0
         if not (ok and _finite(x)):
-            for j in range(n):
-                x[j] = 0.0
+            x[:] = 0.0
         # Controller._send: the safety clamp at the last accepted sample, then the gate's record
         clamp_kernel(x, theta_ref, limits[0], limits[1], limits[2], known_limit, known_locked)
         sent_kernel(x, dt, sense)
