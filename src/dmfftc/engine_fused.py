@@ -15,12 +15,14 @@ import numpy as np
 from numba import njit
 
 from dmfftc.estimator.fused import FusedEstimator
+from dmfftc.estimator.fused_axis import axis_correct, axis_predict, axis_reset
 from dmfftc.estimator.fused_kernels import fused_correct, fused_predict
 
 __all__ = ["fused_arguments", "fused_observe", "fused_reset", "fused_restart"]
 
 #: Slots of the integer state ``fi``.
-I_HEAD, I_COUNT, I_FIRST, I_HAS_LAST, I_STALE, I_REJECTED, I_RATE, I_ON = range(8)
+#: ``I_AXIS`` 1: ``P`` and the ring hold the per-axis covariance (:mod:`.estimator.fused_axis`).
+I_HEAD, I_COUNT, I_FIRST, I_HAS_LAST, I_STALE, I_REJECTED, I_RATE, I_ON, I_AXIS = range(9)
 #: Slots of the float state ``ff``.
 (G_T, G_MOTION2, G_LAST_PT, G_NIS, G_DT, G_ALPHA, G_THETA_VAR, G_DRIFT, G_POS_DRIFT,
  G_DRIFT_RATE, G_P_MAX, G_R_VAR, G_P_POS, G_P0, G_P_RATE) = range(15)  # fmt: skip
@@ -37,8 +39,9 @@ def fused_arguments(est: FusedEstimator | None, n: int, m: int) -> tuple[np.ndar
         return (z1, z2, z1, z2, np.zeros((1, 1, 1)), np.zeros((1, n)), np.zeros((1, 4)),
                 np.zeros(n), np.zeros(m), np.zeros(n), np.zeros(n), np.zeros((m, m)),
                 np.zeros((1, m)), np.zeros((1, m)), np.zeros(m), np.zeros(m),
-                np.zeros(8, dtype=np.int64), np.zeros(15), np.zeros(m))  # fmt: skip
-    fi = np.zeros(8, dtype=np.int64)
+                np.zeros(9, dtype=np.int64), np.zeros(15), np.zeros(m))  # fmt: skip
+    fi = np.zeros(9, dtype=np.int64)
+    fi[I_AXIS] = 1 if est._axis else 0
     fi[I_HEAD], fi[I_COUNT], fi[I_FIRST] = est._head, est._count, 1 if est._first else 0
     fi[I_RATE], fi[I_ON] = 1 if est._rate else 0, 1
     ff = np.zeros(15)
@@ -72,13 +75,17 @@ def fused_reset(fz, J0, theta0, r0):  # type: ignore[no-untyped-def]
     P[:, :] = 0.0
     x[:] = 0.0
     for i in range(m):
-        P[i, i] = ff[G_P_POS]
         x[i] = r0[i]
-    for i in range(m * n):
-        P[m + i, m + i] = ff[G_P0]
-    if fi[I_RATE] != 0:
+    if fi[I_AXIS] != 0:
+        axis_reset(P, n, ff[G_P_POS], ff[G_P0], ff[G_P_RATE])
+    else:
+        for i in range(m):
+            P[i, i] = ff[G_P_POS]
         for i in range(m * n):
-            P[m + m * n + i, m + m * n + i] = ff[G_P_RATE]
+            P[m + i, m + i] = ff[G_P0]
+        if fi[I_RATE] != 0:
+            for i in range(m * n):
+                P[m + m * n + i, m + m * n + i] = ff[G_P_RATE]
     for i in range(m):
         for j in range(n):
             x[m + i * n + j] = J0[i, j]
@@ -103,8 +110,19 @@ def fused_reset(fz, J0, theta0, r0):  # type: ignore[no-untyped-def]
 
 @njit(cache=True)
 def _predict(fz, x, P, dtheta, q, m):  # type: ignore[no-untyped-def]
+    if fz[16][I_AXIS] != 0:
+        axis_predict(x, P, dtheta, m, q[0], q[1], q[2], fz[17][G_DT], q[3], fz[16][I_RATE] != 0,
+                     fz[10])  # fmt: skip
+        return
     fused_predict(x, P, dtheta, m, q[0], q[1], q[2], fz[17][G_DT], q[3], fz[16][I_RATE] != 0,
                   0.0, fz[10])  # fmt: skip
+
+
+@njit(cache=True)
+def _copy_row(src, dst):  # type: ignore[no-untyped-def]
+    """``dst[:] = src`` (1-D) as a plain loop."""
+    for i in range(src.shape[0]):
+        dst[i] = src[i]
 
 
 @njit(cache=True)
@@ -133,18 +151,21 @@ def _advance(fz, theta, t, m):  # type: ignore[no-untyped-def]
     q_pos = ff[G_POS_DRIFT] ** 2 * ff[G_DT]
     q_rate = ff[G_DRIFT_RATE] ** 2 * ff[G_DT]
     shrink = 1.0 - min(q_jac / ff[G_P_MAX], 0.5)
-    q = np.array([q_pos, q_jac, shrink, q_rate])
+    L = T.shape[0]  # _push (the ring's next row holds q, no temporary array)
+    h = (fi[I_HEAD] + 1) % L
+    q = Q[h]
+    q[0], q[1], q[2], q[3] = q_pos, q_jac, shrink, q_rate
     _predict(fz, x, P, dtheta, q, m)
     ff[G_T] = t
-    L = T.shape[0]  # _push
-    h = (fi[I_HEAD] + 1) % L
     fi[I_HEAD] = h
     fi[I_COUNT] = min(fi[I_COUNT] + 1, L)
     T[h] = t
-    D[h, :] = dtheta
-    Q[h, :] = q
-    X[h, :] = x
-    PB[h, :, :] = P
+    _copy_row(dtheta, D[h])
+    _copy_row(x, X[h])
+    Ph = PB[h]
+    for a in range(P.shape[0]):
+        for b in range(P.shape[1]):
+            Ph[a, b] = P[a, b]
     for i in range(m):
         rhat[i] = x[i]
 
@@ -172,8 +193,11 @@ def _correct_at(fz, y, tau, m):  # type: ignore[no-untyped-def]
         x, P = x0, P0
     else:
         x, P = X[k].copy(), PB[k].copy()
-    nis = fused_correct(x, P, y, n, ff[G_R_VAR], ff[G_THETA_VAR], fz[11], fz[12], fz[13],
-                        fz[14], fz[15])  # fmt: skip
+    if fi[I_AXIS] != 0:
+        nis = axis_correct(x, P, y, n, ff[G_R_VAR], fz[12], fz[13], fz[14], fz[15])
+    else:
+        nis = fused_correct(x, P, y, n, ff[G_R_VAR], ff[G_THETA_VAR], fz[11], fz[12], fz[13],
+                            fz[14], fz[15])  # fmt: skip
     if nis < 0.0:
         fi[I_REJECTED] += 1
         return

@@ -56,6 +56,7 @@ _KERNEL_MODULES = (
     "dmfftc.engine_sensors",
     "dmfftc.engine_fused",
     "dmfftc.estimator.fused_kernels",
+    "dmfftc.estimator.fused_axis",
     "dmfftc.runtime.guard",
     "dmfftc.runtime.safety",
 )

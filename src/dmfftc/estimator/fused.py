@@ -30,6 +30,7 @@ import numpy as np
 from dmfftc.errors import ConfigError, MeasurementError
 from dmfftc.estimator.base import Estimator
 from dmfftc.estimator.broyden import as_number
+from dmfftc.estimator.fused_axis import axis_correct, axis_dense, axis_predict, axis_reset
 from dmfftc.estimator.fused_kernels import fused_correct, fused_predict
 from dmfftc.estimator.joint_filter import JointAngleFilter
 from dmfftc.plant.base import Measurement
@@ -187,7 +188,13 @@ class FusedEstimator(Estimator):
             diag.append(np.full(m * n, self.p_rate))
         if enc:
             diag.append(np.full(n, self._theta_var))
-        self._P = np.diag(np.concatenate(diag))
+        # σθ = 0: the covariance stays I_m ⊗ P_axis (fused_axis); _P holds P_axis then
+        self._axis = self._theta_var == 0.0 and not enc
+        if self._axis:
+            self._P = np.zeros((N // m, N // m))
+            axis_reset(self._P, n, self.p_position, self.p0, self.p_rate)
+        else:
+            self._P = np.diag(np.concatenate(diag))
         self._x = np.zeros(N)
         self._x[:m] = r0
         self._x[m : m + m * n] = J0.ravel()
@@ -205,7 +212,7 @@ class FusedEstimator(Estimator):
         L = self._len
         self._T = np.full(L, -math.inf)
         self._X = np.zeros((L, N))
-        self._PB = np.zeros((L, N, N))
+        self._PB = np.zeros((L, *self._P.shape))
         self._D = np.zeros((L, n))
         self._Q = np.zeros((L, 4))  # q_pos, q_jac, shrink, q_rate of the step into each entry
         self._head = 0  # index of the newest entry
@@ -232,8 +239,13 @@ class FusedEstimator(Estimator):
 
     @property
     def P(self) -> np.ndarray:
-        """The covariance of ``[p; vec(J)]`` (N×N) [m², m²/rad, (m/rad)²]."""
-        return self._P
+        """The covariance of ``[p; vec(J)]`` (N×N) [m², m²/rad, (m/rad)²] (a copy without σθ)."""
+        if not self._axis:
+            return self._P
+        N = self._x.shape[0]
+        P = np.empty((N, N))
+        axis_dense(self._P, self.m, self.n, P)
+        return P
 
     @property
     def position(self) -> np.ndarray | None:
@@ -253,6 +265,9 @@ class FusedEstimator(Estimator):
         return q_pos, q_jac, 1.0 - min(q_jac / self.p_max, 0.5), q_rate
 
     def _predict(self, x: np.ndarray, P: np.ndarray, dtheta: np.ndarray, q: Any) -> None:
+        if self._axis:
+            axis_predict(x, P, dtheta, self.m, q[0], q[1], q[2], self.dt, q[3], self._rate, self._h)
+            return
         fused_predict(
             x,
             P,
@@ -317,18 +332,22 @@ class FusedEstimator(Estimator):
             return
         k = (h - back) % L
         x, P = (self._x, self._P) if back == 0 else (self._X[k].copy(), self._PB[k].copy())
-        nis = fused_correct(
-            x,
-            P,
-            y,
-            self.n,
-            self._r_var,
-            float(self._joints.var.mean()),
-            self._S,
-            self._K,
-            self._A,
-            self._nu,
-            self._rtmp,
+        nis = (
+            axis_correct(x, P, y, self.n, self._r_var, self._K, self._A, self._nu, self._rtmp)
+            if self._axis
+            else fused_correct(
+                x,
+                P,
+                y,
+                self.n,
+                self._r_var,
+                float(self._joints.var.mean()),
+                self._S,
+                self._K,
+                self._A,
+                self._nu,
+                self._rtmp,
+            )
         )
         if nis < 0.0:
             self.rejected_frames += 1
