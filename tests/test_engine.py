@@ -198,7 +198,6 @@ def test_unsupported_controller_plant_and_sensors():
     for config in (
         base.with_overrides(controller="model-based"),  # (noisy sensors run compiled now)
         dataclasses.replace(base, plant=dataclasses.replace(base.plant, kind="mujoco")),
-        dataclasses.replace(base, detect=True),
     ):
         assert not supports(config)
         with pytest.raises(ConfigError, match="fast engine runs"):

@@ -27,15 +27,14 @@ from numba import njit, prange
 from dmfftc.engine import (
     _prepare,
     _Prepared,
-    _rank_check,
+    pause,
     refresh_kernel_cache,
     unsupported_reason,
 )
-from dmfftc.engine_kernel import _BAD_PROBLEM, _DONE, _KERNEL_MODULES, _episode_kernel
+from dmfftc.engine_kernel import _DONE, _KERNEL_MODULES, _episode_kernel
 from dmfftc.errors import ConfigError
 from dmfftc.result import Result
 from dmfftc.scenario.config import ScenarioConfig
-from dmfftc.solver.base import raise_for_problem_code
 from dmfftc.warmup import compiling
 
 __all__ = ["simulate_many"]
@@ -61,6 +60,10 @@ def _batch_kernel(b, live, k0, resume, code, k_out, problem):  # type: ignore[no
     s10, s11, s12, s13, s14, s15, s16, s17, s18, s19 = b[9][10:]
     f0, f1, f2, f3, f4, f5, f6, f7, f8, f9 = b[10][:10]
     f10, f11, f12, f13, f14, f15, f16, f17, f18 = b[10][10:]
+    d0, d1, d2, d3, d4, d5, d6, d7, d8, d9 = b[11][0:10]
+    d10, d11, d12, d13, d14, d15, d16, d17, d18, d19 = b[11][10:20]
+    d20, d21, d22, d23, d24, d25, d26, d27, d28, d29 = b[11][20:30]
+    d30, d31, d32, d33, d34, d35, d36 = b[11][30:37]
     for t in prange(live.shape[0]):
         i = live[t]
         c, k, pr = _episode_kernel(
@@ -77,6 +80,10 @@ def _batch_kernel(b, live, k0, resume, code, k_out, problem):  # type: ignore[no
              s12[i], s13[i], s14[i], s15[i], s16[i], s17[i], s18[i], s19[i]),
             (f0[i], f1[i], f2[i], f3[i], f4[i], f5[i], f6[i], f7[i], f8[i], f9[i], f10[i], f11[i],
              f12[i], f13[i], f14[i], f15[i], f16[i], f17[i], f18[i]),
+            (d0[i], d1[i], d2[i], d3[i], d4[i], d5[i], d6[i], d7[i], d8[i], d9[i], d10[i],
+             d11[i], d12[i], d13[i], d14[i], d15[i], d16[i], d17[i], d18[i], d19[i], d20[i],
+             d21[i], d22[i], d23[i], d24[i], d25[i], d26[i], d27[i], d28[i], d29[i], d30[i],
+             d31[i], d32[i], d33[i], d34[i], d35[i], d36[i]),
             k0[i],
             resume[i],
         )  # fmt: skip
@@ -135,9 +142,7 @@ def _run_group(preps: list[_Prepared], errors: list[Exception | None], index: li
             if code[i] == _DONE:
                 continue
             try:
-                if code[i] == _BAD_PROBLEM:
-                    raise_for_problem_code(int(problem[i]))
-                _rank_check(preps[i], int(k_out[i]))
+                pause(preps[i], int(code[i]), int(k_out[i]), int(problem[i]))
             except Exception as exc:  # reported for this episode only, as simulate_fast raises
                 errors[index[i]] = exc
                 continue

@@ -37,9 +37,11 @@ from typing import Any
 import numpy as np
 
 from dmfftc.controller import DMFFTCController
+from dmfftc.engine_detect import D_OVERFLOW, T_DI, T_WANT, detect_arguments, detection_fields
 from dmfftc.engine_fused import fused_arguments
 from dmfftc.engine_kernel import (
     _BAD_PROBLEM,
+    _DIVERGED,
     _DONE,
     _EST_FAILURES,
     _EXACT,
@@ -172,8 +174,8 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
         )
     if config.task != "position":
         return f"the fast engine runs the position task only, not {config.task!r}{hint}"
-    if config.detect:
-        return f"the fast engine runs the known fault timeline only, not detect = true{hint}"
+    if config.detect and config.sensors.joint_noise > 0:
+        return f"the fast engine runs detect = true on noise-free encoders only{hint}"
     if config.health.on_loss != "continue":
         return f"the health policy on_loss = {config.health.on_loss!r} acts inside the loop{hint}"
     if SOLVERS.get(solver) is not _SOLVERS.get(solver, False):
@@ -255,6 +257,10 @@ class _Prepared:
 
     def result(self, loop_seconds: float, compile_seconds: float) -> Result:
         """The :class:`~dmfftc.result.Result` once the kernel has run every step."""
+        if self.config.detect and self.args[11][T_DI][D_OVERFLOW]:  # too many events to keep
+            from dmfftc.simulation import simulate
+
+            return simulate(self.config)
         P, V, locked_tl, limit_tl = self.args[1][:4]
         theta, r_e, command, J_est, residual = self.args[8]
         istate = self.args[7][2]
@@ -270,7 +276,8 @@ class _Prepared:
                       r_measured=sense[18] if sensed else r_e,
                       outlier_measurements=int(si[S_OUTLIERS]),
                       stale_measurements=int(si[S_STALE]),
-                      runtime_health=self._health(), compile_seconds=compile_seconds)  # fmt: skip
+                      runtime_health=self._health(), compile_seconds=compile_seconds,
+                      **detection_fields(self.args[11], self.config))  # fmt: skip
 
     def _health(self) -> Health:
         """The runtime's warnings (``Controller.health``); the status comes from the series."""
@@ -348,6 +355,10 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
         order, feedforward = estimator.order, estimator.feedforward
         mu2, min_speed = estimator.mu2, estimator.min_speed
 
+    detector = None
+    if config.detect:  # Controller.start: a fresh detector, reset at the start pose
+        detector = config.observer.build(n, dt, sensors.joint_noise)
+        detector.reset(meas.theta, t0=0.0)
     hist, plant_k = plant.history()
     true = meas if sensed is None else sensed.true_measurement
     assert true is not None
@@ -371,6 +382,9 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
         (theta, r_e, command, J_est, residual),
         sense_arguments(config, sensed, meas, N),
         fused_arguments(fused, n, m),
+        detect_arguments(
+            detector, config.health.blowup_ratio, controller._J0_norm, controller.rank_tol, n, N
+        ),
     )
     return _Prepared(config, controller, times, J0, args)
 
@@ -380,7 +394,7 @@ def _rank_check(prep: _Prepared, k: int) -> None:
     Jh, theta_p, pos = prep.args[6][4], prep.args[5][0], prep.args[5][2]
     estimator = prep.controller.estimator
     estimator.reset(Jh[0], theta_p, pos)
-    prep.controller._check_rank(prep.args[1][2][k].copy())
+    prep.controller._check_rank(prep.args[11][T_WANT].copy())
 
 
 def _run_prepared(prep: _Prepared) -> None:
@@ -390,10 +404,21 @@ def _run_prepared(prep: _Prepared) -> None:
         code, k, problem = _episode_kernel(*prep.args, k, resume)  # type: ignore[call-arg]
         if code == _DONE:
             return
-        if code == _BAD_PROBLEM:
-            raise_for_problem_code(int(problem))
-        _rank_check(prep, k)
+        pause(prep, int(code), k, int(problem))
         resume = True
+
+
+def pause(prep: _Prepared, code: int, k: int, problem: int) -> None:
+    """What the kernel returned for at step ``k``: the rank check, or raise its error."""
+    if code == _BAD_PROBLEM:
+        raise_for_problem_code(problem)
+    if code == _DIVERGED:
+        raise EstimatorDivergedError(
+            f"the Jacobian estimate blew up at t = {k * prep.config.dt:.6g} s when the detector's "
+            "lock beliefs changed: the estimator diverged; use a filtering estimator on noisy "
+            "sensors"
+        )
+    _rank_check(prep, k)
 
 
 ENGINES = ("auto", "fast", "readable")

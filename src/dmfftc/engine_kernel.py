@@ -17,6 +17,15 @@ import numpy as np
 from numba import njit
 
 from dmfftc.controller import assemble_qp
+from dmfftc.engine_detect import (
+    T_DI,
+    T_LAST,
+    T_QLIM,
+    T_WANT,
+    detect_command,
+    detect_log,
+    detect_track,
+)
 from dmfftc.engine_fused import fused_jacobian, fused_observe, fused_reset, fused_restart
 from dmfftc.engine_sensors import (
     ACCEPTED,
@@ -39,7 +48,7 @@ from dmfftc.solver.lvi import lvi_kernel
 #: Solver kinds (``ipar[3]``).
 _LVI, _EXACT = 0, 1
 #: Kernel return codes.
-_DONE, _RANK_CHECK, _BAD_PROBLEM = 0, 1, 2
+_DONE, _RANK_CHECK, _BAD_PROBLEM, _DIVERGED = 0, 1, 2, 3
 #: Slots of the integer state vector (it carries the loop state across a pause).
 _PLANT_K, _EST_K, _RESTART, _REJECTED, _SOL_N, _SOL_P, _EST_FAILURES = range(7)
 #: Modules whose kernels are compiled into the fused loop. numba invalidates its cache of a
@@ -55,6 +64,9 @@ _KERNEL_MODULES = (
     "dmfftc.solver.exact_kernel",
     "dmfftc.engine_sensors",
     "dmfftc.engine_fused",
+    "dmfftc.engine_detect",
+    "dmfftc.observer",
+    "dmfftc.displacement",
     "dmfftc.estimator.fused_kernels",
     "dmfftc.estimator.fused_axis",
     "dmfftc.runtime.guard",
@@ -149,7 +161,9 @@ def _reset_estimator(est, theta, pos, J):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, fz, k0, resume):  # type: ignore[no-untyped-def]
+def _episode_kernel(  # type: ignore[no-untyped-def]
+    dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, fz, det, k0, resume
+):
     """Steps ``k0..N`` of :func:`~dmfftc.simulation.simulate`, all state updated in place.
 
     Args:
@@ -174,6 +188,8 @@ def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, 
             gate Σ motion, gate speeds, clamp θ, known locked, known speed limits,
             measured θ log, measured r log, gap before each late sample)``.
         fz: The ``fused`` estimator's state (:mod:`dmfftc.engine_fused`), when ``ipar[5]``.
+        det: The detector's state (:mod:`dmfftc.engine_detect`; ``detect = true`` when its
+            ``di[0]``), and the locked set and speed limits the QP gets.
         k0: First step.
         resume: Step ``k0`` passed its rank check (measurement and estimate already done):
             install the new locked set and go on.
@@ -181,7 +197,8 @@ def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, 
     Returns:
         ``(code, k, problem)``: ``_DONE``; ``_RANK_CHECK`` at step ``k`` (``Jh[0]`` is its
         estimate: check it, then call again from ``k`` with ``resume``); or ``_BAD_PROBLEM``
-        and the code of :func:`~dmfftc.solver.base.check_problem_kernel`.
+        and the code of :func:`~dmfftc.solver.base.check_problem_kernel`; or ``_DIVERGED``
+        at step ``k``: the detector's rank check found the Jacobian estimate blown up.
     """
     P, Vd, locked_tl, limit_tl, gain_tl, changes = path
     dt, mu1, beta, mu2, min_speed, tol = fpar[0], fpar[1], fpar[2], fpar[3], fpar[4], fpar[5]
@@ -194,6 +211,8 @@ def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, 
     known_locked, known_limit = sense[15], sense[16]
     sf = sense[3]
     fused_on = ipar[5] != 0
+    detect_on = det[T_DI][0] != 0
+    want, qlim = det[T_WANT], det[T_QLIM]
     rpos = fz[8] if fused_on else mpos  # the position the controller tracks
     theta_meas_out, r_meas_out = sense[17], sense[18]
     n, m, N = theta.shape[0], pos.shape[0], P.shape[0] - 1
@@ -214,19 +233,28 @@ def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, 
                 _copy(mtheta, theta_meas_out[k])
                 _copy(mpos, r_meas_out[k])
             if k == N:
+                if detect_on:
+                    detect_log(det, k, True)
                 break
             if changes[k]:  # KinematicPlant.set_faults, Controller.set_known_faults
                 plant_locked[:] = locked_tl[k]
                 plant_limit[:] = limit_tl[k]
                 plant_gain[:] = gain_tl[k]
-                known_locked[:] = locked_tl[k]
-                known_limit[:] = limit_tl[k]
+                if not detect_on:  # with detect = true the controller is told nothing
+                    known_locked[:] = locked_tl[k]
+                    known_limit[:] = limit_tl[k]
             verdict = gate_kernel(mtheta, mpos, dt, sense)  # Controller.step: the gate
             if verdict == ACCEPTED:
                 _copy(mtheta, theta_ref)
                 if sf[F_LAST_GAP] > sf[F_STALE_AFTER]:  # Controller.step: "arrived late"
                     sense[19][k] = sf[F_LAST_GAP]
             ok = verdict == ACCEPTED
+            if ok and detect_on:  # Controller._track: the detector, on the estimate so far
+                if detect_track(det, mtheta, k, k * dt, Jh[0], known_locked, limits[2]) < 0:
+                    code = _DIVERGED
+                    break
+            elif ok:
+                _copy(locked_tl[k], want)
             if verdict == NONFINITE:  # DMFFTCController.step: command 0, restart later
                 rejected += 1
                 restart = True
@@ -255,15 +283,16 @@ def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, 
                 else:
                     _reset_estimator(est, mtheta, mpos, J_good)
                 est_k = 0
-            if ok and not _same(locked_tl[k], locked):
+            if ok and not _same(want, locked):
                 code = _RANK_CHECK
                 break
         else:  # the rank check passed: DMFFTCController._set_locked
-            locked[:] = locked_tl[k]
+            locked[:] = want
             C, d, H = _fault_rows(locked, m)
         if ok:
-            assemble_qp(Jh[0], locked, P[k], Vd[k], rpos, mtheta, mu1, beta, *limits,
-                        limit_tl[k], C, d, lo, hi)  # fmt: skip
+            speed = qlim if detect_on else limit_tl[k]
+            assemble_qp(Jh[0], locked, P[k], Vd[k], rpos, mtheta, mu1, beta, *limits, speed, C,
+                        d, lo, hi)  # fmt: skip
             # C, d, ξ± are finite and ordered by construction here (validated scenario, the
             # finite-estimate fall-back and assemble_qp), so the wrappers' check_problem_kernel
             # is not repeated; only a non-finite right-hand side is caught
@@ -298,9 +327,14 @@ def _episode_kernel(dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, 
                     x[j] = 0.0
         if not (ok and _finite(x)):
             x[:] = 0.0
+        if ok and detect_on:  # Controller._track: the degraded scaling undone, the probes
+            detect_command(det, k * dt, x)
         # Controller._send: the safety clamp at the last accepted sample, then the gate's record
         clamp_kernel(x, theta_ref, limits[0], limits[1], limits[2], known_limit, known_locked)
         sent_kernel(x, dt, sense)
+        if detect_on:
+            _copy(x, det[T_LAST])
+            detect_log(det, k, False)
         _copy(x, command[k])
         residual[k] = last_res
         _copy(Jh[0], J_est[k + 1])
