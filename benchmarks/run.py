@@ -61,7 +61,7 @@ TARGET_LVI_ITER_US = 0.15
 TARGET_STEP_P99_US = 20.0
 TARGET_PROCESS_S = 0.6
 TARGET_CAMPAIGN_MSTEPS = 2.5
-TARGET_NOISY_CAMPAIGN_MSTEPS = 1.0  # 1e-4 m camera noise, fused estimator (detect: not yet)
+TARGET_NOISY_CAMPAIGN_MSTEPS = 1.0  # 1e-4 m camera noise, fused estimator, detect = true
 #: The 1050-episode campaign of the docs.
 SWEEP = Path(__file__).resolve().parents[1] / "examples" / "sweep.toml"
 
@@ -211,10 +211,11 @@ def campaign_rows(table: Table, limit: int | None) -> None:
 
 
 def noisy_campaign_rows(table: Table, limit: int) -> None:
-    """The first ``limit`` episodes of ``examples/sweep.toml`` with 1e-4 m camera noise, fused.
+    """The first ``limit`` episodes of ``examples/sweep.toml``: σr = 1e-4 m, fused, detected.
 
-    One :func:`~dmfftc.batch.simulate_many` call (compiled, both cores) beside the readable
-    loop on the first two episodes (one process), steps per second each.
+    The controller is not told the locks (``detect = true``: the observer and detector find
+    them online). One :func:`~dmfftc.batch.simulate_many` call (compiled, both cores) beside
+    the readable loop on the first two episodes (one process), steps per second each.
     """
     import warnings
 
@@ -224,7 +225,7 @@ def noisy_campaign_rows(table: Table, limit: int) -> None:
     def noisy(ep: Any) -> ScenarioConfig:
         cfg = ep.config(base, spec)
         sensors = dataclasses.replace(cfg.sensors, position_noise=1e-4)
-        return dataclasses.replace(cfg, sensors=sensors, seed=ep.seed).with_overrides(
+        return dataclasses.replace(cfg, sensors=sensors, seed=ep.seed, detect=True).with_overrides(
             estimator="auto"  # the fused filter on noisy sensors
         )
 
@@ -232,7 +233,7 @@ def noisy_campaign_rows(table: Table, limit: int) -> None:
     steps = configs[0].steps
     table.section(
         f"noisy campaign: {limit} episodes of `examples/sweep.toml`, σr = 1e-4 m, fused, "
-        f"{steps} steps each (detect = true not included)"
+        f"detect = true, {steps} steps each"
     )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -245,13 +246,20 @@ def noisy_campaign_rows(table: Table, limit: int) -> None:
             simulate(cfg)
         readable = (time.perf_counter() - t0) / 2
     failed = sum(isinstance(o, Exception) for o in out)
+    found = sum(
+        1
+        for o, cfg in zip(out, configs, strict=True)
+        if not isinstance(o, Exception)
+        and {e.joint for e in o.detections if e.kind == "locked"}
+        >= {j for f in cfg.faults for j in f.joints}
+    )
     rate = len(configs) * steps / wall / 1e6
     met = table.verdict(
         rate >= TARGET_NOISY_CAMPAIGN_MSTEPS, f"target ≥ {TARGET_NOISY_CAMPAIGN_MSTEPS} M/s"
     )
     table.row(
         "compiled (`simulate_many`, both cores): episode-steps per second",
-        f"{rate:.3f} M/s ({wall:.1f} s, {failed} failed)",
+        f"{rate:.3f} M/s ({wall:.1f} s, {failed} failed, every lock found in {found})",
         met,
     )
     table.row("readable loop, one process", f"{steps / readable / 1e6:.3f} M/s")

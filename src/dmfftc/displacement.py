@@ -123,28 +123,34 @@ def displacement_scan(  # type: ignore[no-untyped-def]
     H = CE.shape[0]
     n = CE.shape[1]
     kp = (k + 1) % H
+    best = np.full(n, -1.0)
+    span = np.full(n, 1 << 62, dtype=np.int64)
     for i in range(n):
         lock[i] = False
-        best = -1.0
-        span = 1 << 62
         rho[i] = math.nan
         rho_std[i] = math.inf
-        for w in range(Bs.shape[0]):
-            B = Bs[w]
-            a = k + 1 - 2 * B - Gs[w]  # first sample of the reference block
-            if a < first[i] or a < k + 2 - H:
+    # windows outer, joints inner: the ring indices once per window; each joint still sees
+    # the windows in the order of Bs, Gs (the same choices as a loop over joints first)
+    for w in range(Bs.shape[0]):
+        B = Bs[w]
+        G = Gs[w]
+        a = k + 1 - 2 * B - G  # first sample of the reference block
+        if a < k + 2 - H or a < 0:
+            continue
+        e0 = (k + 1 - B) % H
+        r1 = (a + B) % H
+        a0 = a % H
+        s = sigma * math.sqrt(2.0 / B)
+        for i in range(n):
+            if a < first[i]:
                 continue
-            e0 = (k + 1 - B) % H
-            r1 = (a + B) % H
-            a0 = a % H
             D = (CP[kp, i] - CP[e0, i] - CP[r1, i] + CP[a0, i]) / B
             aD = abs(D)
-            if aD < min_step or aD < min_speed * (B + Gs[w]):
+            if aD < min_step or aD < min_speed * (B + G):
                 continue
             path = (CQ[kp, i] - CQ[e0, i] - CQ[r1, i] + CQ[a0, i]) / B
             monotone = aD >= MONOTONE * path
             r = (CE[kp, i] - CE[e0, i] - CE[r1, i] + CE[a0, i]) / B  # M − D
-            s = sigma * math.sqrt(2.0 / B)
             q = 1.0 + r / D
             if (
                 (monotone or belief[i] >= 1.0)
@@ -156,14 +162,14 @@ def displacement_scan(  # type: ignore[no-untyped-def]
                 continue
             sd = s / aD
             if sd <= std_target:  # good enough: keep the most recent such window
-                if 2 * B + Gs[w] < span:
-                    span = 2 * B + Gs[w]
+                if span[i] > 2 * B + G:
+                    span[i] = 2 * B + G
                     rho[i] = q
                     rho_std[i] = sd
-            elif span == 1 << 62:
+            elif span[i] == 1 << 62:
                 info = aD / s if s > 0 else aD * 1e300
-                if info > best:
-                    best = info
+                if info > best[i]:
+                    best[i] = info
                     rho[i] = q
                     rho_std[i] = sd
 

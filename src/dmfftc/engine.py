@@ -5,7 +5,8 @@ controller on the position task, the kinematic plant (Euler or Taylor–Zhang) w
 declared sensors (:mod:`dmfftc.engine_sensors`: encoder and camera noise, camera rate and
 latency, the runtime's gate and clamp), DS-I/DS-II and, on declared sensors, the fused
 filter (:mod:`dmfftc.engine_fused`), the ``lvi`` and ``exact`` solvers, the known fault
-timeline: locks, speed limits, effectiveness; no observer-based detection) and returns the same
+timeline: locks, speed limits, effectiveness, or ``detect = true`` on noise-free encoders:
+:mod:`dmfftc.engine_detect`) and returns the same
 :class:`~dmfftc.result.Result` as :func:`~dmfftc.simulation.simulate` (the tests check 1e-9;
 on x86-64 the arrays are equal bit for bit). The loop is one ``@njit(cache=True)`` function
 (:mod:`dmfftc.engine_kernel`) calling the package's kernels (:func:`~dmfftc.robot.dh_position`,
