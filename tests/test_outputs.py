@@ -64,9 +64,10 @@ def _alive(pid: int) -> bool:
 @pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="needs /proc (Linux)")
 def test_pool_workers_die_with_the_main_process(tmp_path):
     spec = tmp_path / "spec.toml"
-    # detect = true: the readable loop, so worker processes (the fast engine would use threads)
+    # kalman: the readable loop, so worker processes (the fast engine would use threads)
     spec.write_text(
-        'name = "k"\nbase = "paper-B"\nduration = 20.0\nmax_faults = 1\nposes = 4\ndetect = true\n'
+        'name = "k"\nbase = "paper-B"\nduration = 20.0\nmax_faults = 1\nposes = 4\n'
+        'estimators = ["kalman"]\n'
     )
     cmd = [sys.executable, "-m", "dmfftc", "sweep", str(spec), "--out", str(tmp_path / "o")]
     cmd += ["--jobs", "2", "--chunk", "1", "--no-progress"]
