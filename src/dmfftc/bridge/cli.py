@@ -104,6 +104,7 @@ def cmd_ros2(args: argparse.Namespace) -> int:
     summary = {
         "steps": stats.steps,
         "refused": stats.refused,
+        "uncertain_gaps": stats.uncertain_gaps,
         "stale": stats.stale,
         "state": str(node.ctrl.state),
         "status": str(node.ctrl.health.status),

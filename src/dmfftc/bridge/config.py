@@ -11,6 +11,12 @@ Keys (every one optional except ``scenario``)::
     measurement_timeout = 0.05  # [s] no JointState or end-effector sample for this long:
                                 # command zero and report STALE
     duration = 0.0              # [s] stop this long after babbling (0: run until stopped)
+    command_deadline = 0.001    # [s] a command published later than this after its
+                                # JointState was written may miss its gap at the robot:
+                                # the observer gathers no fault evidence from that gap
+                                # (default: half the gap, 0.5/rate; 0: off)
+    realtime_priority = 0       # 1 … 99: run the node SCHED_FIFO at this priority (Linux;
+                                # needs root or CAP_SYS_NICE); 0: an ordinary process
 
     [model]                     # optional: the arm's joints and limits from its URDF/MJCF
     file = "arm.urdf"           # (relative to this file); no DH table needed
@@ -52,6 +58,8 @@ _TOP = {
     "controller",
     "measurement_timeout",
     "duration",
+    "command_deadline",
+    "realtime_priority",
     "topics",
     "model",
 }
@@ -93,6 +101,8 @@ class NodeConfig:
     duration: float = 0.0
     topics: Topics = field(default_factory=Topics)
     limits: Any = None  # a dmfftc.JointLimits read from [model] (None: the scenario's robot)
+    command_deadline: float | None = None  # [s]; None: half the gap (0.5 * scenario.dt)
+    realtime_priority: int = 0  # SCHED_FIFO priority 1 … 99 (0: off)
 
     @property
     def commands_topic(self) -> str:
@@ -192,7 +202,19 @@ def load_node_config(path: str | Path) -> NodeConfig:
         duration=_number(data, "duration", 0.0, positive=False),
         topics=Topics(**values),
         limits=None if limits is None else _reorder(limits, joints),
+        realtime_priority=_priority(data.get("realtime_priority", 0)),
+        command_deadline=(
+            _number(data, "command_deadline", 0.0, positive=False)
+            if "command_deadline" in data
+            else None
+        ),
     )
+
+
+def _priority(value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 99:
+        raise ConfigError(f"realtime_priority must be an integer 0 (off) … 99, got {value!r}")
+    return value
 
 
 def _reorder(limits: Any, joints: list[str]) -> Any:

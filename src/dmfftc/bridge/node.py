@@ -6,6 +6,23 @@ messages' header times); the controller turns it into a ``Float64MultiArray`` co
 on ``/<controller>/commands`` in the configured joint order, published at once.
 Measurement gaps, not the node, set the loop rate.
 
+The hot path (wake → command) is one waitset wake-up in the node's one thread, one raw
+take of the newest sample per reader, ``struct``/``numpy`` decoding at fixed offsets and
+a command packed into a reused buffer (:mod:`dmfftc.bridge.cdr`); everything else (the
+desired point, the recording, fault events, status) is published *after* the command,
+status every ``status_period``. The loop runs with the garbage collector's startup
+objects frozen and its automatic passes off; a young-generation pass runs after the
+command at each status time.
+
+Late commands (the wall-clock robot keeps its previous command for a gap whose command
+missed its deadline): when a command leaves the node later than ``command_deadline``
+after its ``JointState`` was written (the DDS source timestamp, less the smallest such
+delay seen: clock offsets cancel), or when two ``JointState`` stamps are more than 1.5
+gaps apart (the robot stepped several gaps), the node tells the runtime
+(:meth:`dmfftc.Controller.command_uncertain`): its observer takes no fault evidence
+from that gap, so late commands cannot raise false lock alarms. Counted in
+``NodeStats.uncertain_gaps``.
+
 Safety: with no ``JointState`` or no end-effector sample for ``measurement_timeout``
 seconds the node commands zero, says so (``DiagnosticStatus`` level STALE) and holds
 until restarted. A ``JointState`` lacking a configured joint, or non-finite, is
@@ -19,7 +36,10 @@ events (a lock or a degradation found online) go to ``/dmfftc/events`` as they h
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import math
+import struct
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -27,11 +47,13 @@ from typing import Any
 
 import numpy as np
 
+from dmfftc.bridge import cdr
 from dmfftc.bridge import messages as msg
 from dmfftc.bridge.config import NodeConfig
 from dmfftc.bridge.control import make_controller, make_target
-from dmfftc.bridge.wire import Endpoints
+from dmfftc.bridge.wire import Endpoints, set_realtime
 from dmfftc.plant.base import Measurement
+from dmfftc.runtime.target import Target
 
 __all__ = ["BABBLE_TIMEOUT", "ControllerNode", "NodeStats"]
 
@@ -41,16 +63,19 @@ BABBLE_TIMEOUT = 10.0
 #: Runtime health status → DiagnosticStatus level name.
 _LEVEL = {"ok": "ok", "tracking_lost": "warn", "aborted": "error"}
 
+_REFUSED = object()  # a JointState that cannot make a measurement
+
 
 @dataclass
 class NodeStats:
-    """What the node did."""
+    """What the node did (``uncertain_gaps``: gaps the observer did not judge)."""
 
     steps: int = 0
     refused: int = 0
     stale: bool = False
     step_seconds: list[float] = field(default_factory=list)
     errors: list[float] = field(default_factory=list)
+    uncertain_gaps: int = 0
 
 
 class ControllerNode:
@@ -71,10 +96,11 @@ class ControllerNode:
             else make_controller(config.scenario, config.limits)
         )
         topics = config.topics
+        set_realtime(config.realtime_priority)  # before the participant: its threads inherit
         ep = self.ep = Endpoints()
-        ee_type = msg.PointStamped if topics.end_effector_type == "point" else msg.PoseStamped
+        self._ee_cls = msg.PointStamped if topics.end_effector_type == "point" else msg.PoseStamped
         self._js = ep.reader(topics.joint_states, msg.JointState, depth=1)
-        self._ee = ep.reader(topics.end_effector, ee_type, depth=1)
+        self._ee = ep.reader(topics.end_effector, self._ee_cls, depth=1)
         self._target = (
             ep.reader(topics.target, msg.PointStamped, depth=1) if topics.target else None
         )
@@ -89,7 +115,17 @@ class ControllerNode:
             ReadCondition(self._js, SampleState.Any | ViewState.Any | InstanceState.Any)
         )
         self.stats = NodeStats()
-        self._index: dict[tuple[str, ...], np.ndarray | None] = {}
+        self._decoder = cdr.JointStateDecoder(config.joints)
+        self._encoder = cdr.CommandEncoder(len(config.joints))
+        self._desired_encoder = cdr.PointEncoder()
+        self._zero = np.zeros(len(config.joints))
+        self._zero3 = np.zeros(3)
+        dt = config.scenario.dt
+        deadline = 0.5 * dt if config.command_deadline is None else config.command_deadline
+        self._deadline_ns = deadline * 1e9 if deadline > 0 else math.inf
+        self._min_delay_ns = math.inf
+        self._max_gap = 1.5 * dt
+        self._prev_t: float | None = None
         self._ee_point: np.ndarray | None = None
         self._ee_time = -math.inf
         self._ee_stamp: float | None = None
@@ -97,31 +133,55 @@ class ControllerNode:
         self._path: Any = None
         self._t_track: float | None = None
         self._events_sent = 0
-        self._health = ("ok", "")
+        self._override: tuple[str, str] | None = None  # the node's own verdict, if any
 
     # ------------------------------------------------------------------ inputs
-    def _joint_index(self, names: list[str]) -> np.ndarray | None:
-        key = tuple(names)
-        if key not in self._index:
-            where = {name: i for i, name in enumerate(names)}
-            missing = [j for j in self.config.joints if j not in where]
-            self._index[key] = None if missing else np.array([where[j] for j in self.config.joints])
-        return self._index[key]
-
-    def _read_end_effector(self) -> None:
-        for sample in self._ee.take(N=16):
-            if not hasattr(sample, "header"):  # an InvalidSample: the writer went away
-                continue
-            p = sample.point if hasattr(sample, "point") else sample.pose.position
-            self._ee_point = np.array([p.x, p.y, p.z])
-            self._ee_stamp = msg.stamp_seconds(sample.header.stamp)
-            self._ee_time = time.monotonic()
+    def _read_end_effector(self, now: float) -> None:
+        buf, _, _ = cdr.take_newest(self._ee)
+        if buf is not None:
+            try:
+                sec, nanosec, p = self._point(buf, self._ee_cls)
+            except (struct.error, ValueError):
+                pass  # a malformed sample: as if it had not come
+            else:
+                self._ee_point, self._ee_stamp, self._ee_time = p, sec + nanosec * 1e-9, now
         if self._target is not None:
-            for sample in self._target.take(N=16):
-                if not hasattr(sample, "point"):
-                    continue
-                p = sample.point
-                self._goal = np.array([p.x, p.y, p.z])
+            buf, _, _ = cdr.take_newest(self._target)
+            if buf is not None:
+                with contextlib.suppress(struct.error, ValueError):  # malformed: ignored
+                    self._goal = self._point(buf, msg.PointStamped)[2]
+
+    @staticmethod
+    def _point(buf: bytes, cls: Any) -> tuple[int, int, np.ndarray]:
+        if buf[:4] == cdr.CDR_LE:
+            return cdr.decode_point(buf)
+        s = cdr.decode_slow(cls, buf)
+        p = s.point if hasattr(s, "point") else s.pose.position
+        return s.header.stamp.sec, s.header.stamp.nanosec, np.array([p.x, p.y, p.z])
+
+    def _joint_state(self, buf: bytes) -> tuple[int, int, np.ndarray | None]:
+        if buf[:4] == cdr.CDR_LE:
+            return self._decoder.decode(buf)
+        s = cdr.decode_slow(msg.JointState, buf)  # another encapsulation: the IDL class
+        names = list(s.name)
+        stamp = s.header.stamp
+        if len(s.position) != len(names) or not set(self.config.joints) <= set(names):
+            return stamp.sec, stamp.nanosec, None
+        pos = np.asarray(s.position, dtype=float)
+        return stamp.sec, stamp.nanosec, pos[[names.index(j) for j in self.config.joints]]
+
+    def _measure(self, buf: bytes) -> tuple[Measurement | object, str]:
+        """The measurement of a raw ``JointState`` (or ``_REFUSED``) and its stamp label."""
+        try:
+            sec, nanosec, theta = self._joint_state(buf)
+        except (struct.error, ValueError, UnicodeDecodeError):
+            return _REFUSED, ""
+        label = cdr.stamp_label_of(sec, nanosec)
+        ee = self._ee_point
+        # x·0 is nan for x = ±inf or nan and 0 otherwise: one cheap finiteness test
+        if theta is None or ee is None or not math.isfinite(theta @ self._zero + ee @ self._zero3):
+            return _REFUSED, label
+        return Measurement(theta, ee, sec + nanosec * 1e-9, self._ee_stamp), label
 
     # ------------------------------------------------------------------ outputs
     def _publish_command(self, cmd: np.ndarray, stamp: float, answers: str = "") -> None:
@@ -130,13 +190,24 @@ class ControllerNode:
         The stamp goes into the (one) layout dimension's label, which ros2_control ignores
         and a lockstep robot uses to pair each command with its sample.
         """
-        out = msg.float64_multi_array(cmd, label=answers)
-        self._cmd.write(out)
+        cdr.write_raw(self._cmd, self._encoder.encode(cmd, answers))
         if self.recorder is not None:
             self.recorder.command(stamp, cmd)
 
+    def _health(self) -> tuple[str, str]:
+        if self._override is not None:
+            return self._override
+        health = self.ctrl.health
+        level, reason = _LEVEL.get(str(health.status), "error"), str(health.reason)
+        if self.ctrl.state == "holding" and level == "ok":  # held, e.g. by the node
+            level = "error"
+            reason = next(
+                (str(w) for w in reversed(health.warnings) if "holding" in str(w)), "holding"
+            )
+        return level, reason
+
     def _publish_status(self, stamp: float) -> None:
-        level_name, reason = self._health
+        level_name, reason = self._health()
         err = self.stats.errors[-1] if self.stats.errors else math.nan
         med = float(np.median(self.stats.step_seconds[-500:])) if self.stats.step_seconds else 0
         values = [
@@ -149,6 +220,7 @@ class ControllerNode:
             msg.KeyValue("steps", str(self.stats.steps)),
             msg.KeyValue("refused", str(self.stats.refused)),
             msg.KeyValue("step_time_median_us", f"{1e6 * med:.1f}"),
+            msg.KeyValue("uncertain_gaps", str(self.stats.uncertain_gaps)),
         ]
         health = getattr(self.ctrl, "health", None)
         values += [msg.KeyValue("warning", str(w)) for w in getattr(health, "warnings", ())]
@@ -169,6 +241,9 @@ class ControllerNode:
         return np.zeros(len(self.config.joints), bool) if believed is None else believed
 
     def _publish_events(self, stamp: float) -> None:
+        detector = getattr(self.ctrl, "detector", None)
+        if detector is not None and len(detector.events) == self._events_sent:
+            return  # nothing new (the common case: no tuple of events built)
         events = list(self.ctrl.events)
         for event in events[self._events_sent :]:
             status = msg.DiagnosticStatus(
@@ -191,46 +266,73 @@ class ControllerNode:
         if self._target is not None:
             goal = self._goal if self._goal is not None else meas.position
             return make_target(goal, np.zeros(3))
-        r_d, rd_dot = self._path.sample(np.array([t - self._t_track]))
-        return make_target(r_d[0], rd_dot[0])
-
-    def _measure(self, sample: Any) -> Measurement | None:
-        idx = self._joint_index(list(sample.name))
-        if idx is None or self._ee_point is None or len(sample.position) != len(sample.name):
-            return None
-        theta = np.asarray(sample.position, dtype=float)[idx]
-        if not (np.all(np.isfinite(theta)) and np.all(np.isfinite(self._ee_point))):
-            return None
-        return Measurement(
-            theta, self._ee_point.copy(), msg.stamp_seconds(sample.header.stamp), self._ee_stamp
-        )
+        r_d, rd_dot = self._path.evaluate(t - self._t_track)  # the scalar call: ~15x sample's
+        return Target(r_d, rd_dot)
 
     def _hold(self, reason: str, level: str, stamp: float) -> None:
-        self._health = (level, reason)
-        self._publish_command(np.zeros(len(self.config.joints)), stamp)
+        self._override = (level, reason)
+        self._publish_command(self._zero, stamp)
+
+    def _judge_gap(self, meas: Measurement) -> None:
+        """Tell the runtime when the gap that just ended spanned several robot gaps."""
+        t = float(meas.t or 0.0)
+        if self._prev_t is not None and t - self._prev_t > self._max_gap:
+            self._uncertain()
+        self._prev_t = t
+
+    def _judge_delay(self, info: Any) -> None:
+        """Tell the runtime when this command may reach the robot after its deadline."""
+        delay = time.time_ns() - info.source_timestamp
+        if delay < self._min_delay_ns:
+            self._min_delay_ns = delay
+        if delay - self._min_delay_ns > self._deadline_ns:
+            self._uncertain()
+
+    def _uncertain(self) -> None:
+        hook = getattr(self.ctrl, "command_uncertain", None)
+        if hook is not None and self.ctrl.state == "tracking":
+            hook()
+            self.stats.uncertain_gaps += 1
 
     def run(self, stop: Callable[[], bool] | None = None) -> NodeStats:
-        """Serve until ``stop()``, the configured ``duration`` of tracking, or staleness."""
+        """Serve until ``stop()``, the configured ``duration`` of tracking, or staleness.
+
+        The garbage collector's automatic passes are off while serving (startup objects
+        frozen; a young-generation pass after the command at each status time); its state
+        is restored on return.
+        """
+        enabled = gc.isenabled()
+        gc.collect()
+        gc.freeze()
+        gc.disable()
+        try:
+            return self._serve(stop)
+        finally:
+            gc.unfreeze()
+            if enabled:
+                gc.enable()
+
+    def _serve(self, stop: Callable[[], bool] | None) -> NodeStats:
         from cyclonedds.util import duration
 
         cfg = self.config
         timeout = cfg.measurement_timeout
+        wait = duration(microseconds=int(min(timeout / 4, 0.01) * 1e6))
         started: bool | float = False
         handshake = 5
         last_js = time.monotonic()
         next_status = 0.0
         while not (stop is not None and stop()):
-            self._waitset.wait(duration(microseconds=int(min(timeout / 4, 0.01) * 1e6)))
+            self._waitset.wait(wait)
             now = time.monotonic()
-            samples = [s for s in self._js.take(N=16) if hasattr(s, "name")]
-            self._read_end_effector()
+            buf, info, _ = cdr.take_newest(self._js)
+            self._read_end_effector(now)
             stamp = time.time()
-            if samples:
+            if buf is not None:
                 last_js = now
-                sample = samples[-1]
                 t0 = time.perf_counter()
-                meas = self._measure(sample)
-                if meas is None:
+                meas, label = self._measure(buf)
+                if not isinstance(meas, Measurement):
                     self.stats.refused += 1
                     self._hold(
                         f"JointState lacks joints of {list(cfg.joints)}, has no end-effector "
@@ -246,13 +348,11 @@ class ControllerNode:
                 if not started:
                     if not self._cmd.get_matched_subscriptions():
                         # babbling needs its probes applied: wait for the robot's reader
-                        self._health = ("warn", f"no subscriber on {cfg.commands_topic} yet")
+                        self._override = ("warn", f"no subscriber on {cfg.commands_topic} yet")
                         continue
                     if handshake > 0:  # zero commands first: the robot is answering in
                         handshake -= 1  # step before the first probe of babbling
-                        self._publish_command(
-                            np.zeros(len(cfg.joints)), stamp, msg.stamp_label(sample.header.stamp)
-                        )
+                        self._publish_command(self._zero, stamp, label)
                         continue
                     self.ctrl.start(meas)
                     started = True
@@ -263,31 +363,27 @@ class ControllerNode:
                     and float(meas.t or 0.0) - float(started) > BABBLE_TIMEOUT
                 ):
                     self.ctrl.hold(f"babbling did not finish in {BABBLE_TIMEOUT:g} s")
-                    self._health = ("error", f"babbling did not finish in {BABBLE_TIMEOUT:g} s")
+                self._judge_gap(meas)
                 target = self._target_at(meas)
                 cmd = np.asarray(self.ctrl.step(meas, target), dtype=float)
-                self._publish_command(cmd, stamp, msg.stamp_label(sample.header.stamp))
+                self._publish_command(cmd, stamp, label)
+                # ---- after the command: nothing below delays it
                 self.stats.step_seconds.append(time.perf_counter() - t0)
+                self._judge_delay(info)
+                self._override = None
                 self.stats.steps += 1
                 if self.ctrl.state == "tracking":
-                    self.stats.errors.append(float(np.linalg.norm(meas.position - target.position)))
-                health = self.ctrl.health
-                level, reason = _LEVEL.get(str(health.status), "error"), str(health.reason)
-                if self.ctrl.state == "holding" and level == "ok":  # held, e.g. by the node
-                    level = "error"
-                    reason = next(
-                        (str(w) for w in reversed(health.warnings) if "holding" in str(w)),
-                        "holding",
-                    )
-                self._health = (level, reason)
+                    self.stats.errors.append(math.dist(meas.position, target.position))
                 if self.recorder is not None:
                     t_meas = float(meas.t or stamp)
                     self.recorder.joint_state(t_meas, meas.theta)
                     self.recorder.point("/end_effector", t_meas, meas.position, meas.position_t)
                     self.recorder.point("/dmfftc/desired", t_meas, target.position)
                 self._publish_events(stamp)
-                self._desired.write(
-                    msg.PointStamped(msg.header(stamp), msg.Point(*map(float, target.position)))
+                sec = math.floor(stamp)
+                nanosec = min(round((stamp - sec) * 1e9), 999_999_999)
+                cdr.write_raw(
+                    self._desired, self._desired_encoder.encode(sec, nanosec, target.position)
                 )
                 if (
                     cfg.duration > 0
@@ -300,14 +396,15 @@ class ControllerNode:
                 self.stats.stale = True
                 self._hold(f"no JointState for {timeout:g} s: holding", "stale", stamp)
                 break
-            if now >= next_status and (started or not samples):
+            if now >= next_status and (started or buf is None):
                 self._publish_status(stamp)
+                gc.collect(0)
                 next_status = now + cfg.topics.status_period
         if self.stats.stale:  # keep saying so until stopped: zero commands, STALE status
             while not (stop is not None and stop()):
                 stamp = time.time()
-                self._publish_command(np.zeros(len(cfg.joints)), stamp)
+                self._publish_command(self._zero, stamp)
                 self._publish_status(stamp)
                 time.sleep(cfg.topics.status_period)
-        self._publish_command(np.zeros(len(cfg.joints)), time.time())
+        self._publish_command(self._zero, time.time())
         return self.stats

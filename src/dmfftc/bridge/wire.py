@@ -26,6 +26,7 @@ __all__ = [
     "domain_id",
     "measurement_qos",
     "reliable_qos",
+    "set_realtime",
     "use_loopback",
 ]
 
@@ -89,6 +90,29 @@ def reliable_qos(depth: int = 10) -> Any:
     return Qos(
         Policy.Reliability.Reliable(duration(milliseconds=100)), Policy.History.KeepLast(depth)
     )
+
+
+def set_realtime(priority: int) -> None:
+    """Run the calling thread, and the threads it starts later, SCHED_FIFO at ``priority``.
+
+    What ros2_control does for its update loop: on a loaded host the loop then waits for
+    no ordinary process. Call it before the DDS participant is created, so that Cyclone's
+    receive threads inherit it. ``0`` does nothing.
+
+    Raises:
+        ConfigError: ``priority`` not in 0 … 99, or the host refuses (no permission).
+    """
+    if priority == 0:
+        return
+    if not 1 <= priority <= 99:
+        raise ConfigError(f"realtime_priority must be 0 (off) or 1 … 99, got {priority!r}")
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (AttributeError, OSError) as exc:  # not Linux, or EPERM
+        raise ConfigError(
+            f"realtime_priority = {priority}: SCHED_FIFO refused ({exc}); it needs root, "
+            "CAP_SYS_NICE or an rtprio limit (limits.conf): set 0 to run without"
+        ) from None
 
 
 class Endpoints:

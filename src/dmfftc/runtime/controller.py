@@ -154,6 +154,8 @@ class Controller:
         self._late = 0
         self._missed = 0
         self._missed_run = 0
+        self._uncertain = False  # see command_uncertain()
+        self._theta_judged: np.ndarray | None = None
         st = self.safety.stale_after
         self._stale_after = st if st > 0 else 10 * self.dt
 
@@ -269,6 +271,18 @@ class Controller:
             return self._send(self._zero.copy())
         return self._zero.copy()
 
+    def command_uncertain(self) -> None:
+        """The command of the gap now running may not be applied as sent (a bridge's call).
+
+        E.g. it reached the robot after the robot's deadline (the robot then keeps its
+        previous command for this gap), or the robot steps several gaps before the next
+        sample. The observer then judges the next sample's motion against the measured
+        motion itself, ``(θ_{k+1} − θ_k)/φ``, instead of the sent command: that gap gives
+        no evidence of a fault (it cannot raise a false lock alarm, nor find a lock).
+        The estimator and the safety clamp are unaffected.
+        """
+        self._uncertain = True
+
     def hold(self, reason: str = "hold requested") -> None:
         """Go to ``holding``: every command is zero from now on."""
         self.state = "holding"
@@ -358,7 +372,12 @@ class Controller:
         if det is None or nonfinite:
             return self.core.step_checked(meas, pd, vd, self._known_locked, self._known_limit)
         if self._k > 0:  # θ_k against what the joints were sent over [t_{k-1}, t_k)
-            det.update(meas.theta, self._last, t=t)
+            applied = self._last
+            if self._uncertain and self._theta_judged is not None:  # command_uncertain()
+                applied = (meas.theta - self._theta_judged) / self.dt
+            det.update(meas.theta, applied, t=t)
+        self._uncertain = False
+        self._theta_judged = meas.theta
         # a joint may have recovered unseen: the oldest lock beliefs are given up while
         # the task is infeasible (under noise: ill-conditioned) with them
         lock = det.settle(self.core.feasible, self.core.J, t)
