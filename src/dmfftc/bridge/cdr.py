@@ -187,6 +187,8 @@ def decode_command(buf: bytes) -> tuple[str, np.ndarray]:
         off = _align(off + 4 + length, 4) + 8  # size, stride
     off += 4  # data_offset
     (count,) = _U32.unpack_from(buf, off)
+    if count == 0:  # no values and no padding
+        return label, np.zeros(0)
     off = _align(off + 4, 8)
     return label, np.frombuffer(buf, dtype="<f8", count=count, offset=off).copy()
 
@@ -219,13 +221,14 @@ class CommandEncoder:
 
     def _layout(self, label_len: int) -> tuple[struct.Struct, bytearray, memoryview]:
         n = self.n
+        # an empty float64 sequence has no alignment padding (as rosbags and rmw write it)
         if label_len == 0:  # no dimension: dim count 0, data_offset, data count, values
-            fmt = f"<4sIII{_pad(16, 8)}x{n}d"
+            fmt = f"<4sIII{_pad(16, 8) if n else 0}x{n}d"
         else:
             body = 4 + 4 + label_len + 1  # dim count, string length, bytes + NUL
             pad4 = (-body) % 4
             head = 4 + body + pad4 + 8 + 4 + 4  # + size, stride, data_offset, data count
-            fmt = f"<4sII{label_len + 1}s{pad4}xIIII{_pad(head, 8)}x{n}d"
+            fmt = f"<4sII{label_len + 1}s{pad4}xIIII{_pad(head, 8) if n else 0}x{n}d"
         s = struct.Struct(fmt)
         buf = bytearray(s.size)
         layout = (s, buf, memoryview(buf))

@@ -16,8 +16,8 @@ command at each status time.
 
 Late commands (the wall-clock robot keeps its previous command for a gap whose command
 missed its deadline): when a command leaves the node later than ``command_deadline``
-after its ``JointState`` was written (the DDS source timestamp, less the smallest such
-delay seen: clock offsets cancel), or when two ``JointState`` stamps are more than 1.5
+after its ``JointState``'s stamp (less the smallest such delay of the last few hundred
+samples: clock offsets cancel), or when two ``JointState`` stamps are more than 1.5
 gaps apart (the robot stepped several gaps), the node tells the runtime
 (:meth:`dmfftc.Controller.command_uncertain`): its observer takes no fault evidence
 from that gap, so late commands cannot raise false lock alarms. Counted in
@@ -64,6 +64,7 @@ BABBLE_TIMEOUT = 10.0
 _LEVEL = {"ok": "ok", "tracking_lost": "warn", "aborted": "error"}
 
 _REFUSED = object()  # a JointState that cannot make a measurement
+_BLOCK = 128  # samples per block of the running minimum delay (_judge_delay)
 
 
 @dataclass
@@ -123,7 +124,9 @@ class ControllerNode:
         dt = config.scenario.dt
         deadline = 0.5 * dt if config.command_deadline is None else config.command_deadline
         self._deadline_ns = deadline * 1e9 if deadline > 0 else math.inf
-        self._min_delay_ns = math.inf
+        self._block_min = self._prev_block_min = math.inf  # see _judge_delay
+        self._block_count = 0
+        self._stamp_ns = 0
         self._max_gap = 1.5 * dt
         self._prev_t: float | None = None
         self._ee_point: np.ndarray | None = None
@@ -177,6 +180,7 @@ class ControllerNode:
         except (struct.error, ValueError, UnicodeDecodeError):
             return _REFUSED, ""
         label = cdr.stamp_label_of(sec, nanosec)
+        self._stamp_ns = sec * 1_000_000_000 + nanosec
         ee = self._ee_point
         # x·0 is nan for x = ±inf or nan and 0 otherwise: one cheap finiteness test
         if theta is None or ee is None or not math.isfinite(theta @ self._zero + ee @ self._zero3):
@@ -280,12 +284,20 @@ class ControllerNode:
             self._uncertain()
         self._prev_t = t
 
-    def _judge_delay(self, info: Any) -> None:
-        """Tell the runtime when this command may reach the robot after its deadline."""
-        delay = time.time_ns() - info.source_timestamp
-        if delay < self._min_delay_ns:
-            self._min_delay_ns = delay
-        if delay - self._min_delay_ns > self._deadline_ns:
+    def _judge_delay(self, stamp_ns: int) -> None:
+        """Tell the runtime when this command may reach the robot after its deadline.
+
+        The delay is from the ``JointState`` stamp (when the robot sampled) to now: the
+        robot's own lateness, both clocks' offset, the inbound hop and the node. The
+        offset is the smallest delay of the last 128 … 256 samples (a robot whose clock
+        jumps is judged afresh within 256 samples).
+        """
+        delay = time.time_ns() - stamp_ns
+        self._block_min = min(self._block_min, delay)
+        self._block_count += 1
+        if self._block_count >= _BLOCK:
+            self._prev_block_min, self._block_min, self._block_count = self._block_min, delay, 0
+        if delay - min(self._block_min, self._prev_block_min) > self._deadline_ns:
             self._uncertain()
 
     def _uncertain(self) -> None:
@@ -325,7 +337,7 @@ class ControllerNode:
         while not (stop is not None and stop()):
             self._waitset.wait(wait)
             now = time.monotonic()
-            buf, info, _ = cdr.take_newest(self._js)
+            buf, _, _ = cdr.take_newest(self._js)
             self._read_end_effector(now)
             stamp = time.time()
             if buf is not None:
@@ -369,7 +381,7 @@ class ControllerNode:
                 self._publish_command(cmd, stamp, label)
                 # ---- after the command: nothing below delays it
                 self.stats.step_seconds.append(time.perf_counter() - t0)
-                self._judge_delay(info)
+                self._judge_delay(self._stamp_ns)
                 self._override = None
                 self.stats.steps += 1
                 if self.ctrl.state == "tracking":

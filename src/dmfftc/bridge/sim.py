@@ -102,6 +102,7 @@ class SimNode:
             ReadCondition(self._cmd, SampleState.Any | ViewState.Any | InstanceState.Any)
         )
         self._newest = np.zeros(self.n)
+        self._newest_time = -math.inf
         self._label = ""
         self.stats = SimStats()
         self._order = list(range(self.n))[::-1]
@@ -131,17 +132,27 @@ class SimNode:
         )
 
     def _take_commands(self) -> bool:
+        """Take the queued commands; True when one answers the current sample.
+
+        A command labelled with an earlier sample's stamp (dmfftc's node writes the
+        label) is late: in lockstep it is dropped; on the wall clock it becomes the newest
+        command (applied if the current answer misses its deadline) but does not end the
+        wait for the current answer. An unlabelled command answers the current sample.
+        """
         got = False
         for sample in self._cmd.take(N=64):
             if not hasattr(sample, "data"):  # an InvalidSample: the writer went away
                 continue
             dims = sample.layout.dim
-            if self.lockstep and dims and dims[0].label and dims[0].label != self._label:
+            stale = bool(dims and dims[0].label and dims[0].label != self._label)
+            if self.lockstep and stale:
                 self.stats.stale_answers += 1  # the answer to an earlier sample: too late
                 continue
             data = np.asarray(sample.data, dtype=float)
             if data.shape == (self.n,) and np.all(np.isfinite(data)):
-                self._newest, got = data, True
+                self._newest = data
+                self._newest_time = time.monotonic()
+                got = got or not stale
                 self.stats.commands += 1
             else:
                 self.stats.bad_commands += 1
@@ -173,9 +184,9 @@ class SimNode:
             while not got and (left := deadline - time.monotonic()) > 0:
                 self._waitset.wait(dds_duration(microseconds=int(left * 1e6)))
                 got = self._take_commands()
-            if got:
-                cmd, cmd_time = self._newest, time.monotonic()
-            elif cmd_time > -math.inf:
+            if self._newest_time > cmd_time:  # the answer, or else a late one (wall clock)
+                cmd, cmd_time = self._newest, self._newest_time
+            if not got and cmd_time > -math.inf:
                 self.stats.late += 1
             fresh = time.monotonic() - cmd_time <= self.command_timeout
             applied = cmd if fresh else np.zeros(self.n)
@@ -190,4 +201,5 @@ class SimNode:
                 time.sleep(delay)
             elif delay < -2 * self.dt:  # far behind (a loaded machine): no catch-up burst
                 start -= delay
+                wall0 -= delay  # the stamps stay the times the samples are taken
         return self.stats
