@@ -47,7 +47,7 @@ from typing import Any
 
 import numpy as np
 
-from dmfftc.bridge import cdr
+from dmfftc.bridge import cdr, status
 from dmfftc.bridge import messages as msg
 from dmfftc.bridge.config import NodeConfig
 from dmfftc.bridge.control import make_controller, make_target
@@ -59,9 +59,6 @@ __all__ = ["BABBLE_TIMEOUT", "ControllerNode", "NodeStats"]
 
 #: Longest babbling [s] before the node gives up (holding, status ERROR).
 BABBLE_TIMEOUT = 10.0
-
-#: Runtime health status → DiagnosticStatus level name.
-_LEVEL = {"ok": "ok", "tracking_lost": "warn", "aborted": "error"}
 
 _REFUSED = object()  # a JointState that cannot make a measurement
 _BLOCK = 128  # samples per block of the running minimum delay (_judge_delay)
@@ -198,63 +195,19 @@ class ControllerNode:
         if self.recorder is not None:
             self.recorder.command(stamp, cmd)
 
-    def _health(self) -> tuple[str, str]:
-        if self._override is not None:
-            return self._override
-        health = self.ctrl.health
-        level, reason = _LEVEL.get(str(health.status), "error"), str(health.reason)
-        if self.ctrl.state == "holding" and level == "ok":  # held, e.g. by the node
-            level = "error"
-            reason = next(
-                (str(w) for w in reversed(health.warnings) if "holding" in str(w)), "holding"
-            )
-        return level, reason
-
     def _publish_status(self, stamp: float) -> None:
-        level_name, reason = self._health()
-        err = self.stats.errors[-1] if self.stats.errors else math.nan
-        med = float(np.median(self.stats.step_seconds[-500:])) if self.stats.step_seconds else 0
-        values = [
-            msg.KeyValue("state", str(self.ctrl.state)),
-            msg.KeyValue(
-                "believed_locked",
-                ",".join(str(int(j) + 1) for j in np.flatnonzero(self._believed())),
-            ),
-            msg.KeyValue("tracking_error_mm", f"{1e3 * err:.4f}"),
-            msg.KeyValue("steps", str(self.stats.steps)),
-            msg.KeyValue("refused", str(self.stats.refused)),
-            msg.KeyValue("step_time_median_us", f"{1e6 * med:.1f}"),
-            msg.KeyValue("uncertain_gaps", str(self.stats.uncertain_gaps)),
-        ]
-        health = getattr(self.ctrl, "health", None)
-        values += [msg.KeyValue("warning", str(w)) for w in getattr(health, "warnings", ())]
-        status = msg.DiagnosticStatus(
-            level=msg.DIAGNOSTIC_LEVELS[level_name],
-            name="dmfftc",
-            message=reason or str(self.ctrl.state),
-            hardware_id=self.config.controller,
-            values=values,
-        )
-        out = msg.DiagnosticArray(header=msg.header(stamp), status=[status])
+        level = status.health_level(self.ctrl, self._override)
+        n = len(self.config.joints)
+        out = status.status_array(self.ctrl, self.stats, n, self.config.controller, level, stamp)
         self._status.write(out)
         if self.recorder is not None:
             self.recorder.status(stamp, out)
 
-    def _believed(self) -> np.ndarray:
-        believed = getattr(self.ctrl, "believed_locked", None)
-        return np.zeros(len(self.config.joints), bool) if believed is None else believed
-
     def _publish_events(self, stamp: float) -> None:
-        detector = getattr(self.ctrl, "detector", None)
-        if detector is not None and len(detector.events) == self._events_sent:
-            return  # nothing new (the common case: no tuple of events built)
-        events = list(self.ctrl.events)
-        for event in events[self._events_sent :]:
-            status = msg.DiagnosticStatus(
-                level=1, name="dmfftc/fault", message=str(event), hardware_id=self.config.controller
-            )
-            self._events.write(msg.DiagnosticArray(header=msg.header(stamp), status=[status]))
-        self._events_sent = len(events)
+        arrays = status.event_arrays(self.ctrl, self._events_sent, self.config.controller, stamp)
+        for array in arrays:
+            self._events.write(array)
+        self._events_sent += len(arrays)
 
     # ------------------------------------------------------------------ the loop
     def _target_at(self, meas: Measurement) -> Any:
