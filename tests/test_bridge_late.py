@@ -247,3 +247,34 @@ def test_node_with_a_delayed_command_path_raises_no_false_alarm(
     errors = np.array(stats.errors[len(stats.errors) // 10 :])
     assert np.sqrt(np.mean(errors**2)) < 1e-3
     assert json.loads(out.strip().splitlines()[-1])["late"] >= delayed[0] // 2
+
+
+def test_node_reads_big_endian_payloads_through_the_idl_classes(dds_env: Any) -> None:
+    """Another encapsulation (big-endian CDR from rosbags) takes the IDL fallback and gives
+    the same joints by name and the same point; a missing joint is refused."""
+    rosbags_typesys = pytest.importorskip("rosbags.typesys")
+    from dmfftc.bridge import messages as m
+
+    store = rosbags_typesys.get_typestore(rosbags_typesys.Stores.ROS2_HUMBLE)
+    t = store.types
+    stamp = t["builtin_interfaces/msg/Time"](sec=5, nanosec=7)
+    head = t["std_msgs/msg/Header"](stamp=stamp, frame_id="base_link")
+    names = [f"joint{i}" for i in (6, 5, 4, 3, 2, 1)]
+    theta = np.arange(6.0) / 7.0
+    js = t["sensor_msgs/msg/JointState"](
+        header=head, name=names, position=theta, velocity=np.array([]), effort=np.array([])
+    )
+    be = bytes(store.serialize_cdr(js, "sensor_msgs/msg/JointState", little_endian=False))
+    le = bytes(store.serialize_cdr(js, "sensor_msgs/msg/JointState"))
+    node = _node(None)
+    sec, nanosec, got = node._joint_state(be)
+    assert be[:4] != le[:4] and (sec, nanosec) == (5, 7)
+    np.testing.assert_array_equal(got, theta[::-1])  # joint1 … joint6 by name
+    np.testing.assert_array_equal(node._joint_state(le)[2], theta[::-1])
+    js.name = ["x", *names[1:]]
+    bad = bytes(store.serialize_cdr(js, "sensor_msgs/msg/JointState", little_endian=False))
+    assert node._joint_state(bad)[2] is None
+    point = t["geometry_msgs/msg/Point"](x=0.1, y=-0.2, z=0.3)
+    ps = t["geometry_msgs/msg/PointStamped"](header=head, point=point)
+    be_point = bytes(store.serialize_cdr(ps, "geometry_msgs/msg/PointStamped", little_endian=False))
+    assert node._point(be_point, m.PointStamped)[2].tolist() == [0.1, -0.2, 0.3]
