@@ -217,6 +217,15 @@ def test_node_with_a_delayed_command_path_raises_no_false_alarm(
     )
     node = ControllerNode(load_node_config(tmp_path / "node.toml"))
     dt = node.config.scenario.dt
+    # babbling offline (the same kinematic Jaco2 at theta0): a loaded machine's late
+    # probes would give a wrong J0, a limit of babbling over a link, not what this tests
+    from dmfftc.estimator.babbling import motor_babbling
+
+    sc = node.config.scenario
+    plant = KinematicPlant(sc.robot, sc.integrator, task=sc.task)
+    J0, _ = motor_babbling(plant, plant.reset(np.array(sc.theta0)), dt)
+    start = node.ctrl.start
+    node.ctrl.start = lambda meas: start(meas, J0=J0)  # type: ignore[method-assign]
     sent = node._publish_command
     delayed = [0]
 

@@ -149,7 +149,8 @@ def test_paper_b_like_run_at_250_hz_tracks_and_finds_an_injected_lock(
     The robot runs in lockstep (simulated time waits for each command), so the bound
     does not depend on how loaded the machine is.
     """
-    node = _write(tmp_path, True, 2.5, duration=4.0, measurement_timeout=1.0)
+    # command_deadline = 0: a lockstep robot applies every command in its gap (none is late)
+    node = _write(tmp_path, True, 2.5, duration=4.0, measurement_timeout=1.0, command_deadline=0)
     ctrl = _start(["ros2", str(node), "--json", "--record", "run.mcap"], env, tmp_path)
     _wait_ready(ctrl)
     sim = _start(["ros2-sim", "scen.toml", "--lockstep", "--json"], env, tmp_path)
