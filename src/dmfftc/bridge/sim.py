@@ -201,5 +201,6 @@ class SimNode:
                 time.sleep(delay)
             elif delay < -2 * self.dt:  # far behind (a loaded machine): no catch-up burst
                 start -= delay
-                wall0 -= delay  # the stamps stay the times the samples are taken
+                if not self.lockstep:  # the stamps stay when the samples are taken; in
+                    wall0 -= delay  # lockstep they are simulated time (k gaps)
         return self.stats
