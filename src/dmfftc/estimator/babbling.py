@@ -85,6 +85,8 @@ class Babbling:
         self.samples = samples
         self.J0 = np.zeros((task_dim, n_joints))
         self.done = False
+        self.retries = 0
+        self._doubt = False
         self._program: _Program | None = None
 
     def steps(self) -> int:
@@ -114,6 +116,16 @@ class Babbling:
         if self._program is None:
             raise RuntimeError("Babbling.send before begin")
         return self._advance(measurement)
+
+    def uncertain(self) -> None:
+        """The command of the gap now running may not have been applied as sent.
+
+        (A bridge's late command: :meth:`dmfftc.Controller.command_uncertain`.) The probe
+        under way is measured again from a fresh start pose, at most ``MAX_RETRIES``
+        times per joint: a late probe or return move would otherwise leave the arm off the
+        pose the next probes are measured from, and spoil their columns of ``J0``.
+        """
+        self._doubt = True
 
     def _advance(self, measurement: Measurement | None) -> np.ndarray | None:
         assert self._program is not None
@@ -166,27 +178,44 @@ class Babbling:
         return meas
 
     def _run(self, start: Measurement) -> _Program:
-        step = self.step
         q0, r0 = yield from self._settle(start)
         for i in range(self.n):
-            if self.scheme == "forward":
-                m1 = yield from self._move(i, step)
-                q1, r1 = yield from self._settle(m1)
-                dq = q1[i] - q0[i]
-                dr = r1 - r0
-                yield from self._move(i, -step)
-            else:
-                m1 = yield from self._move(i, step)
-                q1, r1 = yield from self._settle(m1)
-                m2 = yield from self._move(i, -2 * step)
-                q2, r2 = yield from self._settle(m2)
-                dq = q1[i] - q2[i]
-                dr = r1 - r2
-                yield from self._move(i, step)
-            # measured joint displacement; a joint that did not move (locked) gives a zero column
-            self.J0[:, i] = dr / dq if abs(dq) > 0.5 * step else 0.0
+            self._doubt = False
+            yield from self._probe(i, q0, r0)
+            tries = 0
+            while self._doubt and tries < MAX_RETRIES:  # uncertain(): measure it again
+                tries += 1
+                self.retries += 1
+                self._doubt = False
+                last = yield np.zeros(self.n)  # one still gap, then the new start pose
+                q0, r0 = yield from self._settle(last)
+                yield from self._probe(i, q0, r0)
+
+    def _probe(
+        self, i: int, q0: np.ndarray, r0: np.ndarray
+    ) -> Generator[np.ndarray, Measurement, None]:
+        """Column ``i`` of ``J0`` from a probe of joint ``i`` at the pose ``(q0, r0)``, and back."""
+        step = self.step
+        if self.scheme == "forward":
+            m1 = yield from self._move(i, step)
+            q1, r1 = yield from self._settle(m1)
+            dq = q1[i] - q0[i]
+            dr = r1 - r0
+            yield from self._move(i, -step)
+        else:
+            m1 = yield from self._move(i, step)
+            q1, r1 = yield from self._settle(m1)
+            m2 = yield from self._move(i, -2 * step)
+            q2, r2 = yield from self._settle(m2)
+            dq = q1[i] - q2[i]
+            dr = r1 - r2
+            yield from self._move(i, step)
+        # measured joint displacement; a joint that did not move (locked) gives a zero column
+        self.J0[:, i] = dr / dq if abs(dq) > 0.5 * step else 0.0
 
 
+#: Repetitions of one joint's probe after :meth:`Babbling.uncertain` (then it is kept).
+MAX_RETRIES = 5
 #: Longest hold for a camera frame newer than a probe's end [s] (then the last one is used).
 MAX_FRAME_WAIT = 2.0
 

@@ -279,6 +279,8 @@ class Controller:
         sample. The observer then judges the next sample's motion against the measured
         motion itself, ``(θ_{k+1} − θ_k)/φ``, instead of the sent command: that gap gives
         no evidence of a fault (it cannot raise a false lock alarm, nor find a lock).
+        While babbling, the probe under way is measured again from a fresh start pose
+        (:meth:`~dmfftc.estimator.babbling.Babbling.uncertain`).
         The estimator and the safety clamp are unaffected.
         """
         self._uncertain = True
@@ -416,6 +418,9 @@ class Controller:
             self._babble_nonfinite += verdict == NONFINITE
             self.gate.sent(self._zero, self.dt)
             return self._zero.copy()
+        if self._uncertain:  # command_uncertain(): the probe under way is measured again
+            self._babbling.uncertain()
+            self._uncertain = False
         if not self._babble_begun:  # this sample is the start pose
             self._babble_begun = True
             nxt = self._babbling.begin(meas)
@@ -425,6 +430,10 @@ class Controller:
             cmd = self._clamp(nxt, meas.theta)
             self.gate.sent(cmd, self.dt)
             return cmd
+        if self._babbling.retries:
+            self.monitor.warn(
+                f"babbling: {self._babbling.retries} probe(s) measured again after late commands"
+            )
         self._begin_tracking(meas, self._babbling.J0.copy())
         if target is None:
             return self._send(self._zero.copy())
