@@ -147,3 +147,29 @@ def test_coverage_table_pools_feasibility_and_reference_across_campaigns():
     assert "| θ3 | model-free/ds1/min-norm | 3 | 1/3 (33 %) |" in coverage_markdown(
         coverage_table(rows)
     )
+
+
+def test_a_witness_locking_more_joints_is_one_for_fewer():
+    from dmfftc.campaign.coverage import coverage_table, witnessed
+
+    won = {("base", "-1", "2+4", "0")}
+    assert witnessed(("base", "-1", "2", "0"), won)  # joint 4 held still: a witness
+    assert witnessed(("base", "-1", "4", "0"), won)
+    assert witnessed(("base", "-1", "none", "0"), won)
+    assert not witnessed(("base", "-1", "2", "1"), won)  # another pose
+    assert not witnessed(("base", "-1", "2+4+5", "0"), won)  # more locks: not implied
+    assert not witnessed(("base", "-1", "3", "0"), won)
+
+    def row(faults, success):
+        r = dict.fromkeys(FIELDS, "")
+        r.update(robot="base", trajectory="-1", faults=faults, pose="0", objective="min-norm")
+        r.update(controller="model-free", estimator="ds1", success=success)
+        r.update(reference_ok="False", feasible="unknown")
+        return r
+
+    t = {x["faults"]: x for x in coverage_table([row("2", "False"), row("2+4", "True")])}
+    assert t["2"]["feasible"] == 1 and t["2"]["success_among_feasible"] == 0
+    from dmfftc.campaign.summary import pool_witnesses
+
+    pooled = pool_witnesses([row("2", "False"), row("2+4", "True")])
+    assert pooled[0]["feasible"] == "yes"

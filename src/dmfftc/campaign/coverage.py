@@ -13,7 +13,13 @@ from dmfftc.errors import DmfftcError
 from dmfftc.result import Result
 from dmfftc.scenario.config import ScenarioConfig
 
-__all__ = ["WITNESS_OBJECTIVES", "coverage_columns", "coverage_markdown", "coverage_table"]
+__all__ = [
+    "WITNESS_OBJECTIVES",
+    "coverage_columns",
+    "coverage_markdown",
+    "coverage_table",
+    "witnessed",
+]
 
 #: Objectives of the extra true-model runs tried as witnesses when the reference fails.
 WITNESS_OBJECTIVES = ("speed-margin", "mid-range")
@@ -48,9 +54,12 @@ def coverage_columns(
     if not spec.oracle:
         return out
     initial = [("true-model", ref.theta)] if ref is not None else []
+    own_ok = False
     if result is not None and not (spec.detect or ep.noise > 0):
         initial.append((ep.controller, result.theta))  # ideal sensors: θ is the truth
-    if not out["reference_ok"]:  # more candidate witnesses: the true model, other objectives
+        own_ok = math.isfinite(result.rmse_mm) and result.rmse_mm <= spec.success_rmse_mm
+    # the cheap certificates first: a run that tracked is the witness, nothing to optimise
+    if not (out["reference_ok"] or own_ok):  # more candidates: the true model, other objectives
         for name in WITNESS_OBJECTIVES:
             with contextlib.suppress(DmfftcError):
                 initial.append(
@@ -63,6 +72,23 @@ def coverage_columns(
     return out
 
 
+def _locks(faults: str) -> frozenset[str]:
+    return frozenset() if faults in ("", "none") else frozenset(faults.split("+"))
+
+
+def witnessed(episode: tuple[str, ...], won: set[tuple[str, ...]]) -> bool:
+    """Whether ``episode`` (robot, trajectory, faults, pose) has a witness among ``won``.
+
+    Its own, or one of an episode at the same pose on the same path that locks more
+    joints (from the same onset, as every fault subset of a campaign does): that joint
+    trajectory, with the extra joints held still, breaks no limit of ``episode`` either.
+    """
+    if episode in won:
+        return True
+    mine = _locks(episode[2])
+    return any(w[:2] == episode[:2] and w[3] == episode[3] and mine < _locks(w[2]) for w in won)
+
+
 def _phys(r: dict[str, str]) -> tuple[str, ...]:
     return (r["robot"], r["trajectory"], r["faults"], r["pose"])
 
@@ -73,7 +99,9 @@ def coverage_table(rows: Sequence[dict[str, str]]) -> list[dict[str, Any]]:
     ``rows`` may join several campaigns over the same episodes (e.g. an oracle campaign
     and one of other objectives): an episode (robot, path, faults, pose) is feasible if
     any row's oracle found a witness or any row succeeded (a witness too), and its
-    true-model result is taken from whichever row ran the reference. Two more lines sum
+    true-model result is taken from whichever row ran the reference; a witness of a
+    fault subset (all locks from the start) is one of each smaller subset at the same
+    pose (the joints it locks more are held still). Two more lines sum
     the single and the two-joint locks.
     """
     feas: dict[tuple[str, ...], bool] = {}
@@ -84,6 +112,8 @@ def coverage_table(rows: Sequence[dict[str, str]]) -> list[dict[str, Any]]:
         feas[k] = feas.get(k, False) or won or r.get("feasible") == "yes"
         if r.get("reference_ok") in ("True", "False"):
             ref[k] = ref.get(k, False) or r["reference_ok"] == "True"
+    won = {k for k, ok in feas.items() if ok}
+    feas = {k: witnessed(k, won) for k in feas}  # and of each episode locking fewer joints
     groups: dict[tuple[str, str], list[dict[str, str]]] = defaultdict(list)
     for r in rows:
         obj = r.get("objective") or "min-norm"

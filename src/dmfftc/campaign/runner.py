@@ -158,6 +158,10 @@ def _threaded(todo: Sequence[Episode], spec: SweepSpec) -> bool:
     """Whether the fast engine runs every episode of ``todo`` (then threads serve them all)."""
     from dmfftc.engine import supports
 
+    if spec.reference or spec.oracle:
+        # the coverage columns run in Python after each episode (the readable true-model
+        # run, the optimiser): a process pool runs them in parallel, threads would not
+        return False
     base = spec.base_config()
     try:
         return all(supports(ep.config(base, spec)) for ep in todo)

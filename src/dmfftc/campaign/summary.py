@@ -11,6 +11,8 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
+from dmfftc.campaign.coverage import witnessed
+
 __all__ = ["plot_rmse_by_subset", "pool_witnesses", "summarize", "write_summary"]
 
 
@@ -61,7 +63,8 @@ def pool_witnesses(rows: Sequence[dict[str, str]]) -> list[dict[str, str]]:
     estimator) track the same path from the same pose under the same limits; a run of
     any of them within the threshold (``success`` or ``reference_ok``) is a witness for
     all (the logged joint trajectory is the plant's truth, the limits are the
-    controller's invariants). Rows without an oracle verdict are left as they are.
+    controller's invariants), and for every subset of its locks (:func:`witnessed`).
+    Rows without an oracle verdict are left as they are.
     """
 
     def phys(r: dict[str, str]) -> tuple[str, ...]:
@@ -70,7 +73,7 @@ def pool_witnesses(rows: Sequence[dict[str, str]]) -> list[dict[str, str]]:
     won = {phys(r) for r in rows if r["success"] == "True" or r.get("reference_ok", "") == "True"}
     return [
         {**r, "feasible": "yes"}
-        if r.get("feasible", "") in ("no", "unknown") and phys(r) in won
+        if r.get("feasible", "") in ("no", "unknown") and witnessed(phys(r), won)
         else dict(r)
         for r in rows
     ]

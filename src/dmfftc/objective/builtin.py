@@ -141,3 +141,29 @@ class Smooth(Objective):
 
     def solved(self, command: np.ndarray) -> None:
         self.last = command.copy()
+
+
+@register
+class Excite(Objective):
+    """Keep exciting the null space: ``p = a θ̇⁺ ⊙ sin(2π f_i t)``, ``S = 1``.
+
+    A model-free estimator learns ``J`` only along the joint motion it sees; the paper's
+    min-norm motion stays in a few directions, and DS-I's estimate drifts in the others
+    until the commands turn jerky and the path is lost. A small sinusoid per joint
+    (amplitude ``a = amplitude`` of the speed limit, frequencies ``f_i`` [Hz] distinct and
+    incommensurate) passes through QP2's task equality only in its null-space part, so
+    the end-effector keeps the path (to first order in ``Ĵ``'s error, corrected by the
+    feedback of Eq. (13)) while every free direction keeps being excited.
+    """
+
+    name = "excite"
+    amplitude = 0.05
+    frequencies = (0.37, 0.61, 0.83, 1.13, 1.37, 1.61, 1.87, 2.11, 2.39, 2.63)
+
+    def preference(
+        self, theta: np.ndarray, lo: np.ndarray, hi: np.ndarray
+    ) -> tuple[np.ndarray | None, np.ndarray | None]:
+        n = len(theta)
+        f = np.array([self.frequencies[i % len(self.frequencies)] for i in range(n)])
+        vmax = np.where(np.isfinite(self.vmax), self.vmax, 1.0)
+        return self.amplitude * vmax * np.sin(2 * np.pi * f * self.k * self.dt), None
