@@ -173,3 +173,39 @@ def test_a_witness_locking_more_joints_is_one_for_fewer():
 
     pooled = pool_witnesses([row("2", "False"), row("2+4", "True")])
     assert pooled[0]["feasible"] == "yes"
+
+
+def test_oracle_effort_fast_is_a_new_spec_key_that_old_folders_do_not_see(tmp_path: Path):
+    from dmfftc.campaign import load_sweep_spec
+    from dmfftc.campaign.spec import spec_digest
+
+    root = Path(__file__).resolve().parent.parent / "examples"
+    full = load_sweep_spec(root / "sweep_oracle.toml")
+    assert full.oracle and full.oracle_effort == "fast" and len(episodes(full)) == 1050
+    assert {e.key for e in episodes(full)} == {
+        e.key for e in episodes(load_sweep_spec(root / "sweep.toml"))
+    }  # the same episodes (keys) as examples/sweep.toml
+    assert "oracle_effort" not in spec_digest(SweepSpec(**SMALL, oracle=True))["spec"]
+    assert (
+        spec_digest(SweepSpec(**SMALL, oracle=True, oracle_effort="fast"))["spec"]["oracle_effort"]
+        == "fast"
+    )
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "x"\nbase = "paper-B"\noracle = true\noracle_effort = "huge"\n')
+    with pytest.raises(ConfigError, match="oracle_effort"):
+        load_sweep_spec(bad)
+
+
+def test_fast_oracle_campaign_rows_match_the_full_one_where_a_run_is_the_witness(oracle_rows):
+    _spec, _out, rows = oracle_rows
+    fast = SweepSpec(**SMALL, oracle=True, oracle_effort="fast")
+    from dmfftc.campaign.coverage import coverage_columns
+
+    base = fast.base_config()
+    for ep, row in zip(episodes(fast), rows, strict=True):
+        cols = coverage_columns(ep, fast, base, None)
+        assert cols["feasible"] in ("yes", "unknown")
+        assert cols["reference_rmse_mm"] == pytest.approx(float(row["reference_rmse_mm"]), abs=1e-9)
+        if row["reference_ok"] == "True":  # the true-model run is the witness for both
+            assert cols["feasible"] == "yes"
+            assert cols["oracle_rmse_mm"] == pytest.approx(float(row["oracle_rmse_mm"]), abs=1e-9)

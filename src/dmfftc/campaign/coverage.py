@@ -14,6 +14,7 @@ from dmfftc.result import Result
 from dmfftc.scenario.config import ScenarioConfig
 
 __all__ = [
+    "FAST_CHECK_WITHIN",
     "WITNESS_OBJECTIVES",
     "coverage_columns",
     "coverage_markdown",
@@ -23,6 +24,9 @@ __all__ = [
 
 #: Objectives of the extra true-model runs tried as witnesses when the reference fails.
 WITNESS_OBJECTIVES = ("speed-margin", "mid-range")
+#: ``oracle_effort = "fast"`` checks an optimised trajectory only when its knot RMSE is
+#: within this multiple of the success threshold (see :func:`dmfftc.oracle.feasibility`).
+FAST_CHECK_WITHIN = 100.0
 
 
 def coverage_columns(
@@ -59,13 +63,19 @@ def coverage_columns(
         initial.append((ep.controller, result.theta))  # ideal sensors: θ is the truth
         own_ok = math.isfinite(result.rmse_mm) and result.rmse_mm <= spec.success_rmse_mm
     # the cheap certificates first: a run that tracked is the witness, nothing to optimise
-    if not (out["reference_ok"] or own_ok):  # more candidates: the true model, other objectives
+    fast = spec.oracle_effort == "fast"
+    if not (out["reference_ok"] or own_ok or fast):  # more candidates: other objectives
         for name in WITNESS_OBJECTIVES:
             with contextlib.suppress(DmfftcError):
                 initial.append(
                     (f"true-model {name}", run(ref_cfg.with_overrides(objective=name)).theta)
                 )
-    verdict = feasibility(cfg, spec.success_rmse_mm, initial)
+    if fast:
+        verdict = feasibility(
+            cfg, spec.success_rmse_mm, initial, h=0.5, starts=1, check_within=FAST_CHECK_WITHIN
+        )
+    else:
+        verdict = feasibility(cfg, spec.success_rmse_mm, initial)
     out["feasible"] = {True: "yes", False: "no", None: "unknown"}[verdict.feasible]
     out["oracle_rmse_mm"] = verdict.rmse_mm
     out["oracle_note"] = verdict.reason
@@ -108,8 +118,8 @@ def coverage_table(rows: Sequence[dict[str, str]]) -> list[dict[str, Any]]:
     ref: dict[tuple[str, ...], bool] = {}
     for r in rows:
         k = _phys(r)
-        won = r["success"] == "True" or r.get("reference_ok") == "True"
-        feas[k] = feas.get(k, False) or won or r.get("feasible") == "yes"
+        ran = r["success"] == "True" or r.get("reference_ok") == "True"
+        feas[k] = feas.get(k, False) or ran or r.get("feasible") == "yes"
         if r.get("reference_ok") in ("True", "False"):
             ref[k] = ref.get(k, False) or r["reference_ok"] == "True"
     won = {k for k, ok in feas.items() if ok}

@@ -99,6 +99,9 @@ class SweepSpec:
         oracle: also decide each episode's feasibility with the true model
             (:mod:`dmfftc.oracle`; implies ``reference``): columns ``feasible``,
             ``oracle_rmse_mm``, ``oracle_note``.
+        oracle_effort: ``full`` (two optimiser starts at a 0.2 s knot gap, and two more
+            true-model runs as candidate witnesses) or ``fast`` (one start at 0.5 s, no
+            extra runs: about 3× cheaper, fewer witnesses found; docs/oracle.md).
     """
 
     name: Annotated[str, Field(pattern=r"^[^\x00-\x1f\x7f/\\]+$", max_length=200)] = "sweep"
@@ -127,6 +130,7 @@ class SweepSpec:
     objectives: _Names = ("min-norm",)
     reference: bool = False
     oracle: bool = False
+    oracle_effort: Literal["full", "fast"] = "full"
 
     def __post_init__(self) -> None:
         _check_coverage_keys(self)
@@ -321,6 +325,8 @@ def spec_digest(spec: SweepSpec) -> dict[str, Any]:
     from dmfftc.scenario.dump import config_digest
 
     settings = json.loads(json.dumps(dataclasses.asdict(spec), default=str))
+    if settings.get("oracle_effort") == "full":  # the default: folders from before it resume
+        del settings["oracle_effort"]
     return {"spec": settings, "base_config": config_digest(spec.base_config())}
 
 

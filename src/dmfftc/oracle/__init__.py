@@ -75,6 +75,8 @@ def feasibility(
     threshold_mm: float,
     initial: Sequence[tuple[str, np.ndarray]] = (),
     h: float = 0.2,
+    starts: int = 2,
+    check_within: float = float("inf"),
 ) -> Verdict:
     """Decide whether ``config``'s path can be tracked within ``threshold_mm`` RMSE.
 
@@ -85,6 +87,13 @@ def feasibility(
             the true-model and the model-free controllers' own runs: each is a witness
             if its RMSE is within the threshold, and an initialisation of the optimiser.
         h: knot gap of the trajectory optimisation [s].
+        starts: optimiser starts: 2 (from the first given run and from holding still)
+            or 1 (the first given run, or holding still when none is given).
+        check_within: check the optimised trajectory at the controller's rate only when
+            its knot RMSE is at most this multiple of ``threshold_mm`` (a check costs a
+            whole run; a trajectory that misses the path at its own knots by far more
+            than the threshold is not a witness candidate). Skipping a check can only
+            leave an episode ``unknown``, never make one ``yes``.
     """
     p = tracking_problem(config)
     n_free = (~p.locked).sum(axis=1).min()
@@ -108,11 +117,14 @@ def feasibility(
     hold = np.repeat(p.theta_start[None, :], len(kp.tau), axis=0)
     # the optimiser starts from the first given run (the true-model controller's) and from
     # holding still; more starts found no more witnesses in trials and cost their time
-    starts = [(f"scp from {name}", th[kp.index]) for name, th in inits[:1]]
-    starts.append(("scp from hold", hold))
-    results = [(name, optimise(p, kp, init, iterations=30)) for name, init in starts]
+    begin = [(f"scp from {name}", th[kp.index]) for name, th in inits[:1]]
+    begin.append(("scp from hold", hold))
+    begin = begin[: max(1, starts)]
+    results = [(name, optimise(p, kp, init, iterations=30)) for name, init in begin]
     results.sort(key=lambda r: r[1].knot_rmse_mm)
     for name, res in results[:1]:  # check the best optimised trajectory
+        if res.knot_rmse_mm > check_within * threshold_mm:
+            break
         rmse, theta = check_witness(p, res.tau, res.theta)
         if not within_limits(p, theta):
             continue
