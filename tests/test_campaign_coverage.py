@@ -209,3 +209,23 @@ def test_fast_oracle_campaign_rows_match_the_full_one_where_a_run_is_the_witness
         if row["reference_ok"] == "True":  # the true-model run is the witness for both
             assert cols["feasible"] == "yes"
             assert cols["oracle_rmse_mm"] == pytest.approx(float(row["oracle_rmse_mm"]), abs=1e-9)
+
+
+def test_rows_pool_by_start_angles_not_by_pose_index():
+    from dmfftc.campaign import load_sweep_spec
+    from dmfftc.campaign.coverage import coverage_table
+
+    root = Path(__file__).resolve().parent.parent / "examples"
+    both = {(e.faults, e.pose): e.theta0 for e in episodes(load_sweep_spec(root / "sweep.toml"))}
+    singles = episodes(load_sweep_spec(root / "sweep_objectives.toml"))  # max_faults = 1
+    assert any(e.theta0 != both[(e.faults, e.pose)] for e in singles)  # other poses, same index
+
+    def row(theta0, success, feasible=""):
+        r = dict.fromkeys(FIELDS, "")
+        r.update(robot="base", trajectory="-1", faults="3", pose="0", theta0=theta0)
+        r.update(controller="model-free", estimator="ds1", objective="min-norm")
+        r.update(success=success, reference_ok="False", feasible=feasible)
+        return r
+
+    t = coverage_table([row("0.1 0.2", "False", "unknown"), row("0.3 0.4", "True")])
+    assert t[0]["episodes"] == 2 and t[0]["feasible"] == 1  # not pooled into one pose

@@ -19,6 +19,7 @@ __all__ = [
     "coverage_columns",
     "coverage_markdown",
     "coverage_table",
+    "physical",
     "witnessed",
 ]
 
@@ -87,7 +88,7 @@ def _locks(faults: str) -> frozenset[str]:
 
 
 def witnessed(episode: tuple[str, ...], won: set[tuple[str, ...]]) -> bool:
-    """Whether ``episode`` (robot, trajectory, faults, pose) has a witness among ``won``.
+    """Whether ``episode`` (:func:`physical`) has a witness among ``won``.
 
     Its own, or one of an episode at the same pose on the same path that locks more
     joints (from the same onset, as every fault subset of a campaign does): that joint
@@ -99,15 +100,22 @@ def witnessed(episode: tuple[str, ...], won: set[tuple[str, ...]]) -> bool:
     return any(w[:2] == episode[:2] and w[3] == episode[3] and mine < _locks(w[2]) for w in won)
 
 
-def _phys(r: dict[str, str]) -> tuple[str, ...]:
-    return (r["robot"], r["trajectory"], r["faults"], r["pose"])
+def physical(r: dict[str, str]) -> tuple[str, ...]:
+    """What makes two rows the same physical episode: robot, path, locks, start pose.
+
+    The start pose is its angles (the ``theta0`` column), not its index: two specs that
+    differ in their fault subsets draw different poses under the same index (the poses
+    are kept only where every subset of the spec is well-conditioned). Rows without
+    ``theta0`` fall back to the index.
+    """
+    return (r["robot"], r["trajectory"], r["faults"], r.get("theta0") or f"#{r['pose']}")
 
 
 def coverage_table(rows: Sequence[dict[str, str]]) -> list[dict[str, Any]]:
     """Per fault subset and objective: success, feasible, success among feasible, true model.
 
     ``rows`` may join several campaigns over the same episodes (e.g. an oracle campaign
-    and one of other objectives): an episode (robot, path, faults, pose) is feasible if
+    and one of other objectives): an episode (:func:`physical`) is feasible if
     any row's oracle found a witness or any row succeeded (a witness too), and its
     true-model result is taken from whichever row ran the reference; a witness of a
     fault subset (all locks from the start) is one of each smaller subset at the same
@@ -117,7 +125,7 @@ def coverage_table(rows: Sequence[dict[str, str]]) -> list[dict[str, Any]]:
     feas: dict[tuple[str, ...], bool] = {}
     ref: dict[tuple[str, ...], bool] = {}
     for r in rows:
-        k = _phys(r)
+        k = physical(r)
         ran = r["success"] == "True" or r.get("reference_ok") == "True"
         feas[k] = feas.get(k, False) or ran or r.get("feasible") == "yes"
         if r.get("reference_ok") in ("True", "False"):
@@ -139,8 +147,8 @@ def coverage_table(rows: Sequence[dict[str, str]]) -> list[dict[str, Any]]:
     out = []
     for (faults, label), rs in sorted(groups.items(), key=lambda kv: order(kv[0])):
         ok = [r["success"] == "True" for r in rs]
-        yes = [o for r, o in zip(rs, ok, strict=True) if feas[_phys(r)]]
-        refs = [ref[_phys(r)] for r in rs if _phys(r) in ref]
+        yes = [o for r, o in zip(rs, ok, strict=True) if feas[physical(r)]]
+        refs = [ref[physical(r)] for r in rs if physical(r) in ref]
         out.append(
             {
                 "faults": faults,

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from dmfftc.campaign.coverage import witnessed
+from dmfftc.campaign.coverage import physical, witnessed
 
 __all__ = ["plot_rmse_by_subset", "pool_witnesses", "summarize", "write_summary"]
 
@@ -66,14 +66,10 @@ def pool_witnesses(rows: Sequence[dict[str, str]]) -> list[dict[str, str]]:
     controller's invariants), and for every subset of its locks (:func:`witnessed`).
     Rows without an oracle verdict are left as they are.
     """
-
-    def phys(r: dict[str, str]) -> tuple[str, ...]:
-        return (r["robot"], r["trajectory"], r["faults"], r["pose"])
-
-    won = {phys(r) for r in rows if r["success"] == "True" or r.get("reference_ok", "") == "True"}
+    won = {physical(r) for r in rows if "True" in (r["success"], r.get("reference_ok", ""))}
     return [
         {**r, "feasible": "yes"}
-        if r.get("feasible", "") in ("no", "unknown") and witnessed(phys(r), won)
+        if r.get("feasible", "") in ("no", "unknown") and witnessed(physical(r), won)
         else dict(r)
         for r in rows
     ]
