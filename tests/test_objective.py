@@ -15,7 +15,7 @@ from dmfftc.solver.exact import ExactSolver
 
 
 def test_unknown_objective_is_a_config_error_listing_the_valid_ones():
-    with pytest.raises(ConfigError, match="valid: min-norm, limit-aware, mid-range"):
+    with pytest.raises(ConfigError, match="valid: min-norm, excite, limit-aware, mid-range"):
         make_objective("nope", lower=np.zeros(2), upper=np.ones(2), velocity_limit=np.ones(2), dt=1)
     with pytest.raises(ConfigError, match="controller.objective: 'x' is unknown"):
         ControllerConfig(objective="x")
@@ -91,7 +91,7 @@ def test_mid_range_preference_is_the_scaled_negative_gradient():
     assert np.all(p[~fin] == 0.0)
 
 
-@pytest.mark.parametrize("name", ["mid-range", "speed-margin", "limit-aware", "smooth"])
+@pytest.mark.parametrize("name", ["mid-range", "speed-margin", "limit-aware", "smooth", "excite"])
 def test_objectives_keep_the_safety_invariants_and_track(name):
     cfg = load_scenario("paper-B").with_overrides(duration=2.0, objective=name)
     res = simulate(cfg)
@@ -120,3 +120,22 @@ def test_an_objective_on_the_pseudoinverse_is_refused():
     )
     with pytest.raises(ConfigError, match="needs a QP controller"):
         simulate(cfg)
+
+
+def test_excite_prefers_a_small_sinusoid_per_joint_and_passes_it_in_the_null_space():
+    from dmfftc.objective.builtin import Excite
+
+    v = np.array([0.5, 1.0, np.inf])
+    obj = Excite(-np.ones(3), np.ones(3), v, 1e-3)
+    obj.k = 250  # t = 0.25 s
+    p, s = obj.preference(np.zeros(3), -np.ones(3), np.ones(3))
+    f = np.array(Excite.frequencies[:3])
+    want = Excite.amplitude * np.array([0.5, 1.0, 1.0]) * np.sin(2 * np.pi * f * 0.25)
+    np.testing.assert_allclose(p, want, rtol=1e-12)  # an unlimited joint: amplitude of 1 rad/s
+    assert s is None
+    # with a task row C θ̇ = 0 the QP keeps p's null-space part: θ̇ = (I − C⁺C) p
+    C, d = np.array([[1.0, 1.0, 0.0]]), np.zeros(1)
+    ctrl = _Ctrl(C, d, -10 * np.ones(3), 10 * np.ones(3), np.array([], dtype=int), obj)
+    x = solve_with_objective(ctrl, np.zeros(3))
+    P = np.eye(3) - np.linalg.pinv(C) @ C
+    np.testing.assert_allclose(x, P @ want, atol=1e-9)
