@@ -80,3 +80,14 @@ def test_knot_optimiser_keeps_speed_and_angle_bounds():
     assert np.all(np.abs(np.diff(res.theta, axis=0)) <= kp.step + 1e-12)
     assert np.all(res.theta[:, 2] == p.theta_start[2])  # locked θ3
     assert res.knot_rmse_mm < 1e-3  # this 4-s stretch is easy: the knots track it
+
+
+def test_fast_settings_find_the_easy_witness_and_a_skipped_check_is_never_a_yes(
+    verdict_from_scratch,
+):
+    cfg, full = verdict_from_scratch
+    fast = feasibility(cfg, 0.01, h=0.5, starts=1, check_within=100.0)  # oracle_effort fast
+    assert full.feasible is True and fast.feasible is True
+    assert fast.rmse_mm <= 0.01 and list(fast.tried) == ["scp from hold"]  # one start
+    skipped = feasibility(cfg, 0.01, h=0.5, starts=1, check_within=0.0)  # never checked
+    assert skipped.feasible is None and skipped.tried == {}

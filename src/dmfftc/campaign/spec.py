@@ -101,7 +101,8 @@ class SweepSpec:
             ``oracle_rmse_mm``, ``oracle_note``.
         oracle_effort: ``full`` (two optimiser starts at a 0.2 s knot gap, and two more
             true-model runs as candidate witnesses) or ``fast`` (one start at 0.5 s, no
-            extra runs: about 3× cheaper, fewer witnesses found; docs/oracle.md).
+            extra runs, a check only within 100× the threshold at the knots: 4.3× cheaper
+            on an episode no run tracked; never a wrong ``yes``; docs/oracle.md).
     """
 
     name: Annotated[str, Field(pattern=r"^[^\x00-\x1f\x7f/\\]+$", max_length=200)] = "sweep"
