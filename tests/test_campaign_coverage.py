@@ -147,3 +147,85 @@ def test_coverage_table_pools_feasibility_and_reference_across_campaigns():
     assert "| θ3 | model-free/ds1/min-norm | 3 | 1/3 (33 %) |" in coverage_markdown(
         coverage_table(rows)
     )
+
+
+def test_a_witness_locking_more_joints_is_one_for_fewer():
+    from dmfftc.campaign.coverage import coverage_table, witnessed
+
+    won = {("base", "-1", "2+4", "0")}
+    assert witnessed(("base", "-1", "2", "0"), won)  # joint 4 held still: a witness
+    assert witnessed(("base", "-1", "4", "0"), won)
+    assert witnessed(("base", "-1", "none", "0"), won)
+    assert not witnessed(("base", "-1", "2", "1"), won)  # another pose
+    assert not witnessed(("base", "-1", "2+4+5", "0"), won)  # more locks: not implied
+    assert not witnessed(("base", "-1", "3", "0"), won)
+
+    def row(faults, success):
+        r = dict.fromkeys(FIELDS, "")
+        r.update(robot="base", trajectory="-1", faults=faults, pose="0", objective="min-norm")
+        r.update(controller="model-free", estimator="ds1", success=success)
+        r.update(reference_ok="False", feasible="unknown")
+        return r
+
+    t = {x["faults"]: x for x in coverage_table([row("2", "False"), row("2+4", "True")])}
+    assert t["2"]["feasible"] == 1 and t["2"]["success_among_feasible"] == 0
+    from dmfftc.campaign.summary import pool_witnesses
+
+    pooled = pool_witnesses([row("2", "False"), row("2+4", "True")])
+    assert pooled[0]["feasible"] == "yes"
+
+
+def test_oracle_effort_fast_is_a_new_spec_key_that_old_folders_do_not_see(tmp_path: Path):
+    from dmfftc.campaign import load_sweep_spec
+    from dmfftc.campaign.spec import spec_digest
+
+    root = Path(__file__).resolve().parent.parent / "examples"
+    full = load_sweep_spec(root / "sweep_oracle.toml")
+    assert full.oracle and full.oracle_effort == "fast" and len(episodes(full)) == 1050
+    assert {e.key for e in episodes(full)} == {
+        e.key for e in episodes(load_sweep_spec(root / "sweep.toml"))
+    }  # the same episodes (keys) as examples/sweep.toml
+    assert "oracle_effort" not in spec_digest(SweepSpec(**SMALL, oracle=True))["spec"]
+    assert (
+        spec_digest(SweepSpec(**SMALL, oracle=True, oracle_effort="fast"))["spec"]["oracle_effort"]
+        == "fast"
+    )
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "x"\nbase = "paper-B"\noracle = true\noracle_effort = "huge"\n')
+    with pytest.raises(ConfigError, match="oracle_effort"):
+        load_sweep_spec(bad)
+
+
+def test_fast_oracle_campaign_rows_match_the_full_one_where_a_run_is_the_witness(oracle_rows):
+    _spec, _out, rows = oracle_rows
+    fast = SweepSpec(**SMALL, oracle=True, oracle_effort="fast")
+    from dmfftc.campaign.coverage import coverage_columns
+
+    base = fast.base_config()
+    for ep, row in zip(episodes(fast), rows, strict=True):
+        cols = coverage_columns(ep, fast, base, None)
+        assert cols["feasible"] in ("yes", "unknown")
+        assert cols["reference_rmse_mm"] == pytest.approx(float(row["reference_rmse_mm"]), abs=1e-9)
+        if row["reference_ok"] == "True":  # the true-model run is the witness for both
+            assert cols["feasible"] == "yes"
+            assert cols["oracle_rmse_mm"] == pytest.approx(float(row["oracle_rmse_mm"]), abs=1e-9)
+
+
+def test_rows_pool_by_start_angles_not_by_pose_index():
+    from dmfftc.campaign import load_sweep_spec
+    from dmfftc.campaign.coverage import coverage_table
+
+    root = Path(__file__).resolve().parent.parent / "examples"
+    both = {(e.faults, e.pose): e.theta0 for e in episodes(load_sweep_spec(root / "sweep.toml"))}
+    singles = episodes(load_sweep_spec(root / "sweep_objectives.toml"))  # max_faults = 1
+    assert any(e.theta0 != both[(e.faults, e.pose)] for e in singles)  # other poses, same index
+
+    def row(theta0, success, feasible=""):
+        r = dict.fromkeys(FIELDS, "")
+        r.update(robot="base", trajectory="-1", faults="3", pose="0", theta0=theta0)
+        r.update(controller="model-free", estimator="ds1", objective="min-norm")
+        r.update(success=success, reference_ok="False", feasible=feasible)
+        return r
+
+    t = coverage_table([row("0.1 0.2", "False", "unknown"), row("0.3 0.4", "True")])
+    assert t[0]["episodes"] == 2 and t[0]["feasible"] == 1  # not pooled into one pose
