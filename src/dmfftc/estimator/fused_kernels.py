@@ -128,21 +128,7 @@ def fused_predict(
                 for j in range(n):
                     s += x[m + a * n + j] * x[m + b * n + j]
                 P[a, b] += theta_var * s
-    if shrink < 1.0:
-        g = math.sqrt(shrink)
-        for a in range(m, o_e):
-            for b in range(N):
-                P[a, b] *= g
-                P[b, a] *= g
-    for a in range(N):
-        for b in range(a + 1, N):
-            v = 0.5 * (P[a, b] + P[b, a])
-            P[a, b] = v
-            P[b, a] = v
-    for i in range(m):
-        P[i, i] += q_pos
-    for a in range(m, m + mn):
-        P[a, a] += q_jac
+    _shrink_symmetrise_add(P, m, o_e, m + mn, shrink, q_pos, q_jac)
     if rate:
         for a in range(o_d, o_d + mn):
             P[a, a] += q_rate
@@ -353,9 +339,21 @@ def fused_predict_hessian(
         for lx in range(n):
             s += x[a + lx] * dtheta[lx]
         x[m + b] += s
+    _shrink_symmetrise_add(P, m, N, o_h, shrink, q_pos, q_jac)
+    hessian_noise(P, m, n, q_hess)
+
+
+@njit(cache=True)
+def _shrink_symmetrise_add(  # type: ignore[no-untyped-def]
+    P, m, shrunk_end, jac_end, shrink, q_pos, q_jac
+):
+    """The common end of both time updates, in place: rows and columns ``m:shrunk_end``
+    scaled by ``√shrink``, ``P`` made exactly symmetric, ``q_pos`` added to the position
+    diagonal and ``q_jac`` to the Jacobian diagonal ``m:jac_end``."""
+    N = P.shape[0]
     if shrink < 1.0:
         g = math.sqrt(shrink)
-        for a in range(m, N):
+        for a in range(m, shrunk_end):
             for b in range(N):
                 P[a, b] *= g
                 P[b, a] *= g
@@ -366,9 +364,8 @@ def fused_predict_hessian(
             P[b, a] = v
     for i in range(m):
         P[i, i] += q_pos
-    for a in range(m, o_h):
+    for a in range(m, jac_end):
         P[a, a] += q_jac
-    hessian_noise(P, m, n, q_hess)
 
 
 @njit(cache=True)
