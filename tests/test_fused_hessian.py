@@ -140,9 +140,19 @@ def _with(cfg: ScenarioConfig, params: dict[str, float | str]) -> ScenarioConfig
 def test_the_fast_engine_leaves_what_it_does_not_mirror_to_the_readable_loop() -> None:
     cfg = get_scenario("paper-B").with_overrides(position_noise=1e-4)
     assert unsupported_reason(cfg) is None
-    for params in ({"hessian": 0.03, "drift_rate": 0.0}, {"track": "frame"}):
+    for params in ({"hessian": 0.03, "drift_rate": 0.0}, {"track": "frame"}, {"joint_noise": 1e-3}):
         reason = unsupported_reason(_with(cfg, params))
         assert reason is not None and "readable loop" in reason
+
+
+def test_the_kernel_state_refuses_a_fused_filter_it_does_not_mirror() -> None:
+    """Encoder noise given in the params (not the sensors) once ran a different filter."""
+    from dmfftc.engine_fused import fused_arguments
+
+    est = make_estimator("fused", 1e-3, position_noise=1e-4, joint_noise=1e-3)
+    est.reset(np.zeros((3, 6)), np.zeros(6), np.zeros(3))
+    with pytest.raises(ConfigError, match="joint_noise = 0"):
+        fused_arguments(est, 6, 3)
 
 
 def test_noisy_paper_b_accuracy_does_not_regress() -> None:

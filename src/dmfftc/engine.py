@@ -170,8 +170,8 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
         )
     if kind == "fused" and _fused_beyond_kernel(config.estimator.params):
         return (
-            'the fused estimator\'s Hessian state (hessian > 0) and track = "frame" '
-            f"run in the readable loop only{hint}"
+            "the fused estimator's Hessian state (hessian > 0), encoder noise in its params "
+            f'(joint_noise > 0) and track = "frame" run in the readable loop only{hint}'
         )
     if kind in ("ds1", "ds2") and not config.sensors.ideal:
         return (
@@ -198,8 +198,16 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
 
 
 def _fused_beyond_kernel(params: Any) -> bool:
-    """Whether fused ``params`` ask for what :mod:`dmfftc.engine_fused` does not mirror."""
-    return float(params.get("hessian", 0.0)) > 0.0 or params.get("track", "filter") != "filter"
+    """Whether fused ``params`` ask for what :mod:`dmfftc.engine_fused` does not mirror.
+
+    The kernel mirrors the per-axis filter only (no encoder noise): ``joint_noise`` in the
+    params overrides the declared sensors' and brings the joint-angle filter (Eq. (F0)).
+    """
+    return (
+        float(params.get("hessian", 0.0)) > 0.0
+        or float(params.get("joint_noise", 0.0)) > 0.0
+        or params.get("track", "filter") != "filter"
+    )
 
 
 def supports(config: ScenarioConfig) -> bool:
@@ -269,8 +277,16 @@ class _Prepared:
     def result(self, loop_seconds: float, compile_seconds: float) -> Result:
         """The :class:`~dmfftc.result.Result` once the kernel has run every step."""
         if self.config.detect and self.args[11][T_DI][D_OVERFLOW]:  # too many events to keep
+            import warnings
+
             from dmfftc.simulation import simulate
 
+            warnings.warn(
+                f"{self.config.name}: more detector events than the compiled loop keeps; "
+                "the run was repeated in the readable loop (its loop_seconds are that loop's)",
+                RuntimeWarning,
+                stacklevel=2,
+            )
             return simulate(self.config)
         P, V, locked_tl, limit_tl = self.args[1][:4]
         theta, r_e, command, J_est, residual = self.args[8]

@@ -14,6 +14,7 @@ import math
 import numpy as np
 from numba import njit
 
+from dmfftc.errors import ConfigError
 from dmfftc.estimator.fused import FusedEstimator
 from dmfftc.estimator.fused_axis import axis_correct, axis_predict, axis_reset
 from dmfftc.estimator.fused_kernels import fused_correct, fused_predict
@@ -40,8 +41,13 @@ def fused_arguments(est: FusedEstimator | None, n: int, m: int) -> tuple[np.ndar
                 np.zeros(n), np.zeros(m), np.zeros(n), np.zeros(n), np.zeros((m, m)),
                 np.zeros((1, m)), np.zeros((1, m)), np.zeros(m), np.zeros(m),
                 np.zeros(9, dtype=np.int64), np.zeros(15), np.zeros(m))  # fmt: skip
+    if not est._axis:  # unsupported_reason refuses these scenarios; a direct caller too
+        raise ConfigError(
+            "the compiled loop mirrors the fused filter without encoder noise or Hessian state "
+            "only (estimator.params joint_noise = 0, hessian = 0); use dmfftc.simulate"
+        )
     fi = np.zeros(9, dtype=np.int64)
-    fi[I_AXIS] = 1 if est._axis else 0
+    fi[I_AXIS] = 1
     fi[I_HEAD], fi[I_COUNT], fi[I_FIRST] = est._head, est._count, 1 if est._first else 0
     fi[I_RATE], fi[I_ON] = 1 if est._rate else 0, 1
     ff = np.zeros(15)
