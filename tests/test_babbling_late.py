@@ -70,3 +70,40 @@ def test_on_time_commands_give_the_forward_difference_of_the_paper():
     err = np.linalg.norm(J0 - J_true, axis=0) / np.linalg.norm(J_true)
     assert err.max() < 5e-3, err
     assert not any("measured again" in w for w in ctrl.health.warnings)
+
+
+def test_a_nonfinite_sample_without_a_target_holds_still_while_tracking():
+    """No target and a NaN sample: a zero command, not an internal assertion."""
+    n = ROBOT.n
+    vel = np.where(np.isfinite(ROBOT.velocity_limit), ROBOT.velocity_limit, 1.0)
+    ctrl = Controller(JointLimits(n, THETA0 - 3.0, THETA0 + 3.0, vel), DT)
+    r0 = ROBOT.position(THETA0)
+    ctrl.start(Measurement(THETA0.copy(), r0, t=0.0), J0=ROBOT.jacobian(THETA0))
+    bad = THETA0.copy()
+    bad[2] = np.nan
+    cmd = ctrl.step(Measurement(bad, r0, t=DT))
+    assert np.array_equal(cmd, np.zeros(n))
+
+
+def test_babbling_probes_respect_a_known_speed_limit_and_a_still_joint_is_reported():
+    """A known limit of 0.2 rad/s on joint 1 spreads its probe over more gaps (column kept);
+    a joint that cannot move is reported, not silently zeroed."""
+    n = ROBOT.n
+    vel = np.where(np.isfinite(ROBOT.velocity_limit), ROBOT.velocity_limit, 1.0)
+    upper = THETA0 + 3.0
+    upper[1] = THETA0[1]  # joint 2 sits at its upper angle limit: its +probe is cut to 0
+    ctrl = Controller(JointLimits(n, THETA0 - 3.0, upper, vel), DT)
+    ctrl.set_known_faults(speed_limit={1: 0.2})
+    theta = THETA0.copy()
+    meas = Measurement(theta.copy(), ROBOT.position(theta), t=0.0, position_t=0.0)
+    ctrl.start(meas)
+    k = 0
+    while ctrl.state == "babbling" and k < 1000:
+        cmd = ctrl.step(meas)
+        assert abs(cmd[0]) <= 0.2 + 1e-12
+        theta = theta + cmd * DT
+        k += 1
+        meas = Measurement(theta.copy(), ROBOT.position(theta), t=k * DT, position_t=k * DT)
+    J_true = ROBOT.jacobian(THETA0)
+    assert np.linalg.norm(ctrl.J0[:, 0] - J_true[:, 0]) / np.linalg.norm(J_true) < 5e-3
+    assert any("joint(s) 2 did not move when probed" in w for w in ctrl.health.warnings)

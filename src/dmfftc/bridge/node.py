@@ -255,7 +255,7 @@ class ControllerNode:
 
     def _uncertain(self) -> None:
         hook = getattr(self.ctrl, "command_uncertain", None)
-        if hook is not None and self.ctrl.state == "tracking":
+        if hook is not None and self.ctrl.state in ("babbling", "tracking"):
             hook()
             self.stats.uncertain_gaps += 1
 

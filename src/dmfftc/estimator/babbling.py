@@ -86,6 +86,8 @@ class Babbling:
         self.J0 = np.zeros((task_dim, n_joints))
         self.done = False
         self.retries = 0
+        self.doubted: list[int] = []  # joints whose probe stayed doubted (0-based)
+        self.still: list[int] = []  # joints that did not move when probed (0-based)
         self._doubt = False
         self._program: _Program | None = None
 
@@ -109,6 +111,9 @@ class Babbling:
         """Start at ``start`` (the measurement at the start pose); the first command."""
         self._program = self._run(start)
         self.done = False
+        self.retries = 0
+        self.doubted = []
+        self.still = []
         return self._advance(None)
 
     def send(self, measurement: Measurement) -> np.ndarray | None:
@@ -190,6 +195,8 @@ class Babbling:
                 last = yield np.zeros(self.n)  # one still gap, then the new start pose
                 q0, r0 = yield from self._settle(last)
                 yield from self._probe(i, q0, r0)
+            if self._doubt:
+                self.doubted.append(i)  # still doubted after MAX_RETRIES: kept as measured
 
     def _probe(
         self, i: int, q0: np.ndarray, r0: np.ndarray
@@ -212,6 +219,8 @@ class Babbling:
             yield from self._move(i, step)
         # measured joint displacement; a joint that did not move (locked) gives a zero column
         self.J0[:, i] = dr / dq if abs(dq) > 0.5 * step else 0.0
+        if abs(dq) <= 0.5 * step:
+            self.still.append(i)
 
 
 #: Repetitions of one joint's probe after :meth:`Babbling.uncertain` (then it is kept).

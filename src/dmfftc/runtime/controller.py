@@ -148,7 +148,6 @@ class Controller:
         self._last = self._zero.copy()
         self._theta_ref: np.ndarray | None = None
         self._believed = np.zeros(self.n, dtype=bool)
-        self._J0_norm = 0.0
         self._babble_begun = False
         self._babble_nonfinite = 0
         self._late = 0
@@ -217,6 +216,8 @@ class Controller:
         if J0 is None:
             self.state = "babbling"
             self._babble_begun = False
+            # a known speed limit bounds the probes too (else the clamp would shorten them)
+            self._babbling.vmax = np.minimum(self.limits.velocity, self._known_limit)
             self.gate.reset(theta, r, None)  # the gate also screens the probe answers
             return
         J0 = np.asarray(J0, dtype=float)
@@ -229,7 +230,6 @@ class Controller:
     def _begin_tracking(self, meas: Measurement, J0: np.ndarray) -> None:
         self.core.reset(meas, J0)
         self.core.blowup_ratio = self.health_config.blowup_ratio
-        self._J0_norm = float(np.linalg.norm(J0))
         # no stamp yet: the first step may (and in simulate does) see this very sample again
         self.gate.reset(meas.theta, meas.position, None)
         self._theta_ref = meas.theta.copy()
@@ -329,7 +329,7 @@ class Controller:
         if self.state == "holding":
             return self._send(self._zero.copy())
         verdict = self.gate.check(theta, r, measurement.t)
-        if verdict in (OUTLIER, STALE) or (pd is None and verdict == ACCEPTED):
+        if verdict in (OUTLIER, STALE) or pd is None:  # no target: hold still
             self.core.reject()
             if verdict == ACCEPTED:
                 self._theta_ref = theta
@@ -430,9 +430,18 @@ class Controller:
             cmd = self._clamp(nxt, meas.theta)
             self.gate.sent(cmd, self.dt)
             return cmd
-        if self._babbling.retries:
+        b = self._babbling
+        if b.retries:
+            self.monitor.warn(f"babbling: {b.retries} probe(s) measured again after late commands")
+        if b.doubted:
+            joints = ", ".join(str(i + 1) for i in b.doubted)
+            self.monitor.warn(f"babbling: the probes of joint(s) {joints} stayed late; kept")
+        unknown = [i for i in b.still if not self._known_locked[i]]
+        if unknown:
+            joints = ", ".join(str(i + 1) for i in unknown)
             self.monitor.warn(
-                f"babbling: {self._babbling.retries} probe(s) measured again after late commands"
+                f"babbling: joint(s) {joints} did not move when probed (locked, or at an angle "
+                "limit): their columns of J0 are zero"
             )
         self._begin_tracking(meas, self._babbling.J0.copy())
         if target is None:

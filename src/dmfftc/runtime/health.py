@@ -27,7 +27,6 @@ __all__ = [
     "HealthMonitor",
     "MotionCheck",
     "count_warnings",
-    "estimate_blown_up",
     "first_loss",
 ]
 
@@ -109,12 +108,6 @@ def first_loss(
     ends = np.concatenate((idx[breaks], [idx[-1]]))
     long = np.flatnonzero(ends - starts + 1 >= need)
     return None if long.size == 0 else float(t[starts[long[0]]])
-
-
-def estimate_blown_up(J: np.ndarray, J0_norm: float, ratio: float) -> bool:
-    """Whether ``J`` is non-finite or ``‖J‖_F > ratio · ‖J0‖_F``."""
-    s = float(np.sqrt(np.sum(J * J)))
-    return not (s <= ratio * max(J0_norm, 1e-12))
 
 
 class HealthMonitor:
