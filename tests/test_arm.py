@@ -63,7 +63,10 @@ def urdf(tmp_path: Path) -> Path:
 
 
 def test_urdf_arm_joints_limits_and_end_effector(urdf: Path) -> None:
-    arm = load_arm(urdf, "tool", offset=(H, 0, 0), velocity_limit=0.5)
+    with pytest.warns(
+        UserWarning, match=r"below the model's own speed limit of joints \['yaw', 'j2', 'j4'\]"
+    ):
+        arm = load_arm(urdf, "tool", offset=(H, 0, 0), velocity_limit=0.5)
     assert arm.joints == ("yaw", "j2", "j3", "j4")  # the chain, root first; fixed joint skipped
     np.testing.assert_array_equal(arm.lower, [-2.5, -1.5, -math.inf, -2.0])
     np.testing.assert_array_equal(arm.upper, [2.5, 1.5, math.inf, 2.0])

@@ -9,7 +9,8 @@ MuJoCo compiles URDF as well as MJCF. :func:`load_arm` reads such a file into an
   effector, root first (or the names given);
 * the **limits**: joint ranges [rad] where the model limits the joint; speed
   limits [rad/s] from URDF ``<limit velocity=…>``, or from the ``ctrlrange`` of an
-  MJCF velocity servo on the joint, else the ``velocity_limit`` given.
+  MJCF velocity servo on the joint (divided by its gear), else the ``velocity_limit``
+  given (a warning when it is below a limit the model gives, which wins).
 
 :class:`~dmfftc.plant.mujoco.MujocoPlant` then replaces any position servo on an arm
 joint by a velocity servo (``MujocoPlant.replaced_actuators`` names them). Torque
@@ -22,6 +23,7 @@ clamped servo force into wrong velocities.
 from __future__ import annotations
 
 import math
+import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -70,7 +72,16 @@ def _urdf_speed_limits(path: Path) -> dict[str, float]:
     for joint in root.iter("joint"):
         limit = joint.find("limit")
         if limit is not None and limit.get("velocity") is not None:
-            out[str(joint.get("name"))] = float(limit.get("velocity", "inf"))
+            name, text = str(joint.get("name")), str(limit.get("velocity"))
+            try:
+                v = float(text)
+            except ValueError:
+                raise ConfigError(
+                    f"model: joint '{name}' of '{path.name}' has <limit velocity=\"{text}\">; "
+                    "it must be a number > 0 [rad/s]"
+                ) from None
+            if math.isfinite(v) and v > 0:  # else: as if the file gave none
+                out[name] = v
     return out
 
 
@@ -109,7 +120,8 @@ def load_arm(
         offset: the end effector in that body's or site's frame [m].
         joints: the arm joints in controller order (default: the chain's hinges).
         velocity_limit: speed limits [rad/s] (one, or one per joint) for joints the
-            model gives none; the model's own limits win.
+            model gives none; the model's own limits win (with a warning where the
+            given one is lower).
 
     Raises:
         ConfigError: a missing or unreadable file, an unknown body/site/joint, or a
@@ -176,8 +188,20 @@ def load_arm(
             and model.actuator_biasprm[a, 2] != 0
         ):
             k = ids.index(model.actuator_trnid[a, 0])
-            speed[k] = float(np.min(np.abs(model.actuator_ctrlrange[a])))
+            gear = abs(float(model.actuator_gear[a, 0])) or 1.0
+            v = float(np.min(np.abs(model.actuator_ctrlrange[a]))) / gear  # joint speed
+            if math.isfinite(v) and v > 0:  # a range through 0 on one side bounds nothing
+                speed[k] = v
     given = _resolve(velocity_limit, n, "velocity_limit")
+    capped = [j for j, v, g in zip(names, speed, given, strict=True) if g < v]
+    if capped:  # the model's limits win (the keyword fills gaps): say so where it matters
+        warnings.warn(
+            f"load_arm: velocity_limit is below the model's own speed limit of joints "
+            f"{capped} of '{path.name}', which win; cap the commands with the runtime's known "
+            "speed limits (Controller.set_known_faults(speed_limit=...)) instead",
+            UserWarning,
+            stacklevel=2,
+        )
     speed = np.where(np.isnan(speed), given, speed)
     if np.any(np.isnan(speed)):
         lacking = [j for j, s in zip(names, speed, strict=True) if math.isnan(s)]
