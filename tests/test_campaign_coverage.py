@@ -229,3 +229,28 @@ def test_rows_pool_by_start_angles_not_by_pose_index():
 
     t = coverage_table([row("0.1 0.2", "False", "unknown"), row("0.3 0.4", "True")])
     assert t[0]["episodes"] == 2 and t[0]["feasible"] == 1  # not pooled into one pose
+
+
+def test_summary_without_coverage_names_the_objective_of_each_row(tmp_path):
+    """Two objectives, no reference/oracle columns: the markdown tells the rows apart."""
+    base = {
+        "faults": "3",
+        "controller": "model-free",
+        "solver": "exact",
+        "estimator": "ds1",
+        "noise": "0",
+        "rmse_mm": "0.001",
+        "success": "True",
+        "error": "",
+        "seconds": "1",
+        "robot": "base",
+        "trajectory": "-1",
+        "pose": "0",
+    }
+    rows = [{**base, "objective": "min-norm"},
+            {**base, "objective": "excite", "success": "False", "rmse_mm": "5"}]  # fmt: skip
+    summary = summarize(rows)
+    lines = write_summary(summary, tmp_path)["markdown"].read_text().splitlines()
+    assert lines[0].rstrip().endswith("| objective |")
+    cells = {line.split("|")[-2].strip() for line in lines[2:]}
+    assert cells == {"min-norm", "excite"}

@@ -111,12 +111,17 @@ def write_summary(summary: Sequence[dict[str, Any]], out: Path) -> dict[str, Pat
         w = csv.DictWriter(fh, fieldnames=keys)
         w.writeheader()
         w.writerows(summary)
+    cov = _has_coverage(summary)
+    # the coverage cells name the objective; without them, a column when objectives differ
+    obj = not cov and len({s["objective"] for s in summary}) > 1
     lines = [
         "| faults | controller | solver | estimator | noise [rad] | episodes | success | "
         "errors | RMSE median [mm] | RMSE max [mm] | s/episode |"
-        + (_COVERAGE_HEAD if _has_coverage(summary) else ""),
+        + (_COVERAGE_HEAD if cov else "")
+        + (" objective |" if obj else ""),
         "|---|---|---|---|---|---|---|---|---|---|---|"
-        + ("---|" * 6 if _has_coverage(summary) else ""),
+        + ("---|" * 6 if cov else "")
+        + ("---|" if obj else ""),
     ]
     for s in summary:
         joints = (
@@ -126,7 +131,9 @@ def write_summary(summary: Sequence[dict[str, Any]], out: Path) -> dict[str, Pat
             f"| {joints} | {s['controller']} | {s['solver']} | {s['estimator']} | "
             f"{s['noise']} | {s['episodes']} | {100 * s['success_rate']:.0f} % | "
             f"{s['errors']} | {s['rmse_median_mm']:.3g} | {s['rmse_max_mm']:.3g} | "
-            f"{s['seconds_mean']:.3f} |" + (_coverage_cells(s) if _has_coverage(summary) else "")
+            f"{s['seconds_mean']:.3f} |"
+            + (_coverage_cells(s) if cov else "")
+            + (f" {s['objective']} |" if obj else "")
         )
     p_md = out / "summary.md"
     p_md.write_text("\n".join(lines) + "\n")
