@@ -86,9 +86,9 @@ def median_seconds(fn: Callable[[], object], repeats: int) -> float:
 
 
 def dmfftc_command() -> list[str]:
-    """The ``dmfftc`` console script of this interpreter (``python -m dmfftc.cli`` if none)."""
+    """The ``dmfftc`` console script of this interpreter (``python -m dmfftc`` if none)."""
     script = Path(sys.executable).with_name("dmfftc")
-    return [str(script)] if script.exists() else [sys.executable, "-m", "dmfftc.cli"]
+    return [str(script)] if script.exists() else [sys.executable, "-m", "dmfftc"]
 
 
 def process_seconds(

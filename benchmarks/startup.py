@@ -46,6 +46,9 @@ mark("interpreter start-up")
 # the package has dmfftc.console (looked up without importing the package)
 lean = any(os.path.isfile(os.path.join(p, "dmfftc", "console.py")) for p in sys.path if p)
 gc.disable() if lean else None  # what dmfftc.console.main does around its imports
+if lean:  # what dmfftc.console.main does first (only where the package has it)
+    from dmfftc import numba_startup
+    numba_startup.install()
 import numpy; mark("import numpy")
 import numba; mark("import numba")
 import pydantic; mark("import pydantic")
@@ -57,7 +60,7 @@ from dmfftc.scenario import load_scenario
 from dmfftc.simulation import build_controller
 from dmfftc.task import task_dim
 mark("import the run's modules")
-args = cli._parser().parse_args(["run", "paper-B"])
+args = cli.build_parser().parse_args(["run", "paper-B"])
 config = load_scenario("paper-B")
 build_controller(config, config.robot.n, task_dim(config.task)); mark("parse, scenario, checks")
 result = run(config)

@@ -62,9 +62,6 @@ def _report_health(result: object) -> int:
     return 0
 
 
-_parser = build_parser  # the name benchmarks/startup.py and older callers use
-
-
 def _cmd_warmup() -> int:
     from dmfftc.warmup import warmup
 
@@ -336,7 +333,7 @@ def _terminated(signum: int, frame: Any) -> NoReturn:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``dmfftc`` command."""
-    args = _parser().parse_args(argv)
+    args = build_parser().parse_args(argv)
     _SHOWN.clear()
     with warnings.catch_warnings():  # restored on return (main may be called in-process)
         warnings.simplefilter("always")
@@ -386,5 +383,7 @@ def _dispatch(args: argparse.Namespace) -> int:
             signal.signal(signal.SIGTERM, previous)
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+if __name__ == "__main__":  # python -m dmfftc.cli: the command, as python -m dmfftc runs it
+    from dmfftc.console import main as console_main
+
+    sys.exit(console_main())

@@ -17,7 +17,6 @@ from typing import Annotated, Any, Literal, Union
 
 from pydantic import (
     BaseModel,
-    BeforeValidator,
     ConfigDict,
     Field,
     Strict,
@@ -31,6 +30,7 @@ from dmfftc.scenario.parts import ControllerConfig, EstimatorConfig, ObserverCon
 from dmfftc.sensors import SensorConfig
 from dmfftc.trajectory import TRAJECTORIES
 from dmfftc.validation import (
+    AS_TUPLE,
     STRICT,
     Finite,
     Flag,
@@ -49,16 +49,10 @@ _NO_CONTROL = r"^[^\x00-\x1f\x7f]*$"
 Name = Annotated[str, Strict(), Field(pattern=_NO_CONTROL, max_length=200)]
 
 
-def _tupled(value: Any) -> Any:
-    if isinstance(value, list):
-        return tuple(_tupled(v) for v in value)
-    return value
-
-
 def _with_tuples(tp: Any) -> Any:
     """``tp``, taking TOML arrays for its tuples."""
     if "tuple" in str(tp):
-        return Annotated[tp, BeforeValidator(_tupled)]
+        return Annotated[tp, AS_TUPLE]
     return tp
 
 
@@ -91,7 +85,7 @@ class PoseTable(BaseModel):
     model_config = STRICT
     kind: Literal["pose"]
     path: PathTable
-    amplitude: Annotated[tuple[Finite, Finite, Finite], BeforeValidator(_tupled)] = (0.0, 0.0, 0.0)
+    amplitude: Annotated[tuple[Finite, Finite, Finite], AS_TUPLE] = (0.0, 0.0, 0.0)
     period: Positive = 10.0
 
 
