@@ -230,7 +230,14 @@ def test_node_with_a_delayed_command_path_raises_no_false_alarm(
     delayed = [0]
 
     def late_publish(cmd: np.ndarray, stamp: float, answers: str = "") -> None:
-        if node.ctrl.state == "tracking" and node.stats.steps % 4 == 0 and answers:
+        # from the 8th step on: the node judges a delay against the smallest it has seen,
+        # so a command delayed before it saw an ordinary one cannot be told late
+        if (
+            node.ctrl.state == "tracking"
+            and node.stats.steps >= 8
+            and node.stats.steps % 4 == 0
+            and answers
+        ):
             time.sleep(0.9 * dt)  # the deliberately delayed command path
             delayed[0] += 1
         sent(cmd, stamp, answers)

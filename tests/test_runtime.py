@@ -22,6 +22,7 @@ from dmfftc import (
     MeasurementError,
     Target,
 )
+from dmfftc.errors import ConfigError
 from dmfftc.estimator import available_estimators, motor_babbling
 from dmfftc.runtime.safety import violations
 
@@ -496,3 +497,16 @@ def test_babbling_finishes_with_a_joint_locked_from_the_start(stamped):
     np.testing.assert_allclose(ctrl.J0[:, 2], 0.0, atol=1e-12)
     free = ~locked
     np.testing.assert_allclose(ctrl.J0[:, free], ROBOT.jacobian(THETA0)[:, free], atol=2e-3)
+
+
+def test_clamp_command_refuses_mismatched_shapes_before_the_kernel():
+    """A public entry: a short array is a one-line ConfigError, never a read past the end."""
+    from dmfftc.runtime.safety import clamp_command
+
+    ones, inf = np.ones(3), np.full(3, np.inf)
+    out = clamp_command(2 * ones, 0 * ones, -ones, ones, 0.5 * ones, inf, np.zeros(3, bool))
+    np.testing.assert_array_equal(out, [0.5, 0.5, 0.5])  # within the speed limit, exactly
+    with pytest.raises(ConfigError, match=r"velocity must have shape \(3,\), got \(2,\)"):
+        clamp_command(ones, 0 * ones, -ones, ones, np.ones(2), inf, np.zeros(3, bool))
+    with pytest.raises(ConfigError, match=r"locked must have shape \(3,\)"):
+        clamp_command(ones, 0 * ones, -ones, ones, ones, inf, np.zeros(4, bool))

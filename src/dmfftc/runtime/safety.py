@@ -22,6 +22,7 @@ import math
 import numpy as np
 from numba import njit
 
+from dmfftc.errors import ConfigError
 from dmfftc.kernel_options import LEAF
 
 __all__ = ["clamp_command", "clamp_kernel", "violations"]
@@ -65,7 +66,16 @@ def clamp_command(
         locked: joints known to be locked (mask).
     """
     out = np.array(command, dtype=np.float64)
-    clamp_kernel(out, theta, lower, upper, velocity, speed_limit, np.asarray(locked, np.bool_))
+    if out.ndim != 1:
+        raise ConfigError(f"clamp_command: command must be a vector (n,), got shape {out.shape}")
+    n = out.shape[0]
+    arrays = [np.asarray(a, np.float64) for a in (theta, lower, upper, velocity, speed_limit)]
+    mask = np.asarray(locked, np.bool_)
+    for name, a in zip(("theta", "lower", "upper", "velocity", "speed_limit", "locked"),
+                       (*arrays, mask), strict=True):  # fmt: skip
+        if a.shape != (n,):  # the kernel would read past the end
+            raise ConfigError(f"clamp_command: {name} must have shape ({n},), got {a.shape}")
+    clamp_kernel(out, *arrays, mask)
     return out
 
 
