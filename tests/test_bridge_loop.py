@@ -296,12 +296,23 @@ def test_node_takes_joints_and_limits_from_a_urdf(tmp_path: Path) -> None:
         'scenario = "scen.toml"\njoints = ["j2", "yaw", "j3", "j4"]\n'
         '[model]\nfile = "arm.urdf"\nend_effector = "tool"\nvelocity_limit = 0.5\n'
     )
-    cfg = load_node_config(tmp_path / "node.toml")
+    with pytest.warns(UserWarning, match="below the model's own speed limit"):
+        cfg = load_node_config(tmp_path / "node.toml")
     assert cfg.joints == ("j2", "yaw", "j3", "j4")
     np.testing.assert_array_equal(cfg.limits.velocity, [0.9, 1.2, 0.5, 2.0])  # reordered
     np.testing.assert_array_equal(cfg.limits.lower, [-1.5, -2.5, -np.inf, -2.0])
     ctrl = make_controller(cfg.scenario, cfg.limits)
     assert ctrl.n == 4 and ctrl.limits.names == cfg.joints
+    # the scenario's health policy and safety settings hold with the URDF's limits too
+    import dataclasses
+
+    from dmfftc import HealthConfig, SafetyConfig
+
+    sc = dataclasses.replace(
+        cfg.scenario, health=HealthConfig(on_loss="stop"), safety=SafetyConfig(stale_after=0.5)
+    )
+    held = make_controller(sc, cfg.limits)
+    assert held.health_config.on_loss == "stop" and held.safety.stale_after == 0.5
     (tmp_path / "node.toml").write_text(
         'scenario = "scen.toml"\n[model]\nfile = "arm.urdf"\nend_effector = "tool"\n'
     )

@@ -41,10 +41,16 @@ def build_controller(config: ScenarioConfig, n_joints: int, task_dim: int) -> DM
     )
 
 
-def build_runtime(config: ScenarioConfig, task_dim: int) -> Controller:
-    """The streaming runtime of a scenario: the one control path of :func:`simulate`."""
+def build_runtime(
+    config: ScenarioConfig, task_dim: int, limits: JointLimits | None = None
+) -> Controller:
+    """The streaming runtime of a scenario: the one control path of :func:`simulate`.
+
+    ``limits``: the arm's joints and limits when they are not the scenario robot's (an
+    arm from its URDF/MJCF, the ROS 2 bridge); every other setting is the scenario's.
+    """
     return Controller(
-        JointLimits.from_robot(config.robot),
+        JointLimits.from_robot(config.robot) if limits is None else limits,
         config.dt,
         task_dim,
         controller=config.controller,

@@ -28,18 +28,7 @@ def make_controller(scenario: ScenarioConfig, limits: JointLimits | None = None)
     from dmfftc.simulation import build_runtime
 
     warm_up(scenario)
-    if limits is None:
-        return build_runtime(scenario, 3)
-    return Controller(
-        limits,
-        scenario.dt,
-        3,
-        controller=scenario.controller,
-        estimator=scenario.estimator,
-        observer=scenario.observer if scenario.detect else None,
-        joint_noise=scenario.sensors.joint_noise,
-        position_noise=scenario.sensors.position_noise,
-    )
+    return build_runtime(scenario, 3, limits)  # safety, health and sensors included
 
 
 def make_target(position: np.ndarray, velocity: np.ndarray) -> Target:
