@@ -270,9 +270,9 @@ class FusedEstimator(Estimator):
 
     @property
     def P(self) -> np.ndarray:
-        """The covariance of ``[p; vec(J)]`` (N×N) [m², m²/rad, (m/rad)²] (a copy without σθ)."""
+        """The covariance of ``[p; vec(J)]`` (N×N) [m², m²/rad, (m/rad)²] (a copy)."""
         if not self._axis:
-            return self._P
+            return self._P.copy()
         N = self._x.shape[0]
         P = np.empty((N, N))
         axis_dense(self._P, self.m, self.n, P)
