@@ -98,7 +98,7 @@ def _cmd_list() -> int:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from dmfftc.engine import run
-    from dmfftc.result import _jsonable
+    from dmfftc.result_format import json_safe
     from dmfftc.scenario import load_scenario
     from dmfftc.simulation import build_controller
     from dmfftc.task import task_dim
@@ -153,7 +153,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.json:
         from dmfftc.scenario.dump import scenario_to_dict
 
-        print(json.dumps(_jsonable({**result.to_dict(), "config": scenario_to_dict(config)})))
+        print(json.dumps(json_safe({**result.to_dict(), "config": scenario_to_dict(config)})))
     else:
         print(result.summary())
         if args.out is not None:

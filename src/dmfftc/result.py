@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import functools
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from dmfftc.result_format import json_safe
 from dmfftc.runtime.health import Health
 
 if TYPE_CHECKING:
@@ -321,56 +321,10 @@ class Result:
         }
 
     def summary(self) -> str:
-        """A few human-readable lines."""
-        d = self.to_dict()
-        ctrl = self.config.controller
-        if ctrl.kind == "pseudoinverse":  # no QP: the label is the controller
-            how = f"controller {ctrl.label()}"
-        else:
-            solver = f"lvi×{ctrl.iterations}" if ctrl.solver == "lvi" else ctrl.solver
-            how = f"controller {d['controller']}, solver {solver}"
-        jac = "model Jacobian" if d["estimator"] == "model" else f"estimator {d['estimator']}"
-        paper = d["paper_rmse_mm"]
-        nominal = float(self.config.trajectory.nominal_duration)
-        if paper is not None and abs(self.config.duration - nominal) > 0.5 * self.config.dt:
-            paper = None  # the paper's figure is over the whole task, not comparable
-        lines = [
-            f"{d['scenario']}: {self.steps} steps of {self.config.dt:g} s on {d['robot']}, "
-            f"{how}, {jac}",
-            f"  RMSE {d['rmse_mm']:.3g} mm"
-            + (f" (paper {paper:g} mm)" if paper is not None else "")
-            + f", max error {d['max_error_mm']:.3g} mm, loop {d['loop_seconds']:.3f} s",
-            f"  solver residual median {d['residual_median']:.2g}, max {d['residual_max']:.2g}",
-            f"  status {d['status']}" + (f": {d['reason']}" if d["reason"] else ""),
-        ]
-        if d["orientation_rmse_deg"] is not None:
-            lines.insert(
-                2,
-                f"  orientation RMSE {d['orientation_rmse_deg']:.3g} deg, max "
-                f"{d['orientation_max_deg']:.3g} deg",
-            )
-        for f in d["faults"]:
-            lines.append(f"  fault: {f}")
-        for lm in d["locked_joints"]:
-            end = "∞" if lm["end_s"] >= float(self.t[-1]) else f"{lm['end_s']:g}"
-            lines.append(
-                f"  θ{lm['joint']} locked [{lm['start_s']:g}, {end}) s: "
-                f"moved {lm['max_motion_rad']:.3g} rad"
-            )
-        for sl in d["speed_limits"]:
-            lines.append(
-                f"  θ{sl['joint']} limited to {sl['limit_rad_s']:g} rad/s: command over "
-                f"limit by {sl['max_command_over_limit']:.3g} rad/s"
-            )
-        for e in self.detections:
-            lines.append(f"  detected: {e.describe()}")
-        if self.estimator_failures:
-            lines.append(
-                f"  estimator reset after a non-finite estimate: {self.estimator_failures}"
-            )
-        if self.rejected_measurements:
-            lines.append(f"  rejected non-finite measurements: {self.rejected_measurements}")
-        return "\n".join(lines)
+        """A few human-readable lines (:func:`dmfftc.result_format.format_summary`)."""
+        from dmfftc.result_format import format_summary
+
+        return format_summary(self)
 
     def save(self, directory: str | Path) -> dict[str, Path]:
         """Write ``timeseries.npz`` and ``summary.json`` into ``directory``."""
@@ -392,7 +346,7 @@ class Result:
             speed_limit=self.speed_limit,
         )
         js = directory / "summary.json"
-        js.write_text(json.dumps(_jsonable(self.to_dict()), indent=2) + "\n")
+        js.write_text(json.dumps(json_safe(self.to_dict()), indent=2) + "\n")
         return {"timeseries": npz, "summary": js}
 
     def plot(self, directory: str | Path, jacobian_joint: int | None = None) -> dict[str, Path]:
@@ -422,14 +376,3 @@ def controller_name(config: ScenarioConfig) -> str:
     ctrl = config.controller
     open_loop = ctrl.kind != "model-free" and ctrl.feedback == "model"
     return f"{ctrl.kind}-open" if open_loop else ctrl.kind
-
-
-def _jsonable(obj: Any) -> Any:
-    """Replace non-finite floats by None (strict JSON)."""
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    return obj
