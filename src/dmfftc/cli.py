@@ -10,21 +10,19 @@ place only when complete, so a failed command leaves nothing half-written.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import os
 import shutil
-import signal
 import sys
 import tempfile
 import time
 import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, NoReturn
 
 from dmfftc.cli_parser import build_parser
 from dmfftc.errors import ConfigError, DmfftcError
+from dmfftc.interrupts import interruptible
 from dmfftc.outputs import check_output
 from dmfftc.validation import one_line
 
@@ -326,11 +324,6 @@ def _cmd_schema(args: argparse.Namespace) -> int:
     return 0
 
 
-def _terminated(signum: int, frame: Any) -> NoReturn:
-    """SIGTERM: unwind like Ctrl-C, so temporary folders are removed."""
-    raise KeyboardInterrupt
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``dmfftc`` command."""
     args = build_parser().parse_args(argv)
@@ -342,9 +335,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _dispatch(args: argparse.Namespace) -> int:
-    previous = None
-    with contextlib.suppress(ValueError):  # not the main thread: leave the handler alone
-        previous = signal.signal(signal.SIGTERM, _terminated)
+    with interruptible():  # SIGTERM unwinds like Ctrl-C, so temporary folders are removed
+        return _dispatch_command(args)
+
+
+def _dispatch_command(args: argparse.Namespace) -> int:
     try:
         if args.command == "list":
             return _cmd_list()
@@ -378,9 +373,6 @@ def _dispatch(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         print("dmfftc: interrupted", file=sys.stderr)
         return 130
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # python -m dmfftc.cli: the command, as python -m dmfftc runs it

@@ -1,0 +1,69 @@
+"""SIGTERM and Ctrl-C for the ``dmfftc`` command: unwind as ``KeyboardInterrupt``, but never
+inside LLVM.
+
+Python runs a signal handler between two bytecodes of the main thread, wherever it is. When
+that is a ``ctypes`` callback of llvmlite (numba loading a cached kernel calls back into
+Python to hand LLVM its object code), an exception raised there is printed and dropped by
+``ctypes``, LLVM goes on with a half-made buffer, and the process dies of a segmentation
+fault (seen: exit −11 for a SIGTERM during ``dmfftc reproduce``'s first kernel load). So
+the handler looks at the interrupted frames first: inside llvmlite it does not raise but
+sends the same signal again a little later, from a timer thread, until the main thread is
+back in ordinary code, where the ``KeyboardInterrupt`` unwinds and removes temporary
+folders as usual.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import threading
+from collections.abc import Iterator
+from types import FrameType
+
+__all__ = ["RETRY_S", "interruptible"]
+
+RETRY_S = 0.02
+"""Delay before a deferred signal is delivered again [s]."""
+
+_LLVMLITE = f"{os.sep}llvmlite{os.sep}"
+
+
+def _inside_llvm(frame: FrameType | None) -> bool:
+    """Whether any frame of the interrupted stack is llvmlite's (a ``ctypes`` callback)."""
+    while frame is not None:
+        if _LLVMLITE in frame.f_code.co_filename:
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _handler(signum: int, frame: FrameType | None) -> None:
+    if _inside_llvm(frame):
+        timer = threading.Timer(RETRY_S, os.kill, (os.getpid(), signum))
+        timer.daemon = True
+        timer.start()
+        return
+    raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def interruptible() -> Iterator[None]:
+    """Within: SIGTERM and SIGINT raise ``KeyboardInterrupt`` (deferred out of LLVM).
+
+    The previous handlers are restored on exit. Outside the main thread (an in-process
+    caller's worker thread) signals cannot be handled and nothing is changed.
+    """
+    previous: dict[int, object] = {}
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        if signal.getsignal(sig) is signal.SIG_IGN:
+            continue  # e.g. Ctrl-C in a shell's background job: stays ignored
+        try:
+            previous[sig] = signal.signal(sig, _handler)
+        except ValueError:  # not the main thread
+            break
+    try:
+        yield
+    finally:
+        for signum, old in previous.items():
+            signal.signal(signum, old)  # type: ignore[arg-type]
