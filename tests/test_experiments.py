@@ -67,8 +67,13 @@ def test_accuracy_settings():
     assert cfg.sensors == ACCURACY_SENSORS
     assert (ACCURACY_SENSORS.camera_rate, ACCURACY_SENSORS.position_noise) == (10.0, 2e-4)
     assert ACCURACY_SENSORS.camera_latency_samples == 1
-    # the delayed loop z² − z + μ1φ has real poles for μ1φ <= 1/4
-    assert cfg.controller.mu1 * cfg.dt <= 0.25
+    # the fused filter replays the late frame, so its loop is first order (1 − μ1φ);
+    # should the latency go uncompensated, z² − z + μ1φ stays stable for μ1φ < 1
+    a = cfg.controller.mu1 * cfg.dt
+    assert 0 < a < 1
+    poles = np.roots([1.0, -1.0, a])
+    assert np.abs(poles).max() < 0.75
+    assert cfg.estimator.params["track"] == "filter"
     assert cfg.estimator.kind == "fused" and cfg.estimator.filter_tau == 0
     schedule = cfg.schedule()
     for t, expected in ((99.9, ()), (100.0, (4,)), (199.9, (4,)), (200.0, (4, 5)), (300.0, (4, 5))):
@@ -96,6 +101,16 @@ def test_accuracy_experiment_short_run_stays_on_the_path():
     assert res.estimator_failures == 0
     # r_e is the truth: the camera's samples are in r_measured and differ from it
     assert not np.array_equal(res.r_e, res.r_measured)
-    assert res.rmse_mm < 0.9  # the paper's hardware figure (full run: about 0.15 mm)
+    assert res.rmse_mm < 0.9  # the paper's hardware figure (full run: about 0.09 mm)
     assert res.max_error_mm < 2.0
     assert math.isfinite(res.loop_seconds)
+
+
+@needs_jaco
+def test_accuracy_experiment_posterior_loop_beats_frame_tracking():
+    # μ1φ = 0.5 on the fused posterior (ACCURACY_MU1, ACCURACY_FUSED): over 30 s, seeds
+    # 0–3 gave 0.060–0.068 mm; the previous preset (μ1 = 1, 0.7 of the frame tracked,
+    # hessian 0.01) gave 0.079–0.089 mm, so the bound 0.075 mm separates the two.
+    res = simulate(paper_exp_accuracy().with_overrides(duration=30.0))
+    assert res.status == "ok"
+    assert res.rmse_mm < 0.075

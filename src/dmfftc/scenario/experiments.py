@@ -60,32 +60,40 @@ PEN_LENGTH = 0.13
 
 #: Sec. VII-B's camera: 10 Hz, σ = 0.2 mm per coordinate, one sample (0.1 s) late.
 ACCURACY_SENSORS = SensorConfig(position_noise=2e-4, camera_rate=10.0, camera_latency_samples=1)
-#: Tracking gain μ1 [1/s] of the 0.1 s loop: μ1 φ = 0.1, well inside the stable
-#: range of the delayed loop (z² − z + μ1 φ, stable for μ1 φ < 1, real poles below 0.25).
-ACCURACY_MU1 = 1.0
+#: Tracking gain μ1 [1/s] of the 0.1 s loop: μ1 φ = 0.5. The fused filter replays the
+#: late frame (Eq. (F6)), so its posterior is the position *now* and the loop it closes is
+#: first order, ``e_{k+1} = (1 − μ1φ) e_k`` plus the filter's error: a larger gain leaves
+#: less of the per-gap execution error (the servos miss ~1 % of each commanded move)
+#: and of the ``φ ṙ_d`` discretisation to accumulate, and the error left is about the
+#: posterior's own (docs/experiments.md; seed 0, μ1 = 3 / 5 / 7 → 0.096 / 0.093 / 0.092 mm;
+#: seeds 0–9 median 0.092, max 0.095 against 0.104 / 0.107 at μ1 = 1, which tracked 0.7
+#: of the frame instead). Were the latency not compensated
+#: (``--estimator rls``), the delayed loop ``z² − z + μ1φ`` is still stable (|z| = 0.71).
+ACCURACY_MU1 = 5.0
 #: RLS forgetting factor λ: memory φ / (1 − λ) = 2 s at φ = 0.1 s.
 ACCURACY_FORGETTING = 0.95
 #: Jacobian drift of the fused filter along the motion [m/rad^1.5] at φ = 0.1 s (not in
 #: the paper; with the Hessian state the Jacobian needs little walk of its own; before
-#: it, 0.03 → 0.25 mm, 0.1 → 0.165 mm, 0.3 → 0.23 mm; the rate state D = dJ/dt hurts at
-#: this gap, so it is off).
-ACCURACY_DRIFT = 0.003
+#: it, 0.03 → 0.25 mm, 0.1 → 0.165 mm, 0.3 → 0.23 mm; with it at μ1 = 5, seed 0, 0.001 /
+#: 0.003 → 0.0928 / 0.0930 mm (``hessian`` 0.03), 0.001 / 0.003 / 0.01 → 0.0956 / 0.0947 /
+#: 0.0962 (``hessian`` 0.01); the rate state D = dJ/dt hurts at this gap, so it is off).
+ACCURACY_DRIFT = 0.001
 #: The fused filter's settings beyond the sensors (none of them in the paper; measured on
-#: seed 0, RMSE mm, docs/experiments.md): the symmetric Hessian state ``H = ∂J/∂θ``
-#: (``hessian`` 0.003/0.01/0.03/0.3 → 0.111/0.109/0.112/0.135 with ``p_hessian`` 0.02–0.05;
-#: ``p_hessian`` 0.25 → 0.124), so that J follows the arm's curvature instead of a random
-#: walk (0.145 → 0.109); the controller tracks the newest frame carried to now
-#: (``track = "frame"``) with ``frame_weight`` 0.7 of its offset from the posterior
-#: (1/0.8/0.6/0.4 → 0.109/0.107/0.107/0.110); a looser start ``p0`` = 1e-4 (m/rad)²
-#: than the babbling's (0.107 → 0.104); the Jacobian variance capped at ``p_max`` = 0.01.
+#: seed 0 at μ1 = 5, RMSE mm, docs/experiments.md): the symmetric Hessian state
+#: ``H = ∂J/∂θ`` (``hessian`` 0.003/0.01/0.03/0.1 → 0.095/0.095/0.093/0.098 with
+#: ``p_hessian`` 0.02, ``drift`` 0.003; ``p_hessian`` 0.005 → 0.102 at ``hessian`` 0.01,
+#: 0.05 → 0.097 at ``hessian`` 0.03), so that J follows the
+#: arm's curvature instead of a random walk; the controller tracks the posterior
+#: (``track = "filter"``: with μ1φ = 0.5 the loop no longer averages white frame noise
+#: well: ``track = "frame"``, ``frame_weight`` 0.2, ``hessian`` 0.01 → 0.097); a looser ``p0`` =
+#: 1e-4 (m/rad)² than the babbling's; the Jacobian variance capped at ``p_max`` = 0.01.
 ACCURACY_FUSED = {
     "drift": ACCURACY_DRIFT,
     "drift_rate": 0.0,
-    "track": "frame",
+    "track": "filter",
     "p_max": 0.01,
-    "hessian": 0.01,
+    "hessian": 0.03,
     "p_hessian": 0.02,
-    "frame_weight": 0.7,
     "p0": 1e-4,
 }
 #: Prefilter time constant [s] of the estimator's inputs (two stages; for ``rls``).
@@ -137,7 +145,7 @@ def paper_exp_accuracy() -> ScenarioConfig:
     here ``Result.r_e`` is the true pen tip). Estimator: ``fused`` (the camera frames
     and the encoders in one Kalman filter, the one-frame latency replayed); before it,
     recursive least squares (λ = 0.95) behind a 0.3 s prefilter gave 0.36 mm. The
-    controller tracks the newest frame carried to now (``track = "frame"``): 0.146 mm.
+    controller tracks the filter's posterior with μ1 φ = 0.5 (:data:`ACCURACY_MU1`).
     DS-I/DS-II difference the camera noise twice and lose the path. ``mu2`` is unused
     by ``fused`` (κ = μ2 φ = 0.5 if ds1/ds2 is chosen).
     """
