@@ -4,22 +4,49 @@
 
 Episodes shared by the folders (same robot, path, faults, start pose) pool their
 witnesses and their true-model reference (see dmfftc.campaign.coverage.coverage_table).
-When any folder ran the oracle, only the episodes it has a verdict for are counted
-(a campaign still running, or one of more episodes, is cut to the oracle's); the
-number of rows left out goes to stderr.
+Folders of campaigns that are not the same physical problem (another robot, path,
+plant or sensors in the base scenario, another duration, fault kind or onset, or
+success threshold) are refused: one line on stderr,
+exit 2. When any folder ran the oracle, only the episodes it has a verdict for are
+counted (a campaign still running, or one of more episodes, is cut to the oracle's);
+the number of rows left out goes to stderr.
 """
 
+import json
 import sys
 from pathlib import Path
 
 from dmfftc.campaign import read_rows
-from dmfftc.campaign.coverage import coverage_markdown, coverage_table, physical
+from dmfftc.campaign.coverage import coverage_markdown, coverage_table, physical, poolable
+from dmfftc.errors import DmfftcError
+from dmfftc.scenario.loader import read_toml
 
-rows = [r for folder in sys.argv[1:] for r in read_rows(Path(folder) / "episodes.csv")]
-judged = {physical(r) for r in rows if r.get("feasible")}
-if judged:
-    kept = [r for r in rows if physical(r) in judged]
-    if len(kept) < len(rows):
-        print(f"{len(rows) - len(kept)} rows without an oracle verdict left out", file=sys.stderr)
-    rows = kept
-print(coverage_markdown(coverage_table(rows)), end="")
+
+def main(folders: list[str]) -> int:
+    try:
+        records = []
+        for folder in folders:
+            spec, base = Path(folder) / "sweep.json", Path(folder) / "config.toml"
+            if not (spec.is_file() and base.is_file()):
+                raise DmfftcError(
+                    f"{folder}: no sweep.json or config.toml; give folders of dmfftc sweep"
+                )
+            records.append((folder, json.loads(spec.read_text()), read_toml(base, "config")))
+        poolable(records)
+    except (DmfftcError, ValueError) as exc:
+        print(f"coverage_table: {exc}", file=sys.stderr)
+        return 2
+    rows = [r for folder in folders for r in read_rows(Path(folder) / "episodes.csv")]
+    judged = {physical(r) for r in rows if r.get("feasible")}
+    if judged:
+        kept = [r for r in rows if physical(r) in judged]
+        if len(kept) < len(rows):
+            left = len(rows) - len(kept)
+            print(f"{left} rows without an oracle verdict left out", file=sys.stderr)
+        rows = kept
+    print(coverage_markdown(coverage_table(rows)), end="")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

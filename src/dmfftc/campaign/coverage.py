@@ -15,11 +15,16 @@ from dmfftc.scenario.config import ScenarioConfig
 
 __all__ = [
     "FAST_CHECK_WITHIN",
+    "POOLED_BASE",
+    "POOLED_SETTINGS",
     "WITNESS_OBJECTIVES",
     "coverage_columns",
     "coverage_markdown",
     "coverage_table",
+    "feasible_episodes",
     "physical",
+    "pool_witnesses",
+    "poolable",
     "witnessed",
 ]
 
@@ -83,6 +88,45 @@ def coverage_columns(
     return out
 
 
+#: Spec settings that every campaign pooled into one coverage table must share: with the
+#: physical part of the base scenario (:data:`POOLED_BASE`) they fix the episode's
+#: physics and what counts as a success.
+POOLED_SETTINGS = ("duration", "fault_kind", "fault_start", "success_rmse_mm")
+#: Parts of the base scenario (its ``config.toml``) pooled campaigns must share: the
+#: robot and its limits, the path, the plant and the sensors. The controller, estimator,
+#: observer, safety and health settings may differ: they are what a table compares.
+POOLED_BASE = ("dt", "task", "robot", "trajectory", "plant", "sensors")
+
+
+def poolable(records: Sequence[tuple[str, dict[str, Any], dict[str, Any]]]) -> None:
+    """Refuse to pool campaigns whose episodes are not the same physical problem.
+
+    ``records`` are ``(folder, its sweep.json, its config.toml)`` (both parsed):
+    :data:`POOLED_SETTINGS` of the spec and :data:`POOLED_BASE` of the base scenario must
+    agree. Raises :class:`~dmfftc.errors.ConfigError` naming the first folder and
+    setting that differs.
+    """
+    from dmfftc.errors import ConfigError
+
+    if not records:
+        return
+    first, want, want_base = records[0]
+    for folder, got, got_base in records[1:]:
+        a, b = want.get("spec", {}), got.get("spec", {})
+        for key in POOLED_SETTINGS:
+            if a.get(key) != b.get(key):
+                raise ConfigError(
+                    f"{folder} has {key} = {b.get(key)!r} but {first} has {a.get(key)!r}; "
+                    f"pool only campaigns with the same {key}"
+                )
+        for key in POOLED_BASE:
+            if want_base.get(key) != got_base.get(key):
+                raise ConfigError(
+                    f"{folder}'s base scenario has another [{key}] than {first}'s "
+                    f"(config.toml); pool only campaigns of the same robot, path, plant and sensors"
+                )
+
+
 def _locks(faults: str) -> frozenset[str]:
     return frozenset() if faults in ("", "none") else frozenset(faults.split("+"))
 
@@ -111,27 +155,56 @@ def physical(r: dict[str, str]) -> tuple[str, ...]:
     return (r["robot"], r["trajectory"], r["faults"], r.get("theta0") or f"#{r['pose']}")
 
 
+def feasible_episodes(rows: Sequence[dict[str, str]]) -> set[tuple[str, ...]]:
+    """The episodes (:func:`physical`) of ``rows`` that have a witness: the one pooling rule.
+
+    Rows sharing robot, trajectory, faults and start pose (any controller, objective,
+    estimator, campaign) track the same path from the same pose under the same limits;
+    a run of any of them within the threshold (``success`` or ``reference_ok``) is a
+    witness for all (the logged joint trajectory is the plant's truth, the limits are the
+    controller's invariants), and so is an oracle's ``feasible = yes``; each witness is
+    also one of every subset of its locks at the same pose (:func:`witnessed`).
+    """
+    keys = {physical(r) for r in rows}
+    won = {
+        physical(r)
+        for r in rows
+        if r["success"] == "True" or r.get("reference_ok") == "True" or r.get("feasible") == "yes"
+    }
+    return {k for k in keys if witnessed(k, won)}
+
+
+def pool_witnesses(rows: Sequence[dict[str, str]]) -> list[dict[str, str]]:
+    """Rows with ``feasible = yes`` wherever :func:`feasible_episodes` finds a witness.
+
+    Rows without an oracle verdict (no ``feasible`` column or an empty one) are left as
+    they are.
+    """
+    won = feasible_episodes(rows)
+    return [
+        {**r, "feasible": "yes"}
+        if r.get("feasible", "") in ("no", "unknown") and physical(r) in won
+        else dict(r)
+        for r in rows
+    ]
+
+
 def coverage_table(rows: Sequence[dict[str, str]]) -> list[dict[str, Any]]:
     """Per fault subset and objective: success, feasible, success among feasible, true model.
 
     ``rows`` may join several campaigns over the same episodes (e.g. an oracle campaign
-    and one of other objectives): an episode (:func:`physical`) is feasible if
-    any row's oracle found a witness or any row succeeded (a witness too), and its
-    true-model result is taken from whichever row ran the reference; a witness of a
-    fault subset (all locks from the start) is one of each smaller subset at the same
-    pose (the joints it locks more are held still). Two more lines sum
-    the single and the two-joint locks.
+    and one of other objectives): an episode (:func:`physical`) is feasible when
+    :func:`feasible_episodes` finds a witness for it, and its true-model result is taken
+    from whichever row ran the reference. Two more lines sum the single and the two-joint
+    locks.
     """
-    feas: dict[tuple[str, ...], bool] = {}
+    won = feasible_episodes(rows)
+    feas = {physical(r): physical(r) in won for r in rows}
     ref: dict[tuple[str, ...], bool] = {}
     for r in rows:
         k = physical(r)
-        ran = r["success"] == "True" or r.get("reference_ok") == "True"
-        feas[k] = feas.get(k, False) or ran or r.get("feasible") == "yes"
         if r.get("reference_ok") in ("True", "False"):
             ref[k] = ref.get(k, False) or r["reference_ok"] == "True"
-    won = {k for k, ok in feas.items() if ok}
-    feas = {k: witnessed(k, won) for k in feas}  # and of each episode locking fewer joints
     groups: dict[tuple[str, str], list[dict[str, str]]] = defaultdict(list)
     for r in rows:
         obj = r.get("objective") or "min-norm"

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from dmfftc.campaign.coverage import physical, witnessed
+from dmfftc.campaign.coverage import pool_witnesses
 
 __all__ = ["plot_rmse_by_subset", "pool_witnesses", "summarize", "write_summary"]
 
@@ -54,25 +54,6 @@ def summarize(rows: Sequence[dict[str, str]]) -> list[dict[str, Any]]:
             }
         )
     return out
-
-
-def pool_witnesses(rows: Sequence[dict[str, str]]) -> list[dict[str, str]]:
-    """Rows with ``feasible = yes`` wherever any row of the same physical episode succeeded.
-
-    Rows sharing robot, trajectory, faults and start pose (any controller, objective,
-    estimator) track the same path from the same pose under the same limits; a run of
-    any of them within the threshold (``success`` or ``reference_ok``) is a witness for
-    all (the logged joint trajectory is the plant's truth, the limits are the
-    controller's invariants), and for every subset of its locks (:func:`witnessed`).
-    Rows without an oracle verdict are left as they are.
-    """
-    won = {physical(r) for r in rows if "True" in (r["success"], r.get("reference_ok", ""))}
-    return [
-        {**r, "feasible": "yes"}
-        if r.get("feasible", "") in ("no", "unknown") and witnessed(physical(r), won)
-        else dict(r)
-        for r in rows
-    ]
 
 
 def _coverage(rs: Sequence[dict[str, str]]) -> dict[str, Any]:
