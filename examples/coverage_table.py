@@ -9,7 +9,9 @@ plant or sensors in the base scenario, another duration, fault kind or onset, or
 success threshold) are refused: one line on stderr,
 exit 2. When any folder ran the oracle, only the episodes it has a verdict for are
 counted (a campaign still running, or one of more episodes, is cut to the oracle's);
-the number of rows left out goes to stderr.
+the number of rows left out goes to stderr. Two folders of the same
+controller/estimator/objective (e.g. other estimator settings) are told apart by their
+folder names.
 """
 
 import json
@@ -17,7 +19,13 @@ import sys
 from pathlib import Path
 
 from dmfftc.campaign import read_rows
-from dmfftc.campaign.coverage import coverage_markdown, coverage_table, physical, poolable
+from dmfftc.campaign.coverage import (
+    coverage_markdown,
+    coverage_table,
+    physical,
+    poolable,
+    run_label,
+)
 from dmfftc.errors import DmfftcError
 from dmfftc.scenario.loader import read_toml
 
@@ -36,7 +44,14 @@ def main(folders: list[str]) -> int:
     except (DmfftcError, ValueError) as exc:
         print(f"coverage_table: {exc}", file=sys.stderr)
         return 2
-    rows = [r for folder in folders for r in read_rows(Path(folder) / "episodes.csv")]
+    per_folder = [read_rows(Path(folder) / "episodes.csv") for folder in folders]
+    labels = [{run_label(r) for r in rs} for rs in per_folder]
+    rows = []
+    for i, (folder, rs) in enumerate(zip(folders, per_folder, strict=True)):
+        shared = set().union(*(labels[j] for j in range(len(folders)) if j != i)) & labels[i]
+        for r in rs:  # two campaigns of the same run (other settings): named by their folder
+            label = run_label(r)
+            rows.append({**r, "run": f"{label} ({Path(folder).name})"} if label in shared else r)
     judged = {physical(r) for r in rows if r.get("feasible")}
     if judged:
         kept = [r for r in rows if physical(r) in judged]

@@ -73,7 +73,8 @@ def test_coverage_table_refuses_folders_of_different_problems(tmp_path: Path):
     )
     ok = _table(a, b)
     assert ok.returncode == 0, ok.stderr
-    assert "| all single locks | model-free/kalman/min-norm | 6 |" in ok.stdout  # 3 rows each
+    for name in ("a", "b"):  # the same run label in two folders: told apart by folder name
+        assert f"| all single locks | model-free/kalman/min-norm ({name}) | 3 |" in ok.stdout
     c = _folder(tmp_path, "c", success_rmse_mm=0.1)
     bad = _table(a, c)
     assert bad.returncode == 2 and bad.stdout == ""

@@ -25,6 +25,7 @@ __all__ = [
     "physical",
     "pool_witnesses",
     "poolable",
+    "run_label",
     "witnessed",
 ]
 
@@ -189,14 +190,21 @@ def pool_witnesses(rows: Sequence[dict[str, str]]) -> list[dict[str, str]]:
     ]
 
 
+def run_label(r: dict[str, str]) -> str:
+    """A row's run in the coverage table: ``controller/estimator/objective``."""
+    return f"{r['controller']}/{r['estimator']}/{r.get('objective') or 'min-norm'}"
+
+
 def coverage_table(rows: Sequence[dict[str, str]]) -> list[dict[str, Any]]:
     """Per fault subset and objective: success, feasible, success among feasible, true model.
 
     ``rows`` may join several campaigns over the same episodes (e.g. an oracle campaign
     and one of other objectives): an episode (:func:`physical`) is feasible when
     :func:`feasible_episodes` finds a witness for it, and its true-model result is taken
-    from whichever row ran the reference. Two more lines sum the single and the two-joint
-    locks.
+    from whichever row ran the reference. Rows group by their ``run`` (when given: e.g. a
+    campaign folder's name, where two campaigns share controller, estimator and objective
+    but differ in settings) or :func:`run_label`. Two more lines sum the single and the
+    two-joint locks.
     """
     won = feasible_episodes(rows)
     feas = {physical(r): physical(r) in won for r in rows}
@@ -207,8 +215,7 @@ def coverage_table(rows: Sequence[dict[str, str]]) -> list[dict[str, Any]]:
             ref[k] = ref.get(k, False) or r["reference_ok"] == "True"
     groups: dict[tuple[str, str], list[dict[str, str]]] = defaultdict(list)
     for r in rows:
-        obj = r.get("objective") or "min-norm"
-        label = f"{r['controller']}/{r['estimator']}/{obj}"
+        label = r.get("run") or run_label(r)
         groups[(r["faults"], label)].append(r)
         size = "single locks" if "+" not in r["faults"] else "2-joint locks"
         groups[(f"all {size}", label)].append(r)
