@@ -113,3 +113,35 @@ def test_oracle_campaign_row_of_an_episode_no_run_tracks_comes_from_the_optimise
     note = row["oracle_note"]
     assert note.startswith("unknown: no witness") and "best knot RMSE" in note
     assert 1e-9 < oracle <= ref * (1 + 1e-12)  # the best trajectory tried: at most the reference
+
+
+def test_kalman_agile_campaign_is_sweep_toml_with_only_the_estimator_changed():
+    """Its episodes are sweep.toml's (same start poses) and its base scenario is paper-B's
+    physics: its rows pool with the oracle campaign's."""
+    from dataclasses import replace
+
+    from dmfftc.campaign import episodes, load_sweep_spec
+    from dmfftc.scenario.loader import read_toml
+
+    agile = load_sweep_spec(ROOT / "examples" / "sweep_kalman_agile.toml")
+    plain = load_sweep_spec(ROOT / "examples" / "sweep.toml")
+    a, p = episodes(agile), episodes(plain)
+    assert [(e.faults, e.pose, e.theta0) for e in a] == [(e.faults, e.pose, e.theta0) for e in p]
+    base = agile.base_config()
+    assert base.estimator.kind == "kalman" and base.estimator.params == {"q": 0.01}
+    cfg = a[0].config(base, agile)
+    assert cfg.estimator.params == {"q": 0.01}  # the campaign keeps the tuned estimator
+    ref = p[0].config(plain.base_config(), plain).with_overrides(estimator="kalman")
+    same = dict(name=ref.name, description="", paper_rmse_mm=None)  # labels, not physics
+    assert replace(cfg, estimator=ref.estimator, **same) == replace(ref, **same)
+    examples = ROOT / "examples"
+    poolable(
+        [
+            (
+                "oracle",
+                {"spec": {}},
+                read_toml(ROOT / "docs/campaigns/oracle-fast/config.toml", "c"),
+            ),
+            ("agile", {"spec": {}}, read_toml(examples / "paper-B-kalman-agile.toml", "c")),
+        ]
+    )
