@@ -82,3 +82,23 @@ def test_own_loop_example_tracks_with_the_public_runtime():
     assert words[:4] == ["state", "tracking,", "status", "ok,"], p.stdout
     rmse = float(words[words.index("RMSE") + 1])
     assert rmse < 0.5, p.stdout  # measured 0.042 mm (σ = 1 µm sensors, 2 cm circle)
+
+
+def test_every_example_file_validates():
+    """Each TOML in examples/ loads as what its name says (a sweep spec or a scenario)."""
+    import pytest
+
+    from dmfftc.campaign import episodes, load_sweep_spec
+    from dmfftc.errors import ConfigError
+    from dmfftc.scenario import load_scenario
+
+    files = sorted(EXAMPLES.glob("*.toml"))
+    assert len(files) >= 10
+    for path in files:
+        if path.name.startswith("sweep"):
+            assert len(episodes(load_sweep_spec(path))) >= 1, path.name
+        else:
+            cfg = load_scenario(path)
+            assert cfg.duration > 0 and cfg.dt > 0, path.name
+    with pytest.raises(ConfigError, match="unknown key 'description'"):  # the loader checks
+        load_sweep_spec(EXAMPLES / "scenario.toml")
