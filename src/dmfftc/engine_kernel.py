@@ -62,6 +62,7 @@ _KERNEL_MODULES = (
     "dmfftc.estimator.zeroing",
     "dmfftc.solver.base",
     "dmfftc.solver.lvi",
+    "dmfftc.solver.lvi_unrolled",
     "dmfftc.solver.exact",
     "dmfftc.solver.exact_kernel",
     "dmfftc.engine_sensors",

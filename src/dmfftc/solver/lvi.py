@@ -17,10 +17,13 @@ and the distance ``‖y^k − y*‖`` to any solution ``y*`` does not increase (
 * ``Qᵀe = [e_x + Cᵀe_u; −C e_x]``, ``g = Qᵀe + w``, ``(Qᵀ + I)e = [2e_x + Cᵀe_u; e_u − C e_x]``,
 
 so an iteration costs two passes over ``C`` (each fusing a product with ``C`` and one with
-``Cᵀ``) and a few vector loops. :func:`lvi_kernel` is a plain ``numba.njit`` function on
-float64 arrays working in place on ``y`` with a preallocated workspace
-(:func:`make_lvi_workspace`), so that a control loop compiled with numba can call it directly;
-:class:`LVISolver` is the thin Python wrapper with the warm start.
+``Cᵀ``) and a few vector loops. :func:`lvi_kernel_loops` writes them as loops for any size,
+working in place on ``y`` with a preallocated workspace (:func:`make_lvi_workspace`).
+:func:`lvi_kernel` is the kernel every caller uses (:class:`LVISolver`, the thin Python
+wrapper with the warm start, and the compiled control loop): for the arms' sizes (``n`` = 6
+or 7, ``p`` = 3 to 5: :data:`dmfftc.solver.lvi_codegen.SIZES`) it runs the same operations
+in the same order unrolled, every value in a register (:mod:`dmfftc.solver.lvi_unrolled`:
+the same iterates, about 1.7× faster), for any other size the loops.
 """
 
 from __future__ import annotations
@@ -43,8 +46,9 @@ from dmfftc.solver.base import (
     kkt_residual_kernel,
     raise_for_problem_code,
 )
+from dmfftc.solver.lvi_unrolled import lvi_fixed
 
-__all__ = ["LVISolver", "lvi_kernel", "make_lvi_workspace"]
+__all__ = ["LVISolver", "lvi_kernel", "lvi_kernel_loops", "make_lvi_workspace"]
 
 
 @njit(cache=True)
@@ -100,7 +104,7 @@ def _lvi_error(
 
 
 @njit(**LEAF)
-def lvi_kernel(
+def lvi_kernel_loops(
     C: FloatArray,
     d: FloatArray,
     lower: FloatArray,
@@ -181,6 +185,30 @@ def lvi_kernel(
         if not math.isfinite(y[i]):
             finite = False
     return k, math.sqrt(ee), finite
+
+
+@njit(**LEAF)
+def lvi_kernel(
+    C: FloatArray,
+    d: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    y: FloatArray,
+    iterations: int,
+    tol: float,
+    work: FloatArray,
+) -> tuple[int, float, bool]:
+    """Eqs. (26)-(29): :func:`lvi_kernel_loops`, unrolled for the arms' sizes.
+
+    Same arguments and results as :func:`lvi_kernel_loops`. For a shape of ``C`` in
+    :data:`dmfftc.solver.lvi_codegen.SIZES` the kernel of :mod:`dmfftc.solver.lvi_unrolled`
+    runs instead: the same floating-point operations in the same order, so the same iterates
+    (equal entry by entry; only the sign of a zero may differ), and ``work`` is not used.
+    """
+    done, k, res, finite = lvi_fixed(C, d, lower, upper, y, iterations, tol)
+    if done:
+        return k, res, finite
+    return lvi_kernel_loops(C, d, lower, upper, y, iterations, tol, work)
 
 
 @njit(**LEAF)
