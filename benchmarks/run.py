@@ -41,6 +41,7 @@ from bench_util import (
     process_seconds,
 )
 from fused_step import FusedController  # the helpers beside this script
+from lvi_kernels import lvi_kernel_times
 from reference_loop import reference_seconds
 
 from dmfftc.batch import simulate_many
@@ -166,6 +167,19 @@ def controller_latency_us(
         commands[i] = cmd
         meas = plant.step(cmd, config.dt)
     return float(np.median(lat)) / 1e3, float(np.percentile(lat, 99)) / 1e3, commands
+
+
+def lvi_kernel_row(table: Table, repeats: int) -> None:
+    """The lvi×50 kernel alone on paper-B's QPs: unrolled (what runs) against the loops."""
+    qps = rebuild_qps(simulate_fast(paper_b("lvi", 50)))
+    times, same = lvi_kernel_times(qps, 50, repeats)
+    per = {name: 1e9 * t / (50 * len(qps)) for name, t in times.items()}
+    table.row(
+        "lvi×50 kernel alone on paper-B's QPs (CPU time): unrolled `lvi_kernel` / its loops",
+        f"{1e3 * times['unrolled']:.1f} ms ({per['unrolled']:.0f} ns per iteration) = "
+        f"{times['unrolled'] / times['loops']:.2f}× the loops ({1e3 * times['loops']:.1f} ms, "
+        f"{per['loops']:.0f} ns); same iterates: {'yes' if same else 'NO'}",
+    )
 
 
 def rebuild_qps(result: Result) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
@@ -370,6 +384,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{per_iter:.3f} µs (loop {t1:.1f} ms at 1, {t200:.0f} ms at 200 iterations)",
         table.verdict(per_iter <= TARGET_LVI_ITER_US, f"target ≤ {TARGET_LVI_ITER_US} µs"),
     )
+    lvi_kernel_row(table, fast_reps)
 
     table.section(f"DMFFTCController.step called from Python, {calls} calls")
     for label, config in (("exact", paper_b()), ("lvi×50", paper_b("lvi", 50))):
