@@ -23,7 +23,7 @@ working in place on ``y`` with a preallocated workspace (:func:`make_lvi_workspa
 wrapper with the warm start, and the compiled control loop): for the arms' sizes (``n`` = 6
 or 7, ``p`` = 3 to 5: :data:`dmfftc.solver.lvi_codegen.SIZES`) it runs the same operations
 in the same order unrolled, every value in a register (:mod:`dmfftc.solver.lvi_unrolled`:
-the same iterates, about 1.7× faster), for any other size the loops.
+the same iterates, about 2× faster), for any other size the loops.
 """
 
 from __future__ import annotations
