@@ -124,6 +124,11 @@ def test_unrolled_edge_cases_match_loops() -> None:
     big[:4, :6] = C
     assert_same(*both(big[:4, :6], d, lower, upper, np.zeros(10), 20, 0.0))
     assert_same(*both(np.asfortranarray(C), d, lower, upper, np.zeros(10), 20, 0.0))
+    # a y longer than n + p: both kernels read and write only its first n + p entries
+    long = np.concatenate([rng.standard_normal(10), [7.0, -3.0]])
+    fast, ref = both(C, d, lower, upper, long, 20, 0.0)
+    assert_same(fast, ref)
+    np.testing.assert_array_equal(fast[3][10:], [7.0, -3.0])
 
 
 def test_sizes_without_an_unrolled_kernel_run_the_loops() -> None:

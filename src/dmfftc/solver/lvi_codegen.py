@@ -11,6 +11,10 @@ a module of the package (hand-written kernel code, as numba needs, only produced
 
     python -m dmfftc.solver.lvi_codegen  # rewrites src/dmfftc/solver/lvi_unrolled.py
 
+(numba's cache of a caller, such as ``lvi_kernel`` in ``lvi.py``, is not invalidated when a
+callee's file changes: after regenerating, delete the cached ``lvi*`` entries in the solver's
+``__pycache__``; the compiled engine flushes its own, see ``engine_kernel._KERNEL_MODULES``.)
+
 Every generated statement performs the operations of ``lvi_kernel``'s loops in the same order
 (each sum left to right over the same terms, the same products, ``min``/``max`` clips and the
 same division), so the iterates are the same floating-point numbers: the only difference is
@@ -68,12 +72,13 @@ def kernel_source(n: int, p: int) -> str:
     ]
     for j in rows:
         out.append("    " + ", ".join(f"c{j}{i}" for i in cols) + f" = C[{j}]")
-    out.append("    " + ", ".join(f"d{j}" for j in rows) + " = d")
-    out.append("    " + ", ".join(f"lo{i}" for i in cols) + " = lower")
-    out.append("    " + ", ".join(f"hi{i}" for i in cols) + " = upper")
+    # d, the bounds and y by index, as the loops read them (any longer tail is ignored)
+    out.extend(f"    d{j} = d[{j}]" for j in rows)
     for i in cols:  # y ← P_Ω(y)
+        out.append(f"    lo{i} = lower[{i}]")
+        out.append(f"    hi{i} = upper[{i}]")
         out.append(f"    x{i} = min(max(y[{i}], lo{i}), hi{i})")
-    out.append("    " + ", ".join(f"u{j}" for j in rows) + f" = y[{n}:]")
+    out.extend(f"    u{j} = y[{n + j}]" for j in rows)
     out.append("    tol2 = tol * tol")
     out.append("    k = 0")
     out.append("    while True:")
