@@ -260,6 +260,56 @@ def campaign_rows(table: Table, limit: int | None) -> None:
     table.row("threads / processes wall time", f"{a / b:.2f}×")
 
 
+def campaign_episode_rows(table: Table, count: int) -> None:
+    """CPU time of the compiled loop of the first ``count`` episodes of the sweep, by status.
+
+    For the lost episodes, also how many of their QPs the exact solver certifies infeasible
+    (the rebuilt QPs solved again in order by :class:`~dmfftc.solver.ExactSolver`, warm
+    started as in the loop): those solves start cold (after a failed call the warm start is
+    dropped) and their command is the iterate at which the certificate fires, not a unique
+    solution, so they cannot be made cheaper without changing the lost episodes' rows.
+    """
+    import warnings
+
+    from dmfftc.engine import _prepare, _run_prepared
+    from dmfftc.solver import ExactSolver
+
+    spec = load_sweep_spec(SWEEP)
+    base = spec.base_config()
+    table.section(f"campaign episodes one by one: CPU time of the loop, first {count} episodes")
+    cpu: dict[str, list[float]] = {"ok": [], "tracking_lost": []}
+    infeasible: list[float] = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for ep in episodes(spec)[:count]:
+            config = ep.config(base, spec)
+            result = simulate_fast(config)  # warm, and the status
+            times = []
+            for _ in range(3):
+                prep = _prepare(config)
+                start = time.thread_time()
+                _run_prepared(prep)
+                times.append(time.thread_time() - start)
+            cpu.setdefault(result.status, []).append(1e3 * statistics.median(times))
+            if result.status == "tracking_lost" and len(infeasible) < 2:
+                solver = ExactSolver()
+                failed = 0
+                for C, d, lo, hi in rebuild_qps(result):
+                    solver.solve(C, d, lo, hi)
+                    failed += not solver.converged
+                infeasible.append(failed / result.steps)
+    for status, values in cpu.items():
+        if values:
+            table.row(
+                f"{status}: loop CPU per episode, median (min–max)",
+                f"{statistics.median(values):.1f} ms ({min(values):.1f}–{max(values):.1f}; "
+                f"{len(values)} episodes)",
+            )
+    if infeasible:
+        shares = ", ".join(f"{100 * f:.0f} %" for f in infeasible)
+        table.row("lost episodes: QPs not solved (certified infeasible)", shares)
+
+
 def noisy_campaign_rows(table: Table, limit: int) -> None:
     """The first ``limit`` episodes of ``examples/sweep.toml``: σr = 1e-4 m, fused, detected.
 
@@ -440,6 +490,7 @@ def main(argv: list[str] | None = None) -> int:
     table.row("path sampling (Eq. 67, 20 001 instants, once per run)", f"{1e3 * sample:.0f} ms")
 
     campaign_rows(table, limit=100 if quick else None)
+    campaign_episode_rows(table, 6 if quick else 20)
     noisy_campaign_rows(table, limit=10 if quick else 100)
 
     if not quick:

@@ -52,6 +52,7 @@ from dmfftc.engine_kernel import (
     _episode_kernel,
     _plant_step,
 )
+from dmfftc.engine_plain import plain_steps
 from dmfftc.engine_prepare import sense_arguments
 from dmfftc.engine_sensors import F_STALE_AFTER, S_OUTLIERS, S_REACQUIRED, S_STALE
 from dmfftc.errors import ConfigError, EstimatorDivergedError
@@ -86,9 +87,8 @@ _ESTIMATORS = ("ds1", "ds2", "fused")
 
 def _refresh_cache() -> None:
     """Flush numba's cache of the fused kernels if a module compiled into them has changed."""
-    refresh_kernel_cache(
-        (("_plant_step", _plant_step), ("_episode_kernel", _episode_kernel)), _KERNEL_MODULES
-    )
+    kernels = (("_plant_step", _plant_step), ("plain_steps", plain_steps))
+    refresh_kernel_cache((*kernels, ("_episode_kernel", _episode_kernel)), _KERNEL_MODULES)
 
 
 @functools.cache

@@ -11,8 +11,6 @@ that runs inside numba.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
 
@@ -27,6 +25,20 @@ from dmfftc.engine_detect import (
     detect_track,
 )
 from dmfftc.engine_fused import fused_jacobian, fused_observe, fused_reset, fused_restart
+from dmfftc.engine_glue import (
+    BAD_PROBLEM,
+    DIVERGED,
+    DONE,
+    RANK_CHECK,
+    _copy,
+    _finite,
+    _plant_step,
+    _put,
+    _reset_estimator,
+    _same,
+    _take,
+)
+from dmfftc.engine_plain import plain_steps
 from dmfftc.engine_sensors import (
     ACCEPTED,
     F_HELD_T,
@@ -34,13 +46,12 @@ from dmfftc.engine_sensors import (
     F_STALE_AFTER,
     F_TIME,
     NONFINITE,
+    S_SENSED,
     gate_kernel,
     sense_kernel,
     sent_kernel,
 )
 from dmfftc.estimator.zeroing import zeroing_update
-from dmfftc.kernel_options import LEAF
-from dmfftc.robot import dh_position
 from dmfftc.runtime.safety import clamp_kernel
 from dmfftc.solver.base import PROBLEM_OK, check_problem_kernel, kkt_residual_kernel
 from dmfftc.solver.exact import EXACT_CONVERGED, exact_kernel
@@ -49,7 +60,7 @@ from dmfftc.solver.lvi import lvi_kernel
 #: Solver kinds (``ipar[3]``).
 _LVI, _EXACT = 0, 1
 #: Kernel return codes.
-_DONE, _RANK_CHECK, _BAD_PROBLEM, _DIVERGED = 0, 1, 2, 3
+_DONE, _RANK_CHECK, _BAD_PROBLEM, _DIVERGED = DONE, RANK_CHECK, BAD_PROBLEM, DIVERGED
 #: Slots of the integer state vector (it carries the loop state across a pause).
 _PLANT_K, _EST_K, _RESTART, _REJECTED, _SOL_N, _SOL_P, _EST_FAILURES = range(7)
 #: Modules whose kernels are compiled into the fused loop. numba invalidates its cache of a
@@ -67,6 +78,8 @@ _KERNEL_MODULES = (
     "dmfftc.engine_sensors",
     "dmfftc.engine_fused",
     "dmfftc.engine_detect",
+    "dmfftc.engine_glue",
+    "dmfftc.engine_plain",
     "dmfftc.observer",
     "dmfftc.displacement",
     "dmfftc.estimator.fused_kernels",
@@ -88,110 +101,6 @@ def _fault_rows(locked, m):  # type: ignore[no-untyped-def]
             C[r, j] = 1.0
             r += 1
     return C, np.zeros(p), np.empty((p, p))
-
-
-@njit(**LEAF)
-def _finite(a):  # type: ignore[no-untyped-def]
-    """Whether every entry of the 1-D or 2-D array ``a`` is finite (no temporary array)."""
-    if a.ndim == 1:
-        for i in range(a.shape[0]):  # noqa: SIM110 (no generator expressions in numba)
-            if not math.isfinite(a[i]):
-                return False
-        return True
-    for i in range(a.shape[0]):
-        for j in range(a.shape[1]):
-            if not math.isfinite(a[i, j]):
-                return False
-    return True
-
-
-@njit(**LEAF)
-def _copy(src, dst):  # type: ignore[no-untyped-def]
-    """``dst[:] = src`` for 1-D or 2-D arrays, as plain loops (no view objects)."""
-    if src.ndim == 1:
-        for i in range(src.shape[0]):
-            dst[i] = src[i]
-    else:
-        for i in range(src.shape[0]):
-            for j in range(src.shape[1]):
-                dst[i, j] = src[i, j]
-
-
-@njit(**LEAF)
-def _put(src, dst, k):  # type: ignore[no-untyped-def]
-    """``dst[k] = src`` for a 1-D ``src`` and 2-D ``dst`` or a 2-D ``src`` and 3-D ``dst``.
-
-    Written as loops on ``dst`` itself: a view ``dst[k]`` handed to a function costs more than
-    the copy (numba builds and reference-counts it at every step).
-    """
-    if src.ndim == 1:
-        for i in range(src.shape[0]):
-            dst[k, i] = src[i]
-    else:
-        for i in range(src.shape[0]):
-            for j in range(src.shape[1]):
-                dst[k, i, j] = src[i, j]
-
-
-@njit(**LEAF)
-def _take(src, k, dst):  # type: ignore[no-untyped-def]
-    """``dst[:] = src[k]`` for a 2-D ``src`` (loops, no view: see :func:`_put`)."""
-    for i in range(dst.shape[0]):
-        dst[i] = src[k, i]
-
-
-@njit(**LEAF)
-def _same_row(a, k, b):  # type: ignore[no-untyped-def]
-    """Whether row ``k`` of the 2-D mask ``a`` equals the 1-D mask ``b`` (no view)."""
-    for i in range(b.shape[0]):  # noqa: SIM110 (no generator expressions in numba)
-        if a[k, i] != b[i]:
-            return False
-    return True
-
-
-@njit(**LEAF)
-def _same(a, b):  # type: ignore[no-untyped-def]
-    """Whether the 1-D masks ``a`` and ``b`` are equal."""
-    for i in range(a.shape[0]):  # noqa: SIM110 (no generator expressions in numba)
-        if a[i] != b[i]:
-            return False
-    return True
-
-
-@njit(**LEAF)
-def _plant_step(cmd, plant, dh, k, dt, taylor_zhang, v):  # type: ignore[no-untyped-def]
-    """``KinematicPlant.step`` in place: ``cmd`` [rad/s] for ``dt`` [s], then measure.
-
-    ``plant`` and ``dh`` are those of :func:`_episode_kernel`, ``k`` the steps done since the
-    reset (the first two are Euler steps under Taylor–Zhang), ``v`` scratch (n,).
-    """
-    theta, hist, pos, locked, limit, gain = plant
-    for j in range(theta.shape[0]):
-        v[j] = 0.0 if locked[j] else min(max(cmd[j] * gain[j], -limit[j]), limit[j])
-    for j in range(theta.shape[0]):
-        th = theta[j]
-        if locked[j]:
-            new = th
-        elif not taylor_zhang or k < 2:
-            new = th + dt * v[j]  # Eq. (41) / (47)
-        else:
-            new = 1.5 * th - hist[0, j] + 0.5 * hist[1, j] + dt * v[j]  # Eq. (48)
-        hist[1, j] = hist[0, j]
-        hist[0, j] = th
-        theta[j] = new
-    dh_position(theta, dh[0], dh[1], dh[2], dh[3], dh[4], pos)
-
-
-@njit(**LEAF)
-def _reset_estimator(est, theta, pos, J):  # type: ignore[no-untyped-def]
-    """``ZeroingEstimator.reset(J, θ, r_e)`` in place (``J`` may be ``Jh[0]`` itself)."""
-    est_theta, est_r, Vh, Wh, Jh = est
-    _copy(theta, est_theta)
-    _copy(pos, est_r)
-    Vh[:] = 0.0
-    Wh[:] = 0.0
-    for i in (2, 1, 0):  # Jh[0] last: J may be a view of it
-        _copy(J, Jh[i])
 
 
 @njit(cache=True)
@@ -261,7 +170,19 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
     u = ybuf[: C.shape[0]]  # the exact solver's multipliers (p changes only at a resume)
     work = np.empty(7 * n + 4 * (m + n))  # enough for either solver
     code, problem, k = _DONE, PROBLEM_OK, k0
+    # ideal sensors, DS-I/DS-II, exact solver, faults told: the leaf loop of engine_plain
+    plain = not (fused_on or detect_on) and ipar[3] == _EXACT and sense[2][S_SENSED] == 0
     while True:
+        if plain and not (resume and k == k0):
+            counts = np.array([plant_k, est_k, 1 if restart else 0, rejected, failures])
+            scratch = (C, d, H, lo, hi, x, v, rd, vd, slim, u, work)
+            code, k, problem, last_res = plain_steps(
+                dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, want, scratch, k,
+                counts, last_res,
+            )  # fmt: skip
+            plant_k, est_k, restart = counts[0], counts[1], counts[2] != 0
+            rejected, failures = counts[3], counts[4]
+            break
         ok = True
         if not (resume and k == k0):
             _put(theta, theta_out, k)

@@ -44,7 +44,9 @@ _LEVENBERG_RTOL = 1e-10
 
 
 # Hand-written on purpose (issue 12): the exact QP runs inside the compiled (numba)
-# control loop, where no library solver (scipy, qpsolvers) can be called.
+# control loop, where no library solver (scipy, qpsolvers) can be called. The helpers of
+# exact_kernel are inlined into it (numba IR, the same arithmetic): a call of a compiled
+# function takes its arrays field by field, which costs ~5 % of a warm-started solve.
 @njit(cache=True)
 def make_exact_workspace(n: int, p: int) -> tuple[FloatArray, FloatArray]:
     """Workspace of :func:`exact_kernel`.
@@ -59,7 +61,7 @@ def make_exact_workspace(n: int, p: int) -> tuple[FloatArray, FloatArray]:
     return np.empty(7 * n + 4 * p), np.empty((p, p))
 
 
-@njit(**LEAF)
+@njit(inline="always")
 def _cholesky(H: FloatArray, delta: float, pivot_tol: float) -> bool:
     """Factor ``H + δI = L Lᵀ`` in place (``L`` in the lower triangle); False on breakdown."""
     p = H.shape[0]
@@ -79,7 +81,7 @@ def _cholesky(H: FloatArray, delta: float, pivot_tol: float) -> bool:
     return True
 
 
-@njit(**LEAF)
+@njit(inline="always")
 def _cholesky_substitute(L: FloatArray, b: FloatArray, out: FloatArray) -> None:
     """Solve ``L Lᵀ out = b`` with the factor of :func:`_cholesky` (``out`` may be ``b``)."""
     p = L.shape[0]
@@ -116,7 +118,7 @@ def cholesky_solve(A: FloatArray, b: FloatArray, delta: float) -> tuple[FloatArr
     return x, True
 
 
-@njit(**LEAF)
+@njit(inline="always")
 def _clip_integral(a: float, b: float, lo: float, hi: float) -> float:
     """``∫_a^b clip(s, lo, hi) ds`` computed piecewise (exact up to rounding of each piece)."""
     if a == b:
@@ -137,7 +139,7 @@ def _clip_integral(a: float, b: float, lo: float, hi: float) -> float:
     return sign * total
 
 
-@njit(**LEAF)
+@njit(inline="always")
 def _dual_point(
     C: FloatArray,
     d: FloatArray,
@@ -207,7 +209,7 @@ def _dual_point(
     return fmax, sx, su
 
 
-@njit(**LEAF)
+@njit(inline="always")
 def _trial(
     C: FloatArray,
     d: FloatArray,
@@ -232,7 +234,7 @@ def _trial(
     return ft, sx
 
 
-@njit(**LEAF)
+@njit(inline="always")
 def _decrease(
     d: FloatArray,
     lower: FloatArray,
@@ -256,7 +258,7 @@ def _decrease(
     return dphi
 
 
-@njit(**LEAF)
+@njit(inline="always")
 def _directional_slope(
     v: FloatArray, w: FloatArray, lower: FloatArray, upper: FloatArray, t: float, wd: float
 ) -> float:
@@ -269,7 +271,7 @@ def _directional_slope(
     return s
 
 
-@njit(**LEAF)
+@njit(inline="always")
 def _exact_line_search(
     v: FloatArray,
     w: FloatArray,
@@ -337,7 +339,7 @@ def _exact_line_search(
     return math.inf, g_prev
 
 
-@njit(**LEAF)
+@njit(inline="always")
 def _certifies_infeasibility(
     v: FloatArray, u: FloatArray, d: FloatArray, lower: FloatArray, upper: FloatArray, thr: float
 ) -> bool:
@@ -361,7 +363,7 @@ def _certifies_infeasibility(
     return g < -thr * unorm
 
 
-@njit(**LEAF)
+@njit(inline="always")
 def _free_hessian(
     C: FloatArray, lower: FloatArray, upper: FloatArray, v: FloatArray, H: FloatArray
 ) -> float:

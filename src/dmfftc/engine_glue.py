@@ -1,0 +1,186 @@
+"""Small compiled helpers of the fast engine's step loops (engine_kernel, engine_plain).
+
+Plain loops on arrays instead of NumPy expressions or views (numba builds and
+reference-counts a view at every step), the kinematic plant's step and the zeroing
+estimator's reset: leaf kernels (no allocation, no reference counting:
+:data:`dmfftc.kernel_options.LEAF`), and at the end copies of the array helpers for one
+rank each that numba inlines into the leaf loop of ``engine_plain``.
+Hand-written loops, as everything that runs inside numba.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from dmfftc.kernel_options import LEAF
+from dmfftc.robot import dh_position
+
+#: Return codes of the step loops.
+DONE, RANK_CHECK, BAD_PROBLEM, DIVERGED = 0, 1, 2, 3
+
+
+@njit(**LEAF)
+def _finite(a):  # type: ignore[no-untyped-def]
+    """Whether every entry of the 1-D or 2-D array ``a`` is finite (no temporary array)."""
+    if a.ndim == 1:
+        for i in range(a.shape[0]):  # noqa: SIM110 (no generator expressions in numba)
+            if not math.isfinite(a[i]):
+                return False
+        return True
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            if not math.isfinite(a[i, j]):
+                return False
+    return True
+
+
+@njit(**LEAF)
+def _copy(src, dst):  # type: ignore[no-untyped-def]
+    """``dst[:] = src`` for 1-D or 2-D arrays, as plain loops (no view objects)."""
+    if src.ndim == 1:
+        for i in range(src.shape[0]):
+            dst[i] = src[i]
+    else:
+        for i in range(src.shape[0]):
+            for j in range(src.shape[1]):
+                dst[i, j] = src[i, j]
+
+
+@njit(**LEAF)
+def _put(src, dst, k):  # type: ignore[no-untyped-def]
+    """``dst[k] = src`` for a 1-D ``src`` and 2-D ``dst`` or a 2-D ``src`` and 3-D ``dst``.
+
+    Written as loops on ``dst`` itself: a view ``dst[k]`` handed to a function costs more than
+    the copy (numba builds and reference-counts it at every step).
+    """
+    if src.ndim == 1:
+        for i in range(src.shape[0]):
+            dst[k, i] = src[i]
+    else:
+        for i in range(src.shape[0]):
+            for j in range(src.shape[1]):
+                dst[k, i, j] = src[i, j]
+
+
+@njit(**LEAF)
+def _take(src, k, dst):  # type: ignore[no-untyped-def]
+    """``dst[:] = src[k]`` for a 2-D ``src`` (loops, no view: see :func:`_put`)."""
+    for i in range(dst.shape[0]):
+        dst[i] = src[k, i]
+
+
+@njit(**LEAF)
+def _same(a, b):  # type: ignore[no-untyped-def]
+    """Whether the 1-D masks ``a`` and ``b`` are equal."""
+    for i in range(a.shape[0]):  # noqa: SIM110 (no generator expressions in numba)
+        if a[i] != b[i]:
+            return False
+    return True
+
+
+@njit(**LEAF)
+def _plant_step(cmd, plant, dh, k, dt, taylor_zhang, v):  # type: ignore[no-untyped-def]
+    """``KinematicPlant.step`` in place: ``cmd`` [rad/s] for ``dt`` [s], then measure.
+
+    ``plant`` and ``dh`` are those of :func:`_episode_kernel`, ``k`` the steps done since the
+    reset (the first two are Euler steps under Taylor–Zhang), ``v`` scratch (n,).
+    """
+    theta, hist, pos, locked, limit, gain = plant
+    for j in range(theta.shape[0]):
+        v[j] = 0.0 if locked[j] else min(max(cmd[j] * gain[j], -limit[j]), limit[j])
+    for j in range(theta.shape[0]):
+        th = theta[j]
+        if locked[j]:
+            new = th
+        elif not taylor_zhang or k < 2:
+            new = th + dt * v[j]  # Eq. (41) / (47)
+        else:
+            new = 1.5 * th - hist[0, j] + 0.5 * hist[1, j] + dt * v[j]  # Eq. (48)
+        hist[1, j] = hist[0, j]
+        hist[0, j] = th
+        theta[j] = new
+    dh_position(theta, dh[0], dh[1], dh[2], dh[3], dh[4], pos)
+
+
+@njit(**LEAF)
+def _reset_estimator(est, theta, pos, J):  # type: ignore[no-untyped-def]
+    """``ZeroingEstimator.reset(J, θ, r_e)`` in place (``J`` may be ``Jh[0]`` itself)."""
+    est_theta, est_r, Vh, Wh, Jh = est
+    _copy(theta, est_theta)
+    _copy(pos, est_r)
+    Vh[:] = 0.0
+    Wh[:] = 0.0
+    for i in (2, 1, 0):  # Jh[0] last: J may be a view of it
+        _copy(J, Jh[i])
+
+
+# Inlined (numba IR) copies for the leaf loop of :mod:`dmfftc.engine_plain`, one per array
+# rank (numba types an inlined body before it prunes the branches of another rank): a call
+# of a compiled function costs more than these few loads and stores.
+
+
+@njit(inline="always")
+def copy1(src, dst):  # type: ignore[no-untyped-def]
+    """``dst[:] = src`` for 1-D arrays."""
+    for i in range(src.shape[0]):
+        dst[i] = src[i]
+
+
+@njit(inline="always")
+def copy2(src, dst):  # type: ignore[no-untyped-def]
+    """``dst[:] = src`` for 2-D arrays."""
+    for i in range(src.shape[0]):
+        for j in range(src.shape[1]):
+            dst[i, j] = src[i, j]
+
+
+@njit(inline="always")
+def put1(src, dst, k):  # type: ignore[no-untyped-def]
+    """``dst[k] = src`` for a 1-D ``src`` and a 2-D ``dst``."""
+    for i in range(src.shape[0]):
+        dst[k, i] = src[i]
+
+
+@njit(inline="always")
+def put2(src, dst, k):  # type: ignore[no-untyped-def]
+    """``dst[k] = src`` for a 2-D ``src`` and a 3-D ``dst``."""
+    for i in range(src.shape[0]):
+        for j in range(src.shape[1]):
+            dst[k, i, j] = src[i, j]
+
+
+@njit(inline="always")
+def take1(src, k, dst):  # type: ignore[no-untyped-def]
+    """``dst[:] = src[k]`` for a 2-D ``src``."""
+    for i in range(dst.shape[0]):
+        dst[i] = src[k, i]
+
+
+@njit(inline="always")
+def finite1(a):  # type: ignore[no-untyped-def]
+    """Whether every entry of the 1-D array ``a`` is finite."""
+    for i in range(a.shape[0]):  # noqa: SIM110 (no generator expressions in numba)
+        if not math.isfinite(a[i]):
+            return False
+    return True
+
+
+@njit(inline="always")
+def finite2(a):  # type: ignore[no-untyped-def]
+    """Whether every entry of the 2-D array ``a`` is finite."""
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            if not math.isfinite(a[i, j]):
+                return False
+    return True
+
+
+@njit(inline="always")
+def same1(a, b):  # type: ignore[no-untyped-def]
+    """Whether the 1-D masks ``a`` and ``b`` are equal."""
+    for i in range(a.shape[0]):  # noqa: SIM110 (no generator expressions in numba)
+        if a[i] != b[i]:
+            return False
+    return True

@@ -1,0 +1,183 @@
+"""The steps of the fast engine's commonest episode as one leaf kernel (issue 13).
+
+:func:`plain_steps` runs the steps of :func:`dmfftc.engine_kernel._episode_kernel` for an
+episode with ideal sensors, the zeroing estimator (DS-I/DS-II), the exact solver and the
+controller told the faults (``detect = false``): the paper scenarios and the ideal campaigns.
+It is the same loop body, the same kernels called in the same order on the same arrays (the
+results are the same bits, tested against the readable loop), compiled as a leaf kernel
+(:data:`dmfftc.kernel_options.LEAF`): the general loop keeps numba's reference counting
+because the fused estimator and the detector allocate. The small kernels of the body (the
+gate, the QP assembly, the clamp, the plant step and the array copies) are inlined into it
+(numba's ``inline="always"`` on the same Python source): a call of a compiled function
+passes each array field by field, which cost more than these kernels' own work. On ideal
+sensors the sensing after a plant step is a copy (what
+:func:`~dmfftc.engine_sensors.sense_kernel` does for them) and the gate's record of the sent
+command is :func:`~dmfftc.runtime.guard._sent_kernel` plus the clock (what
+:func:`~dmfftc.engine_sensors.sent_kernel` does) on the arrays unpacked once.
+Measured (paper-B, 20 000 steps, CPU time, 2-core machine under load): 21.6 ms → about
+15.5 ms (``benchmarks/run.py``). Hand-written loops, as everything that runs inside numba.
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+from dmfftc.controller import assemble_qp
+from dmfftc.engine_glue import (
+    BAD_PROBLEM,
+    DONE,
+    RANK_CHECK,
+    _plant_step,
+    _reset_estimator,
+    copy1,
+    copy2,
+    finite1,
+    finite2,
+    put1,
+    put2,
+    same1,
+    take1,
+)
+from dmfftc.engine_sensors import (
+    ACCEPTED,
+    F_CLOCK,
+    F_LAST_GAP,
+    F_STALE_AFTER,
+    NONFINITE,
+    gate_kernel,
+)
+from dmfftc.estimator.zeroing import zeroing_update
+from dmfftc.kernel_options import LEAF
+from dmfftc.runtime.guard import _sent_kernel
+from dmfftc.runtime.safety import clamp_kernel
+from dmfftc.solver.base import PROBLEM_OK, check_problem_kernel
+from dmfftc.solver.exact import EXACT_CONVERGED, exact_kernel
+
+__all__ = ["plain_steps"]
+
+# The small kernels of the loop body inlined (numba IR): the same source, the same arithmetic.
+_assemble_qp = njit(inline="always")(assemble_qp.py_func)
+_clamp = njit(inline="always")(clamp_kernel.py_func)
+_sent = njit(inline="always")(_sent_kernel.py_func)
+_gate = njit(inline="always")(gate_kernel.py_func)
+_plant = njit(inline="always")(_plant_step.py_func)
+
+
+@njit(**LEAF)
+def plain_steps(  # type: ignore[no-untyped-def]
+    dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, want, scratch, k, counts, last_res
+):
+    """Steps ``k..N`` of :func:`~dmfftc.engine_kernel._episode_kernel` (see the module).
+
+    Args:
+        dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense: As for
+            :func:`~dmfftc.engine_kernel._episode_kernel`; the sensors ideal, no fused
+            estimator, no detector, ``ipar[3]`` the exact solver.
+        want: The locked set the controller is told at this step (the detector's ``T_WANT``).
+        scratch: ``(C, d, H, lo, hi, x, v, rd, vd, slim, u, work)`` of the general loop.
+        k: First step (not a resumed one: its rank check is the general loop's).
+        counts: ``[plant_k, est_k, restart, rejected, failures]`` in, updated in place.
+        last_res: The residual [1] of the last solve so far.
+
+    Returns:
+        ``(code, k, problem, last_res)``: ``DONE``, ``RANK_CHECK`` at step ``k``
+        (measurement and estimate done) or ``BAD_PROBLEM`` with the problem code; the
+        residual [1] of the last solve.
+    """
+    P, Vd, locked_tl, limit_tl, gain_tl, changes = path
+    dt, mu1, beta, mu2, min_speed, tol = fpar[0], fpar[1], fpar[2], fpar[3], fpar[4], fpar[5]
+    order, feedforward, taylor_zhang = ipar[0], ipar[1] != 0, ipar[2] != 0
+    max_iterations = ipar[4]
+    theta, _, pos, plant_locked, plant_limit, plant_gain = plant
+    J = est[4][0]
+    locked, _, istate, _, J_good = ctrl
+    theta_out, r_e_out, command, J_est, residual = out
+    sf, mtheta, mpos, theta_ref = sense[3], sense[7], sense[8], sense[14]
+    moved, cmd_sum, speed = sense[11], sense[12], sense[13]
+    known_locked, known_limit, late_gap = sense[15], sense[16], sense[19]
+    C, d, H, lo, hi, x, v, rd, vd, slim, u, work = scratch
+    lower, upper, vmax = limits
+    n, N, p = theta.shape[0], P.shape[0] - 1, C.shape[0]
+    sol_n, sol_p = 4, 5  # the general loop's _SOL_N, _SOL_P slots of istate
+    plant_k, est_k, restart = counts[0], counts[1], counts[2] != 0
+    rejected, failures = counts[3], counts[4]
+    code, problem = DONE, PROBLEM_OK
+    while True:
+        put1(theta, theta_out, k)
+        put1(pos, r_e_out, k)
+        if k == N:
+            break
+        if changes[k]:  # KinematicPlant.set_faults, Controller.set_known_faults
+            for j in range(n):
+                plant_locked[j] = locked_tl[k, j]
+                plant_limit[j] = limit_tl[k, j]
+                plant_gain[j] = gain_tl[k, j]
+                known_locked[j] = locked_tl[k, j]
+                known_limit[j] = limit_tl[k, j]
+        verdict = _gate(mtheta, mpos, dt, sense)  # Controller.step: the gate
+        if verdict == ACCEPTED:
+            copy1(mtheta, theta_ref)
+            if sf[F_LAST_GAP] > sf[F_STALE_AFTER]:  # Controller.step: "arrived late"
+                late_gap[k] = sf[F_LAST_GAP]
+        ok = verdict == ACCEPTED
+        if ok:
+            take1(locked_tl, k, want)
+        if verdict == NONFINITE:  # DMFFTCController.step: command 0, restart later
+            rejected += 1
+            restart = True
+        elif not ok:  # an outlier or a stale sample: Controller.step rejects it
+            restart = True
+        elif restart:  # Estimator.restart_differences
+            _reset_estimator(est, mtheta, mpos, J)
+            est_k, restart = 0, False
+        else:
+            est_k = zeroing_update(mtheta, mpos, *est, est_k, order, dt, mu2, min_speed,
+                                   feedforward)  # fmt: skip
+        if ok and finite2(J):
+            copy2(J, J_good)
+        elif ok:  # DMFFTCController.step: back to the last finite estimate
+            failures += 1
+            _reset_estimator(est, mtheta, mpos, J_good)
+            est_k = 0
+        if ok and not same1(want, locked):
+            code = RANK_CHECK
+            break
+        if ok:
+            take1(P, k, rd)
+            take1(Vd, k, vd)
+            take1(limit_tl, k, slim)
+            _assemble_qp(J, locked, rd, vd, mpos, mtheta, mu1, beta, lower, upper, vmax, slim,
+                        C, d, lo, hi)  # fmt: skip
+            if not finite1(d):
+                problem = check_problem_kernel(C, d, lo, hi)
+                code = BAD_PROBLEM
+                break
+            # ExactSolver.solve: warm start unless n, p changed or the last call failed
+            if istate[sol_n] != n or istate[sol_p] != p:
+                for j in range(p):
+                    u[j] = 0.0
+                istate[sol_n], istate[sol_p] = n, p
+            _, last_res, status = exact_kernel(C, d, lo, hi, u, x, max_iterations, tol, work, H)
+            if status != EXACT_CONVERGED:
+                istate[sol_n] = -1
+            for j in range(n):
+                if locked[j]:
+                    x[j] = 0.0
+        if not (ok and finite1(x)):
+            for j in range(n):
+                x[j] = 0.0
+        # Controller._send: the safety clamp at the last accepted sample, then the gate's record
+        _clamp(x, theta_ref, lower, upper, vmax, known_limit, known_locked)
+        _sent(x, dt, speed, cmd_sum, moved)  # sent_kernel
+        sf[F_CLOCK] += dt
+        put1(x, command, k)
+        residual[k] = last_res
+        put2(J, J_est, k + 1)
+        _plant(x, plant, dh, plant_k, dt, taylor_zhang, v)
+        copy1(theta, mtheta)  # sense_kernel on ideal sensors
+        copy1(pos, mpos)
+        plant_k += 1
+        k += 1
+    counts[0], counts[1], counts[2] = plant_k, est_k, 1 if restart else 0
+    counts[3], counts[4] = rejected, failures
+    return code, k, problem, last_res
