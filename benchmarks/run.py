@@ -263,10 +263,11 @@ def campaign_rows(table: Table, limit: int | None) -> None:
 def campaign_episode_rows(table: Table, count: int) -> None:
     """CPU time of the compiled loop of the first ``count`` episodes of the sweep, by status.
 
-    For the lost episodes, also how many of their QPs the exact solver certifies infeasible
-    (the rebuilt QPs solved again in order by :class:`~dmfftc.solver.ExactSolver`, warm
-    started as in the loop): those solves start cold (after a failed call the warm start is
-    dropped) and their command is the iterate at which the certificate fires, not a unique
+    For the lost episodes, also how many of their QPs the exact solver does not solve (the
+    rebuilt QPs solved again in order by :class:`~dmfftc.solver.ExactSolver`, warm started
+    as in the loop; most are certified infeasible): those solves start cold (after a failed
+    call the warm start is dropped) and their command is the iterate at which the
+    certificate fires, not a unique
     solution, so they cannot be made cheaper without changing the lost episodes' rows.
     """
     import warnings
@@ -307,7 +308,7 @@ def campaign_episode_rows(table: Table, count: int) -> None:
             )
     if infeasible:
         shares = ", ".join(f"{100 * f:.0f} %" for f in infeasible)
-        table.row("lost episodes: QPs not solved (certified infeasible)", shares)
+        table.row("lost episodes: share of QPs not solved (infeasible or not converged)", shares)
 
 
 def noisy_campaign_rows(table: Table, limit: int) -> None:
