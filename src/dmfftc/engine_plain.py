@@ -14,8 +14,9 @@ sensors the sensing after a plant step is a copy (what
 :func:`~dmfftc.engine_sensors.sense_kernel` does for them) and the gate's record of the sent
 command is :func:`~dmfftc.runtime.guard._sent_kernel` plus the clock (what
 :func:`~dmfftc.engine_sensors.sent_kernel` does) on the arrays unpacked once.
-Measured (paper-B, 20 000 steps, CPU time, 2-core machine under load): 21.6 ms → about
-15.5 ms (``benchmarks/run.py``). Hand-written loops, as everything that runs inside numba.
+Measured side by side (paper-B, 20 000 steps, CPU time, the shared 2-core machine at load 2):
+21.0–21.8 ms before, 13.8–14.1 ms with it (docs/performance.md). Hand-written loops, as
+everything that runs inside numba.
 """
 
 from __future__ import annotations
