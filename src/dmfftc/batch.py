@@ -63,7 +63,8 @@ def _batch_kernel(b, live, k0, resume, code, k_out, problem):  # type: ignore[no
     d0, d1, d2, d3, d4, d5, d6, d7, d8, d9 = b[11][0:10]
     d10, d11, d12, d13, d14, d15, d16, d17, d18, d19 = b[11][10:20]
     d20, d21, d22, d23, d24, d25, d26, d27, d28, d29 = b[11][20:30]
-    d30, d31, d32, d33, d34, d35, d36 = b[11][30:37]
+    d30, d31, d32, d33, d34, d35, d36, d37, d38, d39 = b[11][30:40]
+    d40, d41 = b[11][40:42]  # the pruned displacement scan's state (engine_detect.T_ORDER ...)
     for t in prange(live.shape[0]):
         i = live[t]
         c, k, pr = _episode_kernel(
@@ -83,7 +84,8 @@ def _batch_kernel(b, live, k0, resume, code, k_out, problem):  # type: ignore[no
             (d0[i], d1[i], d2[i], d3[i], d4[i], d5[i], d6[i], d7[i], d8[i], d9[i], d10[i],
              d11[i], d12[i], d13[i], d14[i], d15[i], d16[i], d17[i], d18[i], d19[i], d20[i],
              d21[i], d22[i], d23[i], d24[i], d25[i], d26[i], d27[i], d28[i], d29[i], d30[i],
-             d31[i], d32[i], d33[i], d34[i], d35[i], d36[i]),
+             d31[i], d32[i], d33[i], d34[i], d35[i], d36[i], d37[i], d38[i], d39[i], d40[i],
+             d41[i]),
             k0[i],
             resume[i],
         )  # fmt: skip

@@ -34,7 +34,10 @@ signal-to-noise ratio.
 Windows never reach back past a joint's last restart (:meth:`DisplacementTest.restart`,
 called at every change of the detector's belief), so a window never mixes two
 conditions of the joint the detector already knows apart. The per-step scan is a numba
-kernel (hand-written, as every compiled kernel of dmfftc).
+kernel (hand-written, as every compiled kernel of dmfftc); :class:`DisplacementTest` and
+the compiled loop run :func:`~dmfftc.displacement_prune.displacement_scan_pruned`, which
+gives :func:`displacement_scan`'s outputs bit for bit without evaluating the windows that
+provably cannot pass.
 """
 
 from __future__ import annotations
@@ -45,16 +48,18 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
+from dmfftc.displacement_prune import (
+    MONOTONE,
+    displacement_scan_pruned,
+    prune_state,
+    window_order,
+)
 from dmfftc.errors import ConfigError
 
 __all__ = ["DisplacementTest", "displacement_scan", "lock_bound", "window_sizes"]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
-
-#: A window is tested only if its commanded displacement is at least this fraction of
-#: the commanded path length (the command does not reverse inside it).
-MONOTONE = 0.5
 
 
 def window_sizes(span: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -227,7 +232,9 @@ class DisplacementTest:
         self.span = max(2, round(window / dt))
         self.window = self.span * self.dt
         self._Bs, self._Gs = window_sizes(self.span)
+        self._order, self._after = window_order(self._Bs, self._Gs)
         H = self.span + 2
+        self._FV, self._DQ, self._DQS = prune_state(H, self.n)
         self._CE = np.zeros((H, self.n))
         self._CP = np.zeros((H, self.n))
         self._CQ = np.zeros((H, self.n))
@@ -249,6 +256,7 @@ class DisplacementTest:
         self._CP[:] = 0.0
         self._CQ[:] = 0.0
         self._first[:] = 0
+        self._DQS[:] = 0
         self._k = 0
         self._push(self._theta0)
 
@@ -289,7 +297,7 @@ class DisplacementTest:
         else:
             self._k += 1
             self._push(th)
-        displacement_scan(
+        displacement_scan_pruned(  # displacement_scan's outputs for less work
             self._CE,
             self._CP,
             self._CQ,
@@ -305,6 +313,11 @@ class DisplacementTest:
             self.min_step,
             self.min_speed * self.dt,
             self.std_target,
+            self._order,
+            self._after,
+            self._FV,
+            self._DQ,
+            self._DQS,
             self.lock,
             self.rho,
             self.rho_std,

@@ -2,7 +2,8 @@
 
 The mathematics is the readable path's own kernels: the observer's Eqs. (61)–(66) are
 :func:`~dmfftc.observer.observer_update` and the sliding-window displacement test is
-:func:`~dmfftc.displacement.displacement_scan`, called as
+:func:`~dmfftc.displacement_prune.displacement_scan_pruned` (the full scan's outputs for
+less work), called as
 :class:`~dmfftc.observer.JointStateObserver` and :class:`~dmfftc.displacement.DisplacementTest`
 call them. What is here is the glue of :class:`~dmfftc.detector.FaultDetector` (zones,
 persistence over excited samples, hysteresis, the lock test, probes, ``settle`` and
@@ -21,7 +22,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from dmfftc.displacement import displacement_scan
+from dmfftc.displacement_prune import displacement_scan_pruned
 from dmfftc.observer import observer_update
 
 __all__ = ["EVENT_CODES", "detect_arguments"]
@@ -43,7 +44,8 @@ EVENT_CAPACITY = 1024
 (T_DP, T_DI, T_THETA_PREV, T_Y, T_S, T_E, T_EXCITED, T_CE, T_CP, T_CQ, T_Q, T_FIRST, T_P,
  T_THETA0, T_DLOCK, T_RHO, T_RHO_STD, T_BELIEF, T_BS, T_GS, T_STATE, T_CANDIDATE, T_FAST,
  T_COUNT, T_EFF, T_LOCKED_AT, T_SETTLED, T_EVENTS, T_WANT, T_QLIM, T_LAST, T_SCALE,
- T_LOG_SIGMA, T_LOG_Y, T_LOG_BELIEVED, T_BELIEVED, T_SIGMA) = range(37)  # fmt: skip
+ T_LOG_SIGMA, T_LOG_Y, T_LOG_BELIEVED, T_BELIEVED, T_SIGMA, T_ORDER, T_AFTER, T_FV, T_DQ,
+ T_DQS) = range(42)  # fmt: skip
 
 
 def detect_arguments(
@@ -63,7 +65,8 @@ def detect_arguments(
     if detector is None:
         return (np.zeros(29), np.zeros(10, np.int64), f1, f2, f2, f1, b1, f2, f2, f2, f1, i1,
                 f1, f1, b1, f1, f1, f1, i1, i1, i1, i1, i1, f1, f1, f1, b1, *tail, f2, f2, b2,
-                b1, f1)  # fmt: skip
+                b1, f1, i1, i1, np.zeros((1, 1, 1)), np.zeros((1, 1, 1), np.int64),
+                np.zeros((1, 1), np.int64))  # fmt: skip
     obs, disp = detector.observer, detector.displacement
     if obs.noise_std != 0.0:
         raise ValueError("the compiled detector runs on noise-free encoders only")
@@ -86,7 +89,8 @@ def detect_arguments(
             detector._candidate.copy(), detector._fast_count.copy(), detector._count.copy(),
             detector._eff.copy(), detector._locked_at.copy(), detector._settled.copy(), *tail,
             np.ones((N + 1, n)), np.zeros((N + 1, n)), np.zeros((N + 1, n), np.bool_),
-            np.zeros(n, np.bool_), np.zeros(n))  # fmt: skip
+            np.zeros(n, np.bool_), np.zeros(n), disp._order.copy(), disp._after.copy(),
+            disp._FV.copy(), disp._DQ.copy(), disp._DQS.copy())  # fmt: skip
 
 
 @njit(cache=True)
@@ -158,7 +162,8 @@ def detector_update(det, theta, cmd, now):  # type: ignore[no-untyped-def]
     """``FaultDetector.update(θ, command_previous, t = now)`` on a finite sample, in place.
 
     The observer (:func:`~dmfftc.observer.observer_update`, Eqs. (61)–(66)), the
-    displacement test (:func:`~dmfftc.displacement.displacement_scan`) and the lock test,
+    displacement test (:func:`~dmfftc.displacement_prune.displacement_scan_pruned`) and the
+    lock test,
     then the zone, persistence and hysteresis rule on σ̂ (noise-free encoders: σ̂ decides).
     """
     dp, di = det[T_DP], det[T_DI]
@@ -187,10 +192,11 @@ def detector_update(det, theta, cmd, now):  # type: ignore[no-untyped-def]
         CP[jn, i] = CP[j, i] + p[i]
         CQ[jn, i] = CQ[j, i] + q[i]
     flags = det[T_DLOCK]
-    displacement_scan(CE, CP, CQ, di[D_DISP_K], det[T_FIRST], det[T_BS], det[T_GS],
-                      dp[P_D_SIGMA], dp[P_D_SIGMAS], dp[P_D_RATIO], dp[P_D_CONF], det[T_BELIEF],
-                      dp[P_D_MIN_STEP], dp[P_D_MIN_SPEED], dp[P_D_STD], flags, det[T_RHO],
-                      det[T_RHO_STD])  # fmt: skip
+    displacement_scan_pruned(CE, CP, CQ, di[D_DISP_K], det[T_FIRST], det[T_BS], det[T_GS],
+                             dp[P_D_SIGMA], dp[P_D_SIGMAS], dp[P_D_RATIO], dp[P_D_CONF],
+                             det[T_BELIEF], dp[P_D_MIN_STEP], dp[P_D_MIN_SPEED], dp[P_D_STD],
+                             det[T_ORDER], det[T_AFTER], det[T_FV], det[T_DQ], det[T_DQS],
+                             flags, det[T_RHO], det[T_RHO_STD])  # fmt: skip
     state, fast = det[T_STATE], det[T_FAST]
     if di[D_FAST_LOCK] != 0:  # FaultDetector._lock_test
         for i in range(n):
