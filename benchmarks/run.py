@@ -260,12 +260,14 @@ def campaign_rows(table: Table, limit: int | None) -> None:
     table.row("threads / processes wall time", f"{a / b:.2f}×")
 
 
-def noisy_campaign_rows(table: Table, limit: int) -> None:
+def noisy_campaign_rows(table: Table, limit: int, repeats: int = 3) -> None:
     """The first ``limit`` episodes of ``examples/sweep.toml``: σr = 1e-4 m, fused, detected.
 
     The controller is not told the locks (``detect = true``: the observer and detector find
-    them online). One :func:`~dmfftc.batch.simulate_many` call (compiled, both cores) beside
-    the readable loop on the first two episodes (one process), steps per second each.
+    them online). One :func:`~dmfftc.batch.simulate_many` call (compiled, both cores; median
+    of ``repeats``) beside the same episodes on ideal sensors with the locks known (the
+    campaign's own setting) and the readable loop on the first two episodes (one
+    process), steps per second each.
     """
     import warnings
 
@@ -279,18 +281,29 @@ def noisy_campaign_rows(table: Table, limit: int) -> None:
             estimator="auto"  # the fused filter on noisy sensors
         )
 
-    configs = [noisy(ep) for ep in episodes(spec)[:limit]]
+    chosen = episodes(spec)[:limit]
+    configs = [noisy(ep) for ep in chosen]
+    ideal = [ep.config(base, spec) for ep in chosen]
     steps = configs[0].steps
     table.section(
         f"noisy campaign: {limit} episodes of `examples/sweep.toml`, σr = 1e-4 m, fused, "
         f"detect = true, {steps} steps each"
     )
+
+    def wall(batch: list[ScenarioConfig]) -> tuple[float, list[Any]]:
+        start = time.perf_counter()
+        out = simulate_many(batch)
+        return time.perf_counter() - start, out
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         simulate_many(configs[:2])  # compile or load the kernels first
-        start = time.perf_counter()
-        out = simulate_many(configs)
-        wall = time.perf_counter() - start
+        simulate_many(ideal[:2])
+        walls, ideal_walls = [], []
+        for _ in range(repeats):  # alternating, so that both see the same load
+            w, out = wall(configs)
+            walls.append(w)
+            ideal_walls.append(wall(ideal)[0])
         t0 = time.perf_counter()
         for cfg in configs[:2]:
             simulate(cfg)
@@ -303,14 +316,20 @@ def noisy_campaign_rows(table: Table, limit: int) -> None:
         and {e.joint for e in o.detections if e.kind == "locked"}
         >= {j for f in cfg.faults for j in f.joints}
     )
-    rate = len(configs) * steps / wall / 1e6
+    rate = len(configs) * steps / statistics.median(walls) / 1e6
+    ideal_rate = len(ideal) * steps / statistics.median(ideal_walls) / 1e6
     met = table.verdict(
         rate >= TARGET_NOISY_CAMPAIGN_MSTEPS, f"target ≥ {TARGET_NOISY_CAMPAIGN_MSTEPS} M/s"
     )
     table.row(
-        "compiled (`simulate_many`, both cores): episode-steps per second",
-        f"{rate:.3f} M/s ({wall:.1f} s, {failed} failed, every lock found in {found})",
+        f"compiled (`simulate_many`, both cores), median of {repeats}: episode-steps per second",
+        f"{rate:.3f} M/s ({statistics.median(walls):.1f} s, {failed} failed, "
+        f"every lock found in {found})",
         met,
+    )
+    table.row(
+        "the same episodes ideal, locks known (`simulate_many`, beside it)",
+        f"{ideal_rate:.3f} M/s (noisy detected / ideal: {rate / ideal_rate:.2f}×)",
     )
     table.row("readable loop, one process", f"{steps / readable / 1e6:.3f} M/s")
     table.row("compiled / readable (steps per second)", f"{rate / (steps / readable / 1e6):.1f}×")

@@ -23,9 +23,10 @@ import numpy as np
 from numba import njit
 
 from dmfftc.displacement_prune import displacement_scan_pruned
+from dmfftc.kernel_options import LEAF
 from dmfftc.observer import observer_update
 
-__all__ = ["EVENT_CODES", "detect_arguments"]
+__all__ = ["EVENT_CODES", "detect_arguments", "detect_settle", "detect_track"]
 
 #: Event kinds in the event buffer's column 2 (``DetectionEvent.kind``).
 EVENT_CODES = ("locked", "degraded", "recovered", "released")
@@ -93,7 +94,7 @@ def detect_arguments(
             disp._FV.copy(), disp._DQ.copy(), disp._DQS.copy())  # fmt: skip
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _event(det, i, t, kind, eff):  # type: ignore[no-untyped-def]
     """Append the event (joint ``i + 1``, ``t`` [s], ``EVENT_CODES[kind]``, ``eff``)."""
     di, ev = det[T_DI], det[T_EVENTS]
@@ -105,13 +106,13 @@ def _event(det, i, t, kind, eff):  # type: ignore[no-untyped-def]
     di[D_EVENTS] = c + 1
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _restart_window(det, i):  # type: ignore[no-untyped-def]
     """``DisplacementTest.restart(i)``."""
     det[T_FIRST][i] = max(det[T_DI][D_DISP_K], 0)
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _transition(det, i, zone, now):  # type: ignore[no-untyped-def]
     """``FaultDetector._transition``: joint ``i`` goes to ``zone`` at ``now`` [s]."""
     _restart_window(det, i)
@@ -130,7 +131,7 @@ def _transition(det, i, zone, now):  # type: ignore[no-untyped-def]
         _event(det, i, now, 2, 1.0)
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _zone(dp, state, s):  # type: ignore[no-untyped-def]
     """``FaultDetector._zone``: the zone of σ̂ = ``s`` for a joint in ``state``."""
     if state == _LOCKED:
@@ -144,7 +145,7 @@ def _zone(dp, state, s):  # type: ignore[no-untyped-def]
     return _DEGRADED if s < dp[P_DEGRADE] else _HEALTHY
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def speed_scale_kernel(det, out):  # type: ignore[no-untyped-def]
     """``FaultDetector.speed_scale`` into ``out``: 1 healthy, the estimate degraded, 0 locked."""
     state, eff = det[T_STATE], det[T_EFF]
@@ -157,7 +158,7 @@ def speed_scale_kernel(det, out):  # type: ignore[no-untyped-def]
             out[i] = 1.0
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def detector_update(det, theta, cmd, now):  # type: ignore[no-untyped-def]
     """``FaultDetector.update(θ, command_previous, t = now)`` on a finite sample, in place.
 
@@ -230,7 +231,7 @@ def detector_update(det, theta, cmd, now):  # type: ignore[no-untyped-def]
             _transition(det, i, zone, now)
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def probe_kernel(det, t, cmd):  # type: ignore[no-untyped-def]
     """``cmd += FaultDetector.probe_command(t)``: probes of the joints believed locked."""
     dp, state, locked_at = det[T_DP], det[T_STATE], det[T_LOCKED_AT]
@@ -337,30 +338,55 @@ def settle_kernel(det, J, t):  # type: ignore[no-untyped-def]
     return 0
 
 
-@njit(cache=True)
+@njit(**LEAF)
+def _bounds(det, known_locked, vmax):  # type: ignore[no-untyped-def]
+    """The locked set, speed bounds and scale the QP gets (end of ``detect_track``)."""
+    lock, want, qlim, scale = det[T_BELIEVED], det[T_WANT], det[T_QLIM], det[T_SCALE]
+    speed_scale_kernel(det, scale)
+    for j in range(lock.shape[0]):
+        want[j] = lock[j] or known_locked[j]
+        qlim[j] = scale[j] * vmax[j] if (scale[j] < 1.0 and not lock[j]) else math.inf
+    det[T_DI][D_TRACKED] = 1
+
+
+@njit(**LEAF)
 def detect_track(det, theta, k, t, J, known_locked, vmax):  # type: ignore[no-untyped-def]
     """``Controller._track`` before the QP at step ``k`` (time ``t`` [s]): detect, settle.
 
     ``det``'s ``want`` receives the locked set the QP gets (believed | known), ``qlim`` the
     speed bounds (``scale · vmax`` for degraded joints, else inf) and ``scale`` the believed
-    effectiveness. Returns -1 when the Jacobian estimate blew up (the runtime's
-    EstimatorDivergedError), else 0.
+    effectiveness. Returns 1 when the believed locks changed since the last settle: then
+    :func:`detect_settle` must finish the step (it allocates; this leaf kernel does not, so
+    that the per-step call counts no references of the detector's arrays); else 0.
     """
-    di = det[T_DI]
     if k > 0:  # θ_k against what the joints were sent over [t_{k-1}, t_k)
         detector_update(det, theta, det[T_LAST], t)
-    if settle_kernel(det, J, t) < 0:
-        return -1
-    lock, want, qlim, scale = det[T_BELIEVED], det[T_WANT], det[T_QLIM], det[T_SCALE]
-    speed_scale_kernel(det, scale)
-    for j in range(theta.shape[0]):
-        want[j] = lock[j] or known_locked[j]
-        qlim[j] = scale[j] * vmax[j] if (scale[j] < 1.0 and not lock[j]) else math.inf
-    di[D_TRACKED] = 1
+    state, settled, lock = det[T_STATE], det[T_SETTLED], det[T_BELIEVED]
+    same = True
+    for i in range(state.shape[0]):  # settle_kernel's own first test
+        lock[i] = state[i] == _LOCKED
+        if lock[i] != settled[i]:
+            same = False
+    if not same:
+        return 1
+    _bounds(det, known_locked, vmax)
     return 0
 
 
 @njit(cache=True)
+def detect_settle(det, t, J, known_locked, vmax):  # type: ignore[no-untyped-def]
+    """The rest of ``detect_track`` when it returned 1: settle, then the QP's bounds.
+
+    Returns -1 when the Jacobian estimate blew up (the runtime's EstimatorDivergedError),
+    else 0.
+    """
+    if settle_kernel(det, J, t) < 0:
+        return -1
+    _bounds(det, known_locked, vmax)
+    return 0
+
+
+@njit(**LEAF)
 def detect_command(det, t, cmd):  # type: ignore[no-untyped-def]
     """``Controller._track`` after the QP: undo the degraded scaling, add the probes."""
     lock, scale = det[T_BELIEVED], det[T_SCALE]
@@ -370,7 +396,7 @@ def detect_command(det, t, cmd):  # type: ignore[no-untyped-def]
     probe_kernel(det, t, cmd)
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def detect_log(det, k, final):  # type: ignore[no-untyped-def]
     """Log σ̂, ỹ and the believed locks of step ``k`` (``final``: the detector's own mask)."""
     S, Y, state = det[T_S], det[T_Y], det[T_STATE]

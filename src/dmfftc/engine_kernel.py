@@ -24,6 +24,7 @@ from dmfftc.engine_detect import (
     T_WANT,
     detect_command,
     detect_log,
+    detect_settle,
     detect_track,
 )
 from dmfftc.engine_fused import fused_jacobian, fused_observe, fused_reset, fused_restart
@@ -287,7 +288,10 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
                     sense[19][k] = sf[F_LAST_GAP]
             ok = verdict == ACCEPTED
             if ok and detect_on:  # Controller._track: the detector, on the estimate so far
-                if detect_track(det, mtheta, k, k * dt, J, known_locked, limits[2]) < 0:
+                tracked = detect_track(det, mtheta, k, k * dt, J, known_locked, limits[2])
+                if tracked > 0:  # the believed locks changed: settle (allocates, so apart)
+                    tracked = detect_settle(det, k * dt, J, known_locked, limits[2])
+                if tracked < 0:
                     code = _DIVERGED
                     break
             elif ok:

@@ -48,6 +48,7 @@ from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from dmfftc.errors import ConfigError, MeasurementError
+from dmfftc.kernel_options import LEAF
 
 __all__ = ["JointStateObserver", "observer_update"]
 
@@ -60,7 +61,7 @@ MIN_COMMAND_FLOOR = 1e-4
 SIGMA_STD_AT_GATE = 0.15
 
 
-@njit(cache=True)
+@njit(**LEAF)  # allocates nothing: no reference counting of its arrays per call
 def observer_update(  # type: ignore[no-untyped-def]
     theta,
     command,
