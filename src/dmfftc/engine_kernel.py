@@ -69,7 +69,7 @@ _KERNEL_MODULES = (
     "dmfftc.engine_fused",
     "dmfftc.engine_detect",
     "dmfftc.observer",
-    "dmfftc.displacement",
+    "dmfftc.displacement_prune",  # the displacement scan compiled into the loop
     "dmfftc.estimator.fused_kernels",
     "dmfftc.estimator.fused_axis",
     "dmfftc.runtime.guard",
