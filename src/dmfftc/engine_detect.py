@@ -2,7 +2,8 @@
 
 The mathematics is the readable path's own kernels: the observer's Eqs. (61)–(66) are
 :func:`~dmfftc.observer.observer_update` and the sliding-window displacement test is
-:func:`~dmfftc.displacement.displacement_scan`, called as
+:func:`~dmfftc.displacement_prune.displacement_scan_pruned` (the full scan's outputs for
+less work), called as
 :class:`~dmfftc.observer.JointStateObserver` and :class:`~dmfftc.displacement.DisplacementTest`
 call them. What is here is the glue of :class:`~dmfftc.detector.FaultDetector` (zones,
 persistence over excited samples, hysteresis, the lock test, probes, ``settle`` and
@@ -21,10 +22,11 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from dmfftc.displacement import displacement_scan
+from dmfftc.displacement_prune import displacement_scan_pruned
+from dmfftc.kernel_options import LEAF
 from dmfftc.observer import observer_update
 
-__all__ = ["EVENT_CODES", "detect_arguments"]
+__all__ = ["EVENT_CODES", "detect_arguments", "detect_settle", "detect_track"]
 
 #: Event kinds in the event buffer's column 2 (``DetectionEvent.kind``).
 EVENT_CODES = ("locked", "degraded", "recovered", "released")
@@ -43,7 +45,8 @@ EVENT_CAPACITY = 1024
 (T_DP, T_DI, T_THETA_PREV, T_Y, T_S, T_E, T_EXCITED, T_CE, T_CP, T_CQ, T_Q, T_FIRST, T_P,
  T_THETA0, T_DLOCK, T_RHO, T_RHO_STD, T_BELIEF, T_BS, T_GS, T_STATE, T_CANDIDATE, T_FAST,
  T_COUNT, T_EFF, T_LOCKED_AT, T_SETTLED, T_EVENTS, T_WANT, T_QLIM, T_LAST, T_SCALE,
- T_LOG_SIGMA, T_LOG_Y, T_LOG_BELIEVED, T_BELIEVED, T_SIGMA) = range(37)  # fmt: skip
+ T_LOG_SIGMA, T_LOG_Y, T_LOG_BELIEVED, T_BELIEVED, T_SIGMA, T_ORDER, T_AFTER, T_FV, T_DQ,
+ T_DQS) = range(42)  # fmt: skip
 
 
 def detect_arguments(
@@ -63,7 +66,8 @@ def detect_arguments(
     if detector is None:
         return (np.zeros(29), np.zeros(10, np.int64), f1, f2, f2, f1, b1, f2, f2, f2, f1, i1,
                 f1, f1, b1, f1, f1, f1, i1, i1, i1, i1, i1, f1, f1, f1, b1, *tail, f2, f2, b2,
-                b1, f1)  # fmt: skip
+                b1, f1, i1, i1, np.zeros((1, 1, 1)), np.zeros((1, 1, 1), np.int64),
+                np.zeros((1, 1), np.int64))  # fmt: skip
     obs, disp = detector.observer, detector.displacement
     if obs.noise_std != 0.0:
         raise ValueError("the compiled detector runs on noise-free encoders only")
@@ -86,10 +90,11 @@ def detect_arguments(
             detector._candidate.copy(), detector._fast_count.copy(), detector._count.copy(),
             detector._eff.copy(), detector._locked_at.copy(), detector._settled.copy(), *tail,
             np.ones((N + 1, n)), np.zeros((N + 1, n)), np.zeros((N + 1, n), np.bool_),
-            np.zeros(n, np.bool_), np.zeros(n))  # fmt: skip
+            np.zeros(n, np.bool_), np.zeros(n), disp._order.copy(), disp._after.copy(),
+            disp._FV.copy(), disp._DQ.copy(), disp._DQS.copy())  # fmt: skip
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _event(det, i, t, kind, eff):  # type: ignore[no-untyped-def]
     """Append the event (joint ``i + 1``, ``t`` [s], ``EVENT_CODES[kind]``, ``eff``)."""
     di, ev = det[T_DI], det[T_EVENTS]
@@ -101,13 +106,13 @@ def _event(det, i, t, kind, eff):  # type: ignore[no-untyped-def]
     di[D_EVENTS] = c + 1
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _restart_window(det, i):  # type: ignore[no-untyped-def]
     """``DisplacementTest.restart(i)``."""
     det[T_FIRST][i] = max(det[T_DI][D_DISP_K], 0)
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _transition(det, i, zone, now):  # type: ignore[no-untyped-def]
     """``FaultDetector._transition``: joint ``i`` goes to ``zone`` at ``now`` [s]."""
     _restart_window(det, i)
@@ -126,7 +131,7 @@ def _transition(det, i, zone, now):  # type: ignore[no-untyped-def]
         _event(det, i, now, 2, 1.0)
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _zone(dp, state, s):  # type: ignore[no-untyped-def]
     """``FaultDetector._zone``: the zone of σ̂ = ``s`` for a joint in ``state``."""
     if state == _LOCKED:
@@ -140,7 +145,7 @@ def _zone(dp, state, s):  # type: ignore[no-untyped-def]
     return _DEGRADED if s < dp[P_DEGRADE] else _HEALTHY
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def speed_scale_kernel(det, out):  # type: ignore[no-untyped-def]
     """``FaultDetector.speed_scale`` into ``out``: 1 healthy, the estimate degraded, 0 locked."""
     state, eff = det[T_STATE], det[T_EFF]
@@ -153,12 +158,13 @@ def speed_scale_kernel(det, out):  # type: ignore[no-untyped-def]
             out[i] = 1.0
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def detector_update(det, theta, cmd, now):  # type: ignore[no-untyped-def]
     """``FaultDetector.update(θ, command_previous, t = now)`` on a finite sample, in place.
 
     The observer (:func:`~dmfftc.observer.observer_update`, Eqs. (61)–(66)), the
-    displacement test (:func:`~dmfftc.displacement.displacement_scan`) and the lock test,
+    displacement test (:func:`~dmfftc.displacement_prune.displacement_scan_pruned`) and the
+    lock test,
     then the zone, persistence and hysteresis rule on σ̂ (noise-free encoders: σ̂ decides).
     """
     dp, di = det[T_DP], det[T_DI]
@@ -187,10 +193,11 @@ def detector_update(det, theta, cmd, now):  # type: ignore[no-untyped-def]
         CP[jn, i] = CP[j, i] + p[i]
         CQ[jn, i] = CQ[j, i] + q[i]
     flags = det[T_DLOCK]
-    displacement_scan(CE, CP, CQ, di[D_DISP_K], det[T_FIRST], det[T_BS], det[T_GS],
-                      dp[P_D_SIGMA], dp[P_D_SIGMAS], dp[P_D_RATIO], dp[P_D_CONF], det[T_BELIEF],
-                      dp[P_D_MIN_STEP], dp[P_D_MIN_SPEED], dp[P_D_STD], flags, det[T_RHO],
-                      det[T_RHO_STD])  # fmt: skip
+    displacement_scan_pruned(CE, CP, CQ, di[D_DISP_K], det[T_FIRST], det[T_BS], det[T_GS],
+                             dp[P_D_SIGMA], dp[P_D_SIGMAS], dp[P_D_RATIO], dp[P_D_CONF],
+                             det[T_BELIEF], dp[P_D_MIN_STEP], dp[P_D_MIN_SPEED], dp[P_D_STD],
+                             det[T_ORDER], det[T_AFTER], det[T_FV], det[T_DQ], det[T_DQS],
+                             flags, det[T_RHO], det[T_RHO_STD])  # fmt: skip
     state, fast = det[T_STATE], det[T_FAST]
     if di[D_FAST_LOCK] != 0:  # FaultDetector._lock_test
         for i in range(n):
@@ -224,7 +231,7 @@ def detector_update(det, theta, cmd, now):  # type: ignore[no-untyped-def]
             _transition(det, i, zone, now)
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def probe_kernel(det, t, cmd):  # type: ignore[no-untyped-def]
     """``cmd += FaultDetector.probe_command(t)``: probes of the joints believed locked."""
     dp, state, locked_at = det[T_DP], det[T_STATE], det[T_LOCKED_AT]
@@ -331,30 +338,55 @@ def settle_kernel(det, J, t):  # type: ignore[no-untyped-def]
     return 0
 
 
-@njit(cache=True)
+@njit(**LEAF)
+def _bounds(det, known_locked, vmax):  # type: ignore[no-untyped-def]
+    """The locked set, speed bounds and scale the QP gets (end of ``detect_track``)."""
+    lock, want, qlim, scale = det[T_BELIEVED], det[T_WANT], det[T_QLIM], det[T_SCALE]
+    speed_scale_kernel(det, scale)
+    for j in range(lock.shape[0]):
+        want[j] = lock[j] or known_locked[j]
+        qlim[j] = scale[j] * vmax[j] if (scale[j] < 1.0 and not lock[j]) else math.inf
+    det[T_DI][D_TRACKED] = 1
+
+
+@njit(**LEAF)
 def detect_track(det, theta, k, t, J, known_locked, vmax):  # type: ignore[no-untyped-def]
     """``Controller._track`` before the QP at step ``k`` (time ``t`` [s]): detect, settle.
 
     ``det``'s ``want`` receives the locked set the QP gets (believed | known), ``qlim`` the
     speed bounds (``scale · vmax`` for degraded joints, else inf) and ``scale`` the believed
-    effectiveness. Returns -1 when the Jacobian estimate blew up (the runtime's
-    EstimatorDivergedError), else 0.
+    effectiveness. Returns 1 when the believed locks changed since the last settle: then
+    :func:`detect_settle` must finish the step (it allocates; this leaf kernel does not, so
+    that the per-step call counts no references of the detector's arrays); else 0.
     """
-    di = det[T_DI]
     if k > 0:  # θ_k against what the joints were sent over [t_{k-1}, t_k)
         detector_update(det, theta, det[T_LAST], t)
-    if settle_kernel(det, J, t) < 0:
-        return -1
-    lock, want, qlim, scale = det[T_BELIEVED], det[T_WANT], det[T_QLIM], det[T_SCALE]
-    speed_scale_kernel(det, scale)
-    for j in range(theta.shape[0]):
-        want[j] = lock[j] or known_locked[j]
-        qlim[j] = scale[j] * vmax[j] if (scale[j] < 1.0 and not lock[j]) else math.inf
-    di[D_TRACKED] = 1
+    state, settled, lock = det[T_STATE], det[T_SETTLED], det[T_BELIEVED]
+    same = True
+    for i in range(state.shape[0]):  # settle_kernel's own first test
+        lock[i] = state[i] == _LOCKED
+        if lock[i] != settled[i]:
+            same = False
+    if not same:
+        return 1
+    _bounds(det, known_locked, vmax)
     return 0
 
 
 @njit(cache=True)
+def detect_settle(det, t, J, known_locked, vmax):  # type: ignore[no-untyped-def]
+    """The rest of ``detect_track`` when it returned 1: settle, then the QP's bounds.
+
+    Returns -1 when the Jacobian estimate blew up (the runtime's EstimatorDivergedError),
+    else 0.
+    """
+    if settle_kernel(det, J, t) < 0:
+        return -1
+    _bounds(det, known_locked, vmax)
+    return 0
+
+
+@njit(**LEAF)
 def detect_command(det, t, cmd):  # type: ignore[no-untyped-def]
     """``Controller._track`` after the QP: undo the degraded scaling, add the probes."""
     lock, scale = det[T_BELIEVED], det[T_SCALE]
@@ -364,7 +396,7 @@ def detect_command(det, t, cmd):  # type: ignore[no-untyped-def]
     probe_kernel(det, t, cmd)
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def detect_log(det, k, final):  # type: ignore[no-untyped-def]
     """Log σ̂, ỹ and the believed locks of step ``k`` (``final``: the detector's own mask)."""
     S, Y, state = det[T_S], det[T_Y], det[T_STATE]
