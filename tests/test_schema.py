@@ -100,9 +100,9 @@ def test_run_saves_config_toml_that_reproduces_the_run(tmp_path, capsys):
     first = json.loads(capsys.readouterr().out)
     assert (out / "config.toml").is_file() and (out / "summary.json").is_file()
     saved = tomllib.loads((out / "config.toml").read_text())
-    from dmfftc.result import _jsonable
+    from dmfftc.result_format import json_safe
 
-    assert _jsonable(saved) == first["config"]  # the same document (inf is null in JSON)
+    assert json_safe(saved) == first["config"]  # the same document (inf is null in JSON)
     assert first["config"]["sensors"]["joint_noise"] == 1e-4 and first["config"]["seed"] == 7
     assert main(["run", str(out / "config.toml"), "--json"]) == 0
     again = json.loads(capsys.readouterr().out)

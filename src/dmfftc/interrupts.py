@@ -52,12 +52,16 @@ def interruptible() -> Iterator[None]:
     """Within: SIGTERM and SIGINT raise ``KeyboardInterrupt`` (deferred out of LLVM).
 
     The previous handlers are restored on exit. Outside the main thread (an in-process
-    caller's worker thread) signals cannot be handled and nothing is changed.
+    caller's worker thread) signals cannot be handled and nothing is changed; an ignored
+    signal stays ignored, and a handler installed outside Python is left in place.
     """
     previous: dict[int, object] = {}
     for sig in (signal.SIGTERM, signal.SIGINT):
-        if signal.getsignal(sig) is signal.SIG_IGN:
-            continue  # e.g. Ctrl-C in a shell's background job: stays ignored
+        current = signal.getsignal(sig)
+        if current is signal.SIG_IGN or current is None:
+            # ignored (Ctrl-C in a shell's background job), or a handler installed outside
+            # Python (an embedding host), which could not be put back: left as it is
+            continue
         try:
             previous[sig] = signal.signal(sig, _handler)
         except ValueError:  # not the main thread

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from dmfftc.result_format import json_safe
+from dmfftc.result_format import format_summary, json_safe
 from dmfftc.runtime.health import Health
 
 if TYPE_CHECKING:
@@ -322,8 +322,6 @@ class Result:
 
     def summary(self) -> str:
         """A few human-readable lines (:func:`dmfftc.result_format.format_summary`)."""
-        from dmfftc.result_format import format_summary
-
         return format_summary(self)
 
     def save(self, directory: str | Path) -> dict[str, Path]:
