@@ -118,15 +118,24 @@ def test_infeasible_qps_and_the_exact_solver_reset(solver: str, iterations: int 
     assert_same(fast, ref)
 
 
-def test_fall_back_to_the_last_finite_estimate():
-    """Taylor–Zhang plant, DS-II without a dead band: the estimate overflows and is reset."""
+@pytest.mark.parametrize(
+    ("solver", "iterations", "duration"), [("lvi", 50, 2.0), ("exact", None, 4.0)]
+)
+def test_fall_back_to_the_last_finite_estimate(
+    solver: str, iterations: int | None, duration: float
+):
+    """Taylor–Zhang plant, DS-II without a dead band: the estimate overflows and is reset.
+
+    With the exact solver the steps run in the leaf loop of the commonest episode
+    (``engine_plain.plain_steps``), whose fall-back branch this reaches.
+    """
     base = get_scenario("paper-A")
     config = dataclasses.replace(
         base,
         integrator="taylor-zhang",
-        duration=2.0,
+        duration=duration,
         estimator=dataclasses.replace(base.estimator, kind="ds2", min_speed=0.0),
-    ).with_overrides(solver="lvi", iterations=50)
+    ).with_overrides(solver=solver, iterations=iterations)
     fast, ref = simulate_fast(config), simulate(config)
     assert ref.estimator_failures > 0  # the fall-back was taken
     assert fast.estimator_failures == ref.estimator_failures

@@ -19,6 +19,10 @@ from dmfftc.robot import dh_position
 
 #: Return codes of the step loops.
 DONE, RANK_CHECK, BAD_PROBLEM, DIVERGED = 0, 1, 2, 3
+#: Slots of the loops' integer state vector ``istate`` (it carries the loop state across a
+#: pause): plant step, estimator step, restart flag, rejected count, the last solve's ``n``
+#: and ``p`` (its warm start's shape), estimator failures.
+PLANT_K, EST_K, RESTART, REJECTED, SOL_N, SOL_P, EST_FAILURES = range(7)
 
 
 @njit(**LEAF)

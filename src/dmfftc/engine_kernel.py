@@ -30,7 +30,14 @@ from dmfftc.engine_glue import (
     BAD_PROBLEM,
     DIVERGED,
     DONE,
+    EST_FAILURES,
+    EST_K,
+    PLANT_K,
     RANK_CHECK,
+    REJECTED,
+    RESTART,
+    SOL_N,
+    SOL_P,
     _copy,
     _finite,
     _plant_step,
@@ -63,7 +70,15 @@ _LVI, _EXACT = 0, 1
 #: Kernel return codes.
 _DONE, _RANK_CHECK, _BAD_PROBLEM, _DIVERGED = DONE, RANK_CHECK, BAD_PROBLEM, DIVERGED
 #: Slots of the integer state vector (it carries the loop state across a pause).
-_PLANT_K, _EST_K, _RESTART, _REJECTED, _SOL_N, _SOL_P, _EST_FAILURES = range(7)
+_PLANT_K, _EST_K, _RESTART, _REJECTED, _SOL_N, _SOL_P, _EST_FAILURES = (
+    PLANT_K,
+    EST_K,
+    RESTART,
+    REJECTED,
+    SOL_N,
+    SOL_P,
+    EST_FAILURES,
+)
 #: Modules whose kernels are compiled into the fused loop. numba invalidates its cache of a
 #: function when the function's own file changes, not when a callee's does, so a change in one
 #: of these flushes the engine's cached kernels (see :func:`dmfftc.engine.refresh_kernel_cache`).

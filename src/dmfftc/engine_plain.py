@@ -28,6 +28,8 @@ from dmfftc.engine_glue import (
     BAD_PROBLEM,
     DONE,
     RANK_CHECK,
+    SOL_N,
+    SOL_P,
     _plant_step,
     _reset_estimator,
     copy1,
@@ -99,7 +101,7 @@ def plain_steps(  # type: ignore[no-untyped-def]
     C, d, H, lo, hi, x, v, rd, vd, slim, u, work = scratch
     lower, upper, vmax = limits
     n, N, p = theta.shape[0], P.shape[0] - 1, C.shape[0]
-    sol_n, sol_p = 4, 5  # the general loop's _SOL_N, _SOL_P slots of istate
+    sol_n, sol_p = SOL_N, SOL_P  # the slots of istate the general loop uses too
     plant_k, est_k, restart = counts[0], counts[1], counts[2] != 0
     rejected, failures = counts[3], counts[4]
     code, problem = DONE, PROBLEM_OK

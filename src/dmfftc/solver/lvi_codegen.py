@@ -12,8 +12,9 @@ a module of the package (hand-written kernel code, as numba needs, only produced
     python -m dmfftc.solver.lvi_codegen  # rewrites src/dmfftc/solver/lvi_unrolled.py
 
 (numba's cache of a caller, such as ``lvi_kernel`` in ``lvi.py``, is not invalidated when a
-callee's file changes: after regenerating, delete the cached ``lvi*`` entries in the solver's
-``__pycache__``; the compiled engine flushes its own, see ``engine_kernel._KERNEL_MODULES``.)
+callee's file changes: :func:`main` therefore flushes the caches of ``lvi.py``'s kernels after
+writing, and the compiled engine flushes every cached kernel of ``engine_kernel._KERNEL_MODULES``
+when one of those files changed.)
 
 Every generated statement performs the operations of ``lvi_kernel``'s loops in the same order
 (each sum left to right over the same terms, the same products, ``min``/``max`` clips and the
@@ -28,6 +29,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import Any
 
 __all__ = ["SIZES", "kernel_name", "kernel_source", "module_source"]
 
@@ -172,6 +174,12 @@ def main() -> None:
     path = Path(__file__).with_name("lvi_unrolled.py")
     path.write_text(module_source(), encoding="utf-8")
     print(f"wrote {path}", file=sys.stderr)
+    from dmfftc.solver import lvi  # its kernels' caches hold the previous unrolled code
+
+    for value in vars(lvi).values():
+        cache: Any = getattr(value, "_cache", None)
+        if getattr(cache, "cache_path", None) is not None and hasattr(cache, "flush"):
+            cache.flush()
 
 
 if __name__ == "__main__":
