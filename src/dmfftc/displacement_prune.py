@@ -40,7 +40,9 @@ from numpy.typing import NDArray
 
 from dmfftc.kernel_options import LEAF
 
-__all__ = ["MONOTONE", "PRUNE_SLOTS", "displacement_scan_pruned", "prune_state", "window_order"]
+#: The kernels here are the detector's own (they check nothing and keep state across calls:
+#: :class:`dmfftc.displacement.DisplacementTest` is the checked entry).
+__all__ = ["MONOTONE", "PRUNE_SLOTS"]
 
 #: A window is tested only if its commanded displacement is at least this fraction of
 #: the commanded path length (the command does not reverse inside it).

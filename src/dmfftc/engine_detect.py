@@ -26,7 +26,7 @@ from dmfftc.displacement_prune import displacement_scan_pruned
 from dmfftc.kernel_options import LEAF
 from dmfftc.observer import observer_update
 
-__all__ = ["EVENT_CODES", "detect_arguments", "detect_settle", "detect_track"]
+__all__ = ["EVENT_CODES", "detect_arguments"]  # the per-step kernels are the loop's own
 
 #: Event kinds in the event buffer's column 2 (``DetectionEvent.kind``).
 EVENT_CODES = ("locked", "degraded", "recovered", "released")

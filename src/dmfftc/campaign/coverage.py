@@ -92,7 +92,7 @@ def coverage_columns(
 #: Spec settings that every campaign pooled into one coverage table must share: with the
 #: physical part of the base scenario (:data:`POOLED_BASE`) they fix the episode's
 #: physics and what counts as a success.
-POOLED_SETTINGS = ("duration", "fault_kind", "fault_start", "success_rmse_mm")
+POOLED_SETTINGS = ("duration", "fault_kind", "fault_start", "success_rmse_mm", "noise")
 #: Parts of the base scenario (its ``config.toml``) pooled campaigns must share: the
 #: robot and its limits, the path, the plant and the sensors. The controller, estimator,
 #: observer, safety and health settings may differ: they are what a table compares.
