@@ -97,7 +97,7 @@ SWEEPS: dict[str, tuple[str, Callable[[ScenarioConfig], ScenarioConfig], dict]] 
         {
             "hessian": (_param(None, "hessian"), [0.01, 0.03, 0.1]),
             "drift": (_param(None, "drift"), [0.0003, 0.001, 0.003]),
-            "mu1": (_mu1, [2.5, 5.0, 7.5]),
+            "mu1": (_mu1, [2.5, 3.0, 5.0, 7.0, 10.0]),
         },
     ),
     "accuracy-previous": (

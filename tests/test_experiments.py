@@ -107,10 +107,19 @@ def test_accuracy_experiment_short_run_stays_on_the_path():
 
 
 @needs_jaco
-def test_accuracy_experiment_posterior_loop_beats_frame_tracking():
+def test_accuracy_experiment_posterior_loop_beats_tracking_the_late_frame():
     # μ1φ = 0.5 on the fused posterior (ACCURACY_MU1, ACCURACY_FUSED): over 30 s, seeds
     # 0–3 gave 0.060–0.068 mm; the previous preset (μ1 = 1, 0.7 of the frame tracked,
     # hessian 0.01) gave 0.079–0.089 mm, so the bound 0.075 mm separates the two.
-    res = simulate(paper_exp_accuracy().with_overrides(duration=30.0))
+    cfg = paper_exp_accuracy().with_overrides(duration=30.0)
+    res = simulate(cfg)
     assert res.status == "ok"
     assert res.rmse_mm < 0.075
+    # the same 30 s tracking 0.7 of the late frame at μ1 = 1 (benchmarks/accuracy.py's
+    # PREVIOUS preset, written out here): the registered posterior loop is better
+    frame = {"hessian": 0.01, "drift": 0.003, "track": "frame", "frame_weight": 0.7}
+    est = dataclasses.replace(cfg.estimator, params={**cfg.estimator.params, **frame})
+    ctl = dataclasses.replace(cfg.controller, mu1=1.0)
+    old = simulate(dataclasses.replace(cfg, estimator=est, controller=ctl))
+    assert old.status == "ok"
+    assert res.rmse_mm < 0.9 * old.rmse_mm  # measured 0.067 against 0.086 (seed 0)

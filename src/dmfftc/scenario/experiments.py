@@ -65,7 +65,8 @@ ACCURACY_SENSORS = SensorConfig(position_noise=2e-4, camera_rate=10.0, camera_la
 #: first order, ``e_{k+1} = (1 − μ1φ) e_k`` plus the filter's error: a larger gain leaves
 #: less of the per-gap execution error (the servos miss ~1 % of each commanded move)
 #: and of the ``φ ṙ_d`` discretisation to accumulate, and the error left is about the
-#: posterior's own (docs/experiments.md; seed 0, μ1 = 3 / 5 / 7 → 0.096 / 0.093 / 0.092 mm;
+#: posterior's own (docs/experiments.md; seed 0, μ1 = 3 / 5 / 7 → 0.0958 / 0.0928 / 0.0918 mm,
+#: ``python benchmarks/tuning.py accuracy --only mu1``;
 #: seeds 0–9 median 0.092, max 0.095 against 0.104 / 0.107 at μ1 = 1, which tracked 0.7
 #: of the frame instead). Were the latency not compensated
 #: (``--estimator rls``), the delayed loop ``z² − z + μ1φ`` is still stable (|z| = 0.71).
@@ -73,20 +74,17 @@ ACCURACY_MU1 = 5.0
 #: RLS forgetting factor λ: memory φ / (1 − λ) = 2 s at φ = 0.1 s.
 ACCURACY_FORGETTING = 0.95
 #: Jacobian drift of the fused filter along the motion [m/rad^1.5] at φ = 0.1 s (not in
-#: the paper; with the Hessian state the Jacobian needs little walk of its own; before
-#: it, 0.03 → 0.25 mm, 0.1 → 0.165 mm, 0.3 → 0.23 mm; with it at μ1 = 5, seed 0, 0.001 /
-#: 0.003 → 0.0928 / 0.0930 mm (``hessian`` 0.03), 0.001 / 0.003 / 0.01 → 0.0956 / 0.0947 /
-#: 0.0962 (``hessian`` 0.01); the rate state D = dJ/dt hurts at this gap, so it is off).
+#: the paper; with the Hessian state the Jacobian needs little walk of its own: seed 0,
+#: ``drift`` 0.0003 / 0.001 / 0.003 → 0.093 mm each, ``python benchmarks/tuning.py
+#: accuracy``; the rate state D = dJ/dt hurts at this gap, so it is off).
 ACCURACY_DRIFT = 0.001
 #: The fused filter's settings beyond the sensors (none of them in the paper; measured on
-#: seed 0 at μ1 = 5, RMSE mm, docs/experiments.md): the symmetric Hessian state
-#: ``H = ∂J/∂θ`` (``hessian`` 0.003/0.01/0.03/0.1 → 0.095/0.095/0.093/0.098 with
-#: ``p_hessian`` 0.02, ``drift`` 0.003; ``p_hessian`` 0.005 → 0.102 at ``hessian`` 0.01,
-#: 0.05 → 0.097 at ``hessian`` 0.03), so that J follows the
-#: arm's curvature instead of a random walk; the controller tracks the posterior
-#: (``track = "filter"``: with μ1φ = 0.5 the loop no longer averages white frame noise
-#: well: ``track = "frame"``, ``frame_weight`` 0.2, ``hessian`` 0.01 → 0.097); a looser ``p0`` =
-#: 1e-4 (m/rad)² than the babbling's; the Jacobian variance capped at ``p_max`` = 0.01.
+#: seed 0 at μ1 = 5, RMSE mm, ``python benchmarks/tuning.py accuracy``): the symmetric
+#: Hessian state ``H = ∂J/∂θ`` (``hessian`` 0.01 / 0.03 / 0.1 → 0.096 / 0.093 / 0.098), so
+#: that J follows the arm's curvature instead of a random walk; the controller tracks the
+#: posterior (``track = "filter"``: with μ1φ = 0.5 the loop no longer averages white frame
+#: noise itself); a looser ``p0`` = 1e-4 (m/rad)² than the babbling's; the Jacobian
+#: variance capped at ``p_max`` = 0.01.
 ACCURACY_FUSED = {
     "drift": ACCURACY_DRIFT,
     "drift_rate": 0.0,
