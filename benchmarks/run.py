@@ -48,6 +48,7 @@ from dmfftc.batch import simulate_many
 from dmfftc.campaign import episodes, load_sweep_spec, run_campaign
 from dmfftc.controller import assemble_qp
 from dmfftc.engine import simulate_fast
+from dmfftc.errors import DmfftcError
 from dmfftc.estimator import motor_babbling
 from dmfftc.plant.kinematic import KinematicPlant
 from dmfftc.result import Result
@@ -294,11 +295,16 @@ def campaign_episode_rows(table: Table, count: int) -> None:
     table.section(f"campaign episodes one by one: CPU time of the loop, first {count} episodes")
     cpu: dict[str, list[float]] = {"ok": [], "tracking_lost": []}
     infeasible: list[float] = []
+    raised = 0
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         for ep in episodes(spec)[:count]:
             config = ep.config(base, spec)
-            result = simulate_fast(config)  # warm, and the status
+            try:
+                result = simulate_fast(config)  # warm, and the status
+            except DmfftcError:  # e.g. a rank-deficient lock (InfeasibleError): as a sweep row
+                raised += 1
+                continue
             times = []
             for _ in range(3):
                 prep = _prepare(config)
@@ -320,6 +326,8 @@ def campaign_episode_rows(table: Table, count: int) -> None:
                 f"{statistics.median(values):.1f} ms ({min(values):.1f}–{max(values):.1f}; "
                 f"{len(values)} episodes)",
             )
+    if raised:
+        table.row("episodes that raised (not timed)", str(raised))
     if infeasible:
         shares = ", ".join(f"{100 * f:.0f} %" for f in infeasible)
         table.row("lost episodes: share of QPs not solved (infeasible or not converged)", shares)
