@@ -28,11 +28,11 @@ from dmfftc.engine import (
     _prepare,
     _Prepared,
     pause,
-    refresh_kernel_cache,
     unsupported_reason,
 )
 from dmfftc.engine_kernel import _DONE, _KERNEL_MODULES, _episode_kernel
 from dmfftc.errors import ConfigError
+from dmfftc.kernel_cache import refresh_kernel_cache
 from dmfftc.result import Result
 from dmfftc.scenario.config import ScenarioConfig
 from dmfftc.warmup import compiling

@@ -81,7 +81,8 @@ _PLANT_K, _EST_K, _RESTART, _REJECTED, _SOL_N, _SOL_P, _EST_FAILURES = (
 )
 #: Modules whose kernels are compiled into the fused loop. numba invalidates its cache of a
 #: function when the function's own file changes, not when a callee's does, so a change in one
-#: of these flushes the engine's cached kernels (see :func:`dmfftc.engine.refresh_kernel_cache`).
+#: of these flushes the engine's cached kernels
+#: (see :func:`dmfftc.kernel_cache.refresh_kernel_cache`).
 _KERNEL_MODULES = (
     "dmfftc.kernel_options",
     "dmfftc.robot",

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Any
 
 __all__ = ["SIZES", "kernel_name", "kernel_source", "module_source"]
 
@@ -174,12 +173,10 @@ def main() -> None:
     path = Path(__file__).with_name("lvi_unrolled.py")
     path.write_text(module_source(), encoding="utf-8")
     print(f"wrote {path}", file=sys.stderr)
-    from dmfftc.solver import lvi  # its kernels' caches hold the previous unrolled code
+    from dmfftc.kernel_cache import cached_functions
 
-    for value in vars(lvi).values():
-        cache: Any = getattr(value, "_cache", None)
-        if getattr(cache, "cache_path", None) is not None and hasattr(cache, "flush"):
-            cache.flush()
+    for cache in cached_functions(("dmfftc.solver.lvi",)):  # they hold the previous code
+        cache.flush()
 
 
 if __name__ == "__main__":
