@@ -145,3 +145,23 @@ def test_kalman_agile_campaign_is_sweep_toml_with_only_the_estimator_changed():
             ("agile", {"spec": {}}, read_toml(examples / "paper-B-kalman-agile.toml", "c")),
         ]
     )
+
+
+def test_pooled_rows_is_the_library_side_of_the_table(tmp_path: Path):
+    """Folders of the same name in two places are told apart by path; noise must agree."""
+    from dmfftc.campaign.coverage import pooled_rows
+
+    (tmp_path / "x").mkdir()
+    (tmp_path / "y").mkdir()
+    a, b = _folder(tmp_path / "x", "run"), _folder(tmp_path / "y", "run")
+    rows, left = pooled_rows([a, b])
+    assert len(rows) == 6 and left == 0
+    assert {r["run"] for r in rows} == {
+        f"model-free/kalman/min-norm ({a})",
+        f"model-free/kalman/min-norm ({b})",
+    }
+    noisy = _folder(tmp_path, "noisy", noise=[1e-4])  # the sweep's encoder noise differs
+    with pytest.raises(ConfigError, match="noise"):
+        pooled_rows([a, noisy])
+    with pytest.raises(ConfigError, match="no sweep.json"):
+        pooled_rows([a, tmp_path])

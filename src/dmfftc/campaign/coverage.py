@@ -6,6 +6,7 @@ import contextlib
 import math
 from collections import defaultdict
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from dmfftc.campaign.spec import Episode, SweepSpec
@@ -25,6 +26,7 @@ __all__ = [
     "physical",
     "pool_witnesses",
     "poolable",
+    "pooled_rows",
     "run_label",
     "witnessed",
 ]
@@ -264,3 +266,50 @@ def coverage_markdown(table: Sequence[dict[str, Any]]) -> str:
             f"{'–' if tm is None else pct(tm, n)} |"
         )
     return "\n".join(lines) + "\n"
+
+
+def pooled_rows(folders: Sequence[str | Path]) -> tuple[list[dict[str, str]], int]:
+    """The rows of campaign ``folders`` (``dmfftc sweep --out``) pooled for one coverage table.
+
+    The folders must be the same physical problem (:func:`poolable`). Rows of two folders
+    with the same :func:`run_label` (the same controller/estimator/objective with other
+    settings) are labelled by their folder (``run``). When any folder ran the oracle, only
+    the episodes it has a verdict for are kept (a campaign still running, or one with more
+    episodes, is cut to the oracle's).
+
+    Returns:
+        The rows, and how many rows were left out for want of an oracle verdict.
+
+    Raises:
+        ConfigError: a folder is not a campaign folder, or the folders are not poolable.
+    """
+    import json
+
+    from dmfftc.campaign.runner import read_rows
+    from dmfftc.errors import ConfigError
+    from dmfftc.scenario.loader import read_toml
+
+    paths = [Path(f) for f in folders]
+    records = []
+    for path in paths:
+        spec, base = path / "sweep.json", path / "config.toml"
+        if not (spec.is_file() and base.is_file()):
+            raise ConfigError(f"{path}: no sweep.json or config.toml; give folders of dmfftc sweep")
+        records.append((str(path), json.loads(spec.read_text()), read_toml(base, "config")))
+    poolable(records)
+    names = [p.name for p in paths]
+    shown = [p.name if names.count(p.name) == 1 else str(p) for p in paths]  # unique labels
+    per_folder = [read_rows(p / "episodes.csv") for p in paths]
+    labels = [{run_label(r) for r in rs} for rs in per_folder]
+    rows: list[dict[str, str]] = []
+    for i, rs in enumerate(per_folder):
+        others = set().union(*(labels[j] for j in range(len(paths)) if j != i))
+        shared = others & labels[i]
+        for r in rs:
+            label = run_label(r)
+            rows.append({**r, "run": f"{label} ({shown[i]})"} if label in shared else r)
+    judged = {physical(r) for r in rows if r.get("feasible")}
+    if not judged:
+        return rows, 0
+    kept = [r for r in rows if physical(r) in judged]
+    return kept, len(rows) - len(kept)
