@@ -46,11 +46,19 @@ def test_signal_inside_llvmlite_is_delivered_again_later_not_raised():
 
 
 def test_interruptible_restores_the_previous_handlers():
-    before = (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT))
-    with interrupts.interruptible():
-        assert signal.getsignal(signal.SIGTERM) is interrupts._handler
-        assert signal.getsignal(signal.SIGINT) is interrupts._handler
-    assert (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)) == before
+    # known handlers first: a test process started in the background has SIGINT ignored
+    saved = (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT))
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with interrupts.interruptible():
+            assert signal.getsignal(signal.SIGTERM) is interrupts._handler
+            assert signal.getsignal(signal.SIGINT) is interrupts._handler
+        assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGTERM, saved[0])
+        signal.signal(signal.SIGINT, saved[1])
 
 
 def test_an_ignored_ctrl_c_stays_ignored():
