@@ -98,6 +98,16 @@ def loop_cpu_ms(config: ScenarioConfig, repeats: int) -> float:
     return 1e3 * statistics.median(times)
 
 
+def loop_verdict(table: Table, label: str, ms: float, ref_ms: float) -> str:
+    """The paper-B loop goal of ``label`` (``exact`` or ``lvi×50``) against ``ms`` [ms]."""
+    if label == "exact":
+        return table.verdict(
+            ms <= TARGET_EXACT_LOOP_MS and ms / ref_ms <= TARGET_EXACT_RATIO,
+            f"target ≤ {TARGET_EXACT_LOOP_MS:g} ms and ≤ {TARGET_EXACT_RATIO}× the reference",
+        )
+    return table.verdict(ms <= TARGET_LVI50_LOOP_MS, f"target ≤ {TARGET_LVI50_LOOP_MS:g} ms")
+
+
 def cpu_rows(table: Table, repeats: int) -> None:
     """paper-B loops by CPU time: the reference, exact and lvi×50 in alternating rounds."""
     table.section(
@@ -115,15 +125,7 @@ def cpu_rows(table: Table, repeats: int) -> None:
     table.row("plain numba reference loop", f"{r:.1f} ms")
     for label, values in fast.items():
         f = statistics.median(values)
-        if label == "exact":
-            verdict = table.verdict(
-                f <= TARGET_EXACT_LOOP_MS and f / r <= TARGET_EXACT_RATIO,
-                f"target ≤ {TARGET_EXACT_LOOP_MS:g} ms and ≤ {TARGET_EXACT_RATIO}× the reference",
-            )
-        else:
-            verdict = table.verdict(
-                f <= TARGET_LVI50_LOOP_MS, f"target ≤ {TARGET_LVI50_LOOP_MS:g} ms"
-            )
+        verdict = loop_verdict(table, label, f, r)
         table.row(
             f"{label}: fast loop / reference", f"{f:.1f} ms = {f / r:.2f}× the reference", verdict
         )
@@ -436,15 +438,7 @@ def main(argv: list[str] | None = None) -> int:
     for label, config in (("exact", paper_b()), ("lvi×50", paper_b("lvi", 50))):
         slow = loop_ms(simulate, config, slow_reps)
         fast = loop_ms(simulate_fast, config, fast_reps)
-        if label == "exact":
-            verdict = table.verdict(
-                fast <= TARGET_EXACT_LOOP_MS and fast / ref <= TARGET_EXACT_RATIO,
-                f"target ≤ {TARGET_EXACT_LOOP_MS:g} ms and ≤ {TARGET_EXACT_RATIO}× the reference",
-            )
-        else:
-            verdict = table.verdict(
-                fast <= TARGET_LVI50_LOOP_MS, f"target ≤ {TARGET_LVI50_LOOP_MS:g} ms"
-            )
+        verdict = loop_verdict(table, label, fast, ref)
         table.row(
             f"{label}: fast `simulate_fast` / reference; readable `simulate`",
             f"{fast:.1f} ms = {fast / ref:.2f}× the reference; readable {slow:.0f} ms "
