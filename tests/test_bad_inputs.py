@@ -10,6 +10,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from dmfftc import ConfigError
@@ -361,3 +362,43 @@ def test_workers_without_dask_leave_nothing_behind(tmp_path, capsys, monkeypatch
 def test_the_suite_has_at_least_150_cases():
     total = len(FILE_CASES) + CLI_COUNT + len(SWEEP_CASES) + 20
     assert total >= 150, total
+
+
+@pytest.mark.parametrize("value", [0.0, -1.0, float("nan"), float("inf"), "fast", None, True])
+def test_positive_fields_refuse_what_is_not_a_finite_positive_number(value):
+    """validation.positive (observer, detector, MuJoCo plant, scenario dt/duration): a one-line
+    ConfigError naming the field and its unit, never a TypeError/ValueError traceback."""
+    from dmfftc.observer import JointStateObserver
+    from dmfftc.validation import positive
+
+    with pytest.raises(ConfigError, match=r"^observer\.k1 must be a (finite )?number > 0 \[1/s\]"):
+        positive(value, "observer.k1", "1/s")
+    with pytest.raises(ConfigError, match=r"observer\.dt must be"):
+        JointStateObserver(6, value)
+
+
+def test_positive_returns_the_float():
+    from dmfftc.validation import positive
+
+    assert positive(3, "x", "s") == 3.0 and isinstance(positive(3, "x", "s"), float)
+    assert positive(np.float64(0.5), "x", "s") == 0.5
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"dt": "1ms"}, r"^dt must be a number > 0 \[s\]"),
+        ({"dt": 0.0}, r"^dt must be a finite number > 0 \[s\]"),
+        ({"joint_noise": "x"}, r"^sensors\.joint_noise must be a number"),
+        ({"position_noise": float("nan")}, r"^sensors\.position_noise must be a finite number"),
+        ({"position_noise": -1e-4}, r"^sensors\.position_noise must be greater than or equal to 0"),
+    ],
+)
+def test_the_runtime_controller_refuses_bad_settings_in_one_line(kwargs, message):
+    """dmfftc.Controller: a ConfigError naming the argument, not a float() traceback."""
+    from dmfftc import Controller, JointLimits
+    from dmfftc.robot import jaco2
+
+    limits = JointLimits.from_robot(jaco2())
+    with pytest.raises(ConfigError, match=message):
+        Controller(limits, **kwargs)

@@ -22,7 +22,8 @@ from numpy.typing import ArrayLike, NDArray
 from dmfftc.detection_event import EVENT_KINDS, DetectionEvent, EventKind
 from dmfftc.displacement import DisplacementTest
 from dmfftc.errors import ConfigError
-from dmfftc.observer import MIN_COMMAND_FLOOR, JointStateObserver, _check_positive
+from dmfftc.observer import MIN_COMMAND_FLOOR, JointStateObserver
+from dmfftc.validation import positive
 
 __all__ = ["EVENT_KINDS", "JOINT_STATES", "DetectionEvent", "FaultDetector"]
 
@@ -115,7 +116,7 @@ class FaultDetector:
             ("degrade_level", degrade_level),
             ("recover_level", recover_level),
         ):
-            levels[name] = _check_positive(value, f"detector.{name}", "-")
+            levels[name] = positive(value, f"detector.{name}", "-")
         if not (
             levels["lock_level"]
             < levels["lock_release"]
@@ -132,45 +133,43 @@ class FaultDetector:
         self.lock_release = levels["lock_release"]
         self.degrade_level = levels["degrade_level"]
         self.recover_level = levels["recover_level"]
-        self.lock_persistence = _check_positive(lock_persistence, "detector.lock_persistence", "s")
-        self.degrade_persistence = _check_positive(
+        self.lock_persistence = positive(lock_persistence, "detector.lock_persistence", "s")
+        self.degrade_persistence = positive(
             degrade_persistence, "detector.degrade_persistence", "s"
         )
-        self.recover_persistence = _check_positive(
+        self.recover_persistence = positive(
             recover_persistence, "detector.recover_persistence", "s"
         )
-        self.effectiveness_tau = _check_positive(
-            effectiveness_tau, "detector.effectiveness_tau", "s"
-        )
-        self.probe_duration = _check_positive(probe_duration, "detector.probe_duration", "s")
+        self.effectiveness_tau = positive(effectiveness_tau, "detector.effectiveness_tau", "s")
+        self.probe_duration = positive(probe_duration, "detector.probe_duration", "s")
         self.probe_speed = (
             max(0.01, 60.0 * observer.noise_std / self.probe_duration)
             if observer.noise_std > 0 and probe_speed is None
             else max(0.01, 3.0 * observer.min_command)
             if probe_speed is None
-            else _check_positive(probe_speed, "detector.probe_speed", "rad/s")
+            else positive(probe_speed, "detector.probe_speed", "rad/s")
         )
-        self.probe_period = _check_positive(probe_period, "detector.probe_period", "s")
+        self.probe_period = positive(probe_period, "detector.probe_period", "s")
         self.fast_lock = bool(fast_lock)
-        self.fast_ratio = _check_positive(fast_ratio, "detector.fast_ratio", "-")
+        self.fast_ratio = positive(fast_ratio, "detector.fast_ratio", "-")
         if self.fast_ratio >= 0.5:
             raise ConfigError(f"detector.fast_ratio must be < 0.5, got {fast_ratio}")
-        self.fast_sigmas = _check_positive(fast_sigmas, "detector.fast_sigmas", "-")
+        self.fast_sigmas = positive(fast_sigmas, "detector.fast_sigmas", "-")
         if isinstance(fast_samples, bool) or not isinstance(fast_samples, int) or fast_samples < 1:
             raise ConfigError(
                 f"detector.fast_samples must be an integer >= 1, got {fast_samples!r}"
             )
         self.fast_samples = fast_samples
-        self.confidence = _check_positive(confidence, "detector.confidence", "-")
-        self.sigma_std_max = _check_positive(sigma_std_max, "detector.sigma_std_max", "-")
-        self.release_conditioning = _check_positive(
+        self.confidence = positive(confidence, "detector.confidence", "-")
+        self.sigma_std_max = positive(sigma_std_max, "detector.sigma_std_max", "-")
+        self.release_conditioning = positive(
             release_conditioning, "detector.release_conditioning", "-"
         )
         self.displacement = DisplacementTest(
             observer.n,
             observer.dt,
             observer.noise_std,
-            window=_check_positive(fast_window, "detector.fast_window", "s"),
+            window=positive(fast_window, "detector.fast_window", "s"),
             sigmas=self.fast_sigmas,
             ratio=self.fast_ratio,
             conf=self.confidence,

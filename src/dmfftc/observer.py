@@ -44,11 +44,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from dmfftc.errors import ConfigError, MeasurementError
-from dmfftc.kernel_options import LEAF
+from dmfftc.observer_kernel import error_system, observer_update
+from dmfftc.validation import positive
 
 __all__ = ["JointStateObserver", "observer_update"]
 
@@ -59,116 +59,6 @@ BoolArray = NDArray[np.bool_]
 MIN_COMMAND_FLOOR = 1e-4
 #: Predicted standard deviation of ``σ̂`` at the default excitation threshold.
 SIGMA_STD_AT_GATE = 0.15
-
-
-@njit(**LEAF)  # allocates nothing: no reference counting of its arrays per call
-def observer_update(  # type: ignore[no-untyped-def]
-    theta,
-    command,
-    theta_prev,
-    Y,
-    S,
-    E,
-    excited,
-    k,
-    order,
-    dt,
-    mu3,
-    k1,
-    k2,
-    min_command,
-    sigma_lo,
-    sigma_hi,
-):
-    """One step of the discrete observer, Eqs. (61)–(66), in place. Returns the new step count.
-
-    Args:
-        theta: measured joint angles θ_r,k [rad], (n,).
-        command: joint-velocity command θ̇_cmd [rad/s] applied over the gap that ended
-            with ``theta``, (n,).
-        theta_prev: the previous measurement θ_r,k−1 [rad] (overwritten with ``theta``).
-        Y: (3, n) history ỹ_k, ỹ_{k−1}, ỹ_{k−2} [rad] (row 0 newest; receives ỹ_{k+1}).
-        S: (3, n) history of σ̂ (row 0 newest; receives the new estimate).
-        E: (n,) mean-square command [rad²/s²], a first-order filter of rate μ3.
-        excited: (n,) bool, set to whether σ̂_i was adapted at this step.
-        k: number of steps since the last (re)start; k ≤ 2 uses Euler, Eqs. (62), (65).
-        order: 1 (Euler throughout) or 2 (Taylor–Zhang for k > 2, Eqs. (63), (66)).
-        dt: sampling gap φ [s]; mu3: excitation-filter rate [1/s]; k1: innovation gain
-            [1/s]; k2: adaptation rate [1/s].
-        min_command: excitation threshold on √E [rad/s].
-        sigma_lo, sigma_hi: projection bounds of σ̂.
-    """
-    n = theta.shape[0]
-    inv = 1.0 / dt
-    k += 1
-    three = order == 2 and k > 2
-    gate2 = min_command * min_command
-    for i in range(n):
-        u = command[i]
-        v = (theta[i] - theta_prev[i]) * inv  # measured θ̇_r over the gap
-        theta_prev[i] = theta[i]
-        E[i] += dt * mu3 * (u * u - E[i])
-        s0 = S[0, i]
-        # Eq. (61): ỹ̇ = −Λ̃ θ̇_cmd − k1 ỹ, with the unknown Λθ̇_cmd measured as θ̇_r
-        yd = s0 * u - v - k1 * Y[0, i]
-        # Eq. (63) (Taylor–Zhang), or Eq. (62) (Euler) for k <= 2
-        yn = (1.5 * Y[0, i] - Y[1, i] + 0.5 * Y[2, i] + dt * yd) if three else Y[0, i] + dt * yd
-        Y[2, i] = Y[1, i]
-        Y[1, i] = Y[0, i]
-        Y[0, i] = yn
-        if u != 0.0 and E[i] >= gate2:
-            excited[i] = True
-            # Eq. (64), normalised: Λ̃̇ = k1 k2 θ̇_cmd ỹ / m², and σ̂̇ = −Λ̃̇ (Λ constant)
-            sd = -k1 * k2 * u * yn / max(E[i], u * u)
-            # Eq. (66) (Taylor–Zhang), or Eq. (65) (Euler) for k <= 2
-            sn = (1.5 * s0 - S[1, i] + 0.5 * S[2, i] + dt * sd) if three else s0 + dt * sd
-            if sn < sigma_lo or sn > sigma_hi:  # projection: hold at the bound
-                sn = min(max(sn, sigma_lo), sigma_hi)
-                S[2, i] = sn
-                S[1, i] = sn
-            else:
-                S[2, i] = S[1, i]
-                S[1, i] = s0
-            S[0, i] = sn
-        else:  # not excited: hold σ̂ and forget its history (the next step restarts cleanly)
-            excited[i] = False
-            S[2, i] = s0
-            S[1, i] = s0
-    return k
-
-
-def _error_system(order: int, dt: float, k1: float, k2: float) -> tuple[FloatArray, FloatArray]:
-    """Linearised per-joint error system of :func:`observer_update` at a constant command.
-
-    State ``[ỹ_k, ỹ_{k−1}, ỹ_{k−2}, σ̂_k, σ̂_{k−1}, σ̂_{k−2}, w_{k−1}]`` for a command of
-    1 rad/s (the normalised law makes the dynamics independent of its size), input the
-    joint-angle noise ``w_k`` [rad]. Returns ``(A, b)`` with ``x_{k+1} = A x_k + b w_k``.
-    """
-
-    def step(x: FloatArray, w: float) -> FloatArray:
-        y0, y1, y2, s0, s1, s2, wp = x
-        if order == 2:
-            yn = 1.5 * y0 - y1 + 0.5 * y2 + dt * (s0 - k1 * y0) - (w - wp)
-            sn = 1.5 * s0 - s1 + 0.5 * s2 - dt * k1 * k2 * yn
-        else:
-            yn = y0 + dt * (s0 - k1 * y0) - (w - wp)
-            sn = s0 - dt * k1 * k2 * yn
-        return np.array([yn, y0, y1, sn, s0, s1, w])
-
-    eye = np.eye(7)
-    A = np.column_stack([step(eye[j], 0.0) for j in range(7)])
-    b = step(np.zeros(7), 1.0)
-    return A, b
-
-
-def _check_positive(value: float, name: str, unit: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{name} must be a number > 0 [{unit}], got {value!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise ConfigError(f"{name} must be a finite number > 0 [{unit}], got {value!r}")
-    return v
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -226,14 +116,14 @@ class JointStateObserver:
         ):
             raise ConfigError(f"observer.n_joints must be an integer >= 1, got {n_joints!r}")
         self.n = int(n_joints)
-        self.dt = _check_positive(dt, "observer.dt", "s")
-        self.mu3 = _check_positive(mu3, "observer.mu3", "1/s")
+        self.dt = positive(dt, "observer.dt", "s")
+        self.mu3 = positive(mu3, "observer.mu3", "1/s")
         if self.mu3 * self.dt > 1.0:
             raise ConfigError(
                 f"observer.mu3 * dt = {self.mu3 * self.dt:g} must be <= 1; lower mu3 or dt"
             )
-        self.k1 = _check_positive(k1, "observer.k1", "1/s")
-        self.k2 = _check_positive(k2, "observer.k2", "1/s")
+        self.k1 = positive(k1, "observer.k1", "1/s")
+        self.k2 = positive(k2, "observer.k2", "1/s")
         if isinstance(order, bool) or order not in (1, 2):
             raise ConfigError(
                 f"observer.order must be 1 (Euler) or 2 (Taylor-Zhang), got {order!r}"
@@ -265,7 +155,7 @@ class JointStateObserver:
             )
         self.sigma0 = s0
         self.sigma_bounds = (lo, hi)
-        A, b = _error_system(self.order, self.dt, self.k1, self.k2)
+        A, b = error_system(self.order, self.dt, self.k1, self.k2)
         rho = float(np.max(np.abs(np.linalg.eigvals(A))))
         if not rho < 1.0 - 1e-9:
             raise ConfigError(
@@ -280,7 +170,7 @@ class JointStateObserver:
                 MIN_COMMAND_FLOOR, self.noise_gain * self.noise_std / SIGMA_STD_AT_GATE
             )
         else:
-            self.min_command = _check_positive(min_command, "observer.min_command", "rad/s")
+            self.min_command = positive(min_command, "observer.min_command", "rad/s")
         self._theta_prev = np.zeros(self.n)
         self._Y = np.zeros((3, self.n))
         self._S = np.full((3, self.n), self.sigma0)

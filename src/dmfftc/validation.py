@@ -38,6 +38,7 @@ __all__ = [
     "format_error",
     "member_of",
     "one_line",
+    "positive",
     "table",
     "tuple_of",
 ]
@@ -293,3 +294,22 @@ def config_errors(where: str) -> Callable[[C], C]:
 def finite_or_inf(value: float) -> bool:
     """True unless ``value`` is nan."""
     return not math.isnan(value)
+
+
+def positive(value: Any, name: str, unit: str) -> float:
+    """``value`` as a finite float > 0, else a one-line :class:`ConfigError`.
+
+    Args:
+        value: what the caller passed (a bool or a non-number is refused too).
+        name: the field as the user spells it, e.g. ``"detector.fast_window"``.
+        unit: its unit, shown in brackets (``"-"`` for a pure number).
+    """
+    if isinstance(value, bool):
+        raise ConfigError(f"{name} must be a finite number > 0 [{unit}], got {value!r}")
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} must be a number > 0 [{unit}], got {value!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise ConfigError(f"{name} must be a finite number > 0 [{unit}], got {value!r}")
+    return v

@@ -52,6 +52,7 @@ from dmfftc.plant.mjcf import (
     kinova_to_dh,
 )
 from dmfftc.robot import DHRobot
+from dmfftc.validation import positive
 
 __all__ = [
     "DM_CONTROL_JACO_JOINTS",
@@ -108,13 +109,6 @@ def _is_position_servo(act: Any, mj: Any) -> bool:
     )
 
 
-def _positive(value: float, name: str, unit: str) -> float:
-    v = float(value)
-    if not (math.isfinite(v) and v > 0):
-        raise ConfigError(f"mujoco.{name} must be a finite number > 0 [{unit}], got {value}")
-    return v
-
-
 class MujocoPlant(Plant):
     """A MuJoCo model whose arm joints follow joint-velocity commands through servos.
 
@@ -164,11 +158,11 @@ class MujocoPlant(Plant):
         self.servo_time_constant = (
             None
             if servo_time_constant is None
-            else _positive(servo_time_constant, "servo_time_constant", "s")
+            else positive(servo_time_constant, "mujoco.servo_time_constant", "s")
         )
-        self.lock_damping = _positive(lock_damping, "lock_damping", "N·m·s/rad")
+        self.lock_damping = positive(lock_damping, "mujoco.lock_damping", "N·m·s/rad")
         if timestep is not None:
-            spec.option.timestep = _positive(timestep, "timestep", "s")
+            spec.option.timestep = positive(timestep, "mujoco.timestep", "s")
         spec.option.integrator = mj.mjtIntegrator.mjINT_IMPLICITFAST
         if contacts is False:
             spec.option.disableflags |= int(mj.mjtDisableBit.mjDSBL_CONTACT)
@@ -194,7 +188,7 @@ class MujocoPlant(Plant):
                         f"neither a velocity nor a position servo; remove it"
                     )
                 driven[act.target] = act.name
-        kv = _positive(kv, "kv", "N·m·s/rad")
+        kv = positive(kv, "mujoco.kv", "N·m·s/rad")
         for j in self.joints:
             if j not in driven:
                 act = spec.add_actuator(

@@ -34,6 +34,7 @@ from dmfftc.runtime.safety import clamp_command
 from dmfftc.runtime.target import Target
 from dmfftc.scenario.parts import ControllerConfig, EstimatorConfig, ObserverConfig
 from dmfftc.sensors import SensorConfig
+from dmfftc.validation import positive
 
 __all__ = ["STATES", "Controller"]
 
@@ -89,9 +90,7 @@ class Controller:
     ) -> None:
         if not isinstance(limits, JointLimits):
             raise ConfigError("limits must be a dmfftc.JointLimits(names, lower, upper, velocity)")
-        dt = float(dt)
-        if not (np.isfinite(dt) and dt > 0):
-            raise ConfigError(f"dt must be > 0 [s], got {dt}")
+        dt = positive(dt, "dt", "s")
         if task_dim not in (3, 6):
             raise ConfigError(f"task_dim must be 3 (position) or 6 (pose), got {task_dim!r}")
         if sensors is not None:
@@ -102,9 +101,6 @@ class Controller:
             joint_noise, position_noise = sensors.joint_noise, sensors.position_noise
         else:
             sensors = SensorConfig(joint_noise=joint_noise, position_noise=position_noise)
-        for name, v in (("joint_noise", joint_noise), ("position_noise", position_noise)):
-            if not (np.isfinite(v) and v >= 0):
-                raise ConfigError(f"{name} must be >= 0, got {v}")
         self.limits = limits
         self.n, self.m, self.dt = limits.n, int(task_dim), dt
         self.controller_config = controller or ControllerConfig()

@@ -18,12 +18,11 @@ from dmfftc.scenario.parts import (
     ObserverConfig,
     PlantConfig,
     SafetyConfig,
-    _positive,
 )
 from dmfftc.sensors import SensorConfig
 from dmfftc.task import PoseTrajectory, task_dim
 from dmfftc.trajectory import Trajectory
-from dmfftc.validation import one_line
+from dmfftc.validation import one_line, positive
 
 __all__ = [
     "CONTROLLER_KINDS",
@@ -118,8 +117,8 @@ class ScenarioConfig:
             raise ConfigError(
                 f"model must have as many joints as the robot ({self.robot.n}), got {self.model.n}"
             )
-        object.__setattr__(self, "dt", _positive(self.dt, "dt", "s"))
-        object.__setattr__(self, "duration", _positive(self.duration, "duration", "s"))
+        object.__setattr__(self, "dt", positive(self.dt, "dt", "s"))
+        object.__setattr__(self, "duration", positive(self.duration, "duration", "s"))
         if self.duration < self.dt:
             raise ConfigError(f"duration ({self.duration} s) must be >= dt ({self.dt} s)")
         if isinstance(self.theta0, str | bytes) or any(

@@ -11,7 +11,7 @@ from typing import Annotated, Any, Literal
 from pydantic import AfterValidator, Field, Strict, WithJsonSchema
 from pydantic.dataclasses import dataclass
 
-from dmfftc.errors import ConfigError, UnknownNameError
+from dmfftc.errors import UnknownNameError
 from dmfftc.runtime.config import HealthConfig, SafetyConfig
 from dmfftc.validation import (
     AS_TUPLE,
@@ -67,13 +67,6 @@ Feedback = Annotated[
     AfterValidator(member_of(("measured", "model"))),
     WithJsonSchema({"type": "string", "enum": ["measured", "model"]}),
 ]
-
-
-def _positive(value: float, name: str, unit: str) -> float:
-    v = float(value)
-    if not (math.isfinite(v) and v > 0):
-        raise ConfigError(f"{name} must be a finite number > 0 [{unit}], got {value}")
-    return v
 
 
 def _registered(key: str, what: str, valid: Callable[[], Sequence[str]]) -> Callable[[str], str]:
