@@ -99,6 +99,7 @@ _KERNEL_MODULES = (
     "dmfftc.engine_glue",
     "dmfftc.engine_plain",
     "dmfftc.observer",
+    "dmfftc.observer_kernel",
     "dmfftc.displacement_prune",  # the displacement scan compiled into the loop
     "dmfftc.estimator.fused_kernels",
     "dmfftc.estimator.fused_axis",
