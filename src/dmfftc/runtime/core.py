@@ -4,11 +4,12 @@ from __future__ import annotations
 
 from typing import Any
 
-from dmfftc.controller import DMFFTCController, PseudoinverseController
+from dmfftc.controller import DMFFTCController
 from dmfftc.errors import ConfigError
 from dmfftc.estimator import build_estimator, estimator_choice_warnings, resolve_estimator
 from dmfftc.estimator.model import ModelJacobian
 from dmfftc.objective import make_objective
+from dmfftc.pseudoinverse import PseudoinverseController
 from dmfftc.runtime.config import JointLimits
 from dmfftc.scenario.parts import ControllerConfig, EstimatorConfig
 from dmfftc.sensors import SensorConfig
