@@ -119,7 +119,7 @@ class Trajectory(abc.ABC):
 
     def anchored(self, origin: Sequence[float] | np.ndarray) -> Self:
         """A copy of this path moved so that its ``origin`` [m] is ``origin``."""
-        return dataclasses.replace(self, origin=tuple(origin))
+        return dataclasses.replace(self, origin=_vec3("origin", origin))
 
 
 @dataclass(frozen=True)
