@@ -128,9 +128,9 @@ def load_arm(
             joint without any speed limit.
         BackendNotInstalledError: ``mujoco`` is not installed.
     """
-    from dmfftc.plant.mjcf import _mujoco
+    from dmfftc.plant.mjcf import import_mujoco
 
-    mj = _mujoco()
+    mj = import_mujoco()
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"model: file '{path}' does not exist")

@@ -64,6 +64,9 @@ __all__ = [
     "dh_to_spec",
     "dm_control_jaco_path",
     "dm_control_jaco_robot",
+    "import_mujoco",
+    "is_position_servo",
+    "is_velocity_servo",
     "kinova_to_dh",
 ]
 
@@ -96,14 +99,45 @@ def dh_joint_names(robot: DHRobot, prefix: str = "") -> list[str]:
     return [f"{prefix}joint{i + 1}" for i in range(robot.n)]
 
 
-def _mujoco() -> Any:
+def import_mujoco() -> Any:
+    """The ``mujoco`` module, or a BackendNotInstalledError that says how to install it."""
     try:
         import mujoco
     except ImportError:
         raise BackendNotInstalledError(
-            f"MuJoCo models need the 'mujoco' package: {INSTALL_HINT}"
+            f"MuJoCo needs the 'mujoco' package: {INSTALL_HINT}"
+        ) from None
+    except Exception as exc:  # e.g. a MUJOCO_GL naming a backend this machine lacks
+        raise BackendNotInstalledError(
+            f"mujoco failed to import ({type(exc).__name__}: {exc}); check MUJOCO_GL "
+            f"(unset it, or use egl/osmesa where installed)"
         ) from None
     return mujoco
+
+
+def is_velocity_servo(act: Any, mj: Any) -> bool:
+    """Whether actuator ``act`` is a velocity servo, force ``kv (u − q̇)`` (MJCF ``velocity``)."""
+    g, b = np.asarray(act.gainprm), np.asarray(act.biasprm)
+    return bool(
+        act.gaintype == mj.mjtGain.mjGAIN_FIXED
+        and act.biastype == mj.mjtBias.mjBIAS_AFFINE
+        and b[0] == 0
+        and b[1] == 0
+        and g[0] > 0
+        and b[2] == -g[0]
+    )
+
+
+def is_position_servo(act: Any, mj: Any) -> bool:
+    """Whether actuator ``act`` is a position servo, force ``kp (u − q)`` (MJCF ``position``)."""
+    g, b = np.asarray(act.gainprm), np.asarray(act.biasprm)
+    return bool(
+        act.gaintype == mj.mjtGain.mjGAIN_FIXED
+        and act.biastype == mj.mjtBias.mjBIAS_AFFINE
+        and b[0] == 0
+        and g[0] > 0
+        and b[1] == -g[0]
+    )
 
 
 def _set_damping(joint: Any, value: float) -> None:
@@ -181,7 +215,7 @@ def dh_to_spec(
     for value, name, unit in ((armature, "armature", "kg·m²"), (damping, "damping", "N·m·s/rad")):
         if not (math.isfinite(value) and value >= 0):
             raise ConfigError(f"mujoco.{name} must be a finite number >= 0 [{unit}], got {value}")
-    mj = _mujoco()
+    mj = import_mujoco()
     spec = mj.MjSpec()
     spec.modelname = robot.name
     spec.compiler.degree = False

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from dmfftc.errors import BackendNotInstalledError, ConfigError, DmfftcError
+from dmfftc.errors import ConfigError, DmfftcError
 from dmfftc.plant.base import Measurement, Plant
 from dmfftc.plant.mjcf import (
     DEFAULT_KV,
@@ -49,6 +49,9 @@ from dmfftc.plant.mjcf import (
     dh_to_spec,
     dm_control_jaco_path,
     dm_control_jaco_robot,
+    import_mujoco,
+    is_position_servo,
+    is_velocity_servo,
     kinova_to_dh,
 )
 from dmfftc.robot import DHRobot
@@ -69,44 +72,6 @@ __all__ = [
     "dm_control_jaco_robot",
     "kinova_to_dh",
 ]
-
-
-def _mujoco() -> Any:
-    try:
-        import mujoco
-    except ImportError:
-        raise BackendNotInstalledError(
-            f"the MuJoCo plant needs the 'mujoco' package: {INSTALL_HINT}"
-        ) from None
-    except Exception as exc:  # e.g. a MUJOCO_GL naming a backend this machine lacks
-        raise BackendNotInstalledError(
-            f"mujoco failed to import ({type(exc).__name__}: {exc}); check MUJOCO_GL "
-            f"(unset it, or use egl/osmesa where installed)"
-        ) from None
-    return mujoco
-
-
-def _is_velocity_servo(act: Any, mj: Any) -> bool:
-    g, b = np.asarray(act.gainprm), np.asarray(act.biasprm)
-    return bool(
-        act.gaintype == mj.mjtGain.mjGAIN_FIXED
-        and act.biastype == mj.mjtBias.mjBIAS_AFFINE
-        and b[0] == 0
-        and b[1] == 0
-        and g[0] > 0
-        and b[2] == -g[0]
-    )
-
-
-def _is_position_servo(act: Any, mj: Any) -> bool:
-    g, b = np.asarray(act.gainprm), np.asarray(act.biasprm)
-    return bool(
-        act.gaintype == mj.mjtGain.mjGAIN_FIXED
-        and act.biastype == mj.mjtBias.mjBIAS_AFFINE
-        and b[0] == 0
-        and g[0] > 0
-        and b[1] == -g[0]
-    )
 
 
 class MujocoPlant(Plant):
@@ -149,7 +114,7 @@ class MujocoPlant(Plant):
         gravity_compensation: bool = True,
         contacts: bool | None = None,
     ) -> None:
-        mj = _mujoco()
+        mj = import_mujoco()
         self._mj = mj
         self.joints = tuple(joints)
         self.site = site
@@ -178,11 +143,11 @@ class MujocoPlant(Plant):
         self.replaced_actuators: tuple[str, ...] = ()  # position servos replaced here
         for act in list(spec.actuators):
             if act.trntype == mj.mjtTrn.mjTRN_JOINT and act.target in self.joints:
-                if _is_position_servo(act, mj):
+                if is_position_servo(act, mj):
                     self.replaced_actuators += (act.name or f"<position servo of {act.target}>",)
                     spec.delete(act)
                     continue
-                if not _is_velocity_servo(act, mj):
+                if not is_velocity_servo(act, mj):
                     raise ConfigError(
                         f"mujoco: actuator '{act.name}' on arm joint '{act.target}' is "
                         f"neither a velocity nor a position servo; remove it"
@@ -234,7 +199,7 @@ class MujocoPlant(Plant):
             site: the end-effector site.
             options: as for the constructor.
         """
-        mj = _mujoco()
+        mj = import_mujoco()
         try:
             spec = mj.MjSpec.from_string(xml)
         except Exception as exc:
@@ -253,7 +218,7 @@ class MujocoPlant(Plant):
             site: the end-effector site.
             options: as for the constructor.
         """
-        mj = _mujoco()
+        mj = import_mujoco()
         if not Path(path).is_file():
             raise ConfigError(f"mujoco: model file '{path}' does not exist")
         try:
@@ -302,7 +267,7 @@ class MujocoPlant(Plant):
                 0.13: the paper's pen, 0.16: Kinova's 3-finger hand).
             options: as for the constructor (default ``contacts=False``).
         """
-        mj = _mujoco()
+        mj = import_mujoco()
         spec = mj.MjSpec.from_file(str(dm_control_jaco_path()))
         site = DM_CONTROL_JACO_SITE
         if tool_length != 0.0:
