@@ -201,3 +201,21 @@ def test_dm_control_missing_raises_backend_error(mj, monkeypatch):
     monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None)
     with pytest.raises(BackendNotInstalledError, match="dm-control"):
         MujocoPlant.from_dm_control_jaco()
+
+
+def test_servo_predicates_read_mujocos_affine_bias():
+    """velocity: force kv(u − q̇); position: kp(u − q), with or without kv damping; a motor
+    or a damper-only actuator is neither (MuJoCo's gain/bias parameters, compiled)."""
+    mj = pytest.importorskip("mujoco")
+    from dmfftc.plant.mjcf import is_position_servo, is_velocity_servo
+
+    xml = """<mujoco><worldbody><body><joint name="j" type="hinge"/>
+      <geom size="0.1"/></body></worldbody><actuator>
+      <velocity joint="j" kv="3"/><position joint="j" kp="5"/>
+      <position joint="j" kp="5" kv="0.5"/><motor joint="j"/>
+      <general joint="j" biastype="affine" biasprm="0 0 -2"/>
+    </actuator></mujoco>"""
+    model = mj.MjModel.from_xml_string(xml)
+    acts = [model.actuator(i) for i in range(model.nu)]
+    assert [is_velocity_servo(a, mj) for a in acts] == [True, False, False, False, False]
+    assert [is_position_servo(a, mj) for a in acts] == [False, True, True, False, False]

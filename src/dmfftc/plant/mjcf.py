@@ -115,29 +115,31 @@ def import_mujoco() -> Any:
     return mujoco
 
 
-def is_velocity_servo(act: Any, mj: Any) -> bool:
-    """Whether actuator ``act`` is a velocity servo, force ``kv (u − q̇)`` (MJCF ``velocity``)."""
+def _affine_servo(act: Any, mj: Any, state: int) -> bool:
+    """Whether ``act``'s force is ``g₀ (u − x)`` on ``x`` = q (``state`` 1) or q̇ (2).
+
+    MuJoCo's affine bias is ``b₀ + b₁ q + b₂ q̇``: a servo has ``b₀ = 0`` and ``b_state = −g₀``;
+    a velocity servo also has ``b₁ = 0`` (a position servo may add damping in ``b₂``).
+    """
     g, b = np.asarray(act.gainprm), np.asarray(act.biasprm)
     return bool(
         act.gaintype == mj.mjtGain.mjGAIN_FIXED
         and act.biastype == mj.mjtBias.mjBIAS_AFFINE
         and b[0] == 0
-        and b[1] == 0
         and g[0] > 0
-        and b[2] == -g[0]
+        and b[state] == -g[0]
+        and (state == 1 or b[1] == 0)
     )
+
+
+def is_velocity_servo(act: Any, mj: Any) -> bool:
+    """Whether actuator ``act`` is a velocity servo, force ``kv (u − q̇)`` (MJCF ``velocity``)."""
+    return _affine_servo(act, mj, 2)
 
 
 def is_position_servo(act: Any, mj: Any) -> bool:
     """Whether actuator ``act`` is a position servo, force ``kp (u − q)`` (MJCF ``position``)."""
-    g, b = np.asarray(act.gainprm), np.asarray(act.biasprm)
-    return bool(
-        act.gaintype == mj.mjtGain.mjGAIN_FIXED
-        and act.biastype == mj.mjtBias.mjBIAS_AFFINE
-        and b[0] == 0
-        and g[0] > 0
-        and b[1] == -g[0]
-    )
+    return _affine_servo(act, mj, 1)
 
 
 def _set_damping(joint: Any, value: float) -> None:
