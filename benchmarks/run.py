@@ -8,6 +8,7 @@ Run from the repository root (the package installed, e.g. ``pip install -e .[qp]
 
     python benchmarks/run.py          # the full table (a few minutes)
     python benchmarks/run.py --quick  # fewer repeats, no cold-start compile (about a minute)
+    python benchmarks/run.py --quick --only campaign  # the campaign rows alone
 
 Every number is a median over repeated runs (the machine may be shared and noisy); the load
 average is printed before and after. Nothing here is a test: a missed target is reported,
@@ -414,6 +415,11 @@ def main(argv: list[str] | None = None) -> int:
     """Measure and print the table (Markdown)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats, no cold compile")
+    parser.add_argument(
+        "--only",
+        choices=("campaign",),
+        help="only these rows: 'campaign' runs the campaign, episode and noisy-campaign rows",
+    )
     args = parser.parse_args(argv)
     quick = args.quick
     slow_reps, fast_reps = (2, 5) if quick else (5, 21)
@@ -427,6 +433,15 @@ def main(argv: list[str] | None = None) -> int:
     print()
     table = Table()
     steps = paper_b().steps
+    if args.only == "campaign":
+        campaign_rows(table, limit=100 if quick else None)
+        campaign_episode_rows(table, 6 if quick else 20)
+        noisy_campaign_rows(table, limit=10 if quick else 100)
+        table.print()
+        print()
+        for line in machine_lines(load_only=True):
+            print(line)
+        return 0
 
     table.section("paper-B control loop (20 s at 1 kHz, 20 000 steps), median loop_seconds")
     ref_s, ref_err = reference_seconds(paper_b(), fast_reps)
