@@ -50,6 +50,34 @@ def test_results_equal_simulate_fast_bit_for_bit_whatever_the_threads():
             assert res.loop_seconds > 0.0
 
 
+def test_the_prange_fallback_gives_the_bits_of_the_threads(monkeypatch):
+    """Under numba's workqueue layer (not thread-safe) simulate_many keeps one prange call
+    over the stacked episodes; forced here, its results equal the threads' bit for bit."""
+    import dmfftc.batch_pool
+
+    configs = _configs()[:3]
+    pooled = simulate_many(configs, threads=2)
+    monkeypatch.setattr(dmfftc.batch_pool, "pool_is_safe", lambda: False)
+    stacked = simulate_many(configs, threads=2)
+    for a, b in zip(pooled, stacked, strict=True):
+        assert isinstance(a, Result) and isinstance(b, Result)
+        for name in ARRAYS:
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), name)
+
+
+def test_episodes_on_threads_see_their_own_arrays():
+    """Many more episodes than threads, of different lengths and pauses, in one call: each
+    result is that episode's (no state shared between the threads' episodes)."""
+    configs = _configs()
+    order = [1, 0, 4, 2, 1, 0, 2, 4]
+    many = simulate_many([configs[i] for i in order], threads=2)
+    refs = {i: simulate_fast(configs[i]) for i in set(order)}
+    for i, res in zip(order, many, strict=True):
+        assert isinstance(res, Result)
+        for name in ARRAYS:
+            np.testing.assert_array_equal(getattr(res, name), getattr(refs[i], name), name)
+
+
 def test_an_infeasible_episode_fails_alone():
     """θ1-θ3 locked at 0.5 s (the wrist alone cannot move r_e in 3-D): that episode's
     InfeasibleError, from its paused rank check; the others run to the end."""

@@ -1,15 +1,20 @@
-"""Many fast-engine episodes in one compiled call: threads over episodes (numba ``prange``).
+"""Many fast-engine episodes at once: on Python threads (GIL released), or in one prange call.
 
-:func:`simulate_many` prepares each scenario in Python as :func:`~dmfftc.engine.simulate_fast`
-does (motor babbling, path sampling, the controller), then runs the control loops of all of
-them in one ``@njit(parallel=True)`` call whose ``prange`` spreads the episodes over numba's
-threads. An episode that reaches a change of its locked joints pauses (the controller's rank
-check runs in Python, as in :func:`~dmfftc.engine.simulate_fast`) and resumes in the next
-parallel round with the others that paused. Each episode's arithmetic is that of
+:func:`simulate_many` runs every scenario as :func:`~dmfftc.engine.simulate_fast` does. Where
+numba's threading layer may be entered from several threads at once (``omp``, ``tbb``), the
+episodes are taken one at a time by ``threads`` Python threads, each preparing its episode in
+Python and running its loop in the parallel kernel below on a stack of that one episode
+(:mod:`dmfftc.batch_pool`): one episode's preparation overlaps the others' loops, and no
+thread waits for a slow episode of a batch. Under numba's ``workqueue`` layer the scenarios
+are prepared first and their control loops run in one ``@njit(parallel=True)`` call whose
+``prange`` spreads the episodes over numba's threads. An episode that reaches a change of
+its locked joints pauses (the controller's rank check runs in Python, as in
+:func:`~dmfftc.engine.simulate_fast`) and resumes (in the next parallel round with the
+others that paused). Each episode's arithmetic is that of
 :func:`~dmfftc.engine.simulate_fast` (the same kernel, the same order of operations), so the
 results are the same bit for bit whatever the number of threads.
 
-This is the local executor of a campaign (:mod:`dmfftc.campaign.runner`); Dask stays the
+This is the local executor of a campaign (:mod:`dmfftc.campaign.threaded`); Dask stays the
 executor for many machines.
 """
 
@@ -177,10 +182,21 @@ def simulate_many(
         For each scenario, in order, its :class:`~dmfftc.result.Result` (equal to
         :func:`~dmfftc.engine.simulate_fast`'s) or the exception ``simulate_fast`` would
         have raised (a ConfigError, InfeasibleError or ValueError). ``loop_seconds`` [s] is
-        the episode's share of the parallel loop's wall time (the wall time times the
-        threads, divided by the episodes); ``compile_seconds`` [s] is the compilation (or
-        cache load) of the parallel kernel, in the first result only.
+        the wall time of the episode's own loop on the threads; under ``workqueue``, its
+        share of the parallel loop's wall time (the wall time times the threads, divided by
+        the episodes). ``compile_seconds`` [s] is the compilation (or cache load) of the
+        parallel kernel, in the first result only.
     """
+    from dmfftc.batch_pool import pool_is_safe, simulate_pooled
+    from dmfftc.batch_pool import warm as warm_pool
+
+    most = int(numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
+    first = next((c for c in configs if unsupported_reason(c) is None), None)
+    warm_s = warm_pool(first) if first is not None else 0.0  # the first parallel call: layer
+    if pool_is_safe():  # the episodes one by one on Python threads (dmfftc.batch_pool)
+        count = numba.get_num_threads() if threads is None else max(1, min(threads, most))
+        return simulate_pooled(configs, count, warm_s)
+    # numba's workqueue layer: one parallel call over the episodes, from this thread only
     out: list[Result | Exception | None] = [None] * len(configs)
     errors: list[Exception | None] = [None] * len(configs)
     preps: list[_Prepared] = []
@@ -199,7 +215,6 @@ def simulate_many(
         groups.setdefault(_layout(prep), []).append(j)
     previous = numba.get_num_threads()
     if threads is not None:
-        most = int(numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
         numba.set_num_threads(max(1, min(threads, most)))
     used = numba.get_num_threads()
     compile_s, loop_s = 0.0, 0.0

@@ -18,7 +18,7 @@ import sys
 import threading
 import time
 from collections.abc import Iterable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, as_completed
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
@@ -131,27 +131,6 @@ def run_episode(
 def _run_chunk(chunk: Sequence[Episode], spec: SweepSpec) -> list[dict[str, Any]]:
     base = spec.base_config()
     return [run_episode(ep, spec, base) for ep in chunk]
-
-
-def _run_chunk_threads(
-    chunk: Sequence[Episode], spec: SweepSpec, base: ScenarioConfig, threads: int
-) -> list[dict[str, Any]]:
-    """The rows of ``chunk``, its episodes run in one parallel compiled call (numba threads)."""
-    from dmfftc.batch import simulate_many
-    from dmfftc.engine import supports
-
-    configs: list[ScenarioConfig | None] = []
-    for ep in chunk:
-        try:
-            cfg = ep.config(base, spec)
-        except DmfftcError:
-            cfg = None  # run_episode reports it
-        # an episode the compiled loop does not cover runs alone through run() (readable)
-        configs.append(cfg if cfg is not None and supports(cfg) else None)
-    ready = [i for i, c in enumerate(configs) if c is not None]
-    outcomes = simulate_many([c for c in configs if c is not None], threads)
-    done: dict[int, Result | Exception] = dict(zip(ready, outcomes, strict=True))
-    return [run_episode(ep, spec, base, done.get(i)) for i, ep in enumerate(chunk)]
 
 
 def _threaded(todo: Sequence[Episode], spec: SweepSpec) -> bool:
@@ -305,16 +284,10 @@ def _executor_map(
                 cluster.close()
         return
     n = workers if workers is not None else (os.cpu_count() or 1)
-    if threads:  # one process, the episodes of a chunk on n numba threads
-        base = spec.base_config()
-        if chunks:  # the first alone: it compiles or loads the parallel kernel
-            yield _run_chunk_threads(chunks[0], spec, base, n)
-        # Two chunks in flight: one prepares its episodes in Python while the other's compiled
-        # call (which releases the GIL) runs, so that the cores do not wait for the Python part.
-        with ThreadPoolExecutor(max_workers=2) as tpool:
-            tfuts = [tpool.submit(_run_chunk_threads, c, spec, base, n) for c in chunks[1:]]
-            for tf in as_completed(tfuts):
-                yield tf.result()
+    if threads:  # one process, the episodes on n threads (dmfftc.campaign.threaded)
+        from dmfftc.campaign.threaded import threaded_rows
+
+        yield from threaded_rows(chunks, spec, n)
         return
     if n <= 1:
         for c in chunks:
