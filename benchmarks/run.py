@@ -258,7 +258,7 @@ def campaign_rows(table: Table, limit: int | None) -> None:
     steps = round(spec.duration / 0.001) if spec.duration else paper_b().steps
     table.section(f"campaign `examples/sweep.toml`, {total} episodes of {steps} steps, 2 cores")
     walls = {}
-    for label, threads in (("threads (numba prange, one process)", True), ("2 processes", False)):
+    for label, threads in (("threads (one process)", True), ("2 processes", False)):
         with tempfile.TemporaryDirectory() as out:
             start = time.perf_counter()
             rows = run_campaign(
