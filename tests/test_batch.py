@@ -91,3 +91,20 @@ def test_an_infeasible_episode_fails_alone():
     np.testing.assert_array_equal(out[0].theta, simulate_fast(base).theta)
     assert type(out[1]) is InfeasibleError
     assert str(out[1]) == str(raised.value)
+
+
+def test_one_episode_in_the_calling_thread_leaves_its_thread_count():
+    """simulate_in_thread runs on one numba thread and gives the caller's count back."""
+    import numba
+
+    from dmfftc.batch_pool import simulate_in_thread
+
+    config = _configs()[0]
+    before = numba.get_num_threads()
+    res = simulate_in_thread(config)
+    assert numba.get_num_threads() == before
+    assert isinstance(res, Result)
+    np.testing.assert_array_equal(res.theta, simulate_fast(config).theta)
+    bad = simulate_in_thread(_configs()[3])  # unsupported: returned, not raised
+    assert isinstance(bad, ConfigError)
+    assert numba.get_num_threads() == before

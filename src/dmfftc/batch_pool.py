@@ -134,6 +134,7 @@ def simulate_in_thread(config: ScenarioConfig) -> Result | Exception:
         :func:`~dmfftc.engine.simulate_fast` reports it) or the exception ``simulate_fast``
         would raise (ConfigError, InfeasibleError, ValueError, ...).
     """
+    previous = numba.get_num_threads()
     numba.set_num_threads(1)  # thread-local: this thread's parallel calls run on itself
     try:
         reason = unsupported_reason(config)
@@ -145,6 +146,8 @@ def simulate_in_thread(config: ScenarioConfig) -> Result | Exception:
         seconds = time.perf_counter() - start
     except Exception as exc:  # this episode's error, as simulate_fast raises it
         return exc
+    finally:
+        numba.set_num_threads(previous)
     return prep.result(seconds, 0.0)
 
 
