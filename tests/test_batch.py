@@ -50,6 +50,34 @@ def test_results_equal_simulate_fast_bit_for_bit_whatever_the_threads():
             assert res.loop_seconds > 0.0
 
 
+def test_the_prange_fallback_gives_the_bits_of_the_threads(monkeypatch):
+    """Under numba's workqueue layer (not thread-safe) simulate_many keeps one prange call
+    over the stacked episodes; forced here, its results equal the threads' bit for bit."""
+    import dmfftc.batch_pool
+
+    configs = _configs()[:3]
+    pooled = simulate_many(configs, threads=2)
+    monkeypatch.setattr(dmfftc.batch_pool, "pool_is_safe", lambda: False)
+    stacked = simulate_many(configs, threads=2)
+    for a, b in zip(pooled, stacked, strict=True):
+        assert isinstance(a, Result) and isinstance(b, Result)
+        for name in ARRAYS:
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), name)
+
+
+def test_episodes_on_threads_see_their_own_arrays():
+    """Many more episodes than threads, of different lengths and pauses, in one call: each
+    result is that episode's (no state shared between the threads' episodes)."""
+    configs = _configs()
+    order = [1, 0, 4, 2, 1, 0, 2, 4]
+    many = simulate_many([configs[i] for i in order], threads=2)
+    refs = {i: simulate_fast(configs[i]) for i in set(order)}
+    for i, res in zip(order, many, strict=True):
+        assert isinstance(res, Result)
+        for name in ARRAYS:
+            np.testing.assert_array_equal(getattr(res, name), getattr(refs[i], name), name)
+
+
 def test_an_infeasible_episode_fails_alone():
     """θ1-θ3 locked at 0.5 s (the wrist alone cannot move r_e in 3-D): that episode's
     InfeasibleError, from its paused rank check; the others run to the end."""
@@ -63,3 +91,20 @@ def test_an_infeasible_episode_fails_alone():
     np.testing.assert_array_equal(out[0].theta, simulate_fast(base).theta)
     assert type(out[1]) is InfeasibleError
     assert str(out[1]) == str(raised.value)
+
+
+def test_one_episode_in_the_calling_thread_leaves_its_thread_count():
+    """simulate_in_thread runs on one numba thread and gives the caller's count back."""
+    import numba
+
+    from dmfftc.batch_pool import simulate_in_thread
+
+    config = _configs()[0]
+    before = numba.get_num_threads()
+    res = simulate_in_thread(config)
+    assert numba.get_num_threads() == before
+    assert isinstance(res, Result)
+    np.testing.assert_array_equal(res.theta, simulate_fast(config).theta)
+    bad = simulate_in_thread(_configs()[3])  # unsupported: returned, not raised
+    assert isinstance(bad, ConfigError)
+    assert numba.get_num_threads() == before
