@@ -137,7 +137,8 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
     if kind == "fused" and _fused_beyond_kernel(config.estimator.params):
         return (
             "the fused estimator's Hessian state (hessian > 0), encoder noise in its params "
-            f'(joint_noise > 0) and track = "frame" run in the readable loop only{hint}'
+            f'(joint_noise > 0), track = "frame" and structure = "revolute" run in the '
+            f"readable loop only{hint}"
         )
     if kind in ("ds1", "ds2") and not config.sensors.ideal:
         return (
@@ -173,6 +174,7 @@ def _fused_beyond_kernel(params: Any) -> bool:
         float(params.get("hessian", 0.0)) > 0.0
         or float(params.get("joint_noise", 0.0)) > 0.0
         or params.get("track", "filter") != "filter"
+        or params.get("structure", "none") != "none"
     )
 
 

@@ -98,6 +98,9 @@ _OPTIONS: Mapping[str, tuple[str, ...]] = MappingProxyType(
             "hessian",
             "p_hessian",
             "frame_weight",
+            "structure",
+            "axis_noise",
+            "p_axis",
         ),
     }
 )

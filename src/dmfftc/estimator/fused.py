@@ -38,6 +38,7 @@ from dmfftc.estimator.fused_kernels import (
     hessian_noise,
 )
 from dmfftc.estimator.joint_filter import JointAngleFilter
+from dmfftc.estimator.revolute import revolute_predict
 from dmfftc.plant.base import Measurement
 
 if TYPE_CHECKING:
@@ -118,6 +119,15 @@ class FusedEstimator(Estimator):
             ``hessian²`` [(m/rad²)²/rad] like ``drift``; it replaces ``D`` (needs
             ``drift_rate = 0``). 0: none (N = m + m·n(1 + n) otherwise).
         p_hessian: initial variance of each entry of ``H`` [(m/rad²)²] (default 0.1).
+        structure: ``"none"`` (default) or ``"revolute"``: the Jacobian follows the motion
+            as the Jacobian of a serial chain of revolute joints numbered base to tip
+            (Eqs. (F8)–(F10), :mod:`dmfftc.estimator.revolute`), with the joint axes as
+            filter states learnt from the frames (3-D position task only; it replaces
+            ``D``: ``drift_rate`` defaults to 0 and must stay 0, ``drift`` to 3e-4).
+        axis_noise: with ``structure = "revolute"``, each axis entry gains the variance
+            ``axis_noise² · ℓ`` over a step that moves the joints by ``ℓ`` [rad] [1/√rad].
+        p_axis: with ``structure = "revolute"``, initial variance of each axis entry (the
+            prior mean is 0: no guess of the axes) [1].
 
     Attributes:
         stale_frames: frames older than the replay window (ignored).
@@ -132,20 +142,30 @@ class FusedEstimator(Estimator):
         dt: float,
         position_noise: float = 0.0,
         joint_noise: float = 0.0,
-        drift: float = 0.003,
+        drift: float | None = None,
         position_drift: float = 1e-6,
         p0: float = 1e-6,
         p_position: float | None = None,
         p_max: float = 1.0,
         history: float = 0.0,
-        drift_rate: float = 0.01,
+        drift_rate: float | None = None,
         p_rate: float = 0.01,
         joint_slip: float = 0.02,
         track: str = "filter",
         hessian: float = 0.0,
         p_hessian: float = 0.1,
         frame_weight: float = 1.0,
+        structure: str = "none",
+        axis_noise: float = 0.01,
+        p_axis: float = 0.3,
     ) -> None:
+        if structure not in ("none", "revolute"):
+            raise ConfigError(f'estimator.structure must be "none" or "revolute", got {structure!r}')
+        rev = structure == "revolute"
+        if drift is None:
+            drift = 3e-4 if rev else 0.003
+        if drift_rate is None:
+            drift_rate = 0.0 if rev else 0.01
         self.dt = _number(dt, "dt", "s", positive=True)
         self.sigma_r = _number(position_noise, "position_noise", "m")
         self.sigma_theta = _number(joint_noise, "joint_noise", "rad")
@@ -175,6 +195,16 @@ class FusedEstimator(Estimator):
             raise ConfigError(
                 "estimator.hessian > 0 replaces the drift state D: set estimator.drift_rate = 0 "
                 f"(got drift_rate = {self.drift_rate:g})"
+            )
+        self.structure = structure
+        self._rev = rev
+        self.axis_noise = _number(axis_noise, "axis_noise", "1/√rad")
+        self.p_axis = _number(p_axis, "p_axis", "1", positive=True)
+        if rev and (self.hessian > 0 or self.drift_rate > 0):
+            raise ConfigError(
+                'estimator.structure = "revolute" replaces the drift and Hessian states: set '
+                f"estimator.drift_rate = 0 and hessian = 0 (got {self.drift_rate:g}, "
+                f"{self.hessian:g})"
             )
         self._track_frame = track == "frame"
         self._len = max(2, math.ceil(self.history / self.dt - 1e-9) + 3)
@@ -206,18 +236,28 @@ class FusedEstimator(Estimator):
             )
         if not (np.isfinite(theta0).all() and np.isfinite(r0).all()):
             raise MeasurementError("the start measurement must be finite")
+        if self._rev and m != 3:
+            raise ConfigError(
+                'estimator.structure = "revolute" needs the 3-D position task (m = 3), '
+                f"got m = {m}"
+            )
         self.m, self.n = m, n
         rate = self.drift_rate > 0
         hess = self.hessian > 0
         # encoder noise enters as camera noise σθ²ĴĴᵀ, not as a state (see fused_correct)
-        N = m + (2 if rate else 1) * m * n + (m * n * n if hess else 0)
+        N = m + (2 if rate else 1) * m * n + (m * n * n if hess else 0) + (3 * n if self._rev else 0)
         diag = [np.full(m, self.p_position), np.full(m * n, self.p0)]
         if rate:
             diag.append(np.full(m * n, self.p_rate))
         if hess:
             diag.append(np.zeros(m * n * n))
-        # σθ = 0, no Hessian state: the covariance stays I_m ⊗ P_axis (fused_axis); _P is P_axis
-        self._axis = self._theta_var == 0.0 and not hess
+        if self._rev:  # the axes: prior mean 0, variance p_axis (Eq. (F10))
+            diag.append(np.full(3 * n, self.p_axis))
+            self._F = np.zeros((N, N))
+            self._w = np.zeros((n, 3))
+            self._s = np.zeros((n, 3))
+        # σθ = 0, no Hessian or axis state: the covariance stays I_m ⊗ P_axis (fused_axis)
+        self._axis = self._theta_var == 0.0 and not hess and not self._rev
         if self._axis:
             self._P = np.zeros((N // m, N // m))
             axis_reset(self._P, n, self.p_position, self.p0, self.p_rate)
@@ -279,6 +319,13 @@ class FusedEstimator(Estimator):
         return P
 
     @property
+    def axes(self) -> np.ndarray | None:
+        """With ``structure = "revolute"``: the learnt joint axes now (n×3, world frame)."""
+        if not (self._rev and self.m):
+            return None
+        return self._x[self.m + self.m * self.n :].reshape(self.n, 3).copy()
+
+    @property
     def position(self) -> np.ndarray | None:
         """The fused end-effector position now [m] (what the controller tracks)."""
         return self._rhat if self.m else None
@@ -295,11 +342,16 @@ class FusedEstimator(Estimator):
         q_rate = self.drift_rate**2 * self.dt
         if self.hessian > 0:  # the 4th slot is q_hess (Eq. (F2h)): H walks along the path
             q_rate = self.hessian**2 * math.sqrt(moved2)
+        if self._rev:  # the 4th slot is q_axis (Eq. (F10)): the axes walk along the path
+            q_rate = self.axis_noise**2 * math.sqrt(moved2)
         return q_pos, q_jac, 1.0 - min(q_jac / self.p_max, 0.5), q_rate
 
     def _predict(self, x: np.ndarray, P: np.ndarray, dtheta: np.ndarray, q: Any) -> None:
         if self._axis:
             axis_predict(x, P, dtheta, self.m, q[0], q[1], q[2], self.dt, q[3], self._rate, self._h)
+            return
+        if self._rev:
+            revolute_predict(x, P, dtheta, self.m, q[0], q[1], q[3], q[2], self._F, self._w, self._s)
             return
         if self._hess:
             fused_predict_hessian(x, P, dtheta, self.m, q[0], q[1], q[3], q[2])
