@@ -16,10 +16,14 @@ run. Serial (the machine is shared); the simulation loop time is not what is mea
 
 ``--variant hessian`` runs the fused filter with the Hessian state and a partial frame
 weight (:data:`VARIANTS`, docs/estimators.md, Eqs. (F1h), (F7)) instead of its defaults;
-``--seeds N`` runs seeds 0…N−1 (default 10, 3 with ``--quick``).
+``--variant revolute`` the revolute-chain prediction of ``J`` with learnt axes
+(``structure = "revolute"``, Eqs. (F8)–(F10)); ``--seeds N`` runs seeds 0…N−1 (default
+10, 3 with ``--quick``); ``--settings 4,5`` only those rows of :data:`SETTINGS` (1-based:
+1–3 σr = 1e-5, 1e-4, 1e-3 m; 4 σθ = 1e-4 rad; 5 both 1e-4); ``--no-model`` skips the
+model-based runs (``model`` then reads nan; the fused runs do not depend on them).
 
-    python benchmarks/noise.py [--quick] [--seeds N] [--variant default|hessian]
-        [--cases paper-B,iiwa14-B,paper-G]
+    python benchmarks/noise.py [--quick] [--seeds N] [--variant default|hessian|revolute]
+        [--cases paper-B,iiwa14-B,paper-G] [--settings 1,2,3,4,5] [--no-model]
 """
 
 from __future__ import annotations
@@ -58,6 +62,7 @@ VARIANTS: dict[str, dict[str, float | str]] = {
         "track": "frame",
         "frame_weight": 0.15,
     },
+    "revolute": {"structure": "revolute"},
 }
 
 
@@ -95,8 +100,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cases", default=",".join(CASES), help="comma-separated case names")
     ap.add_argument("--seeds", type=int, default=None, help="seeds 0..N-1 (default 10)")
     ap.add_argument("--variant", default="default", choices=sorted(VARIANTS))
+    ap.add_argument(
+        "--settings", default=None, help="comma-separated 1-based rows of SETTINGS (default all)"
+    )
+    ap.add_argument("--no-model", action="store_true", help="skip the model-based runs")
     args = ap.parse_args(argv)
     seeds = range(args.seeds if args.seeds else (3 if args.quick else 10))
+    rows = [SETTINGS[int(i) - 1] for i in args.settings.split(",")] if args.settings else SETTINGS
     extra = VARIANTS[args.variant]
     print(
         f"# noise benchmark, seeds {seeds.start}–{seeds.stop - 1}"
@@ -113,11 +123,11 @@ def main(argv: list[str] | None = None) -> int:
         base = CASES[name]()
         if args.quick:
             base = base.with_overrides(duration=5.0)
-        for sr, st, rel, absolute in SETTINGS:
+        for sr, st, rel, absolute in rows:
             fused, model, lost, flagged, t_f, t_m = [], [], 0, 0, [], []
             for seed in seeds:
                 cfg = base.with_overrides(position_noise=sr, joint_noise=st, seed=seed)
-                rm = _run(cfg.with_overrides(controller="model-based"))
+                rm = None if args.no_model else _run(cfg.with_overrides(controller="model-based"))
                 if extra:
                     est = cfg.estimator
                     params = {**est.params, **extra}
@@ -127,9 +137,9 @@ def main(argv: list[str] | None = None) -> int:
                 rf = _run(cfg)
                 f = rf.rmse_mm
                 fused.append(f)
-                model.append(rm.rmse_mm)
+                model.append(math.nan if rm is None else rm.rmse_mm)
                 t_f.append(1e6 * rf.loop_seconds / rf.steps)
-                t_m.append(1e6 * rm.loop_seconds / rm.steps)
+                t_m.append(math.nan if rm is None else 1e6 * rm.loop_seconds / rm.steps)
                 lost += int(not (f <= LOST_MM))
                 flagged += int(rf.status != "ok")
             fl = floor_mm(base, sr) if sr > 0 and st == 0 else math.nan

@@ -160,7 +160,9 @@ class FusedEstimator(Estimator):
         p_axis: float = 0.3,
     ) -> None:
         if structure not in ("none", "revolute"):
-            raise ConfigError(f'estimator.structure must be "none" or "revolute", got {structure!r}')
+            raise ConfigError(
+                f'estimator.structure must be "none" or "revolute", got {structure!r}'
+            )
         rev = structure == "revolute"
         if drift is None:
             drift = 3e-4 if rev else 0.003
@@ -238,14 +240,18 @@ class FusedEstimator(Estimator):
             raise MeasurementError("the start measurement must be finite")
         if self._rev and m != 3:
             raise ConfigError(
-                'estimator.structure = "revolute" needs the 3-D position task (m = 3), '
-                f"got m = {m}"
+                f'estimator.structure = "revolute" needs the 3-D position task (m = 3), got m = {m}'
             )
         self.m, self.n = m, n
         rate = self.drift_rate > 0
         hess = self.hessian > 0
         # encoder noise enters as camera noise σθ²ĴĴᵀ, not as a state (see fused_correct)
-        N = m + (2 if rate else 1) * m * n + (m * n * n if hess else 0) + (3 * n if self._rev else 0)
+        N = (
+            m
+            + (2 if rate else 1) * m * n
+            + (m * n * n if hess else 0)
+            + (3 * n if self._rev else 0)
+        )
         diag = [np.full(m, self.p_position), np.full(m * n, self.p0)]
         if rate:
             diag.append(np.full(m * n, self.p_rate))
@@ -351,7 +357,9 @@ class FusedEstimator(Estimator):
             axis_predict(x, P, dtheta, self.m, q[0], q[1], q[2], self.dt, q[3], self._rate, self._h)
             return
         if self._rev:
-            revolute_predict(x, P, dtheta, self.m, q[0], q[1], q[3], q[2], self._F, self._w, self._s)
+            revolute_predict(
+                x, P, dtheta, self.m, q[0], q[1], q[3], q[2], self._F, self._w, self._s
+            )
             return
         if self._hess:
             fused_predict_hessian(x, P, dtheta, self.m, q[0], q[1], q[3], q[2])

@@ -176,4 +176,3 @@ def revolute_predict(
     P[d[:m], d[:m]] += q_pos
     P[d[m : m + mn], d[m : m + mn]] += q_jac
     P[d[m + mn :], d[m + mn :]] += q_axis
-
