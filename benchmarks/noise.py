@@ -9,9 +9,10 @@ seeds 0–9, it prints the median RMSE [mm] of
 * ``model``: the model-based controller (true DH table) on the same noisy measurements;
 * ``fused``: the default model-free run (``estimator.kind = "auto"`` → ``fused``);
 
-and ``fused/floor``, ``fused/model``, the goal, how many runs lost the path
-(RMSE > 1 mm) and how many fused runs the health monitor flagged (status not ``ok``,
-e.g. the motion check of docs/runtime.md, Eq. (H1)). ``--quick``: seeds 0–2, 5 s per
+and ``fused/floor``, ``fused/model``, the goal (on the median), how many runs lost the path
+(RMSE > 1 mm), how many fused runs the health monitor flagged (status not ``ok``,
+e.g. the motion check of docs/runtime.md, Eq. (H1)) and the largest fused RMSE over the
+seeds. ``--quick``: seeds 0–2, 5 s per
 run. Serial (the machine is shared); the simulation loop time is not what is measured.
 
 ``--variant hessian`` runs the fused filter with the Hessian state and a partial frame
@@ -115,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(
         "case | σr [m] | σθ [rad] | floor | model | fused | fused/floor | fused/model | goal | "
-        "lost | flagged | loop µs (model, fused)"
+        "lost | flagged | loop µs (model, fused) | fused max"
     )
     failures = 0
     start = time.perf_counter()
@@ -152,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
             print(
                 f"{name} | {sr:g} | {st:g} | {fl:.4f} | {mm:.4f} | {mf:.4f} | {mf / fl:.2f} | "
                 f"{mf / mm:.2f} | {goal_txt} {'ok' if ok else 'MISSED'} | {lost} | {flagged} | "
-                f"{statistics.median(t_m):.0f}, {statistics.median(t_f):.0f}",
+                f"{statistics.median(t_m):.0f}, {statistics.median(t_f):.0f} | {max(fused):.4f}",
                 flush=True,
             )
     print(f"# {failures} setting(s) missed their goal; {time.perf_counter() - start:.0f} s")

@@ -18,6 +18,8 @@ noise ``σθ² J Jᵀ`` (docs/estimators.md, "fused"). With the commands known
 :mod:`dmfftc.estimator.joint_filter` (Eq. (F0)) replaces the readings by θ̂, which removes
 the errors-in-variables bias of Ĵ. Noise levels come from the declared sensors
 (:func:`sensor_options`); the compiled steps are in :mod:`dmfftc.estimator.fused_kernels`.
+``structure = "revolute"`` predicts ``J`` as a revolute chain's Jacobian with learnt joint
+axes (Eqs. (F8)–(F10), :mod:`dmfftc.estimator.revolute`).
 """
 
 from __future__ import annotations
@@ -93,8 +95,8 @@ class FusedEstimator(Estimator):
         joint_noise: encoder noise σθ per joint [rad].
         drift: Jacobian drift along the motion [m/rad^1.5]: each entry of ``J`` gains the
             variance ``drift² · ℓ`` over a step that moves the joints by ``ℓ`` [rad]
-            (a random walk along the path). Default 0.3 (∂J/∂θ of a ~1 m arm is ~0.5
-            m/rad²).
+            (a random walk along the path). Default 0.003; 3e-4 with
+            ``structure = "revolute"``, which predicts how ``J`` changes.
         position_drift: unmodelled motion of ``p`` [m/√s] (``q = position_drift² φ``).
         p0: initial variance of each entry of ``J0`` [(m/rad)²].
         p_position: initial variance of each entry of ``p`` [m²] (default ``σr² + 1e-8``).
@@ -102,6 +104,7 @@ class FusedEstimator(Estimator):
         history: how far back a late frame may be replayed [s] (0: one step).
         drift_rate: > 0 adds the drift ``D = dJ/dt`` [m/rad/s] to the state, a random
             walk of intensity ``drift_rate²`` [(m/rad/s)²/s] (``J ← J + φ D``); 0: none.
+            Default 0.01; 0 with ``structure = "revolute"`` (which needs 0).
         p_rate: initial variance of each entry of ``D`` [(m/rad/s)²] (default 0.01:
             ∂J/∂θ ≈ 0.5 m/rad² at joint speeds of ~0.2 rad/s).
         joint_slip: with encoder noise and the commands known (:meth:`commanded`), the
