@@ -156,3 +156,21 @@ def test_structure_off_leaves_the_filter_unchanged() -> None:
         meas = Measurement(theta, robot.position(theta) + rng.normal(scale=1e-4, size=3))
         np.testing.assert_array_equal(a.observe(meas), b.observe(meas))
     assert a.axes is None
+
+
+def test_the_fast_engine_leaves_the_revolute_structure_to_the_readable_loop() -> None:
+    """The compiled loop does not mirror (F8)–(F10): such a scenario is refused there with
+    a reason, and the readable loop runs it (σθ = 0, where the defaults run compiled)."""
+    import dataclasses
+
+    from dmfftc.engine import unsupported_reason
+    from dmfftc.simulation import simulate
+
+    cfg = get_scenario("paper-B").with_overrides(position_noise=1e-4, duration=0.2)
+    assert unsupported_reason(cfg) is None
+    est = dataclasses.replace(cfg.estimator, kind="fused", params={"structure": "revolute"})
+    cfg = dataclasses.replace(cfg, estimator=est)
+    reason = unsupported_reason(cfg)
+    assert reason is not None and 'structure = "revolute"' in reason
+    res = simulate(cfg)
+    assert res.status == "ok" and res.rmse_mm < 0.1
