@@ -33,9 +33,8 @@ __all__ = ["revolute_predict", "revolute_transition"]
 def _cross_rows(  # type: ignore[no-untyped-def]
     F, row, col, a0, a1, a2, scale
 ):
-    """Add ``scale · [a]×`` (the matrix of ``b ↦ a × b``) to ``F[row:row+3·s, col…]``.
-
-    ``row`` and ``col`` are tuples of three indices (the x, y, z entries)."""
+    """Add ``scale · [a]×`` (the matrix of ``b ↦ a × b``) to the 3×3 block of ``F`` at the
+    rows ``row`` and columns ``col`` (tuples of three indices: the x, y, z entries)."""
     F[row[0], col[1]] += -scale * a2
     F[row[0], col[2]] += scale * a1
     F[row[1], col[0]] += scale * a2
