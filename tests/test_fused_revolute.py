@@ -174,3 +174,30 @@ def test_the_fast_engine_leaves_the_revolute_structure_to_the_readable_loop() ->
     assert reason is not None and 'structure = "revolute"' in reason
     res = simulate(cfg)
     assert res.status == "ok" and res.rmse_mm < 0.1
+
+
+def test_late_frames_are_replayed_through_the_structured_prediction() -> None:
+    """Frames one step late (``position_t = t − φ``, Eq. (F6)) replay the stored increments
+    through (F10) with the axis states: after 10 s of the same motion as above the axes of
+    the joints that move the point are within 3° of the true ones and J within 3e-3 m/rad."""
+    robot = get_scenario("paper-B").robot
+    n, dt = robot.n, 1e-3
+    rng = np.random.default_rng(4)
+    theta0 = np.array(get_scenario("paper-B").theta0)
+    omega = np.linspace(0.6, 1.4, n)
+    est = FusedEstimator(dt, position_noise=1e-5, structure="revolute", history=2 * dt)
+    est.reset(robot.jacobian(theta0), theta0, robot.position(theta0))
+    y_prev = robot.position(theta0)
+    steps = 10000
+    for k in range(1, steps + 1):
+        th = theta0 + 0.3 * np.sin(omega * k * dt)
+        est.observe(Measurement(th, y_prev, k * dt, (k - 1) * dt))
+        y_prev = robot.position(th) + rng.normal(scale=1e-5, size=3)
+    assert est.stale_frames == 0
+    axes = est.axes
+    assert axes is not None
+    moving = np.linalg.norm(robot.jacobian(th), axis=0) > 1e-2
+    true = _axes(robot, th)[moving]
+    cosines = np.sum(axes[moving] * true, axis=1) / np.linalg.norm(axes[moving], axis=1)
+    assert np.degrees(np.arccos(np.clip(cosines, -1.0, 1.0))).max() <= 3.0
+    assert np.abs(est.J - robot.jacobian(th)).max() <= 3e-3
