@@ -201,3 +201,37 @@ def test_late_frames_are_replayed_through_the_structured_prediction() -> None:
     cosines = np.sum(axes[moving] * true, axis=1) / np.linalg.norm(axes[moving], axis=1)
     assert np.degrees(np.arccos(np.clip(cosines, -1.0, 1.0))).max() <= 3.0
     assert np.abs(est.J - robot.jacobian(th)).max() <= 3e-3
+
+
+@pytest.mark.parametrize(
+    ("position_noise", "joint_noise", "params", "expected"),
+    [
+        (1e-4, 1e-4, {}, "revolute"),  # both sensors noisy: the structured prediction
+        (1e-4, 0.0, {}, "none"),  # noise-free encoders: the filter the compiled engine runs
+        (0.0, 1e-4, {}, "none"),  # noise-free camera: measured worse with the structure
+        (1e-4, 1e-4, {"hessian": 0.03, "drift_rate": 0.0}, "none"),  # the user chose a model
+        (1e-4, 1e-4, {"drift_rate": 0.02}, "none"),
+        (1e-4, 1e-4, {"structure": "none"}, "none"),
+        (1e-4, 1e-4, {"drift": 0.001}, "revolute"),  # the drift alone is no choice of model
+    ],
+)
+def test_the_fused_default_structure_follows_the_declared_sensors(
+    position_noise: float, joint_noise: float, params: dict, expected: str
+) -> None:
+    """build_estimator (simulation, runtime and bridge alike) applies default_structure
+    unless the scenario's params choose the Jacobian's model; a user's choice conflicting
+    with the structure (drift_rate > 0, hessian > 0) is kept, not refused."""
+    import dataclasses
+
+    from dmfftc.estimator import build_estimator
+    from dmfftc.estimator.fused_defaults import default_structure
+    from dmfftc.sensors import SensorConfig
+
+    sensors = SensorConfig(position_noise=position_noise, joint_noise=joint_noise)
+    assert default_structure(sensors, params) == expected
+    base = get_scenario("paper-B").estimator
+    config = dataclasses.replace(base, kind="fused", params=params)
+    est = build_estimator(config, sensors, 1e-3)
+    inner = getattr(est, "inner", est)
+    assert isinstance(inner, FusedEstimator)
+    assert inner.structure == (params.get("structure") or expected)

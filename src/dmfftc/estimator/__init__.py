@@ -11,7 +11,8 @@ from dmfftc.errors import ConfigError, UnknownNameError
 from dmfftc.estimator.babbling import motor_babbling
 from dmfftc.estimator.base import Estimator
 from dmfftc.estimator.broyden import BroydenEstimator
-from dmfftc.estimator.fused import FusedEstimator, sensor_options
+from dmfftc.estimator.fused import FusedEstimator
+from dmfftc.estimator.fused_defaults import default_structure, sensor_options
 from dmfftc.estimator.kalman import KalmanEstimator
 from dmfftc.estimator.rls import RLSEstimator
 from dmfftc.estimator.zeroing import ZeroingEstimator
@@ -208,7 +209,10 @@ def build_estimator(config: EstimatorConfig, sensors: SensorConfig, dt: float) -
     kind = resolve_estimator(config.kind, sensors)
     options = (config if kind == config.kind else replace(config, kind=kind)).options()
     if kind == "fused":
-        options = {**sensor_options(sensors, dt, config.babble_step), **options}
+        defaults: dict[str, Any] = dict(sensor_options(sensors, dt, config.babble_step))
+        if default_structure(sensors, options) == "revolute":
+            defaults["structure"] = "revolute"
+        options = {**defaults, **options}
     warn_estimator_choice(config, kind, sensors, dt)
     try:
         estimator = make_estimator(kind, dt, **options)

@@ -17,7 +17,8 @@ noise ``σθ² J Jᵀ`` (docs/estimators.md, "fused"). With the commands known
 (:meth:`FusedEstimator.commanded`) the joint-angle filter of
 :mod:`dmfftc.estimator.joint_filter` (Eq. (F0)) replaces the readings by θ̂, which removes
 the errors-in-variables bias of Ĵ. Noise levels come from the declared sensors
-(:func:`sensor_options`); the compiled steps are in :mod:`dmfftc.estimator.fused_kernels`.
+(:func:`~dmfftc.estimator.fused_defaults.sensor_options`); the compiled steps are in
+:mod:`dmfftc.estimator.fused_kernels`.
 ``structure = "revolute"`` predicts ``J`` as a revolute chain's Jacobian with learnt joint
 axes (Eqs. (F8)–(F10), :mod:`dmfftc.estimator.revolute`).
 """
@@ -25,7 +26,7 @@ axes (Eqs. (F8)–(F10), :mod:`dmfftc.estimator.revolute`).
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -43,10 +44,7 @@ from dmfftc.estimator.joint_filter import JointAngleFilter
 from dmfftc.estimator.revolute import revolute_predict
 from dmfftc.plant.base import Measurement
 
-if TYPE_CHECKING:
-    from dmfftc.sensors import SensorConfig
-
-__all__ = ["FusedEstimator", "sensor_options"]
+__all__ = ["FusedEstimator"]
 
 #: Variance floor [m²] added to σr² so that S stays positive definite on ideal sensors.
 R_FLOOR = 1e-18
@@ -62,28 +60,6 @@ def _number(value: Any, field: str, unit: str, positive: bool = False) -> float:
         msg = f"estimator.{field} must be a finite number {rel} 0 [{unit}], got {value}"
         raise ConfigError(msg)
     return v
-
-
-def sensor_options(sensors: SensorConfig, dt: float, babble_step: float) -> dict[str, float]:
-    """The fused filter's noise options from a scenario's declared sensors.
-
-    ``position_noise`` σr, ``joint_noise`` σθ, the replay window ``history`` (latency
-    plus one camera period, [s]) and ``p0``, the variance of a forward-difference
-    babbling estimate ``2(σr² + σθ²)/Δθ_b²`` plus a floor of 1e-6 (m/rad)², at most
-    the default ``p_max`` (1 (m/rad)²).
-    """
-    rate = sensors.camera_rate
-    period = 1.0 / rate if rate is not None else dt
-    latency = sensors.camera_latency + sensors.camera_latency_samples * period
-    return {
-        "position_noise": sensors.position_noise,
-        "joint_noise": sensors.joint_noise,
-        "history": latency + period,
-        "p0": min(
-            1e-6 + 2.0 * (sensors.position_noise**2 + sensors.joint_noise**2) / babble_step**2,
-            1.0,
-        ),
-    }
 
 
 class FusedEstimator(Estimator):
