@@ -80,7 +80,7 @@ _OPTIONS: Mapping[str, tuple[str, ...]] = MappingProxyType(
         "ds1": ("mu2", "min_speed", "feedforward"),
         "ds2": ("mu2", "min_speed", "feedforward"),
         "broyden": ("gain", "mu2", "min_speed"),
-        "kalman": ("q", "r", "p0", "p_max", "noise_at_rest", "min_speed"),
+        "kalman": ("q", "r", "p0", "p_max", "noise_at_rest", "min_speed", "hessian", "p_hessian"),
         "rls": ("forgetting", "p0", "p_max", "min_speed"),
         "fused": (
             "position_noise",

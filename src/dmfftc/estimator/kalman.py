@@ -44,6 +44,15 @@ were. ``noise_at_rest=True`` keeps the time update at rest (the usual
 random walk in time), still bounded by ``p_max``. The filter itself stays
 bounded at small ``Δθ`` (its gain ``Ph/S → 0``); the dead band only makes "at
 rest" exact. A non-finite sample is ignored altogether.
+
+Hessian state (opt-in, ``hessian > 0``; off by default, and then nothing above changes).
+``J`` is a function of θ, so instead of only a random walk in time it can follow its
+Taylor expansion along the motion: each row carries the Hessian of its coordinate, and a
+step is the measurement (K1h) then the move ``J ← J + H Δθ`` (K2h), with one shared
+covariance over ``[J_i; H_i]`` (:mod:`dmfftc.estimator.kalman_hessian`). A random walk
+models the change of ``J`` as unpredictable, so the estimate lags ``J`` by about its
+rate of change times the filter's time constant; with ``H`` the predicted change is
+the first-order one and only its error lags.
 """
 
 from __future__ import annotations
@@ -56,6 +65,11 @@ from numba import njit
 
 from dmfftc.errors import ConfigError
 from dmfftc.estimator.broyden import SecantEstimator, as_number, secant_pair
+from dmfftc.estimator.kalman_hessian import (
+    hessian_measurement_update,
+    hessian_predict,
+    packed_index,
+)
 
 __all__ = ["KalmanEstimator", "block_measurement_update", "cap_trace", "kalman_update"]
 
@@ -203,6 +217,12 @@ class KalmanEstimator(SecantEstimator):
         noise_at_rest: keep the time update when the robot is at rest (default False:
             J depends on θ only, so it does not drift while θ stands still).
         min_speed: dead band on ``‖Δθ‖/φ`` [rad/s].
+        hessian: > 0 adds the Hessian state (Eqs. (K1h), (K2h)); the walk of each of its
+            entries along the path, ``hessian²`` [(m/rad²)²/rad] per radian of motion
+            (default 0: off, the plain filter). The fused filter's setting of the same
+            name has the same meaning.
+        p_hessian: initial and largest variance of each Hessian entry [(m/rad²)²]
+            (default 0.1: σ ≈ 0.3 m/rad², the second derivatives of an arm of ~1 m reach).
 
     Raises:
         ConfigError: an option is out of range.
@@ -219,6 +239,8 @@ class KalmanEstimator(SecantEstimator):
         p_max: float = 1.0,
         noise_at_rest: bool = False,
         min_speed: float = 1e-5,
+        hessian: float = 0.0,
+        p_hessian: float = 0.1,
     ) -> None:
         super().__init__(dt, min_speed)
         q = as_number(q, "estimator.q")
@@ -242,20 +264,51 @@ class KalmanEstimator(SecantEstimator):
                 f"estimator.noise_at_rest must be true or false, got {noise_at_rest!r}"
             )
         self.noise_at_rest = noise_at_rest
+        hessian = as_number(hessian, "estimator.hessian")
+        if not (math.isfinite(hessian) and hessian >= 0):
+            raise ConfigError(
+                f"estimator.hessian must be a finite number >= 0 [m/rad^2.5], got {hessian}"
+            )
+        self.hessian = hessian
+        self.p_hessian = _positive(p_hessian, "p_hessian", "(m/rad²)²")
         self._P = np.zeros((0, 0))
         self._Ph = np.zeros(0)
+        self._Hp = np.zeros((0, 0))
+        self._idx = np.zeros((0, 0), dtype=np.int64)
+        self._A = np.zeros((0, 0))
+        self._g = np.zeros(0)
 
     def _allocate(self, m: int, n: int) -> None:
-        self._P = self.p0 * np.eye(n)
-        self._Ph = np.zeros(n)
+        if self.hessian > 0:
+            nh = n * (n + 1) // 2
+            self._P = np.diag(np.r_[np.full(n, self.p0), np.full(nh, self.p_hessian)])
+            self._Ph = np.zeros(n + nh)
+            self._Hp = np.zeros((m, nh))
+            self._idx = packed_index(n)
+            self._A = np.zeros((n + nh, n + nh))
+            self._g = np.zeros(n + nh)
+        else:
+            self._P = self.p0 * np.eye(n)
+            self._Ph = np.zeros(n)
 
     @property
     def P(self) -> np.ndarray:
         """The covariance of each row of ``J`` (n×n, shared by all rows) [(m/rad)²]."""
-        return self._P
+        n = self._J.shape[1]
+        return self._P[:n, :n] if self.hessian > 0 else self._P
+
+    @property
+    def H(self) -> np.ndarray:
+        """The Hessian state, ``H[i, j, l] = ∂²f_i/∂θ_j∂θ_l`` (m, n, n) [m/rad²] (zeros off)."""
+        m, n = self._J.shape
+        if self.hessian <= 0:
+            return np.zeros((m, n, n))
+        return self._Hp[:, self._idx]
 
     def update(self, theta: np.ndarray, r_e: np.ndarray) -> np.ndarray:
         self._check(theta, r_e)
+        if self.hessian > 0:
+            return self._update_hessian(theta, r_e)
         kalman_update(
             theta,
             r_e,
@@ -272,4 +325,29 @@ class KalmanEstimator(SecantEstimator):
             self._min_step,
             self.noise_at_rest,
         )
+        return self._J
+
+    def _update_hessian(self, theta: np.ndarray, r_e: np.ndarray) -> np.ndarray:
+        """One step with the Hessian state: Eq. (K1h), then Eq. (K2h)."""
+        ss = secant_pair(theta, r_e, self._theta, self._r, self._dtheta, self._dr)
+        if ss <= 0.0 or ss < self._min_step * self._min_step:
+            return self._J  # not finite (ss < 0) or at rest: nothing to learn, nothing moves
+        hessian_measurement_update(
+            self._J, self._Hp, self._P, self._dtheta, self._dr, self._g, self._Ph, self._idx, self.r
+        )
+        q_h = self.hessian**2 * math.sqrt(ss)
+        n = self._J.shape[1]
+        hessian_predict(
+            self._J,
+            self._Hp,
+            self._P,
+            self._dtheta,
+            self._idx,
+            self._A,
+            self.q * self.dt,
+            self.p_max,
+            q_h,
+            self.p_hessian,
+        )
+        cap_trace(self._P, n * self.p_max + (self._P.shape[0] - n) * self.p_hessian)
         return self._J
