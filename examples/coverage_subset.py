@@ -44,12 +44,13 @@ def main(argv: list[str]) -> int:
     todo = [
         e for e in episodes(spec) if "+".join(map(str, e.faults)) == a.subset and e.key not in have
     ]
-    with ProcessPoolExecutor(a.jobs) as pool:
-        rows = list(pool.map(_one, [(e, spec) for e in todo]))
-    with csv_path.open("a", newline="") as fh:
+    rows = []
+    with ProcessPoolExecutor(a.jobs) as pool, csv_path.open("a", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=FIELDS, extrasaction="ignore")
-        for r in rows:
-            w.writerow(r)
+        for r in pool.map(_one, [(e, spec) for e in todo]):
+            w.writerow(r)  # row by row: a stopped run keeps what it finished
+            fh.flush()
+            rows.append(r)
     write_summary(summarize(read_rows(csv_path)), out)
     ok = sum(bool(r["success"]) for r in rows)
     print(f"{a.subset}: {len(rows)} episodes added to {csv_path}, {ok} succeeded")
