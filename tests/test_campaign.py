@@ -235,3 +235,34 @@ def test_detect_campaign_records_the_detection_latency(tmp_path):
     healthy = SweepSpec(**{**SMALL, "max_faults": 1, "fault_joints": (3,), "poses": 1})
     (row,) = run_campaign(healthy, tmp_path / "told", workers=1, progress=False)
     assert row["detection_latency_s"] == ""  # told, nothing to detect
+
+
+def test_an_interrupted_process_campaign_cancels_its_queued_chunks(monkeypatch):
+    """Ctrl-C / SIGTERM in `dmfftc sweep` (workers > 1): the process pool is shut down with
+    its queued chunks cancelled, so only the running ones are waited for (before, the pool's
+    context manager waited for every chunk of the campaign: the sweep seemed to ignore the
+    signal)."""
+    from concurrent.futures import Future
+
+    from dmfftc.campaign import runner
+
+    calls: dict[str, object] = {}
+
+    class FakePool:
+        def __init__(self, **kwargs):
+            calls["init"] = kwargs
+
+        def submit(self, fn, chunk, spec):
+            fut: Future = Future()
+            fut.set_result([{"chunk": len(chunk)}])
+            return fut
+
+        def shutdown(self, wait=True, cancel_futures=False):
+            calls["shutdown"] = (wait, cancel_futures)
+
+    monkeypatch.setattr(runner, "ProcessPoolExecutor", FakePool)
+    rows = runner._executor_map([[1], [2, 3], [4]], None, 2, None, None)  # type: ignore[arg-type]
+    first = next(iter(rows))
+    assert first in ([{"chunk": 1}], [{"chunk": 2}])
+    rows.close()  # what a KeyboardInterrupt at the consumer does to the generator
+    assert calls["shutdown"] == (True, True)

@@ -293,12 +293,13 @@ def _executor_map(
         for c in chunks:
             yield _run_chunk(c, spec)
         return
-    with ProcessPoolExecutor(
-        max_workers=n, initializer=_die_with_parent, initargs=(os.getpid(),)
-    ) as pool:
+    pool = ProcessPoolExecutor(max_workers=n, initializer=_die_with_parent, initargs=(os.getpid(),))
+    try:
         futs = [pool.submit(_run_chunk, c, spec) for c in chunks]
         for f in as_completed(futs):
             yield f.result()
+    finally:  # interrupted (Ctrl-C, SIGTERM): wait for the running chunks, not the queued ones
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def run_campaign(
