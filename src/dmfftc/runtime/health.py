@@ -264,15 +264,16 @@ class MotionCheck:
         t0, th0, r0, J0 = self._frames[0]
         if t0 >= t:  # only this frame so far
             return False
-        pred = J0 @ (th - th0)
-        eps = (r - r0) - pred
-        num = float(eps @ eps)
-        den = (
-            2.0 * len(r) * self._r2
-            + 2.0 * self._t2 * float(np.sum(J0 * J0))
-            + MOTION_REL**2 * float(pred @ pred)
-            + MOTION_FLOOR**2
-        )
+        with np.errstate(over="ignore", invalid="ignore"):  # a blown-up Ĵ: num is then inf
+            pred = J0 @ (th - th0)
+            eps = (r - r0) - pred
+            num = float(eps @ eps)
+            den = (
+                2.0 * len(r) * self._r2
+                + 2.0 * self._t2 * float(np.sum(J0 * J0))
+                + MOTION_REL**2 * float(pred @ pred)
+                + MOTION_FLOOR**2
+            )
         if not math.isfinite(num):
             num = math.inf
         if self._t_first is None:
