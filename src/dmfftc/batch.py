@@ -222,9 +222,7 @@ def simulate_many(
         for members in groups.values():
             group = [preps[j] for j in members]
             with compiling() as warm:  # compile or load the kernel outside the timed loop
-                refresh_kernel_cache(
-                    (("_batch_kernel", _batch_kernel),), (*_KERNEL_MODULES, "dmfftc.engine_kernel")
-                )
+                refresh_kernel_cache((("_batch_kernel", _batch_kernel),), _KERNEL_MODULES)
                 _noop(group[0])
             compile_s += warm.seconds
             # episodes differ in cost (one that loses its path takes more Newton steps): hand

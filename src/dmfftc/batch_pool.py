@@ -101,9 +101,7 @@ def warm(config: ScenarioConfig) -> float:
     if unsupported_reason(config) is not None:
         return 0.0
     with compiling() as watch:
-        refresh_kernel_cache(
-            (("_batch_kernel", _kernel()),), (*_KERNEL_MODULES, "dmfftc.engine_kernel")
-        )
+        refresh_kernel_cache((("_batch_kernel", _kernel()),), _KERNEL_MODULES)
         try:
             prep = _prepare(config)
         except Exception:  # reported by the episode itself

@@ -105,6 +105,7 @@ _KERNEL_MODULES = (
     "dmfftc.estimator.fused_axis",
     "dmfftc.runtime.guard",
     "dmfftc.runtime.safety",
+    "dmfftc.engine_kernel",  # the engine's kernel, a callee of the campaign kernel
 )
 
 

@@ -29,6 +29,14 @@ def refresh_kernel_cache(kernels: tuple[tuple[str, Any], ...], modules: tuple[st
     that changed since), so everything is compiled again (tens of seconds) instead of
     running stale code. Done once per process and set of kernels, before the first call.
 
+    The callees are flushed once per stamp (``callees.py3X.deps`` records the last): a kernel
+    seen for the first time under sources whose callees were already flushed (another kernel
+    of the same ``modules`` compiled since) keeps their fresh caches. Before, the campaign
+    kernel's first use flushed the fast engine's just-compiled kernels, so a fresh install
+    compiled the engine twice (``dmfftc warmup`` twice: 307 s, then 128 s again). Every
+    caller passes the same ``modules`` (:data:`dmfftc.engine_kernel._KERNEL_MODULES`), so
+    they share one stamp.
+
     Args:
         kernels: ``(name, dispatcher)`` pairs (``cache=True`` numba functions).
         modules: Names of the modules whose functions they compile in.
@@ -44,12 +52,15 @@ def refresh_kernel_cache(kernels: tuple[tuple[str, Any], ...], modules: tuple[st
         if cache is None or cache.cache_path is None:
             continue
         sidecar = Path(cache.cache_path) / f"engine.{name}.{tag}.deps"
+        marker = Path(cache.cache_path) / f"callees.{tag}.deps"  # callees flushed for a stamp
         try:
             if not sidecar.is_file() or sidecar.read_text() != stamp:
-                if not callees_flushed:
+                fresh = marker.is_file() and marker.read_text() == stamp
+                if not (callees_flushed or fresh):
                     for callee in cached_functions(modules):
                         callee.flush()
-                    callees_flushed = True
+                    marker.write_text(stamp)
+                callees_flushed = True
                 cache.flush()
                 sidecar.write_text(stamp)
         except OSError:  # a read-only cache: numba then recompiles in every process anyway
