@@ -1,7 +1,8 @@
 """Compiling numba's kernels ahead of use: timed, announced, and kept out of ``loop_seconds``.
 
 The control loops are numba functions cached on disk (``cache=True``): the first use after an
-install (or a change of a kernel's source) compiles them, 10–30 s; later processes load them
+install (or a change of a kernel's source) compiles them, minutes on a small machine (a fresh
+install's ``dmfftc warmup``: 307–415 s on a busy 2 cores); later processes load them
 from the cache in a fraction of a second. This module
 
 * times that step so that a run reports it as ``Result.compile_seconds``, apart from
@@ -31,7 +32,7 @@ NOTICE_AFTER_S = 2.5  # a warm cache loads in 0.3-0.6 s (up to 2 s on a loaded m
 #: The notice line (printed once per compilation that takes long).
 NOTICE = (
     "dmfftc: compiling the numba kernels (first use after an install or a change; "
-    "about 10-30 s, cached for later runs; `dmfftc warmup` does it ahead)..."
+    "a few minutes on a small machine, cached for later runs; `dmfftc warmup` does it ahead)..."
 )
 
 
