@@ -170,8 +170,18 @@ def revolute_predict(
         g = math.sqrt(shrink)
         Pn[m : m + mn, :] *= g
         Pn[:, m : m + mn] *= g
-    P[:] = 0.5 * (Pn + Pn.T)
-    d = np.arange(P.shape[0])
-    P[d[:m], d[:m]] += q_pos
-    P[d[m : m + mn], d[m : m + mn]] += q_jac
-    P[d[m + mn :], d[m + mn :]] += q_axis
+    np.add(Pn, Pn.T, out=P)  # the same sums as 0.5 (Pn + Pnᵀ), without two temporaries a step
+    P *= 0.5
+    N = P.shape[0]
+    diag = P.reshape(-1)[:: N + 1] if P.flags.c_contiguous else None  # a view: no index arrays
+    if diag is None:  # a strided P (not the filter's own): index it
+        d = np.arange(N)
+        diag = P[d, d]
+        diag[:m] += q_pos
+        diag[m : m + mn] += q_jac
+        diag[m + mn :] += q_axis
+        P[d, d] = diag
+        return
+    diag[:m] += q_pos
+    diag[m : m + mn] += q_jac
+    diag[m + mn :] += q_axis
