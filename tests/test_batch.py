@@ -50,19 +50,32 @@ def test_results_equal_simulate_fast_bit_for_bit_whatever_the_threads():
             assert res.loop_seconds > 0.0
 
 
-def test_the_prange_fallback_gives_the_bits_of_the_threads(monkeypatch):
-    """Under numba's workqueue layer (not thread-safe) simulate_many keeps one prange call
-    over the stacked episodes; forced here, its results equal the threads' bit for bit."""
-    import dmfftc.batch_pool
+def test_the_kernel_releases_the_gil():
+    """While a thread runs a long episode in the kernel, this thread keeps running Python.
 
-    configs = _configs()[:3]
-    pooled = simulate_many(configs, threads=2)
-    monkeypatch.setattr(dmfftc.batch_pool, "pool_is_safe", lambda: False)
-    stacked = simulate_many(configs, threads=2)
-    for a, b in zip(pooled, stacked, strict=True):
-        assert isinstance(a, Result) and isinstance(b, Result)
-        for name in ARRAYS:
-            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), name)
+    With the GIL held for the whole compiled call, this thread would stall for the episode's
+    loop (about 0.2 s here); the largest gap between two of its iterations must stay below
+    half of that loop time.
+    """
+    import threading
+    import time
+
+    from dmfftc.batch_pool import simulate_in_thread
+
+    config = get_scenario("paper-B").with_overrides(duration=8.0)
+    simulate_in_thread(config)  # compiled or loaded before the measured call
+    box: list = []
+    worker = threading.Thread(target=lambda: box.append(simulate_in_thread(config)))
+    gaps, last = [], time.perf_counter()
+    worker.start()
+    while worker.is_alive():
+        now = time.perf_counter()
+        gaps.append(now - last)
+        last = now
+    worker.join()
+    (res,) = box
+    assert isinstance(res, Result)
+    assert max(gaps) < 0.5 * res.loop_seconds, (max(gaps), res.loop_seconds)
 
 
 def test_episodes_on_threads_see_their_own_arrays():
@@ -93,18 +106,13 @@ def test_an_infeasible_episode_fails_alone():
     assert str(out[1]) == str(raised.value)
 
 
-def test_one_episode_in_the_calling_thread_leaves_its_thread_count():
-    """simulate_in_thread runs on one numba thread and gives the caller's count back."""
-    import numba
-
+def test_one_episode_in_the_calling_thread_gives_simulate_fasts_bits():
+    """simulate_in_thread returns simulate_fast's result, and an unsupported scenario's error."""
     from dmfftc.batch_pool import simulate_in_thread
 
     config = _configs()[0]
-    before = numba.get_num_threads()
     res = simulate_in_thread(config)
-    assert numba.get_num_threads() == before
     assert isinstance(res, Result)
     np.testing.assert_array_equal(res.theta, simulate_fast(config).theta)
     bad = simulate_in_thread(_configs()[3])  # unsupported: returned, not raised
     assert isinstance(bad, ConfigError)
-    assert numba.get_num_threads() == before

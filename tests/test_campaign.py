@@ -92,29 +92,26 @@ def test_results_do_not_depend_on_the_executor(tmp_path):
     assert all(math.isfinite(float(r["rmse_mm"])) for r in serial)
 
 
-def test_threads_rows_equal_one_by_one_and_the_prange_fallback(tmp_path, monkeypatch):
-    """The threaded executor (episodes one at a time on threads, GIL released), its fallback
-    for numba's workqueue layer (one prange call per chunk) and one episode after another in
-    this process give the same rows, digit for digit, and in the same order."""
-    import dmfftc.batch_pool
-
+def test_threads_rows_equal_one_by_one(tmp_path):
+    """The threaded executor (episodes one at a time on threads, GIL released) and one
+    episode after another in this process give the same rows, digit for digit, and in the
+    same order, whatever the chunk size."""
     spec = SweepSpec(**{**SMALL, "poses": 2})
     keys = [e.key for e in episodes(spec)]
     serial = run_campaign(spec, tmp_path / "a", workers=1, progress=False, threads=False)
     threads = run_campaign(spec, tmp_path / "b", workers=2, progress=False, chunk_size=3)
-    monkeypatch.setattr(dmfftc.batch_pool, "pool_is_safe", lambda: False)
-    stacked = run_campaign(spec, tmp_path / "c", workers=2, progress=False, chunk_size=5,
-                           threads=True)  # fmt: skip
+    other = run_campaign(spec, tmp_path / "c", workers=2, progress=False, chunk_size=5,
+                         threads=True)  # fmt: skip
 
     def columns(rows):
         return [{k: v for k, v in r.items() if k != "seconds"} for r in rows]
 
     assert [r["key"] for r in serial] == keys == [r["key"] for r in threads]
-    assert columns(serial) == columns(threads) == columns(stacked)
+    assert columns(serial) == columns(threads) == columns(other)
 
 
 def test_the_threaded_executor_reports_failures_as_the_serial_one(tmp_path):
-    """An episode the free joints cannot serve fails alike in the parallel kernel."""
+    """An episode the free joints cannot serve fails alike on the threads."""
     spec = SweepSpec(**{**SMALL, "fault_joints": (1, 2, 3, 4, 5, 6), "min_faults": 3,
                         "max_faults": 4, "poses": 1})  # fmt: skip
     serial = run_campaign(spec, tmp_path / "a", workers=1, progress=False, threads=False)

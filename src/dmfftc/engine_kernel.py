@@ -5,8 +5,8 @@ own kernels (:func:`~dmfftc.robot.dh_position`, :func:`~dmfftc.estimator.zeroing
 :func:`~dmfftc.controller.assemble_qp`, :func:`~dmfftc.solver.lvi.lvi_kernel`,
 :func:`~dmfftc.solver.exact.exact_kernel`) with the glue of ``DMFFTCController.step``, the
 solver wrappers and ``KinematicPlant.step``; :mod:`dmfftc.engine` prepares its arguments and
-runs it, :mod:`dmfftc.batch` runs many of them in parallel. Hand-written loops, as everything
-that runs inside numba.
+runs it, :mod:`dmfftc.batch` runs many of them at once on threads (it releases the GIL).
+Hand-written loops, as everything that runs inside numba.
 """
 
 from __future__ import annotations
@@ -105,7 +105,6 @@ _KERNEL_MODULES = (
     "dmfftc.estimator.fused_axis",
     "dmfftc.runtime.guard",
     "dmfftc.runtime.safety",
-    "dmfftc.engine_kernel",  # the engine's kernel, a callee of the campaign kernel
 )
 
 
@@ -123,7 +122,8 @@ def _fault_rows(locked, m):  # type: ignore[no-untyped-def]
     return C, np.zeros(p), np.empty((p, p))
 
 
-@njit(cache=True)
+# nogil: the threads of dmfftc.batch_pool run one episode each in this kernel at the same time
+@njit(cache=True, nogil=True)
 def _episode_kernel(  # type: ignore[no-untyped-def]
     dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, fz, det, k0, resume
 ):

@@ -123,9 +123,9 @@ def warm_readable(config: ScenarioConfig) -> float:
 def warmup(stream: TextIO | None = None) -> dict[str, float]:
     """Compile (or load from numba's cache) the kernels of the common runs; time each.
 
-    The fast engine (both solvers), the parallel campaign kernel and the readable loop of
-    paper-B, and the readable loop of paper-H (the observer and detector), each for 0.01 s of
-    simulated time.
+    The fast engine (both solvers; campaigns on threads run the same kernel) and the readable
+    loop of paper-B, and the readable loop of paper-H (the observer and detector), each for
+    0.01 s of simulated time.
 
     Args:
         stream: Where the progress lines go (default ``sys.stderr``).
@@ -133,7 +133,6 @@ def warmup(stream: TextIO | None = None) -> dict[str, float]:
     Returns:
         ``{what: seconds}`` for each part.
     """
-    from dmfftc.batch import simulate_many
     from dmfftc.engine import simulate_fast
     from dmfftc.scenario import get_scenario
     from dmfftc.simulation import simulate
@@ -143,7 +142,6 @@ def warmup(stream: TextIO | None = None) -> dict[str, float]:
     parts = {
         "fast engine, exact solver": lambda: simulate_fast(base),
         "fast engine, lvi solver": lambda: simulate_fast(base.with_overrides(solver="lvi")),
-        "parallel campaign kernel": lambda: simulate_many([base, base]),
         "readable loop, exact solver": lambda: simulate(base),
         "readable loop, lvi solver": lambda: simulate(base.with_overrides(solver="lvi")),
         "readable loop, observer and detector (paper-H)": lambda: simulate(

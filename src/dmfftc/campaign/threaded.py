@@ -6,21 +6,18 @@ builds its row; so one episode's Python part runs while the other threads' loops
 thread done with a short episode takes the next at once (a parallel call over a batch of
 episodes waits for its slowest one: an episode that loses its path costs 2–6× a tracked one).
 The rows are those of the other executors (:func:`dmfftc.campaign.runner.run_episode` from
-the same results). Where numba's threading layer is ``workqueue``, which must not be entered
-from several threads at once, each chunk is one parallel call
-(:func:`dmfftc.batch.simulate_many`), one chunk at a time.
+the same results).
 """
 
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 from dmfftc.campaign.spec import Episode, SweepSpec
 from dmfftc.errors import DmfftcError
-from dmfftc.result import Result
 from dmfftc.scenario.config import ScenarioConfig
 
 __all__ = ["threaded_rows"]
@@ -30,39 +27,13 @@ def threaded_rows(
     chunks: list[list[Episode]], spec: SweepSpec, threads: int
 ) -> Iterator[list[dict[str, Any]]]:
     """The rows of each of ``chunks``, in order, the episodes run on ``threads`` threads."""
-    from dmfftc.batch_pool import pool_is_safe, warm
+    from dmfftc.batch_pool import warm
 
     base = spec.base_config()
-    if chunks and chunks[0]:  # compiles or loads the kernel; starts numba's threading layer
+    if chunks and chunks[0]:  # compiles or loads the kernel before the threads start
         with contextlib.suppress(DmfftcError):  # that episode's row reports it
             warm(chunks[0][0].config(base, spec))
-    if pool_is_safe():
-        yield from _pooled_rows(chunks, spec, base, threads)
-        return
-    for c in chunks:
-        yield _run_chunk_threads(c, spec, base, threads)
-
-
-def _run_chunk_threads(
-    chunk: Sequence[Episode], spec: SweepSpec, base: ScenarioConfig, threads: int
-) -> list[dict[str, Any]]:
-    """The rows of ``chunk``, its episodes run in one parallel compiled call (numba threads)."""
-    from dmfftc.batch import simulate_many
-    from dmfftc.campaign.runner import run_episode
-    from dmfftc.engine import supports
-
-    configs: list[ScenarioConfig | None] = []
-    for ep in chunk:
-        try:
-            cfg = ep.config(base, spec)
-        except DmfftcError:
-            cfg = None  # run_episode reports it
-        # an episode the compiled loop does not cover runs alone through run() (readable)
-        configs.append(cfg if cfg is not None and supports(cfg) else None)
-    ready = [i for i, c in enumerate(configs) if c is not None]
-    outcomes = simulate_many([c for c in configs if c is not None], threads)
-    done: dict[int, Result | Exception] = dict(zip(ready, outcomes, strict=True))
-    return [run_episode(ep, spec, base, done.get(i)) for i, ep in enumerate(chunk)]
+    yield from _pooled_rows(chunks, spec, base, threads)
 
 
 def _thread_row(ep: Episode, spec: SweepSpec, base: ScenarioConfig) -> dict[str, Any]:
