@@ -41,6 +41,7 @@ from bench_util import (
     median_seconds,
     process_seconds,
 )
+from exact_kernels import exact_kernel_times
 from fused_step import FusedController  # the helpers beside this script
 from lvi_kernels import lvi_kernel_times
 from reference_loop import reference_seconds
@@ -171,6 +172,19 @@ def controller_latency_us(
         commands[i] = cmd
         meas = plant.step(cmd, config.dt)
     return float(np.median(lat)) / 1e3, float(np.percentile(lat, 99)) / 1e3, commands
+
+
+def exact_kernel_row(table: Table, repeats: int) -> None:
+    """The exact kernel alone on paper-B's QPs: the unrolled common call against the loops."""
+    qps = rebuild_qps(simulate_fast(paper_b("exact")))
+    times, same = exact_kernel_times(qps, repeats)
+    per = {name: 1e9 * t / len(qps) for name, t in times.items()}
+    table.row(
+        "exact kernel alone on paper-B's QPs (CPU time): `exact_kernel` / `exact_kernel_loops`",
+        f"{1e3 * times['unrolled']:.1f} ms ({per['unrolled']:.0f} ns per QP) = "
+        f"{times['unrolled'] / times['loops']:.2f}× the loops ({1e3 * times['loops']:.1f} ms, "
+        f"{per['loops']:.0f} ns); same x: {'yes' if same else 'NO'}",
+    )
 
 
 def lvi_kernel_row(table: Table, repeats: int) -> None:
@@ -472,6 +486,7 @@ def main(argv: list[str] | None = None) -> int:
         table.verdict(per_iter <= TARGET_LVI_ITER_US, f"target ≤ {TARGET_LVI_ITER_US} µs"),
     )
     lvi_kernel_row(table, fast_reps)
+    exact_kernel_row(table, fast_reps)
 
     table.section(f"DMFFTCController.step called from Python, {calls} calls")
     for label, config in (("exact", paper_b()), ("lvi×50", paper_b("lvi", 50))):

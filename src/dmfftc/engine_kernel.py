@@ -93,6 +93,7 @@ _KERNEL_MODULES = (
     "dmfftc.solver.lvi_unrolled",
     "dmfftc.solver.exact",
     "dmfftc.solver.exact_kernel",
+    "dmfftc.solver.exact_parts",
     "dmfftc.engine_sensors",
     "dmfftc.engine_fused",
     "dmfftc.engine_detect",

@@ -76,6 +76,7 @@ from dmfftc.solver.exact_kernel import (
     cholesky_solve,
     exact_kernel,
     make_exact_workspace,
+    refresh_exact_cache,
 )
 
 __all__ = [
@@ -135,6 +136,7 @@ class ExactSolver(Solver):
         self.max_iterations = int(max_iterations)
         self.strict = bool(strict)
         self._n = -1
+        refresh_exact_cache()  # before the first call loads the kernels (once per process)
         self._work: FloatArray = np.zeros(0)
         self._H: FloatArray = np.zeros((0, 0))
 

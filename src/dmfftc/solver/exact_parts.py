@@ -1,0 +1,353 @@
+"""The inlined helpers of the exact QP2 solver's kernels (:mod:`dmfftc.solver.exact_kernel`).
+
+Each takes the sizes ``p`` (rows of ``C``) and ``n`` (variables) as arguments instead of
+reading them from the arrays' shapes: :func:`~dmfftc.solver.exact_kernel.exact_kernel_loops`
+passes the shapes, and the unrolled fast path of :func:`~dmfftc.solver.exact_kernel.exact_kernel`
+passes constants, so that LLVM sees fixed trip counts and unrolls the loops (numba inlines
+these functions into the caller, ``inline="always"``, before LLVM runs). The arithmetic and
+its order are the same either way.
+
+Hand-written on purpose (issue 12): these run inside the compiled (numba) control loop,
+where no library solver (scipy, qpsolvers) can be called.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from dmfftc.solver.base import FloatArray
+
+__all__ = [
+    "certifies_infeasibility",
+    "cholesky",
+    "cholesky_substitute",
+    "clip_integral",
+    "decrease",
+    "directional_slope",
+    "dual_point",
+    "exact_line_search",
+    "free_hessian",
+    "trial",
+]
+
+
+@njit(inline="always")
+def cholesky(H: FloatArray, delta: float, pivot_tol: float, p: int) -> bool:
+    """Factor ``H + δI = L Lᵀ`` in place (``L`` in the lower triangle); False on breakdown."""
+    for j in range(p):
+        s = H[j, j] + delta
+        for k in range(j):
+            s -= H[j, k] * H[j, k]
+        if not s > pivot_tol:
+            return False
+        ljj = math.sqrt(s)
+        H[j, j] = ljj
+        for i in range(j + 1, p):
+            t = H[i, j]
+            for k in range(j):
+                t -= H[i, k] * H[j, k]
+            H[i, j] = t / ljj
+    return True
+
+
+@njit(inline="always")
+def cholesky_substitute(L: FloatArray, b: FloatArray, out: FloatArray, p: int) -> None:
+    """Solve ``L Lᵀ out = b`` with the factor of :func:`cholesky` (``out`` may be ``b``)."""
+    for i in range(p):
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * out[k]
+        out[i] = s / L[i, i]
+    for i in range(p - 1, -1, -1):
+        s = out[i]
+        for k in range(i + 1, p):
+            s -= L[k, i] * out[k]
+        out[i] = s / L[i, i]
+
+
+@njit(inline="always")
+def clip_integral(a: float, b: float, lo: float, hi: float) -> float:
+    """``∫_a^b clip(s, lo, hi) ds`` computed piecewise (exact up to rounding of each piece)."""
+    if a == b:
+        return 0.0
+    sign = 1.0
+    if b < a:
+        a, b = b, a
+        sign = -1.0
+    total = 0.0
+    if a < lo:
+        total += lo * (min(b, lo) - a)
+    s0 = max(a, lo)
+    s1 = min(b, hi)
+    if s1 > s0:
+        total += 0.5 * (s1 - s0) * (s1 + s0)
+    if b > hi:
+        total += hi * (b - max(a, hi))
+    return sign * total
+
+
+@njit(inline="always")
+def dual_point(
+    C: FloatArray,
+    d: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    u: FloatArray,
+    v: FloatArray,
+    x: FloatArray,
+    F: FloatArray,
+    xa: FloatArray,
+    want_su: bool,
+    p: int,
+    n: int,
+) -> tuple[float, float, float]:
+    """``v = Cᵀu``, ``x = clip(v)``, ``F = Cx − d`` (``xa`` is scratch of length ``n``).
+
+    ``want_su = False`` skips the scale ``s_u`` (returned as 0): it is only needed when a
+    step stalls, and the kernel then evaluates it again at the same point.
+
+    Returns:
+        ``(‖F‖_∞, s_x, s_u)``: the residual (inf if not finite) and two scales of its rounding
+        error: ``s_x = max_j (|d_j| + Σ_i |C_ji x_i|)``, the size of the terms of ``Cx − d``,
+        and ``s_u = max_j (|d_j| + Σ_i |C_ji| (|x_i| + [i free] Σ_k |C_ki u_k|))``, which adds
+        the rounding error of ``(Cᵀu)_i`` carried by a free ``x_i`` (a clipped one is exact).
+    """
+    for i in range(n):
+        v[i] = 0.0
+        xa[i] = 0.0
+    if want_su:
+        for j in range(p):
+            uj = u[j]
+            for i in range(n):
+                t = C[j, i] * uj
+                v[i] += t
+                xa[i] += abs(t)
+    else:
+        for j in range(p):
+            uj = u[j]
+            for i in range(n):
+                v[i] += C[j, i] * uj
+    for i in range(n):
+        vi = v[i]
+        if lower[i] < vi < upper[i]:
+            x[i] = vi
+        else:
+            x[i] = min(max(vi, lower[i]), upper[i])
+            xa[i] = 0.0
+    fmax = 0.0
+    sx = 0.0
+    su = 0.0
+    for j in range(p):
+        s = -d[j]
+        mx = abs(d[j])
+        mu = 0.0
+        for i in range(n):
+            c = C[j, i]
+            t = c * x[i]
+            s += t
+            mx += abs(t)
+            if want_su:
+                mu += abs(c) * xa[i]
+        F[j] = s
+        sx = max(sx, mx)
+        su = max(su, mx + mu) if want_su else 0.0
+        a = abs(s)
+        if not a <= fmax:  # also catches NaN
+            fmax = a if math.isfinite(a) else math.inf
+    return fmax, sx, su
+
+
+@njit(inline="always")
+def trial(
+    C: FloatArray,
+    d: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    u: FloatArray,
+    step: FloatArray,
+    t: float,
+    ut: FloatArray,
+    vt: FloatArray,
+    xt: FloatArray,
+    Ft: FloatArray,
+    xa: FloatArray,
+    p: int,
+    n: int,
+) -> tuple[float, float]:
+    """Evaluate ``u + tΔ``: fill ``ut, vt, xt, Ft``; return ``(‖Ft‖_∞, s_x)``.
+
+    The scales are those of :func:`dual_point`; φ's decrease is :func:`decrease`.
+    """
+    for j in range(p):
+        ut[j] = u[j] + t * step[j]
+    ft, sx, _ = dual_point(C, d, lower, upper, ut, vt, xt, Ft, xa, False, p, n)
+    return ft, sx
+
+
+@njit(inline="always")
+def decrease(
+    d: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    u: FloatArray,
+    v: FloatArray,
+    ut: FloatArray,
+    vt: FloatArray,
+    p: int,
+    n: int,
+) -> float:
+    """``φ(u') − φ(u)`` for the trial point ``u' = ut`` of :func:`trial` (``vt = Cᵀu'``).
+
+    ``φ(u') − φ(u) = Σ_i ∫_{v_i}^{v'_i} clip_i(s) ds − (u' − u)ᵀd`` with ``v = Cᵀu``, since
+    ``∂φ/∂v_i = clip_i(v_i)`` (``φ = −D``); computed so, it keeps its relative accuracy for
+    small steps. Only needed when the trial point has not converged already.
+    """
+    dphi = 0.0
+    for i in range(n):
+        dphi += clip_integral(v[i], vt[i], lower[i], upper[i])
+    for j in range(p):
+        dphi -= (ut[j] - u[j]) * d[j]
+    return dphi
+
+
+@njit(inline="always")
+def directional_slope(
+    v: FloatArray, w: FloatArray, lower: FloatArray, upper: FloatArray, t: float, wd: float, n: int
+) -> float:
+    """``ψ'(t) = wᵀ clip(v + t w) − Δᵀd`` with ``ψ(t) = φ(u + tΔ)``, ``w = CᵀΔ``, ``wd = Δᵀd``."""
+    s = -wd
+    for i in range(n):
+        wi = w[i]
+        if wi != 0.0:
+            s += wi * min(max(v[i] + t * wi, lower[i]), upper[i])
+    return s
+
+
+@njit(inline="always")
+def exact_line_search(
+    v: FloatArray,
+    w: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    wd: float,
+    slope: float,
+    breaks: FloatArray,
+    n: int,
+) -> tuple[float, float]:
+    """Minimise the convex piecewise quadratic ``ψ(t) = φ(u + tΔ)`` over ``t > 0``.
+
+    ``ψ'`` is continuous, nondecreasing and linear between the breakpoints
+    ``t = (bound_i − v_i)/w_i``, so its first zero is found by walking the sorted breakpoints
+    and interpolating linearly on the segment where it changes sign.
+
+    Args:
+        v: ``Cᵀu``, shape ``(n,)``.
+        w: ``CᵀΔ``, shape ``(n,)``.
+        lower: Lower bounds.
+        upper: Upper bounds.
+        wd: ``Δᵀd``.
+        slope: ``ψ'(0) = Δᵀ F(u) < 0``.
+        breaks: Scratch space of length ``≥ 2n``.
+
+    Returns:
+        ``(t, g)``: the minimiser ``t > 0`` and ``g = 0``; or, if ``ψ`` decreases without bound
+        (then ``Δᵀ(Cx − d) ≤ g < 0`` for every ``x`` in the box: a certificate that ``Cx = d``
+        is infeasible), ``t = inf`` and ``g = lim ψ'``.
+    """
+    nb = 0
+    for i in range(n):
+        wi = w[i]
+        if wi != 0.0:
+            for bound in (lower[i], upper[i]):
+                if math.isfinite(bound):
+                    tb = (bound - v[i]) / wi
+                    if tb > 0.0 and math.isfinite(tb):
+                        # insertion sort: at most 2n ≤ 16 breakpoints
+                        k = nb
+                        while k > 0 and breaks[k - 1] > tb:
+                            breaks[k] = breaks[k - 1]
+                            k -= 1
+                        breaks[k] = tb
+                        nb += 1
+    t_prev = 0.0
+    g_prev = slope
+    for k in range(nb):
+        tk = breaks[k]
+        if tk <= t_prev:
+            continue
+        gk = directional_slope(v, w, lower, upper, tk, wd, n)
+        if gk >= 0.0:
+            return t_prev + (tk - t_prev) * (-g_prev / (gk - g_prev)), 0.0
+        t_prev = tk
+        g_prev = gk
+    # Beyond the last breakpoint ψ' is linear with slope Σ w_i² over the i that stay free.
+    curv = 0.0
+    for i in range(n):
+        wi = w[i]
+        if (wi > 0.0 and upper[i] == math.inf) or (wi < 0.0 and lower[i] == -math.inf):
+            curv += wi * wi
+    if curv > 0.0:
+        return t_prev - g_prev / curv, 0.0
+    return math.inf, g_prev
+
+
+@njit(inline="always")
+def certifies_infeasibility(
+    v: FloatArray,
+    u: FloatArray,
+    d: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    thr: float,
+    p: int,
+    n: int,
+) -> bool:
+    """Farkas test: ``max_{lower ≤ x ≤ upper} uᵀ(Cx − d) < −thr ‖u‖₁`` (``v = Cᵀu``).
+
+    If it holds, no ``x`` in the box has ``‖Cx − d‖_∞ ≤ thr``. On an infeasible problem the
+    dual iterates diverge along such a direction, so testing ``u`` itself costs no pass
+    over ``C``.
+    """
+    g = 0.0
+    for i in range(n):
+        vi = v[i]
+        if vi > 0.0:
+            g += vi * upper[i]
+        elif vi < 0.0:
+            g += vi * lower[i]
+    unorm = 0.0
+    for j in range(p):
+        g -= u[j] * d[j]
+        unorm += abs(u[j])
+    return g < -thr * unorm
+
+
+@njit(inline="always")
+def free_hessian(
+    C: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    v: FloatArray,
+    H: FloatArray,
+    p: int,
+    n: int,
+) -> float:
+    """Lower triangle of ``H = C_𝓕 C_𝓕ᵀ`` on the free set of ``v = Cᵀu``; return ``max H_jj``.
+
+    Each ``H_ab`` is summed over the free ``i`` in increasing order (one free test per ``i``).
+    """
+    for a in range(p):
+        for b in range(a + 1):
+            H[a, b] = 0.0
+    for i in range(n):
+        if lower[i] < v[i] < upper[i]:
+            for a in range(p):
+                ca = C[a, i]
+                for b in range(a + 1):
+                    H[a, b] += ca * C[b, i]
+    hmax = 0.0
+    for a in range(p):
+        hmax = max(hmax, H[a, a])
+    return hmax
