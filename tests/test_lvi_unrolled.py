@@ -119,11 +119,12 @@ def test_unrolled_edge_cases_match_loops() -> None:
     fast, ref = both(C, d, lower, upper, y, 50, 0.0)
     assert_same(fast, ref)
     assert fast[2] is False  # a non-finite multiplier is reported
-    # a C view with strides (as the compiled loop slices it) and a Fortran-ordered C
+    # a C view with strides (as benchmarks/lvi_kernels.py slices a stack of QPs); a
+    # Fortran-ordered C never reaches the kernels (LVISolver makes it C-contiguous), and
+    # each layout compiles every kernel again (about 10 s)
     big = np.zeros((6, 8))
     big[:4, :6] = C
     assert_same(*both(big[:4, :6], d, lower, upper, np.zeros(10), 20, 0.0))
-    assert_same(*both(np.asfortranarray(C), d, lower, upper, np.zeros(10), 20, 0.0))
     # a y longer than n + p: both kernels read and write only its first n + p entries
     long = np.concatenate([rng.standard_normal(10), [7.0, -3.0]])
     fast, ref = both(C, d, lower, upper, long, 20, 0.0)

@@ -20,14 +20,20 @@ SRC = str(Path(__file__).resolve().parents[1] / "src")
 
 
 def test_a_cold_cache_run_reports_its_compile_time_apart(tmp_path: Path):
-    """A fresh NUMBA_CACHE_DIR: the compilation goes into compile_seconds, not loop_seconds."""
+    """A fresh NUMBA_CACHE_DIR: the compilation goes into compile_seconds, not loop_seconds.
+
+    The readable loop compiles the fewest kernels of a real run (about 1 min on a busy
+    2-core machine; the fast engine's cold compile, 2-3 min, is what the rest of the suite
+    compiles and keeps); both engines time it with the same ``warmup.compiling`` block.
+    """
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba"), "PYTHONPATH": SRC}
-    cmd = [sys.executable, "-m", "dmfftc.cli", "run", "paper-B", "--duration", "0.1", "--json"]
+    cmd = [sys.executable, "-m", "dmfftc.cli", "run", "paper-B", "--duration", "0.1", "--json",
+           "--engine", "readable"]  # fmt: skip
     out = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True)
     summary = json.loads(out.stdout)  # stdout is the JSON alone: the notice goes to stderr
     assert any((tmp_path / "numba").rglob("*.nbi")), "the run did not use the fresh cache"
-    # Compiling the engine takes seconds; 100 control steps take well under a millisecond
-    # (about 2 µs each): a factor of 10 between them holds on any machine.
+    # Compiling the kernels takes seconds; 100 control steps of the readable loop take about
+    # 10 ms: a factor of 10 between them holds on any machine.
     assert summary["compile_seconds"] > 10 * summary["loop_seconds"] > 0.0
     if summary["compile_seconds"] > NOTICE_AFTER_S + 1.0:
         assert NOTICE in out.stderr
