@@ -96,6 +96,10 @@ def process_seconds(
 ) -> float:
     """Median wall time [s] of a whole process, after one unmeasured warm-up run.
 
+    A warm start has Python's bytecode cache too: ``PYTHONDONTWRITEBYTECODE`` is dropped from
+    the environment (set, as on some sandboxes and CI machines, every run compiles the
+    package's ~90 modules from source again: about 0.2 s of a 0.9 s ``dmfftc run``).
+
     Args:
         command: The command line.
         repeats: Measured runs.
@@ -108,8 +112,11 @@ def process_seconds(
         subprocess.CalledProcessError: If the command fails.
     """
 
+    base = dict(os.environ if env is None else env)
+    base.pop("PYTHONDONTWRITEBYTECODE", None)
+
     def run() -> None:
-        subprocess.run(command, check=True, capture_output=True, env=env)
+        subprocess.run(command, check=True, capture_output=True, env=base)
 
     run()
     return median_seconds(run, repeats)
