@@ -102,7 +102,8 @@ def dh_position(
 ) -> None:
     """End-effector position ``r_e = f(q)`` [m] (Eq. (1)), written into ``out`` (3,).
 
-    Only the rotation needed for the next frame is carried; no 4×4 products.
+    Only the rotation needed for the next frame is carried (none after the last joint); no
+    4×4 products.
     """
     n = q.shape[0]
     # rotation R (3x3) and position p of the current frame
@@ -123,6 +124,8 @@ def dh_position(
         px += R00 * tx + R01 * ty + R02 * tz
         py += R10 * tx + R11 * ty + R12 * tz
         pz += R20 * tx + R21 * ty + R22 * tz
+        if i == n - 1:  # the last frame's rotation moves no position
+            break
         # rotation of A_i: columns (ct, st, 0), (-st ca, ct ca, sa), (st sa, -ct sa, ca)
         n00 = R00 * ct + R01 * st
         n01 = -R00 * st * ca + R01 * ct * ca + R02 * sa
