@@ -274,9 +274,14 @@ def campaign_rows(table: Table, limit: int | None) -> None:
     walls = {}
     for label, threads in (("threads (one process)", True), ("2 processes", False)):
         with tempfile.TemporaryDirectory() as out:
+            # two episodes first, so that a cold numba cache compiles outside the timed run
+            # (the worker processes load the kernels again: that load is in their wall time)
+            run_campaign(
+                spec, Path(out) / "warm", workers=2, progress=False, limit=2, threads=threads
+            )
             start = time.perf_counter()
             rows = run_campaign(
-                spec, Path(out), workers=2, progress=False, limit=limit, threads=threads
+                spec, Path(out) / "run", workers=2, progress=False, limit=limit, threads=threads
             )
             walls[label] = wall = time.perf_counter() - start
             rate = len(rows) * steps / wall / 1e6

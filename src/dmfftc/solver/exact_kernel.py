@@ -25,7 +25,7 @@ from dmfftc.solver.exact_parts import (
     decrease,
     dual_point,
     exact_line_search,
-    free_hessian,
+    newton_direction,
     trial,
 )
 
@@ -53,8 +53,6 @@ EXACT_INFEASIBLE = 4
 
 _ARMIJO = 1e-4
 _STALL_SCALE_CAP = 1e4
-_PIVOT_RTOL = 1e-13
-_LEVENBERG_RTOL = 1e-10
 
 
 #: ``(n, p)`` pairs whose common call :func:`exact_kernel` runs unrolled: 6- and 7-joint arms
@@ -172,24 +170,10 @@ def exact_kernel_loops(
         if k >= max_iterations:
             break
         # Newton direction: (C_F C_Fᵀ + δI) Δ = −F.
-        hmax = free_hessian(C, lower, upper, v, H, p, n)
-        if not cholesky(H, 0.0, _PIVOT_RTOL * hmax, p):
-            hmax = free_hessian(C, lower, upper, v, H, p, n)  # the failed attempt overwrote H
-            delta = _LEVENBERG_RTOL * hmax if hmax > 0.0 else 1.0
-            if not cholesky(H, delta, 0.0, p):
-                status = EXACT_NONFINITE
-                break
-        for j in range(p):
-            Ft[j] = -F[j]
-        cholesky_substitute(H, Ft, step, p)
-        slope = 0.0
-        for j in range(p):
-            slope += F[j] * step[j]
-        if not slope < 0.0:  # rounding spoilt Δ: fall back on the steepest descent of φ
-            slope = 0.0
-            for j in range(p):
-                step[j] = -F[j]
-                slope -= F[j] * F[j]
+        found, slope = newton_direction(C, lower, upper, v, F, H, Ft, step, True, p, n)
+        if not found:
+            status = EXACT_NONFINITE
+            break
         # The full step if it passes the Armijo test on φ = −D ...
         # (φ's decrease is only computed when the trial point has not converged)
         ft, sxt = trial(C, d, lower, upper, u, step, 1.0, ut, vt, xt, Ft, xa, p, n)
@@ -287,16 +271,8 @@ def _one_step(
     if not fmax <= tol * sx:  # not converged at the warm start: one Newton step (the loops')
         if not math.isfinite(fmax) or max_iterations < 1:
             return False, 0, 0.0, EXACT_NONFINITE
-        hmax = free_hessian(C, lower, upper, v, H, p, n)
-        if not cholesky(H, 0.0, _PIVOT_RTOL * hmax, p):
-            return False, 0, 0.0, EXACT_NONFINITE
-        for j in range(p):
-            Ft[j] = -F[j]
-        cholesky_substitute(H, Ft, step, p)
-        slope = 0.0
-        for j in range(p):
-            slope += F[j] * step[j]
-        if not slope < 0.0:
+        found, _ = newton_direction(C, lower, upper, v, F, H, Ft, step, False, p, n)
+        if not found:  # a breakdown or a spoilt step: the loops' fall-backs
             return False, 0, 0.0, EXACT_NONFINITE
         ft, sxt = trial(C, d, lower, upper, u, step, 1.0, ut, vt, xt, Ft, xa, p, n)
         if not ft <= tol * sxt:  # the loops' convergence test at the next step

@@ -29,8 +29,12 @@ __all__ = [
     "dual_point",
     "exact_line_search",
     "free_hessian",
+    "newton_direction",
     "trial",
 ]
+
+_PIVOT_RTOL = 1e-13
+_LEVENBERG_RTOL = 1e-10
 
 
 @njit(inline="always")
@@ -351,3 +355,52 @@ def free_hessian(
     for a in range(p):
         hmax = max(hmax, H[a, a])
     return hmax
+
+
+@njit(inline="always")
+def newton_direction(
+    C: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    v: FloatArray,
+    F: FloatArray,
+    H: FloatArray,
+    rhs: FloatArray,
+    step: FloatArray,
+    fallbacks: bool,
+    p: int,
+    n: int,
+) -> tuple[bool, float]:
+    """The Newton direction ``(C_𝓕C_𝓕ᵀ + δI) Δ = −F`` into ``step``, and ``ψ'(0) = Δᵀ F``.
+
+    ``δ = 0`` unless the factorisation breaks down (a pivot below ``10⁻¹³ max_j H_jj``); then,
+    with ``fallbacks``, ``δ = 10⁻¹⁰ max_j H_jj``, and if rounding spoilt ``Δ`` (``ΔᵀF ≥ 0``)
+    the steepest descent ``Δ = −F``. Without ``fallbacks`` either case returns ``False``
+    (the unrolled common call then hands over to the loops). ``rhs`` is scratch (``p``).
+
+    Returns:
+        ``(found, slope)``: ``found`` False if no direction (the shifted factorisation broke
+        down too, or a case the caller handles without ``fallbacks``).
+    """
+    hmax = free_hessian(C, lower, upper, v, H, p, n)
+    if not cholesky(H, 0.0, _PIVOT_RTOL * hmax, p):
+        if not fallbacks:
+            return False, 0.0
+        hmax = free_hessian(C, lower, upper, v, H, p, n)  # the failed attempt overwrote H
+        delta = _LEVENBERG_RTOL * hmax if hmax > 0.0 else 1.0
+        if not cholesky(H, delta, 0.0, p):
+            return False, 0.0
+    for j in range(p):
+        rhs[j] = -F[j]
+    cholesky_substitute(H, rhs, step, p)
+    slope = 0.0
+    for j in range(p):
+        slope += F[j] * step[j]
+    if not slope < 0.0:  # rounding spoilt Δ: fall back on the steepest descent of φ
+        if not fallbacks:
+            return False, 0.0
+        slope = 0.0
+        for j in range(p):
+            step[j] = -F[j]
+            slope -= F[j] * F[j]
+    return True, slope
