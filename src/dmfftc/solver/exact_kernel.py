@@ -27,6 +27,7 @@ from dmfftc.solver.exact_parts import (
     exact_line_search,
     newton_direction,
     trial,
+    workspace,
 )
 
 __all__ = [
@@ -142,16 +143,7 @@ def exact_kernel_loops(
         ``u`` and ``x`` are then set to ``0`` and ``clip(0)``).
     """
     p, n = C.shape
-    v = work[0:n]
-    vt = work[n : 2 * n]
-    xt = work[2 * n : 3 * n]
-    w = work[3 * n : 4 * n]
-    breaks = work[4 * n : 6 * n]
-    xa = work[6 * n : 7 * n]
-    F = work[7 * n : 7 * n + p]
-    Ft = work[7 * n + p : 7 * n + 2 * p]
-    step = work[7 * n + 2 * p : 7 * n + 3 * p]
-    ut = work[7 * n + 3 * p : 7 * n + 4 * p]
+    v, vt, xt, w, breaks, xa, F, Ft, step, ut = workspace(work, p, n)
 
     fmax, sx, su = dual_point(C, d, lower, upper, u, v, x, F, xa, False, p, n)
     status = EXACT_MAX_ITERATIONS
@@ -258,14 +250,7 @@ def _one_step(
         ``(done, k, residual, status)``, the last three as :func:`exact_kernel_loops` returns
         them when ``done``.
     """
-    v = work[0:n]
-    vt = work[n : 2 * n]
-    xt = work[2 * n : 3 * n]
-    xa = work[6 * n : 7 * n]
-    F = work[7 * n : 7 * n + p]
-    Ft = work[7 * n + p : 7 * n + 2 * p]
-    step = work[7 * n + 2 * p : 7 * n + 3 * p]
-    ut = work[7 * n + 3 * p : 7 * n + 4 * p]
+    v, vt, xt, _, _, xa, F, Ft, step, ut = workspace(work, p, n)
     fmax, sx, _ = dual_point(C, d, lower, upper, u, v, xt, F, xa, False, p, n)
     k = 0
     if not fmax <= tol * sx:  # not converged at the warm start: one Newton step (the loops')

@@ -31,6 +31,7 @@ __all__ = [
     "free_hessian",
     "newton_direction",
     "trial",
+    "workspace",
 ]
 
 _PIVOT_RTOL = 1e-13
@@ -404,3 +405,21 @@ def newton_direction(
             step[j] = -F[j]
             slope -= F[j] * F[j]
     return True, slope
+
+
+@njit(inline="always")
+def workspace(work: FloatArray, p: int, n: int) -> tuple[FloatArray, ...]:
+    """The vectors in ``work`` (length ``≥ 7n + 4p``): ``v, vt, xt, w, breaks, xa`` (``n``
+    each, ``breaks`` ``2n``) and ``F, Ft, step, ut`` (``p`` each)."""
+    return (
+        work[0:n],
+        work[n : 2 * n],
+        work[2 * n : 3 * n],
+        work[3 * n : 4 * n],
+        work[4 * n : 6 * n],
+        work[6 * n : 7 * n],
+        work[7 * n : 7 * n + p],
+        work[7 * n + p : 7 * n + 2 * p],
+        work[7 * n + 2 * p : 7 * n + 3 * p],
+        work[7 * n + 3 * p : 7 * n + 4 * p],
+    )
