@@ -94,6 +94,7 @@ _KERNEL_MODULES = (
     "dmfftc.solver.exact",
     "dmfftc.solver.exact_kernel",
     "dmfftc.solver.exact_parts",
+    "dmfftc.solver.exact_line_search",
     "dmfftc.engine_sensors",
     "dmfftc.engine_fused",
     "dmfftc.engine_detect",

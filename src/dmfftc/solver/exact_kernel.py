@@ -18,13 +18,12 @@ from dmfftc.solver.base import (
     FloatArray,
     check_problem_kernel,
 )
+from dmfftc.solver.exact_line_search import decrease, exact_line_search
 from dmfftc.solver.exact_parts import (
     certifies_infeasibility,
     cholesky,
     cholesky_substitute,
-    decrease,
     dual_point,
-    exact_line_search,
     newton_direction,
     trial,
     workspace,
@@ -345,7 +344,7 @@ def _exact_entry(
 
 
 def refresh_exact_cache() -> None:
-    """Flush numba's cache of this module's kernels if :mod:`~dmfftc.solver.exact_parts` changed.
+    """Flush numba's cache of this module's kernels if their inlined helpers' modules changed.
 
     The helpers there are inlined into the kernels here, and numba invalidates a cached
     function only when its own file changes (:func:`dmfftc.kernel_cache.refresh_kernel_cache`;
@@ -356,4 +355,4 @@ def refresh_exact_cache() -> None:
         ("exact_kernel", exact_kernel),
         ("_exact_entry", _exact_entry),
     )
-    refresh_kernel_cache(kernels, ("dmfftc.solver.exact_parts",))
+    refresh_kernel_cache(kernels, ("dmfftc.solver.exact_parts", "dmfftc.solver.exact_line_search"))
