@@ -11,10 +11,14 @@ import functools
 import hashlib
 import importlib
 import sys
+import threading
 from pathlib import Path
 from typing import Any
 
 __all__ = ["cached_functions", "refresh_kernel_cache"]
+
+#: One refresh at a time: campaign threads may build their first solver at the same moment.
+_LOCK = threading.Lock()
 
 
 @functools.cache
@@ -41,6 +45,12 @@ def refresh_kernel_cache(kernels: tuple[tuple[str, Any], ...], modules: tuple[st
         kernels: ``(name, dispatcher)`` pairs (``cache=True`` numba functions).
         modules: Names of the modules whose functions they compile in.
     """
+    with _LOCK:
+        _refresh(kernels, modules)
+
+
+def _refresh(kernels: tuple[tuple[str, Any], ...], modules: tuple[str, ...]) -> None:
+    """The body of :func:`refresh_kernel_cache` (under its lock)."""
     digest = hashlib.sha256()
     for name in modules:
         digest.update(Path(sys.modules[name].__file__ or "").read_bytes())
