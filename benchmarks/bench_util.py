@@ -14,6 +14,8 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+import numpy as np
+
 __all__ = [
     "Table",
     "cold_compile_seconds",
@@ -174,3 +176,22 @@ class Table:
         print("|---|---|---|")
         for label, value, verdict in self.rows:
             print(f"| {label} | {value} | {verdict} |")
+
+
+def stack_qps(
+    qps: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The QPs ``(C, d, lower, upper)`` of a run stacked for a compiled loop over them.
+
+    Returns:
+        ``(Cs, ds, lower, upper, ps)``: ``Cs`` (K, P, n) and ``ds`` (K, P) zero-padded to the
+        most rows ``P``, the bounds (K, n), and each QP's row count ``p`` (K,).
+    """
+    K, n = len(qps), qps[0][0].shape[1]
+    P = max(C.shape[0] for C, _, _, _ in qps)
+    Cs, ds = np.zeros((K, P, n)), np.zeros((K, P))
+    los, his = np.array([q[2] for q in qps]), np.array([q[3] for q in qps])
+    ps = np.array([C.shape[0] for C, _, _, _ in qps], dtype=np.int64)
+    for k, (C, d, _, _) in enumerate(qps):
+        Cs[k, : C.shape[0]], ds[k, : C.shape[0]] = C, d
+    return Cs, ds, los, his, ps

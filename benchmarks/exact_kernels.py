@@ -19,6 +19,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from bench_util import stack_qps  # beside this script
 from numba import njit
 
 from dmfftc.solver.exact_kernel import EXACT_CONVERGED, exact_kernel, exact_kernel_loops
@@ -68,13 +69,8 @@ def exact_kernel_times(
         ``({"unrolled": s, "loops": s}, same)``: ``same`` says whether every logged ``x`` of
         the two kernels is equal (``==``).
     """
-    K, n = len(qps), qps[0][0].shape[1]
-    P = max(C.shape[0] for C, _, _, _ in qps)
-    Cs, ds = np.zeros((K, P, n)), np.zeros((K, P))
-    los, his = np.array([q[2] for q in qps]), np.array([q[3] for q in qps])
-    ps = np.array([C.shape[0] for C, _, _, _ in qps], dtype=np.int64)
-    for k, (C, d, _, _) in enumerate(qps):
-        Cs[k, : C.shape[0]], ds[k, : C.shape[0]] = C, d
+    Cs, ds, los, his, ps = stack_qps(qps)
+    K, _, n = Cs.shape
     outs = {name: np.zeros((K, n)) for name in _RUN}
     for name, run in _RUN.items():
         run(Cs, ds, los, his, ps, outs[name])  # compile, warm
