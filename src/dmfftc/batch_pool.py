@@ -25,8 +25,7 @@ import time
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 
-from dmfftc.engine import _prepare, _refresh_cache, _run_prepared, unsupported_reason
-from dmfftc.engine_kernel import _episode_kernel
+from dmfftc.engine import _prepare, _run_prepared, load_kernel, unsupported_reason
 from dmfftc.errors import ConfigError
 from dmfftc.result import Result
 from dmfftc.scenario.config import ScenarioConfig
@@ -45,13 +44,11 @@ def warm(config: ScenarioConfig) -> float:
     if unsupported_reason(config) is not None:
         return 0.0
     with compiling() as watch:
-        _refresh_cache()
         try:
             prep = _prepare(config)
         except Exception:  # reported by the episode itself
             return 0.0
-        # step N only records the current measurement: a no-op, as in simulate_fast
-        _episode_kernel(*prep.args, config.steps, False)  # type: ignore[call-arg]
+        load_kernel(prep)
     return watch.seconds
 
 

@@ -199,6 +199,17 @@ def _solver_settings(controller: DMFFTCController) -> tuple[int, int, float]:
                       "ExactSolver only; use dmfftc.simulate")  # fmt: skip
 
 
+def load_kernel(prep: _Prepared) -> None:
+    """Compile ``prep``'s kernel, or load it from numba's cache, before its loop is timed.
+
+    A no-op call: step N only records the current measurement (rewritten at the end), so
+    that compiling or loading is not in ``loop_seconds``. The cache is refreshed first if a
+    module compiled into the kernel changed (:func:`_refresh_cache`).
+    """
+    _refresh_cache()
+    _episode_kernel(*prep.args, prep.config.steps, False)  # type: ignore[call-arg]
+
+
 def simulate_fast(config: ScenarioConfig) -> Result:
     """Run ``config`` as :func:`dmfftc.simulation.simulate` does, the loop compiled.
 
@@ -222,10 +233,7 @@ def simulate_fast(config: ScenarioConfig) -> Result:
         raise ConfigError(reason)
     with compiling() as warm:  # the kernels: compiled, or loaded from numba's cache
         prep = _prepare(config)
-        _refresh_cache()
-        # A no-op call (step N only records the current measurement, rewritten at the end) so
-        # that compiling the kernel or loading it from numba's cache is not in loop_seconds.
-        _episode_kernel(*prep.args, config.steps, False)  # type: ignore[call-arg]
+        load_kernel(prep)
     start = time.perf_counter()
     _run_prepared(prep)
     loop_seconds = time.perf_counter() - start
