@@ -4,8 +4,6 @@
 or after one full Newton step with the sizes as constants and hands every other call to
 :func:`~dmfftc.solver.exact_kernel.exact_kernel_loops`. Both must give the same ``u``, ``x``,
 step count, residual and status (``==``), whichever way a call goes.
-:func:`dmfftc.estimator.zeroing.zeroing_update` (DS-I/DS-II) runs its steps with ``m = 3``
-and ``n = 6, 7`` as constants; its steps with the sizes as run-time values must agree.
 """
 
 from __future__ import annotations
@@ -13,7 +11,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dmfftc.estimator.zeroing import _zeroing_steps, zeroing_update
 from dmfftc.solver.exact_kernel import (
     EXACT_CONVERGED,
     UNROLLED_SIZES,
@@ -78,31 +75,3 @@ def test_other_sizes_run_the_loops():
         k, res, status = kernel(C, d, lower, upper, u, x, 50, 1e-13, work, H)
         got.append((k, res, status, x.tolist(), u.tolist()))
     assert got[0] == got[1]
-
-
-@pytest.mark.parametrize("n", [6, 7])
-@pytest.mark.parametrize("order", [1, 2])
-def test_zeroing_update_with_constant_sizes_equals_its_loops(n: int, order: int):
-    """DS-I/DS-II on a drifting linear map: every J_{k+1} the same bits both ways."""
-    rng = np.random.default_rng(n + 10 * order)
-    M = rng.normal(size=(3, n))
-    states = []
-    for _ in range(2):
-        theta0 = np.full(n, 0.1)
-        states.append([theta0.copy(), M @ theta0, np.zeros((3, n)), np.zeros((3, 3)),
-                       np.repeat(M[None] + 0.1, 3, axis=0), 0])  # fmt: skip
-    for step in range(400):
-        theta = 0.1 + np.sin(1e-3 * (step + 1) * (1.0 + np.arange(n)))
-        if step % 97 == 50:
-            theta = theta.copy()  # a sample at rest: the dead band
-            theta[:] = states[0][0]
-        r = (M + 1e-3 * step * np.eye(3, n)) @ theta
-        (t1, r1, V1, W1, J1, k1), (t2, r2, V2, W2, J2, k2) = states
-        states[0][5] = zeroing_update(theta, r, t1, r1, V1, W1, J1, k1, order, 1e-3, 100.0,
-                                      1e-5, True)  # fmt: skip
-        states[1][5] = _zeroing_steps(theta, r, t2, r2, V2, W2, J2, k2, order, 1e-3, 100.0,
-                                      1e-5, True, 3, n)  # fmt: skip
-        np.testing.assert_array_equal(J1, J2)
-        np.testing.assert_array_equal(V1, V2)
-    assert states[0][5] == states[1][5] == 400
-    assert not np.allclose(states[0][4][0], M + 0.1)  # the estimate moved

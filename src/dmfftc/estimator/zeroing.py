@@ -51,8 +51,10 @@ __all__ = ["ZeroingEstimator", "zeroing_update"]
 FloatArray = npt.NDArray[np.float64]
 
 
-@njit(inline="always")
-def _zeroing_steps(
+# Hand-written on purpose (issue 12): this update runs inside compiled (numba) loops (the
+# fast engine, once per control step), where scipy or filterpy cannot be called.
+@njit(**LEAF)
+def zeroing_update(
     theta: FloatArray,
     r: FloatArray,
     state_theta: FloatArray,
@@ -66,10 +68,22 @@ def _zeroing_steps(
     mu2: float,
     min_speed: float,
     feedforward: bool,
-    m: int,
-    n: int,
 ) -> int:
-    """:func:`zeroing_update` for ``m`` task rows and ``n`` joints (constants or not)."""
+    """One DS-I/DS-II step, in place. Returns the new step count.
+
+    Args:
+        theta, r: new measurement (n,), (m,).
+        state_theta, state_r: previous measurement (updated in place).
+        V: (3, n) history θ̇_k, θ̇_{k−1}, θ̇_{k−2} (row 0 newest).
+        W: (3, m) history ṙ_{e,k}, ṙ_{e,k−1}, ṙ_{e,k−2}.
+        Jh: (3, m, n) history J_k, J_{k−1}, J_{k−2}; row 0 receives J_{k+1}.
+        k: number of updates so far (k = 0: V and W rows are zero, Eq. (44)'s θ̇_0 = 0).
+        order: 1 for DS-I, 2 for DS-II.
+        dt: sampling gap φ [s]; mu2: gain μ2 [1/s]; min_speed: dead band [rad/s].
+        feedforward: include the ``r̈_e − J θ̈`` term of Eq. (40) (the paper's estimator).
+    """
+    n = theta.shape[0]
+    m = r.shape[0]
     # shift histories
     for i in range(2, 0, -1):
         for j in range(n):
@@ -120,52 +134,6 @@ def _zeroing_steps(
                 Jh[1, i, j] = Jh[0, i, j]
             Jh[0, i, j] = new
     return k
-
-
-# Hand-written on purpose (issue 12): this update runs inside compiled (numba) loops (the
-# fast engine, once per control step), where scipy or filterpy cannot be called.
-@njit(**LEAF)
-def zeroing_update(
-    theta: FloatArray,
-    r: FloatArray,
-    state_theta: FloatArray,
-    state_r: FloatArray,
-    V: FloatArray,
-    W: FloatArray,
-    Jh: FloatArray,
-    k: int,
-    order: int,
-    dt: float,
-    mu2: float,
-    min_speed: float,
-    feedforward: bool,
-) -> int:
-    """One DS-I/DS-II step, in place. Returns the new step count.
-
-    Args:
-        theta, r: new measurement (n,), (m,).
-        state_theta, state_r: previous measurement (updated in place).
-        V: (3, n) history θ̇_k, θ̇_{k−1}, θ̇_{k−2} (row 0 newest).
-        W: (3, m) history ṙ_{e,k}, ṙ_{e,k−1}, ṙ_{e,k−2}.
-        Jh: (3, m, n) history J_k, J_{k−1}, J_{k−2}; row 0 receives J_{k+1}.
-        k: number of updates so far (k = 0: V and W rows are zero, Eq. (44)'s θ̇_0 = 0).
-        order: 1 for DS-I, 2 for DS-II.
-        dt: sampling gap φ [s]; mu2: gain μ2 [1/s]; min_speed: dead band [rad/s].
-        feedforward: include the ``r̈_e − J θ̈`` term of Eq. (40) (the paper's estimator).
-
-    For the position task (``m`` = 3) of 6- and 7-joint arms the sizes are passed as
-    constants, so that LLVM unrolls the loops; the arithmetic and its order are the same.
-    """
-    n = theta.shape[0]
-    m = r.shape[0]
-    if m == 3 and n == 6:
-        return _zeroing_steps(theta, r, state_theta, state_r, V, W, Jh, k, order, dt, mu2,
-                              min_speed, feedforward, 3, 6)  # fmt: skip
-    if m == 3 and n == 7:
-        return _zeroing_steps(theta, r, state_theta, state_r, V, W, Jh, k, order, dt, mu2,
-                              min_speed, feedforward, 3, 7)  # fmt: skip
-    return _zeroing_steps(theta, r, state_theta, state_r, V, W, Jh, k, order, dt, mu2,
-                          min_speed, feedforward, m, n)  # fmt: skip
 
 
 class ZeroingEstimator(Estimator):
