@@ -41,10 +41,10 @@ from bench_util import (
     median_seconds,
     process_seconds,
 )
-from exact_kernels import exact_kernel_times
 from fused_step import FusedController  # the helpers beside this script
 from lvi_kernels import lvi_kernel_times
 from reference_loop import reference_seconds
+from unrolled_kernels import exact_kernel_times
 
 from dmfftc.batch import simulate_many
 from dmfftc.campaign import episodes, load_sweep_spec, run_campaign

@@ -1,4 +1,4 @@
-"""The exact QP kernel alone on paper-B's QPs: the unrolled common call against the loops.
+"""Kernels run with their sizes as constants against their loops: the exact QP kernel.
 
 ``dmfftc.solver.exact_kernel.exact_kernel`` (what the solver and the compiled loop call) runs
 a call that converges at the warm start or after one full Newton step with the sizes as
@@ -7,7 +7,7 @@ other call to ``exact_kernel_loops``, the loop version. Both run here over the s
 warm-started sequence of QPs, from a compiled loop, timed by the CPU time of this thread
 (compilation outside), in alternating rounds::
 
-    python benchmarks/exact_kernels.py
+    python benchmarks/unrolled_kernels.py
 """
 
 from __future__ import annotations

@@ -291,9 +291,9 @@ def exact_kernel(
     Same arguments and results as :func:`exact_kernel_loops`, bit for bit. For the shapes of
     :data:`UNROLLED_SIZES` the common call (converged at the warm start, or after one full
     Newton step) runs in :func:`_one_step` with the sizes as constants, so that LLVM unrolls
-    its loops (1.7× faster on paper-B's QPs: ``benchmarks/exact_kernels.py``); every other call
-    runs the loops. Each branch is written out: numba makes a constant of a literal argument
-    only.
+    its loops (about 1.6× faster on paper-B's QPs: ``benchmarks/unrolled_kernels.py``); every
+    other call runs the loops. Each branch is written out: numba makes a constant of a literal
+    argument only.
     """
     p, n = C.shape
     done, k, res, status = False, 0, 0.0, EXACT_NONFINITE
