@@ -89,6 +89,8 @@ def test_block_filter_matches_the_dense_filter_on_vec_z():
     assert np.allclose(est.J, zJ, rtol=0, atol=1e-10)
     assert np.allclose(est.H, zH[:, idx], rtol=0, atol=1e-8)
     assert np.allclose(est.P, Sig[:N, :N], rtol=1e-8, atol=1e-16)
+    # the whole shared covariance: the H block and the J-H cross block too
+    assert np.allclose(est._P, Sig[:s, :s], rtol=1e-8, atol=1e-16)
     # the rows never correlate and share one covariance (the block structure)
     assert np.abs(Sig[:s, s:]).max() == 0.0
     assert np.allclose(Sig[:s, :s], Sig[s:, s:], rtol=1e-10, atol=1e-18)
@@ -119,7 +121,7 @@ def test_follows_a_changing_jacobian_with_less_lag_than_the_random_walk(q):
     assert errs[0.03] < 0.25 * errs[0.0]
 
 
-def test_at_rest_nothing_changes_and_hessian_zero_is_the_plain_filter():
+def test_at_rest_nothing_changes():
     th = path(0)
     a = KalmanEstimator(DT, q=1e-2, hessian=0.03)
     a.reset(jac(th), th, f(th))
@@ -129,13 +131,14 @@ def test_at_rest_nothing_changes_and_hessian_zero_is_the_plain_filter():
     for _ in range(20):
         a.update(path(49) + 1e-10, f(path(49)))  # below the dead band: at rest
     assert np.array_equal(a.J, J) and np.array_equal(a.P, P) and np.array_equal(a.H, H)
-    b, c = KalmanEstimator(DT, q=1e-2), KalmanEstimator(DT, q=1e-2, hessian=0.0)
-    for e in (b, c):
-        e.reset(jac(th), th, f(th))
-        for k in range(1, 200):
-            e.update(path(k), f(path(k)))
-    assert np.array_equal(b.J, c.J) and np.array_equal(b.P, c.P)
-    assert not np.any(c.H)
+
+
+def test_noise_at_rest_with_the_hessian_state_is_refused():
+    """The Hessian state holds the whole filter at rest: asking for the time update there
+    too is refused by name instead of being ignored."""
+    with pytest.raises(ConfigError, match=r"estimator\.noise_at_rest .* estimator\.hessian"):
+        KalmanEstimator(DT, hessian=0.03, noise_at_rest=True)
+    KalmanEstimator(DT, noise_at_rest=True)  # without the Hessian state: the plain filter's
 
 
 @pytest.mark.parametrize(

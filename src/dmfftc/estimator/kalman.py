@@ -70,6 +70,7 @@ from dmfftc.estimator.kalman_hessian import (
     hessian_predict,
     packed_index,
 )
+from dmfftc.validation import positive
 
 __all__ = ["KalmanEstimator", "block_measurement_update", "cap_trace", "kalman_update"]
 
@@ -189,13 +190,6 @@ def kalman_update(
     return 1 if moving else 0
 
 
-def _positive(value: float, field: str, unit: str) -> float:
-    v = as_number(value, f"estimator.{field}")
-    if not (math.isfinite(v) and v > 0):
-        raise ConfigError(f"estimator.{field} must be a finite number > 0 [{unit}], got {value}")
-    return v
-
-
 class KalmanEstimator(SecantEstimator):
     """Kalman filter on ``vec(J)`` with one shared n×n covariance (O(n²) per step).
 
@@ -247,9 +241,9 @@ class KalmanEstimator(SecantEstimator):
         if not (math.isfinite(q) and q >= 0):
             raise ConfigError(f"estimator.q must be a finite number >= 0 [(m/rad)²/s], got {q}")
         self.q = q
-        self.r = _positive(r, "r", "m²")
-        self.p0 = _positive(p0, "p0", "(m/rad)²")
-        self.p_max = _positive(p_max, "p_max", "(m/rad)²")
+        self.r = positive(r, "estimator.r", "m²")
+        self.p0 = positive(p0, "estimator.p0", "(m/rad)²")
+        self.p_max = positive(p_max, "estimator.p_max", "(m/rad)²")
         if self.p0 > self.p_max:
             raise ConfigError(
                 f"estimator.p0 ({self.p0:g}) must be <= estimator.p_max ({self.p_max:g}) [(m/rad)²]"
@@ -269,8 +263,14 @@ class KalmanEstimator(SecantEstimator):
             raise ConfigError(
                 f"estimator.hessian must be a finite number >= 0 [m/rad^2.5], got {hessian}"
             )
+        if hessian > 0 and noise_at_rest:  # Eqs. (K1h), (K2h) hold the filter at rest
+            raise ConfigError(
+                "estimator.noise_at_rest = true is not supported with estimator.hessian > 0 "
+                "(the Hessian state holds the whole filter, J and H, at rest); set one of them "
+                "off"
+            )
         self.hessian = hessian
-        self.p_hessian = _positive(p_hessian, "p_hessian", "(m/rad²)²")
+        self.p_hessian = positive(p_hessian, "estimator.p_hessian", "(m/rad²)²")
         self._P = np.zeros((0, 0))
         self._Ph = np.zeros(0)
         self._Hp = np.zeros((0, 0))
