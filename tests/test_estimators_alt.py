@@ -285,3 +285,17 @@ def test_paper_b_end_to_end_for_5_s(name):
     assert res.rmse_mm < 0.01
     np.testing.assert_array_equal(res.J_est[-1][:, 2], res.J0[:, 2])
     assert res.rejected_measurements == 0
+
+
+@pytest.mark.parametrize("kind", ["kalman", "rls", "broyden"])
+def test_a_measurement_of_another_type_is_refused_before_the_kernel(kind):
+    """A list or an integer/complex array never reaches the compiled update: one error that
+    names the field and the fix, and the estimate is untouched."""
+    est = {"kalman": KalmanEstimator, "rls": RLSEstimator, "broyden": BroydenEstimator}[kind](1e-3)
+    est.reset(np.ones((3, 6)), np.zeros(6), np.zeros(3))
+    before = est.J.copy()
+    for bad in ([0.0] * 6, np.zeros(6, dtype=np.int64), np.zeros(6, dtype=complex)):
+        with pytest.raises(MeasurementError, match="float64 numpy array"):
+            est.update(bad, np.zeros(3))
+    np.testing.assert_array_equal(est.J, before)
+    est.update(np.full(6, 1e-3), np.zeros(3))  # a float64 sample is taken

@@ -218,7 +218,15 @@ class SecantEstimator(Estimator):
         self._r[:] = r_e
 
     def _check(self, theta: np.ndarray, r_e: np.ndarray) -> None:
-        """Shape check before a kernel call (the kernels do not bounds-check)."""
+        """Type and shape check before a kernel call (the kernels do not bounds-check, and
+        numba would compile a new kernel, or fail, for another dtype)."""
+        for name, a in (("joint angles", theta), ("position", r_e)):
+            if not (isinstance(a, np.ndarray) and a.dtype == np.float64):
+                raise MeasurementError(
+                    f"measurement {name} must be a float64 numpy array "
+                    f"(np.asarray(x, dtype=float)), got {type(a).__name__}"
+                    + (f" of {a.dtype}" if isinstance(a, np.ndarray) else "")
+                )
         if theta.shape != self._theta.shape or r_e.shape != self._r.shape:
             raise MeasurementError(
                 f"measurement must have {self._theta.shape[0]} joint angles and "
