@@ -89,6 +89,93 @@ def test_a_warm_run_loads_kernels_without_scipy_linalg_and_gives_numbas_own_resu
     assert full["scipy.linalg"]  # what numba's own start-up imports (its BLAS check)
 
 
+_MODULE = """
+from numba import njit
+
+
+@njit(cache=True)
+def helper(x):
+    return x * 2.0 + 1.0
+
+
+@njit(cache=True)
+def kernel(x):
+    s = 0.0
+    for v in x:
+        s += helper(v) * v
+    return s
+"""
+
+
+def _cached_module(tmp_path: Path) -> Path:
+    """A folder with a module of two cached kernels (numba caches them beside it)."""
+    (tmp_path / "lazy_kernels.py").write_text(_MODULE)
+    return tmp_path
+
+
+def test_the_elf_symbol_table_names_the_symbols_the_bitcode_defines(tmp_path, monkeypatch):
+    """What the lean load reads from the machine code = what numba reads from the module."""
+    import llvmlite.binding as ll
+
+    monkeypatch.syspath_prepend(str(_cached_module(tmp_path)))
+    import lazy_kernels
+
+    assert lazy_kernels.kernel(np.arange(4.0)) == pytest.approx(0 + 3 + 10 + 21, abs=1e-12)
+    for dispatcher in (lazy_kernels.kernel, lazy_kernels.helper):
+        library = next(iter(dispatcher.overloads.values())).library
+        _, kind, (code, bitcode) = library.serialize_using_object_code()
+        module = ll.parse_bitcode(bitcode)
+        defined = {g.name for group in (module.functions, module.global_variables)
+                   for g in group if not g.is_declaration}  # fmt: skip
+        symbols = numba_startup.elf_defined_symbols(code)
+        if sys.platform.startswith("linux"):
+            assert kind == "object" and symbols == defined and len(defined) >= 2
+        else:
+            assert symbols is None  # Mach-O or COFF: numba's own load
+    assert numba_startup.elf_defined_symbols(b"\x7fELF" + bytes(10)) is None  # truncated
+    assert numba_startup.elf_defined_symbols(b"MZ" + bytes(100)) is None
+
+
+_LINK = """
+import json, sys
+import numpy as np
+from dmfftc import numba_startup
+numba_startup.install()
+from numba import njit
+import lazy_kernels
+x = np.linspace(-1.0, 2.0, 7)
+direct = lazy_kernels.kernel(x)  # loaded from the cache
+library = next(iter(lazy_kernels.kernel.overloads.values())).library
+lazy = hasattr(library, "_dmfftc_bitcode") and library._shared_module is None
+
+
+@njit
+def caller(x):  # compiled now: links the loaded kernel's library, so parses its bitcode
+    return lazy_kernels.kernel(x) + 1.0
+
+
+linked = caller(x)
+print(json.dumps({"lean": numba_startup.installed(), "lazy": lazy, "direct": direct,
+                  "linked": linked, "parsed": library._shared_module is not None,
+                  "reference": float(np.sum((2.0 * x + 1.0) * x))}))
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="ELF machine code only")
+def test_a_lazily_loaded_kernel_links_into_a_caller_compiled_later(tmp_path):
+    folder = _cached_module(tmp_path)
+    environ = {k: v for k, v in os.environ.items() if k != numba_startup.ENV_OFF}
+    environ["PYTHONPATH"] = os.pathsep.join((SRC, str(folder)))
+    runs = [subprocess.run([sys.executable, "-c", _LINK], capture_output=True, text=True,
+                           env=environ, check=True, cwd=folder) for _ in range(2)]  # fmt: skip
+    first, second = (json.loads(r.stdout) for r in runs)  # the first fills the cache
+    assert second["lean"] and second["lazy"] and second["parsed"]
+    assert not first["lazy"]  # compiled in that process: nothing to parse later
+    for out in (first, second):
+        assert out["direct"] == pytest.approx(out["reference"], rel=1e-12)
+        assert out["linked"] == pytest.approx(out["direct"] + 1.0, rel=1e-12)
+
+
 def test_lean_loading_is_installed_when_numba_was_imported_first():
     code = "import numba\nfrom dmfftc import numba_startup as s\ns.install()\nprint(s.installed())"
     assert _python(code).strip() == "True"

@@ -16,7 +16,16 @@ check looks for the extension's file instead; numba's BLAS users (``np.dot``, ``
 keep the real check, which runs when they are compiled, and the runtime imports the extension
 when compiled code first calls BLAS.
 
-Both are installed by import hooks when numba imports those modules (so that installing
+A cached kernel's library holds its machine code and, for linking it into a caller that is
+compiled later, its LLVM bitcode; numba parses that bitcode on every load (0.1 s of a warm
+``dmfftc run paper-B``: the engine's 1.6 MB) though nothing links a loaded kernel unless a
+new caller is compiled. :func:`_lean_unserialize` keeps the bitcode's bytes and parses them
+when a caller first links the library (:func:`_module_for_linking`); the one thing numba
+reads from the parsed module at load, the names of the symbols it defines, it reads from
+the machine code's ELF symbol table instead (:func:`elf_defined_symbols`; a test checks the
+two sets equal). Code that is not ELF (macOS, Windows) is loaded as numba does.
+
+These are installed by import hooks when numba imports those modules (so that installing
 does not import numba), by the ``dmfftc`` command (:mod:`dmfftc.console`) for its own
 process; ``import dmfftc`` does not patch numba in a library user's process (call
 :func:`install` to opt in), only where numba has the functions described above;
@@ -35,13 +44,14 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from importlib.machinery import ModuleSpec
 
-__all__ = ["ENV_OFF", "install", "installed"]
+__all__ = ["ENV_OFF", "elf_defined_symbols", "install", "installed"]
 
 #: Set to ``1`` to keep numba's own start-up (refresh of every registry before a cache load).
 ENV_OFF = "DMFFTC_NUMBA_FULL_STARTUP"
 _CACHING = "numba.core.caching"
 _ARRAYMATH = "numba.np.arraymath"
 _STATE = {"installed": False}
+_ORIGINAL: dict[str, Any] = {}  # numba's functions that the patches call
 
 
 def installed() -> bool:
@@ -57,6 +67,92 @@ def _lean_load_overload(self: Any, sig: Any, target_context: Any) -> Any:
     with self._guard_against_spurious_io_errors():
         return self._load_overload(sig, target_context)
     return None  # the guard swallowed an I/O error: a miss, as in numba
+
+
+#: One ELF64 symbol (``Elf64_Sym``, little-endian).
+_ELF_SYMBOL = [("name", "<u4"), ("info", "u1"), ("other", "u1"), ("shndx", "<u2"),
+               ("value", "<u8"), ("size", "<u8")]  # fmt: skip
+_ELF_NOT_SYMBOLS = (3, 4)  # STT_SECTION, STT_FILE: entries of the table that name no symbol
+
+
+def elf_defined_symbols(code: bytes) -> frozenset[str] | None:
+    """Names of the symbols that an ELF64 little-endian object ``code`` defines, else ``None``.
+
+    What numba's ``JitEngine._load_defined_symbols`` takes from the LLVM module the object was
+    compiled from (its functions and global variables that are not declarations). Read from
+    the section headers and the symbol table (``SHT_SYMTAB``, 24-byte entries; a symbol with
+    section index 0 is undefined) as the ELF specification lays them out: a format parse
+    by hand, because no dependency of the package reads ELF and this runs on every load.
+    """
+    import struct
+
+    import numpy as np
+
+    if len(code) < 64 or code[:4] != b"\x7fELF" or code[4] != 2 or code[5] != 1:
+        return None  # not ELF64 little-endian
+    (shoff,) = struct.unpack_from("<Q", code, 0x28)
+    shentsize, shnum = struct.unpack_from("<HH", code, 0x3A)
+    if shentsize < 64 or shoff + shnum * shentsize > len(code):
+        return None
+    sections = [struct.unpack_from("<IIQQQQII", code, shoff + i * shentsize) for i in range(shnum)]
+    names: set[str] = set()
+    dtype = np.dtype(_ELF_SYMBOL)
+    for _, kind, _, _, offset, size, link, _ in sections:
+        if kind != 2 or link >= shnum:  # SHT_SYMTAB, and its string table
+            continue
+        start, length = sections[link][4], sections[link][5]
+        strings = code[start : start + length]
+        table = np.frombuffer(code, dtype=dtype, count=size // dtype.itemsize, offset=offset)
+        for entry in table[(table["shndx"] != 0) & (table["name"] != 0)]:
+            if int(entry["info"]) & 0xF in _ELF_NOT_SYMBOLS:
+                continue
+            first = int(entry["name"])
+            names.add(strings[first : strings.index(b"\0", first)].decode())
+    return frozenset(names)
+
+
+def _lean_unserialize(cls: Any, codegen: Any, state: Any) -> Any:
+    """``CPUCodeLibrary._unserialize`` with the bitcode of an ``object`` library parsed lazily."""
+    name, kind, data = state
+    symbols = elf_defined_symbols(data[0]) if kind == "object" else None
+    if symbols is None:
+        return _ORIGINAL["_unserialize"](cls, codegen, state)
+    object_code, bitcode = data
+    self = codegen.create_library(name)
+    self.enable_object_caching()
+    self._set_compiled_object(object_code)
+    self._dmfftc_bitcode = bitcode  # parsed by _module_for_linking, if ever
+    self._finalize_final_module()
+    codegen._engine._defined_symbols |= symbols
+    return self
+
+
+def _module_for_linking(self: Any) -> Any:
+    """``CPUCodeLibrary._get_module_for_linking``, parsing a lazily loaded library's bitcode."""
+    bitcode = self.__dict__.pop("_dmfftc_bitcode", None)
+    if bitcode is not None and self._shared_module is None:
+        import llvmlite.binding as ll
+
+        self._shared_module = ll.parse_bitcode(bitcode)
+    return _ORIGINAL["_get_module_for_linking"](self)
+
+
+def _patch_codegen() -> None:
+    """Make cached libraries parse their bitcode when linked, if numba's codegen is known."""
+    from numba.core import codegen
+
+    library = getattr(codegen, "CPUCodeLibrary", None)
+    engine = getattr(codegen, "JitEngine", None)
+    needed = ("_unserialize", "_get_module_for_linking", "_set_compiled_object",
+              "enable_object_caching", "_finalize_final_module")  # fmt: skip
+    if library is None or engine is None or not all(hasattr(library, n) for n in needed):
+        return
+    if not hasattr(engine, "_load_defined_symbols") or "_unserialize" in _ORIGINAL:
+        return
+    _ORIGINAL["_unserialize"] = library.__dict__["_unserialize"].__func__
+    _ORIGINAL["_get_module_for_linking"] = library._get_module_for_linking
+    library._unserialize = classmethod(_lean_unserialize)
+    library._get_module_for_linking = _module_for_linking
 
 
 def _blas_file_exists() -> bool:
@@ -100,6 +196,7 @@ def _patch(caching: ModuleType) -> None:
     if cache is None or not all(hasattr(cache, name) for name in needed):
         return  # another numba: keep its own path
     cache.load_overload = _lean_load_overload
+    _patch_codegen()
     _STATE["installed"] = True
 
 
