@@ -551,3 +551,41 @@ def latency_table(seeds: range = range(5)) -> str:
 
 if __name__ == "__main__":  # pragma: no cover
     sys.stdout.write(latency_table() + "\n")
+
+
+def test_the_observer_table_and_the_detector_declare_the_same_settings_and_defaults(monkeypatch):
+    """ObserverConfig (the scenario's ``[observer]``) and FaultDetector's keywords agree, and a
+    scenario's values reach the detector (each field set to a distinct valid value)."""
+    import inspect
+
+    from dmfftc.detector import SETTINGS
+    from dmfftc.scenario.parts import ObserverConfig
+
+    keywords = {
+        name: p.default
+        for name, p in inspect.signature(FaultDetector.__init__).parameters.items()
+        if p.kind is inspect.Parameter.KEYWORD_ONLY
+    }
+    fields = {f.name: f.default for f in dataclasses.fields(ObserverConfig)}
+    assert set(SETTINGS) == set(keywords) - {"effectiveness_tau"}
+    assert set(SETTINGS) <= set(fields)
+    for name in SETTINGS:
+        assert fields[name] == keywords[name], name
+    changed = {  # every setting away from its default, the levels still ordered
+        "lock_level": 0.15, "lock_release": 0.3, "degrade_level": 0.7, "recover_level": 0.85,
+        "lock_persistence": 0.004, "degrade_persistence": 0.2, "recover_persistence": 0.03,
+        "probe_speed": 0.05, "probe_period": 2.0, "probe_duration": 0.2, "fast_lock": False,
+        "fast_ratio": 0.3, "fast_sigmas": 5.0, "fast_samples": 2, "fast_window": 0.4,
+        "confidence": 2.5, "sigma_std_max": 0.02, "release_conditioning": 0.04,
+    }  # fmt: skip
+    assert set(changed) == set(SETTINGS)
+    passed: dict[str, Any] = {}
+
+    class Recording(FaultDetector):
+        def __init__(self, observer: JointStateObserver, **kwargs: Any) -> None:
+            passed.update(kwargs)
+            super().__init__(observer, **kwargs)  # and the detector accepts them
+
+    monkeypatch.setattr("dmfftc.detector.FaultDetector", Recording)
+    assert isinstance(ObserverConfig(**changed).build(6, 0.001, 0.0), Recording)
+    assert passed == changed

@@ -25,7 +25,31 @@ from dmfftc.errors import ConfigError
 from dmfftc.observer import MIN_COMMAND_FLOOR, JointStateObserver
 from dmfftc.validation import positive
 
-__all__ = ["EVENT_KINDS", "JOINT_STATES", "DetectionEvent", "FaultDetector"]
+__all__ = ["EVENT_KINDS", "JOINT_STATES", "SETTINGS", "DetectionEvent", "FaultDetector"]
+
+#: The keyword settings of :class:`FaultDetector` that a scenario's ``[observer]`` table sets
+#: (:class:`dmfftc.scenario.parts.ObserverConfig` declares them with the same defaults; a test
+#: checks that the two agree). ``effectiveness_tau`` is the detector's own.
+SETTINGS: tuple[str, ...] = (
+    "lock_level",
+    "lock_release",
+    "degrade_level",
+    "recover_level",
+    "lock_persistence",
+    "degrade_persistence",
+    "recover_persistence",
+    "probe_speed",
+    "probe_period",
+    "probe_duration",
+    "fast_lock",
+    "fast_ratio",
+    "fast_sigmas",
+    "fast_samples",
+    "fast_window",
+    "confidence",
+    "sigma_std_max",
+    "release_conditioning",
+)
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]

@@ -255,7 +255,7 @@ class ObserverConfig:
 
     def build(self, n_joints: int, dt: float, noise_std: float) -> Any:
         """A :class:`~dmfftc.detector.FaultDetector` driving a fresh observer."""
-        from dmfftc.detector import FaultDetector
+        from dmfftc.detector import SETTINGS, FaultDetector
         from dmfftc.observer import JointStateObserver
 
         obs = JointStateObserver(
@@ -268,29 +268,7 @@ class ObserverConfig:
             noise_std=noise_std,
             min_command=self.min_command,
         )
-        det = {
-            k: getattr(self, k)
-            for k in (
-                "lock_level",
-                "lock_release",
-                "degrade_level",
-                "recover_level",
-                "lock_persistence",
-                "degrade_persistence",
-                "recover_persistence",
-                "probe_speed",
-                "probe_period",
-                "probe_duration",
-                "fast_lock",
-                "fast_ratio",
-                "fast_sigmas",
-                "fast_samples",
-                "fast_window",
-                "confidence",
-                "sigma_std_max",
-                "release_conditioning",
-            )
-        }
+        det = {k: getattr(self, k) for k in SETTINGS}
         return FaultDetector(obs, **det)
 
 
