@@ -1,0 +1,101 @@
+"""Which scenarios the fast engine (:mod:`dmfftc.engine`) runs, and why not the others.
+
+:func:`unsupported_reason` names the first component of a scenario that the compiled loop
+does not mirror (a one-line message that ends by pointing to the readable loop); the
+readable loop (:func:`dmfftc.simulation.simulate`) runs every scenario, and
+:func:`dmfftc.engine.run` with ``engine = "auto"`` chooses between the two by it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from dmfftc.estimator import resolve_estimator
+from dmfftc.plant.kinematic import INTEGRATORS
+from dmfftc.scenario.config import ScenarioConfig
+from dmfftc.solver import SOLVERS
+from dmfftc.solver.exact import ExactSolver
+from dmfftc.solver.lvi import LVISolver
+
+__all__ = ["supports", "unsupported_reason"]
+
+#: Solver names the engine mirrors, with the class each must be registered as.
+_SOLVERS = {"exact": ExactSolver, "lvi": LVISolver}
+#: Estimator names the engine mirrors (``ZeroingEstimator``, and ``FusedEstimator`` on
+#: declared sensors).
+_ESTIMATORS = ("ds1", "ds2", "fused")
+
+
+def unsupported_reason(config: ScenarioConfig) -> str | None:
+    """Why :func:`dmfftc.engine.simulate_fast` cannot run ``config``, or ``None`` if it can.
+
+    Args:
+        config: A scenario.
+
+    Returns:
+        A one-line message naming the unsupported component, or ``None``.
+    """
+    solver = config.controller.solver
+    kind = resolve_estimator(config.estimator.kind, config.sensors)
+    hint = "; run this scenario with dmfftc.simulate"
+    ctrl_kind = config.controller.kind
+    if ctrl_kind != "model-free":
+        return f"the fast engine runs the model-free controller only, not {ctrl_kind!r}{hint}"
+    if config.controller.objective != "min-norm":
+        return f"the fast engine runs the min-norm objective only{hint}"
+    if config.plant.kind != "kinematic":
+        return f"the fast engine runs the kinematic plant only, not {config.plant.kind!r}{hint}"
+    if kind == "fused" and config.sensors.ideal:
+        return f"the fast engine runs the fused estimator on declared (non-ideal) sensors{hint}"
+    if kind == "fused" and config.sensors.joint_noise > 0:
+        return (
+            "the fused estimator's joint-angle filter (Eq. (F0), driven by the commands sent) "
+            f"runs in the readable loop only{hint}"
+        )
+    if kind == "fused" and _fused_beyond_kernel(config.estimator.params):
+        return (
+            "the fused estimator's Hessian state (hessian > 0), encoder noise in its params "
+            f'(joint_noise > 0), track = "frame" and structure = "revolute" run in the '
+            f"readable loop only{hint}"
+        )
+    if kind in ("ds1", "ds2") and not config.sensors.ideal:
+        return (
+            f"{kind} on noisy sensors: the runtime's motion check (Eq. (H1)), which flags it, "
+            f"runs in the readable loop only{hint}"
+        )
+    if config.task != "position":
+        return f"the fast engine runs the position task only, not {config.task!r}{hint}"
+    if config.detect and config.sensors.joint_noise > 0:
+        return f"the fast engine runs detect = true on noise-free encoders only{hint}"
+    if config.health.on_loss != "continue":
+        return f"the health policy on_loss = {config.health.on_loss!r} acts inside the loop{hint}"
+    if SOLVERS.get(solver) is not _SOLVERS.get(solver, False):
+        return f"the fast engine supports the solvers {', '.join(_SOLVERS)}, not {solver!r}{hint}"
+    if config.estimator.filter_tau > 0:
+        return f"the fast engine runs the estimators without a prefilter (filter_tau = 0){hint}"
+    if kind not in _ESTIMATORS:
+        names = ", ".join(_ESTIMATORS)
+        return f"the fast engine supports the estimators {names}, not {kind!r}{hint}"
+    if config.integrator not in INTEGRATORS:
+        names = ", ".join(INTEGRATORS)
+        return f"the fast engine supports the integrators {names}, not {config.integrator!r}"
+    return None
+
+
+def _fused_beyond_kernel(params: Any) -> bool:
+    """Whether fused ``params`` ask for what :mod:`dmfftc.engine_fused` does not mirror.
+
+    The kernel mirrors the per-axis filter only (no encoder noise): ``joint_noise`` in the
+    params overrides the declared sensors' and brings the joint-angle filter (Eq. (F0)).
+    """
+    return (
+        float(params.get("hessian", 0.0)) > 0.0
+        or float(params.get("joint_noise", 0.0)) > 0.0
+        or params.get("track", "filter") != "filter"
+        or params.get("structure", "none") != "none"
+    )
+
+
+def supports(config: ScenarioConfig) -> bool:
+    """Whether :func:`dmfftc.engine.simulate_fast` can run ``config``: no unsupported_reason."""
+    return unsupported_reason(config) is None
