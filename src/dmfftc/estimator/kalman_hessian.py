@@ -27,7 +27,10 @@ makes ``H`` walk along the path (per radian of motion, as the fused filter's Eq.
 rest nothing changes. Before ``Q`` is added, the ``J`` rows and columns of ``Σ`` are scaled
 by ``√(1 − qφ/p_max)`` and the ``H`` ones by ``√(1 − q_H‖Δθ‖/p_hessian)``: the covariance
 update of mean-reverting walks, so a direction the motion never excites stays at most
-``p_max`` (``J``) or ``p_hessian`` (``H``), as in the plain filter.
+``p_max`` (``J``) or ``p_hessian`` (``H``), as in the plain filter. A step whose walk reaches
+the stationary variance (``q_H‖Δθ‖ ≥ p_hessian``, for example a glitch of the encoders that
+reads as a jump of many radians) scales by 0: that is the limit of the mean-reverting walk
+(the old covariance is forgotten, the new one is the walk's), not a clipped error.
 """
 
 from __future__ import annotations
