@@ -134,6 +134,18 @@ def test_the_elf_symbol_table_names_the_symbols_the_bitcode_defines(tmp_path, mo
             assert symbols is None  # Mach-O or COFF: numba's own load
     assert numba_startup.elf_defined_symbols(b"\x7fELF" + bytes(10)) is None  # truncated
     assert numba_startup.elf_defined_symbols(b"MZ" + bytes(100)) is None
+    if sys.platform.startswith("linux"):  # a symbol table that points past the end, none
+        broken = bytearray(code)
+        shoff = int.from_bytes(code[0x28:0x30], "little")
+        shentsize, shnum = (int.from_bytes(code[a : a + 2], "little") for a in (0x3A, 0x3C))
+        for i in range(shnum):
+            header = shoff + i * shentsize
+            if int.from_bytes(code[header + 4 : header + 8], "little") == 2:  # SHT_SYMTAB
+                broken[header + 24 : header + 32] = (len(code) + 8).to_bytes(8, "little")
+                stripped = bytearray(code)
+                stripped[header + 4 : header + 8] = (1).to_bytes(4, "little")  # PROGBITS
+        assert numba_startup.elf_defined_symbols(bytes(broken)) is None
+        assert numba_startup.elf_defined_symbols(bytes(stripped)) is None
 
 
 _LINK = """

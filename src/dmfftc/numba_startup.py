@@ -36,6 +36,7 @@ report).
 from __future__ import annotations
 
 import os
+import struct
 import sys
 from collections.abc import Sequence
 from types import ModuleType
@@ -84,12 +85,18 @@ def elf_defined_symbols(code: bytes) -> frozenset[str] | None:
     section index 0 is undefined) as the ELF specification lays them out: a format parse
     by hand, because no dependency of the package reads ELF and this runs on every load.
     """
-    import struct
-
-    import numpy as np
-
     if len(code) < 64 or code[:4] != b"\x7fELF" or code[4] != 2 or code[5] != 1:
         return None  # not ELF64 little-endian
+    try:
+        return _elf_symbols(code)
+    except (struct.error, ValueError, IndexError, UnicodeDecodeError):
+        return None  # a malformed table: numba's own load (which reads the bitcode)
+
+
+def _elf_symbols(code: bytes) -> frozenset[str] | None:
+    """The parse of :func:`elf_defined_symbols`; ``None`` without a symbol table."""
+    import numpy as np
+
     (shoff,) = struct.unpack_from("<Q", code, 0x28)
     shentsize, shnum = struct.unpack_from("<HH", code, 0x3A)
     if shentsize < 64 or shoff + shnum * shentsize > len(code):
@@ -97,18 +104,20 @@ def elf_defined_symbols(code: bytes) -> frozenset[str] | None:
     sections = [struct.unpack_from("<IIQQQQII", code, shoff + i * shentsize) for i in range(shnum)]
     names: set[str] = set()
     dtype = np.dtype(_ELF_SYMBOL)
+    tables = 0
     for _, kind, _, _, offset, size, link, _ in sections:
         if kind != 2 or link >= shnum:  # SHT_SYMTAB, and its string table
             continue
+        tables += 1
         start, length = sections[link][4], sections[link][5]
         strings = code[start : start + length]
         table = np.frombuffer(code, dtype=dtype, count=size // dtype.itemsize, offset=offset)
         for entry in table[(table["shndx"] != 0) & (table["name"] != 0)]:
-            if int(entry["info"]) & 0xF in _ELF_NOT_SYMBOLS:
+            if (int(entry["info"]) & 0xF) in _ELF_NOT_SYMBOLS:
                 continue
             first = int(entry["name"])
             names.add(strings[first : strings.index(b"\0", first)].decode())
-    return frozenset(names)
+    return frozenset(names) if tables else None
 
 
 def _lean_unserialize(cls: Any, codegen: Any, state: Any) -> Any:
