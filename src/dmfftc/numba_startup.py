@@ -123,8 +123,9 @@ def _elf_symbols(code: bytes) -> frozenset[str] | None:
 def _lean_unserialize(cls: Any, codegen: Any, state: Any) -> Any:
     """``CPUCodeLibrary._unserialize`` with the bitcode of an ``object`` library parsed lazily."""
     name, kind, data = state
+    defined = getattr(getattr(codegen, "_engine", None), "_defined_symbols", None)
     symbols = elf_defined_symbols(data[0]) if kind == "object" else None
-    if symbols is None:
+    if symbols is None or not isinstance(defined, set):
         return _ORIGINAL["_unserialize"](cls, codegen, state)
     object_code, bitcode = data
     self = codegen.create_library(name)
@@ -132,7 +133,7 @@ def _lean_unserialize(cls: Any, codegen: Any, state: Any) -> Any:
     self._set_compiled_object(object_code)
     self._dmfftc_bitcode = bitcode  # parsed by _module_for_linking, if ever
     self._finalize_final_module()
-    codegen._engine._defined_symbols |= symbols
+    defined |= symbols  # what numba's _load_defined_symbols adds from the parsed bitcode
     return self
 
 
