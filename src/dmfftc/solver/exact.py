@@ -145,33 +145,31 @@ class ExactSolver(Solver):
         super().reset()
         self._n = -1
 
-    def solve(self, C: ArrayLike, d: ArrayLike, lower: ArrayLike, upper: ArrayLike) -> FloatArray:
-        """Solve QP2 exactly and return ``x = clip(Cᵀu, lower, upper)``.
+    def workspace(self, p: int, n: int) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The warm start ``u`` (p,) and the workspace ``(work, H)`` of a ``p × n`` call.
 
-        Args:
-            C: Constraint matrix ``[J; A]``, shape ``(p, n)``.
-            d: Right-hand side, shape ``(p,)``.
-            lower: Lower bounds of ``x``, shape ``(n,)``.
-            upper: Upper bounds of ``x``, shape ``(n,)``.
-
-        Returns:
-            ``x`` (a new, finite array inside the box).
-
-        Raises:
-            ValueError: If the problem is malformed (see :func:`~dmfftc.solver.base.as_problem`).
-            InfeasibleError: If ``strict`` and the method did not converge.
+        The previous call's ``u`` when the shape is the same and that call converged, else
+        ``u = 0`` (and a new workspace for a new shape). For a caller that runs
+        :func:`~dmfftc.solver.exact_kernel.exact_kernel` itself inside a compiled step
+        (:mod:`dmfftc.controller_step`), then hands its outcome to :meth:`record`.
         """
-        C, d, lower, upper = as_arrays(C, d, lower, upper)
-        p, n = C.shape
         if n != self._n or p != self._u.shape[0]:
             self._u = np.zeros(p)
             self._work, self._H = make_exact_workspace(n, p)
             self._n = n
-        u = self._u
-        x = np.empty(n)
-        code, k, res, status = _exact_entry(
-            C, d, lower, upper, u, x, self.max_iterations, self.tol, self._work, self._H
-        )
+        return self._u, self._work, self._H
+
+    def record(self, code: int, k: int, res: float, status: int) -> None:
+        """Take the outcome of a call on :meth:`workspace`'s arrays, as :meth:`solve` does.
+
+        Args:
+            code: :func:`~dmfftc.solver.base.check_problem_kernel`'s code of the problem.
+            k: Newton steps done. res: ``‖Cx − d‖₂``. status: the kernel's status.
+
+        Raises:
+            ValueError: If the problem was malformed (``code``).
+            InfeasibleError: If ``strict`` and the method did not converge.
+        """
         raise_for_problem_code(code)
         self._iterations = int(k)
         self._residual = float(res)
@@ -190,4 +188,29 @@ class ExactSolver(Solver):
                     "met within the joint-velocity bounds with the locked joints; relax the task "
                     "or the bounds"
                 )
+
+    def solve(self, C: ArrayLike, d: ArrayLike, lower: ArrayLike, upper: ArrayLike) -> FloatArray:
+        """Solve QP2 exactly and return ``x = clip(Cᵀu, lower, upper)``.
+
+        Args:
+            C: Constraint matrix ``[J; A]``, shape ``(p, n)``.
+            d: Right-hand side, shape ``(p,)``.
+            lower: Lower bounds of ``x``, shape ``(n,)``.
+            upper: Upper bounds of ``x``, shape ``(n,)``.
+
+        Returns:
+            ``x`` (a new, finite array inside the box).
+
+        Raises:
+            ValueError: If the problem is malformed (see :func:`~dmfftc.solver.base.as_problem`).
+            InfeasibleError: If ``strict`` and the method did not converge.
+        """
+        C, d, lower, upper = as_arrays(C, d, lower, upper)
+        p, n = C.shape
+        u, work, H = self.workspace(p, n)
+        x = np.empty(n)
+        code, k, res, status = _exact_entry(
+            C, d, lower, upper, u, x, self.max_iterations, self.tol, work, H
+        )
+        self.record(code, k, res, status)
         return x
