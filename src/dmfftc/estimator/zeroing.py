@@ -237,3 +237,17 @@ class ZeroingEstimator(Estimator):
     @property
     def J(self) -> np.ndarray:
         return self._Jh[0]
+
+    def kernel_state(
+        self,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+        """``(θ, r, V, W, Jh, k)``: the state that :func:`zeroing_update` advances in place.
+
+        For a compiled step that runs the update itself (:mod:`dmfftc.controller_step`); it
+        gives the new count back with :meth:`set_steps`. The arrays are this estimator's own.
+        """
+        return self._theta, self._r, self._V, self._W, self._Jh, self._k
+
+    def set_steps(self, k: int) -> None:
+        """The number of updates so far, as :func:`zeroing_update` returned it."""
+        self._k = int(k)
