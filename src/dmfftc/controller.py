@@ -127,6 +127,10 @@ class DMFFTCController:
 
     #: QP2's objective when not the paper's min-norm (see :mod:`dmfftc.objective`).
     objective: Objective | None = None
+    #: Run :meth:`step_checked` in one compiled call where the components allow it
+    #: (:mod:`dmfftc.controller_step`: the same results, bit for bit); ``False``: the step
+    #: in Python, kernel by kernel (for a comparison or a debugger).
+    compiled: bool = True
 
     def __init__(
         self,
@@ -313,6 +317,10 @@ class DMFFTCController:
     ) -> np.ndarray:
         """:meth:`step` on inputs already checked: contiguous float64 vectors of the right
         lengths and a bool mask (the streaming runtime checks them once at its entry)."""
+        from dmfftc.controller_step import runs_compiled, step_compiled
+
+        if locked.tobytes() == self._locked_key and runs_compiled(self):
+            return step_compiled(self, measurement, r_d, rd_dot, speed_limit)
         theta = measurement.theta
         r_e = measurement.position
         if not (all_finite(theta) and all_finite(r_e)):
