@@ -1,10 +1,12 @@
 """A prototype of a one-dispatch ``DMFFTCController.step`` (exact solver), to size that change.
 
-Not part of the package: ``benchmarks/run.py`` times it beside ``DMFFTCController.step`` to
-show what fusing the per-step glue of ``controller.py`` into one ``@njit`` function would
-give. It mirrors the model-free controller with a ``ZeroingEstimator`` and the non-strict
-exact solver (commands agree with ``DMFFTCController.step`` to rounding; checked in
-``run.py``).
+Not part of the package: ``benchmarks/run.py`` times it beside ``DMFFTCController.step``.
+Since ``dmfftc.controller_step`` the package's step runs its kernels in one compiled call
+too; this prototype also leaves out what that step keeps in Python (the input checks of
+``step``, the locked-set test, the solver's and the estimator's bookkeeping), so the
+difference between the two rows is that Python. It mirrors the model-free controller with a
+``ZeroingEstimator`` and the non-strict exact solver (commands agree with
+``DMFFTCController.step`` to rounding; checked in ``run.py``).
 """
 
 from __future__ import annotations

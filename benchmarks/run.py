@@ -134,7 +134,7 @@ def cpu_rows(table: Table, repeats: int) -> None:
 
 
 def controller_latency_us(
-    config: ScenarioConfig, calls: int, fused: bool = False
+    config: ScenarioConfig, calls: int, fused: bool = False, compiled: bool = True
 ) -> tuple[float, float, np.ndarray]:
     """Median and 99th percentile [µs] of the controller's ``step`` called from Python.
 
@@ -143,6 +143,8 @@ def controller_latency_us(
         calls: Number of timed calls (one per control instant, wrapping around the episode).
         fused: Time the one-dispatch prototype of ``benchmarks/fused_step.py`` instead of
             ``DMFFTCController.step``.
+        compiled: ``DMFFTCController.compiled`` (False: the step in Python, kernel by kernel,
+            the baseline of :mod:`dmfftc.controller_step`).
 
     Returns:
         ``(median, p99, commands)``, the commands [rad/s] as a (calls, n) array.
@@ -159,6 +161,7 @@ def controller_latency_us(
     locked, limit, gain = config.schedule().timeline(times)
     controller = build_controller(config, robot.n, 3)
     controller.reset(meas, J0)
+    controller.compiled = compiled
     stepper = FusedController(controller) if fused else controller
     plant.set_faults(locked[0], limit[0], gain[0])
     lat = np.empty(calls)
@@ -504,13 +507,32 @@ def main(argv: list[str] | None = None) -> int:
         )
         if label == "exact":
             exact_commands = commands
+    # the baseline beside it: the same step in Python, kernel by kernel (compiled = False);
+    # alternating rounds, medians of the rounds' medians
+    meds: dict[bool, list[float]] = {True: [], False: []}
+    p99s: dict[bool, list[float]] = {True: [], False: []}
+    same = True
+    for _ in range(3):
+        for compiled in (True, False):
+            controller_latency_us(paper_b(), 300, compiled=compiled)  # warm
+            med, p99, commands = controller_latency_us(paper_b(), calls, compiled=compiled)
+            meds[compiled].append(med)
+            p99s[compiled].append(p99)
+            same = same and np.array_equal(commands, exact_commands)
+    cm, pm = statistics.median(meds[True]), statistics.median(meds[False])
+    cp, pp = statistics.median(p99s[True]), statistics.median(p99s[False])
+    table.row(
+        "exact: compiled step (`dmfftc.controller_step`) / the step in Python, median / p99",
+        f"{cm:.1f} / {cp:.1f} µs against {pm:.1f} / {pp:.1f} µs ({cm / pm:.2f}× the median; "
+        f"3 alternating rounds; same commands: {'yes' if same else 'NO'})",
+    )
     controller_latency_us(paper_b(), 500, fused=True)  # warm
     med, p99, commands = controller_latency_us(paper_b(), calls, fused=True)
     agree = float(np.max(np.abs(commands - exact_commands)))
     table.row(
-        "exact, prototype one-dispatch step (`benchmarks/fused_step.py`): median / p99",
+        "exact, prototype, all the glue in one kernel (`benchmarks/fused_step.py`): median / p99",
         f"{med:.1f} µs / {p99:.1f} µs (commands agree to {agree:.1e} rad/s)",
-        table.verdict(p99 <= TARGET_STEP_P99_US, "what a fused controller.py step would give"),
+        table.verdict(p99 <= TARGET_STEP_P99_US, "without the Python checks and bookkeeping"),
     )
 
     table.section(f"whole process, warm numba cache, median of {processes}")
