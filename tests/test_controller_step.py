@@ -122,3 +122,22 @@ def test_other_components_step_in_python():
     fast.position_model = None
     fast.estimator = make_estimator("kalman", 1e-3)
     assert not runs_compiled(fast)
+
+
+def test_an_input_that_is_not_kernel_ready_takes_the_python_step_and_its_error():
+    """step_checked is public: a vector of the wrong length reaches no kernel in either step,
+    and both refuse it with the same MeasurementError (the estimator's shape check)."""
+    from dmfftc.errors import MeasurementError
+
+    robot = random_dh_robot(5, n=7)
+    theta = np.full(7, 0.1)
+    messages = []
+    for c in _pair(1):
+        c.reset(Measurement(theta, robot.position(theta)), robot.jacobian(theta))
+        before = _state(c)
+        short = Measurement(theta[:6].copy(), robot.position(theta))
+        with pytest.raises(MeasurementError) as info:
+            c.step_checked(short, np.zeros(3), np.zeros(3), np.zeros(7, bool), np.full(7, 1.0))
+        messages.append(str(info.value))
+        assert _state(c) == before
+    assert messages[0] == messages[1] and "7 joint angles" in messages[0]

@@ -320,7 +320,9 @@ class DMFFTCController:
         from dmfftc.controller_step import runs_compiled, step_compiled
 
         if locked.tobytes() == self._locked_key and runs_compiled(self):
-            return step_compiled(self, measurement, r_d, rd_dot, speed_limit)
+            cmd = step_compiled(self, measurement, r_d, rd_dot, speed_limit)
+            if cmd is not None:  # None: an input the Python step checks and refuses
+                return cmd
         theta = measurement.theta
         r_e = measurement.position
         if not (all_finite(theta) and all_finite(r_e)):

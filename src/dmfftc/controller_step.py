@@ -127,33 +127,47 @@ def runs_compiled(controller: DMFFTCController) -> bool:
     )
 
 
+def _vector(a: object, size: int) -> bool:
+    """Whether ``a`` is a C-contiguous float64 vector of ``size`` entries (kernel-ready)."""
+    return (
+        type(a) is np.ndarray
+        and a.dtype == np.float64
+        and a.shape == (size,)
+        and a.flags.c_contiguous
+    )
+
+
 def step_compiled(
     controller: DMFFTCController,
     measurement: Measurement,
     r_d: np.ndarray,
     rd_dot: np.ndarray,
     speed_limit: np.ndarray,
-) -> np.ndarray:
+) -> np.ndarray | None:
     """``controller.step_checked`` for an unchanged locked set, through :func:`compiled_step`.
 
-    The inputs are checked already (contiguous float64 vectors of the right lengths).
-
     Returns:
-        The command [rad/s], a new array.
+        The command [rad/s], a new array; ``None`` (nothing done) if an input is not a
+        C-contiguous float64 vector of its length: the Python step then checks it and says
+        what is wrong, before any kernel reads it.
 
     Raises:
         ValueError: If the assembled QP is malformed (as the exact solver raises it).
     """
+    n, m = controller.n, controller.m
+    theta, r_e = measurement.theta, measurement.position
+    if not (_vector(theta, n) and _vector(r_e, m) and _vector(r_d, m) and _vector(rd_dot, m)
+            and _vector(speed_limit, n)):  # fmt: skip
+        return None
     est = controller.estimator
     solver = controller.solver
     assert isinstance(est, ZeroingEstimator) and isinstance(solver, ExactSolver)
     e_theta, e_r, V, W, Jh, k = est.kernel_state()
     C = controller._C
-    n = controller.n
     u, work, H = solver.workspace(C.shape[0], n)
     x = np.empty(n)
     outcome, k, failed, problem, steps, res, status = compiled_step(
-        measurement.theta, measurement.position, r_d, rd_dot, speed_limit, controller._locked,
+        theta, r_e, r_d, rd_dot, speed_limit, controller._locked,
         (e_theta, e_r, V, W, Jh), k, est.order, est.dt, est.mu2, est.min_speed,
         est.feedforward, controller._restart, controller._J_good, controller.mu1,
         controller.beta, controller.theta_lo, controller.theta_hi, controller.vmax,
