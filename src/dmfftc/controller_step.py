@@ -127,14 +127,25 @@ def runs_compiled(controller: DMFFTCController) -> bool:
     )
 
 
-def _vector(a: object, size: int) -> bool:
-    """Whether ``a`` is a C-contiguous float64 vector of ``size`` entries (kernel-ready)."""
+_F64 = np.dtype(np.float64)  # numpy's float64 dtype is one object: an identity test
+
+
+def _kernel_ready(n: int, m: int, theta: object, r_e: object, r_d: object, rd_dot: object,
+                  speed_limit: object) -> bool:  # fmt: skip
+    """Whether θ, r_e, r_d, ṙ_d and the speed limits are float64 arrays of their lengths.
+
+    What keeps a leaf kernel (no bounds checks) from reading past an array; any layout is
+    fine (numba compiles a strided one as such). Written out: it runs at every step.
+    """
+    nd, f8 = np.ndarray, _F64
     return (
-        type(a) is np.ndarray
-        and a.dtype == np.float64
-        and a.shape == (size,)
-        and a.flags.c_contiguous
-    )
+        type(theta) is nd and theta.dtype is f8 and theta.ndim == 1 and len(theta) == n
+        and type(r_e) is nd and r_e.dtype is f8 and r_e.ndim == 1 and len(r_e) == m
+        and type(r_d) is nd and r_d.dtype is f8 and r_d.ndim == 1 and len(r_d) == m
+        and type(rd_dot) is nd and rd_dot.dtype is f8 and rd_dot.ndim == 1 and len(rd_dot) == m
+        and type(speed_limit) is nd and speed_limit.dtype is f8 and speed_limit.ndim == 1
+        and len(speed_limit) == n
+    )  # fmt: skip
 
 
 def step_compiled(
@@ -148,16 +159,15 @@ def step_compiled(
 
     Returns:
         The command [rad/s], a new array; ``None`` (nothing done) if an input is not a
-        C-contiguous float64 vector of its length: the Python step then checks it and says
-        what is wrong, before any kernel reads it.
+        float64 vector of its length: the Python step then checks it and says what is
+        wrong, before any kernel reads it.
 
     Raises:
         ValueError: If the assembled QP is malformed (as the exact solver raises it).
     """
     n, m = controller.n, controller.m
     theta, r_e = measurement.theta, measurement.position
-    if not (_vector(theta, n) and _vector(r_e, m) and _vector(r_d, m) and _vector(rd_dot, m)
-            and _vector(speed_limit, n)):  # fmt: skip
+    if not _kernel_ready(n, m, theta, r_e, r_d, rd_dot, speed_limit):
         return None
     est = controller.estimator
     solver = controller.solver
