@@ -6,6 +6,7 @@ import dataclasses
 import warnings
 
 import numpy as np
+import pytest
 
 from dmfftc.runtime.health import MOTION_LIMIT, MOTION_PERSIST, MotionCheck
 from dmfftc.scenario import get_scenario
@@ -67,3 +68,27 @@ def test_hopeless_estimator_setting_is_flagged_and_the_default_is_not() -> None:
     assert bad.status == "tracking_lost"  # type: ignore[attr-defined]
     text = "no longer predicts the measured motion"
     assert any(text in w for w in bad.warnings)  # type: ignore[attr-defined]
+
+
+def test_one_frames_terms_equal_numpys_reading_of_eq_h1():
+    """The compiled terms of a frame against numpy's evaluation of the same formula (1e-12
+    relative: only the order of the sums differs), and an overflowing Ĵ gives inf."""
+    from dmfftc.runtime.health import MOTION_FLOOR, MOTION_REL
+    from dmfftc.runtime.motion_kernel import motion_terms
+
+    rng = np.random.default_rng(4)
+    for m, n in ((3, 6), (3, 7), (2, 4)):
+        J0 = rng.normal(size=(m, n))
+        th, th0 = rng.normal(size=n), rng.normal(size=n)
+        r, r0 = rng.normal(size=m), rng.normal(size=m)
+        r2, t2 = 1e-8, 4e-8
+        pred = J0 @ (th - th0)
+        eps = (r - r0) - pred
+        den = 2 * m * r2 + 2 * t2 * np.sum(J0 * J0) + MOTION_REL**2 * pred @ pred
+        num, got = motion_terms(J0, th, th0, r, r0, r2, t2, MOTION_REL**2, MOTION_FLOOR**2)
+        assert num == pytest.approx(eps @ eps, rel=1e-12)
+        assert got == pytest.approx(den + MOTION_FLOOR**2, rel=1e-12)
+    big = np.full((3, 6), 1e200)
+    num, _ = motion_terms(big, np.ones(6), np.zeros(6), np.zeros(3), np.zeros(3), 0.0, 0.0, 0.09,
+                          1e-18)  # fmt: skip
+    assert num == np.inf

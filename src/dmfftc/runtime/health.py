@@ -264,18 +264,11 @@ class MotionCheck:
         t0, th0, r0, J0 = self._frames[0]
         if t0 >= t:  # only this frame so far
             return False
-        with np.errstate(over="ignore", invalid="ignore"):  # a blown-up Ĵ: num is then inf
-            pred = J0 @ (th - th0)
-            eps = (r - r0) - pred
-            num = float(eps @ eps)
-            den = (
-                2.0 * len(r) * self._r2
-                + 2.0 * self._t2 * float(np.sum(J0 * J0))
-                + MOTION_REL**2 * float(pred @ pred)
-                + MOTION_FLOOR**2
-            )
-        if not math.isfinite(num):
-            num = math.inf
+        from dmfftc.runtime.motion_kernel import motion_terms
+
+        num, den = motion_terms(  # a blown-up Ĵ: num is then inf
+            J0, th, th0, r, r0, self._r2, self._t2, MOTION_REL**2, MOTION_FLOOR**2
+        )
         if self._t_first is None:
             self._t_first = t
         self._terms.append((t, num, den))
