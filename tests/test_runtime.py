@@ -512,25 +512,24 @@ def test_clamp_command_refuses_mismatched_shapes_before_the_kernel():
         clamp_command(ones, 0 * ones, -ones, ones, ones, inf, np.zeros(4, bool))
 
 
-def test_the_runtimes_clamp_equals_clamp_command_on_its_own_arrays():
-    """Controller._clamp calls the clamp kernel directly on float64 vectors of n entries (its
-    limits and known faults are its own): the same bits as clamp_command, which it still
-    calls for anything else (and which then refuses a wrong length)."""
+def test_clamp_commands_kernel_ready_path_equals_its_converting_path():
+    """clamp_command hands float64 vectors of n entries (a control loop's own arrays: the
+    runtime's clamp at every step) straight to the kernel: the same bits as its converting
+    path (lists here), and anything of the wrong length is still refused."""
     from dmfftc.runtime.safety import clamp_command
 
     rng = np.random.default_rng(8)
     limits = JointLimits(N, lower=-1.0, upper=1.0, velocity=0.7)
     ctrl = Controller(limits, DT)
     ctrl.set_known_faults(locked=[2], speed_limit={4: 0.1})
+    args = (limits.lower, limits.upper, limits.velocity, ctrl._known_limit, ctrl._known_locked)
     for _ in range(200):
         cmd = 2.0 * rng.normal(size=N)
         theta = 1.3 * rng.uniform(-1.0, 1.0, size=N)  # some past a limit
         got = ctrl._clamp(cmd, theta)
-        ref = clamp_command(cmd, theta, limits.lower, limits.upper, limits.velocity,
-                            ctrl._known_limit, ctrl._known_locked)  # fmt: skip
+        ref = clamp_command(cmd.tolist(), theta.tolist(), *(a.tolist() for a in args))
         np.testing.assert_array_equal(got, ref)
         assert got is not cmd and got[1] == 0.0 and abs(got[3]) <= 0.1
-        assert violations(got, theta, limits.lower, limits.upper, limits.velocity,
-                          ctrl._known_limit, ctrl._known_locked) == []  # fmt: skip
+        assert violations(got, theta, *args) == []
     with pytest.raises(ConfigError, match="theta must have shape"):
-        ctrl._clamp(np.zeros(N), np.zeros(N - 1))  # not the kernel's: clamp_command refuses
+        ctrl._clamp(np.zeros(N), np.zeros(N - 1))

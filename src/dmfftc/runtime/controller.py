@@ -30,16 +30,13 @@ from dmfftc.runtime.core import build_core, config_warnings
 from dmfftc.runtime.faults import known_faults
 from dmfftc.runtime.guard import ACCEPTED, NONFINITE, OUTLIER, STALE, MeasurementGate, as_vector
 from dmfftc.runtime.health import Health, HealthMonitor, MotionCheck, count_warnings
-from dmfftc.runtime.safety import clamp_command, clamp_kernel
+from dmfftc.runtime.safety import clamp_command
 from dmfftc.runtime.target import Target
 from dmfftc.scenario.parts import ControllerConfig, EstimatorConfig, ObserverConfig
 from dmfftc.sensors import SensorConfig
 from dmfftc.validation import positive
 
 __all__ = ["STATES", "Controller"]
-
-
-_F64 = np.dtype(np.float64)  # numpy's float64 dtype is one object: an identity test
 
 
 @njit(cache=True)
@@ -392,17 +389,6 @@ class Controller:
         return cmd + det.probe_command(t)
 
     def _clamp(self, cmd: np.ndarray, theta: np.ndarray) -> np.ndarray:
-        lim, n = self.limits, self.n
-        if (type(cmd) is np.ndarray and cmd.dtype is _F64 and cmd.ndim == 1 and len(cmd) == n
-                and type(theta) is np.ndarray and theta.dtype is _F64 and theta.ndim == 1
-                and len(theta) == n):  # fmt: skip
-            # the limits and the known faults are this runtime's own, of n entries each
-            # (JointLimits and known_faults check them): the kernel without clamp_command's
-            # conversions and checks, the same arithmetic (Eqs. (15), (17), the lock rows)
-            out = cmd.copy()
-            clamp_kernel(out, theta, lim.lower, lim.upper, lim.velocity, self._known_limit,
-                         self._known_locked)  # fmt: skip
-            return out
         return clamp_command(
             cmd,
             theta,

@@ -23,7 +23,15 @@ from dmfftc.errors import DmfftcError, MeasurementError
 from dmfftc.kernel_options import LEAF
 from dmfftc.runtime.config import SafetyConfig
 
-__all__ = ["ACCEPTED", "NONFINITE", "OUTLIER", "STALE", "MeasurementGate", "as_vector"]
+__all__ = [
+    "ACCEPTED",
+    "NONFINITE",
+    "OUTLIER",
+    "STALE",
+    "MeasurementGate",
+    "as_vector",
+    "is_vector",
+]
 
 ACCEPTED, NONFINITE, OUTLIER, STALE = "accepted", "nonfinite", "outlier", "stale"
 _ACCEPT, _NONFINITE, _STALE, _OUTLIER, _ACCEPT_MOVED = range(5)
@@ -73,6 +81,19 @@ def _sent_kernel(cmd, dt, speed, cmd_sum, moved):  # type: ignore[no-untyped-def
         moved[i] += max(abs(cmd[i]), speed[i]) * dt
 
 
+_F64 = np.dtype(np.float64)  # numpy's float64 dtype is one object: an identity test
+
+
+def is_vector(x: object, size: int) -> bool:
+    """Whether ``x`` is a float64 numpy vector of ``size`` entries (any layout).
+
+    What a leaf kernel (no bounds checks) needs of a vector argument before it reads it; the
+    fast path of :func:`as_vector` and of the compiled steps (cheap: identity and length
+    tests, it runs at every control step).
+    """
+    return type(x) is np.ndarray and x.dtype is _F64 and x.ndim == 1 and len(x) == size
+
+
 def as_vector(
     x: object, size: int, name: str, error: type[DmfftcError] = MeasurementError
 ) -> np.ndarray:
@@ -82,7 +103,8 @@ def as_vector(
     strings, a wrong length or an extra dimension) raises ``error`` naming ``name``.
     Non-finite values pass (the gate counts them).
     """
-    if type(x) is np.ndarray and x.dtype == np.float64 and x.shape == (size,):
+    if is_vector(x, size):
+        assert isinstance(x, np.ndarray)
         return x if x.flags.c_contiguous else np.ascontiguousarray(x)
     try:
         a = np.asarray(x)

@@ -24,6 +24,7 @@ from numba import njit
 
 from dmfftc.errors import ConfigError
 from dmfftc.kernel_options import LEAF
+from dmfftc.runtime.guard import is_vector
 
 __all__ = ["clamp_command", "clamp_kernel", "violations"]
 
@@ -65,6 +66,15 @@ def clamp_command(
         speed_limit: degraded limits in force [rad/s] (inf for none).
         locked: joints known to be locked (mask).
     """
+    n = len(theta) if hasattr(theta, "__len__") else -1
+    if (is_vector(command, n) and is_vector(theta, n) and is_vector(lower, n)
+            and is_vector(upper, n) and is_vector(velocity, n) and is_vector(speed_limit, n)
+            and type(locked) is np.ndarray and locked.dtype == np.bool_
+            and locked.shape == (n,)):  # fmt: skip
+        # kernel-ready already (a control loop's own arrays): the kernel without conversions
+        out = command.copy()
+        clamp_kernel(out, theta, lower, upper, velocity, speed_limit, locked)
+        return out
     out = np.array(command, dtype=np.float64)
     if out.ndim != 1:
         raise ConfigError(f"clamp_command: command must be a vector (n,), got shape {out.shape}")
