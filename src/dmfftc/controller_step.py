@@ -21,9 +21,10 @@ import numpy as np
 from numba import njit
 
 from dmfftc.controller import assemble_qp
-from dmfftc.engine_glue import copy1, copy2, finite1, finite2
+from dmfftc.engine_glue import _reset_estimator, copy2, finite1, finite2
 from dmfftc.estimator.zeroing import ZeroingEstimator, zeroing_update
 from dmfftc.kernel_options import LEAF
+from dmfftc.runtime.guard import is_vector
 from dmfftc.runtime.safety import clamp_kernel
 from dmfftc.solver.base import PROBLEM_OK, check_problem_kernel
 from dmfftc.solver.exact import EXACT_NONFINITE, ExactSolver
@@ -66,34 +67,23 @@ def compiled_step(  # type: ignore[no-untyped-def]
         estimator's count; 1 if the estimate was not finite (reset to ``J_good``); the
         problem code; the solver's steps, residual and status.
     """
-    est_theta, est_r, V, W, Jh = est
+    Jh = est[4]
     C, d, lo, hi = qp
     u, x, work, H = solver
     if not (finite1(theta) and finite1(r_e)):  # rejected: command 0, restart next time
         return REJECTED, est_k, 0, PROBLEM_OK, 0, math.nan, EXACT_NONFINITE
-    if restart:  # ZeroingEstimator.restart_differences
-        copy1(theta, est_theta)
-        copy1(r_e, est_r)
-        V[:] = 0.0
-        W[:] = 0.0
-        copy2(Jh[0], Jh[1])
-        copy2(Jh[0], Jh[2])
+    if restart:  # ZeroingEstimator.restart_differences: Ĵ kept, the differences from here
+        _reset_estimator(est, theta, r_e, Jh[0])
         est_k = 0
     else:  # ZeroingEstimator.update
-        est_k = zeroing_update(theta, r_e, est_theta, est_r, V, W, Jh, est_k, order, dt, mu2,
-                               min_speed, feedforward)  # fmt: skip
+        est_k = zeroing_update(theta, r_e, *est, est_k, order, dt, mu2, min_speed, feedforward)
     failed = 0
     J = Jh[0]
     if finite2(J):
         copy2(J, J_good)
     else:  # ZeroingEstimator.reset(J_good, θ, r_e): back to the last finite estimate
         failed = 1
-        for i in range(3):
-            copy2(J_good, Jh[i])
-        V[:] = 0.0
-        W[:] = 0.0
-        copy1(theta, est_theta)
-        copy1(r_e, est_r)
+        _reset_estimator(est, theta, r_e, J_good)
         est_k = 0
     assemble_qp(J, locked, r_d, rd_dot, r_e, theta, mu1, beta, theta_lo, theta_hi, vmax,
                 speed_limit, C, d, lo, hi)  # fmt: skip
@@ -127,27 +117,6 @@ def runs_compiled(controller: DMFFTCController) -> bool:
     )
 
 
-_F64 = np.dtype(np.float64)  # numpy's float64 dtype is one object: an identity test
-
-
-def _kernel_ready(n: int, m: int, theta: object, r_e: object, r_d: object, rd_dot: object,
-                  speed_limit: object) -> bool:  # fmt: skip
-    """Whether θ, r_e, r_d, ṙ_d and the speed limits are float64 arrays of their lengths.
-
-    What keeps a leaf kernel (no bounds checks) from reading past an array; any layout is
-    fine (numba compiles a strided one as such). Written out: it runs at every step.
-    """
-    nd, f8 = np.ndarray, _F64
-    return (
-        type(theta) is nd and theta.dtype is f8 and theta.ndim == 1 and len(theta) == n
-        and type(r_e) is nd and r_e.dtype is f8 and r_e.ndim == 1 and len(r_e) == m
-        and type(r_d) is nd and r_d.dtype is f8 and r_d.ndim == 1 and len(r_d) == m
-        and type(rd_dot) is nd and rd_dot.dtype is f8 and rd_dot.ndim == 1 and len(rd_dot) == m
-        and type(speed_limit) is nd and speed_limit.dtype is f8 and speed_limit.ndim == 1
-        and len(speed_limit) == n
-    )  # fmt: skip
-
-
 def step_compiled(
     controller: DMFFTCController,
     measurement: Measurement,
@@ -167,8 +136,9 @@ def step_compiled(
     """
     n, m = controller.n, controller.m
     theta, r_e = measurement.theta, measurement.position
-    if not _kernel_ready(n, m, theta, r_e, r_d, rd_dot, speed_limit):
-        return None
+    if not (is_vector(theta, n) and is_vector(r_e, m) and is_vector(r_d, m)
+            and is_vector(rd_dot, m) and is_vector(speed_limit, n)):  # fmt: skip
+        return None  # the Python step checks it (a leaf kernel does not bounds-check)
     est = controller.estimator
     solver = controller.solver
     assert isinstance(est, ZeroingEstimator) and isinstance(solver, ExactSolver)
