@@ -225,6 +225,9 @@ class MotionCheck:
         window_s: float = MOTION_WINDOW,
         limit: float = MOTION_LIMIT,
     ) -> None:
+        from dmfftc.runtime.motion_kernel import motion_terms  # numba: imported on use only
+
+        self._frame_terms = motion_terms
         self.window_s = window_s
         self.limit = limit
         self._r2 = position_noise**2
@@ -264,9 +267,7 @@ class MotionCheck:
         t0, th0, r0, J0 = self._frames[0]
         if t0 >= t:  # only this frame so far
             return False
-        from dmfftc.runtime.motion_kernel import motion_terms
-
-        num, den = motion_terms(  # a blown-up Ĵ: num is then inf
+        num, den = self._frame_terms(  # a blown-up Ĵ: num is then inf
             J0, th, th0, r, r0, self._r2, self._t2, MOTION_REL**2, MOTION_FLOOR**2
         )
         if self._t_first is None:
