@@ -1,7 +1,8 @@
 """Kernels run with their sizes as constants (unrolled by LLVM) against their loops: same bits.
 
 :func:`dmfftc.solver.exact_kernel.exact_kernel` runs a call that converges at the warm start
-or after one full Newton step with the sizes as constants and hands every other call to
+or after one full Newton step, or is certified infeasible after it, with the sizes as
+constants and hands every other call to
 :func:`~dmfftc.solver.exact_kernel.exact_kernel_loops`. Both must give the same ``u``, ``x``,
 step count, residual and status (``==``), whichever way a call goes.
 """
@@ -13,6 +14,7 @@ import pytest
 
 from dmfftc.solver.exact_kernel import (
     EXACT_CONVERGED,
+    EXACT_INFEASIBLE,
     UNROLLED_SIZES,
     exact_kernel,
     exact_kernel_loops,
@@ -34,6 +36,9 @@ def _sequence(n: int, p: int, seed: int, steps: int = 300):
         lower, upper = -width, width * (0.5 + rng.random(n))
         if k % 40 == 7:  # a pinned joint (lower = upper), as a locked or clamped one
             lower[k % n] = upper[k % n] = 0.0
+        if k % 50 in (30, 31, 32):  # out of reach in the box: infeasible, then a cold start
+            yield np.ascontiguousarray(C), 30.0 * d, lower, upper
+            continue
         yield np.ascontiguousarray(C), d.copy(), lower, upper
 
 
@@ -41,7 +46,7 @@ def _sequence(n: int, p: int, seed: int, steps: int = 300):
 def test_unrolled_calls_equal_the_loops_bit_for_bit(n: int, p: int):
     us = [np.zeros(p), np.zeros(p)]
     works = [make_exact_workspace(n, p), make_exact_workspace(n, p)]
-    steps = []
+    steps, infeasible = [], []
     for C, d, lower, upper in _sequence(n, p, seed=10 * n + p):
         outs = []
         for kernel, u, (work, H) in zip((exact_kernel, exact_kernel_loops), us, works, strict=True):
@@ -56,10 +61,13 @@ def test_unrolled_calls_equal_the_loops_bit_for_bit(n: int, p: int):
         np.testing.assert_array_equal(x1, x2)
         np.testing.assert_array_equal(u1, u2)
         steps.append(k1)
+        if s1 == EXACT_INFEASIBLE:
+            infeasible.append(k1)
     # both ways through exact_kernel were taken: the unrolled call (0 or 1 Newton step)
-    # and the hand-over to the loops (line searches, several steps)
+    # and the hand-over to the loops (line searches, several steps), for infeasible QPs too
     assert sum(k <= 1 for k in steps) > 100
     assert sum(k >= 2 for k in steps) >= 3
+    assert 1 in infeasible and len(infeasible) >= 6
 
 
 def test_other_sizes_run_the_loops():

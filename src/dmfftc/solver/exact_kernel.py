@@ -161,7 +161,7 @@ def exact_kernel_loops(
         if k >= max_iterations:
             break
         # Newton direction: (C_F C_Fᵀ + δI) Δ = −F.
-        found, slope = newton_direction(C, lower, upper, v, F, H, Ft, step, True, p, n)
+        found, slope = newton_direction(C, lower, upper, v, F, H, Ft, step, p, n)
         if not found:
             status = EXACT_NONFINITE
             break
@@ -237,12 +237,15 @@ def _one_step(
     p: int,
     n: int,
 ) -> tuple[bool, int, float, int]:
-    """The common call of :func:`exact_kernel_loops`, for constant sizes ``p``, ``n``.
+    """The common calls of :func:`exact_kernel_loops`, for constant sizes ``p``, ``n``.
 
-    It does what the loops do when the warm start has converged already or one full Newton
-    step converges (the active set did not change, the usual case in a control loop): the
-    same operations in the same order, so the same ``u``, ``x`` and residual. Anything else
-    (a breakdown of the factorisation, a line search, a second step, no step allowed) returns
+    It does what the loops do when the warm start has converged already, or when their first
+    Newton step (its fall-backs included: the shifted factorisation, the steepest descent)
+    passes the Armijo test in full and then converges (the active set did not change, the
+    usual case in a control loop) or is followed by the certificate of infeasibility (the
+    usual case once a QP has no solution: the call after a failed one starts from ``u = 0``).
+    The same operations in the same order, so the same ``u``, ``x`` and residual. Anything
+    else (a line search, a second step, no direction, no step allowed) returns
     ``done = False`` with ``u`` and ``x`` untouched, and the loops then run from the start.
 
     Returns:
@@ -252,15 +255,23 @@ def _one_step(
     v, vt, xt, _, _, xa, F, Ft, step, ut = workspace(work, p, n)
     fmax, sx, _ = dual_point(C, d, lower, upper, u, v, xt, F, xa, False, p, n)
     k = 0
+    status = EXACT_CONVERGED
     if not fmax <= tol * sx:  # not converged at the warm start: one Newton step (the loops')
         if not math.isfinite(fmax) or max_iterations < 1:
             return False, 0, 0.0, EXACT_NONFINITE
-        found, _ = newton_direction(C, lower, upper, v, F, H, Ft, step, False, p, n)
-        if not found:  # a breakdown or a spoilt step: the loops' fall-backs
+        found, slope = newton_direction(C, lower, upper, v, F, H, Ft, step, p, n)
+        if not found:  # the shifted factorisation broke down too: the loops' NONFINITE
             return False, 0, 0.0, EXACT_NONFINITE
         ft, sxt = trial(C, d, lower, upper, u, step, 1.0, ut, vt, xt, Ft, xa, p, n)
-        if not ft <= tol * sxt:  # the loops' convergence test at the next step
-            return False, 0, 0.0, EXACT_NONFINITE
+        if not ft <= tol * sxt:  # not converged: the loops' Armijo test, then their next step's
+            if not decrease(d, lower, upper, u, v, ut, vt, p, n) <= _ARMIJO * slope:
+                return False, 0, 0.0, EXACT_NONFINITE
+            threshold = tol * sxt
+            if not math.isfinite(ft):
+                return False, 0, 0.0, EXACT_NONFINITE
+            if not certifies_infeasibility(vt, ut, d, lower, upper, threshold, p, n):
+                return False, 0, 0.0, EXACT_NONFINITE
+            status = EXACT_INFEASIBLE
         for j in range(p):
             u[j] = ut[j]
             F[j] = Ft[j]
@@ -270,7 +281,7 @@ def _one_step(
     res = 0.0
     for j in range(p):
         res += F[j] * F[j]
-    return True, k, math.sqrt(res), EXACT_CONVERGED
+    return True, k, math.sqrt(res), status
 
 
 @njit(**LEAF)
@@ -289,11 +300,11 @@ def exact_kernel(
     """QP2 (Eqs. (18)–(20)) by :func:`exact_kernel_loops`, its common call unrolled for the arms.
 
     Same arguments and results as :func:`exact_kernel_loops`, bit for bit. For the shapes of
-    :data:`UNROLLED_SIZES` the common call (converged at the warm start, or after one full
-    Newton step) runs in :func:`_one_step` with the sizes as constants, so that LLVM unrolls
-    its loops (about 1.6× faster on paper-B's QPs: ``benchmarks/unrolled_kernels.py``); every
-    other call runs the loops. Each branch is written out: numba makes a constant of a literal
-    argument only.
+    :data:`UNROLLED_SIZES` the common calls (converged at the warm start, or after one full
+    Newton step, or certified infeasible after it) run in :func:`_one_step` with the sizes as
+    constants, so that LLVM unrolls their loops (about 1.6× faster on paper-B's QPs:
+    ``benchmarks/unrolled_kernels.py``); every other call runs the loops. Each branch is
+    written out: numba makes a constant of a literal argument only.
     """
     p, n = C.shape
     done, k, res, status = False, 0, 0.0, EXACT_NONFINITE

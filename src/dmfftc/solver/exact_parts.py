@@ -17,6 +17,7 @@ import math
 
 from numba import njit
 
+from dmfftc.kernel_options import LEAF
 from dmfftc.solver.base import FloatArray
 
 __all__ = [
@@ -26,6 +27,7 @@ __all__ = [
     "dual_point",
     "free_hessian",
     "newton_direction",
+    "shifted_direction",
     "trial",
     "workspace",
 ]
@@ -236,43 +238,70 @@ def newton_direction(
     H: FloatArray,
     rhs: FloatArray,
     step: FloatArray,
-    fallbacks: bool,
     p: int,
     n: int,
 ) -> tuple[bool, float]:
     """The Newton direction ``(C_𝓕C_𝓕ᵀ + δI) Δ = −F`` into ``step``, and ``ψ'(0) = Δᵀ F``.
 
-    ``δ = 0`` unless the factorisation breaks down (a pivot below ``10⁻¹³ max_j H_jj``); then,
-    with ``fallbacks``, ``δ = 10⁻¹⁰ max_j H_jj``, and if rounding spoilt ``Δ`` (``ΔᵀF ≥ 0``)
-    the steepest descent ``Δ = −F``. Without ``fallbacks`` either case returns ``False``
-    (the unrolled common call then hands over to the loops). ``rhs`` is scratch (``p``).
+    ``δ = 0`` unless the factorisation breaks down (a pivot below ``10⁻¹³ max_j H_jj``); then
+    :func:`shifted_direction` (``δ = 10⁻¹⁰ max_j H_jj``). If rounding spoilt ``Δ``
+    (``ΔᵀF ≥ 0``), the steepest descent ``Δ = −F``. ``rhs`` is scratch (``p``).
 
     Returns:
         ``(found, slope)``: ``found`` False if no direction (the shifted factorisation broke
-        down too, or a case the caller handles without ``fallbacks``).
+        down too).
     """
     hmax = free_hessian(C, lower, upper, v, H, p, n)
     if not cholesky(H, 0.0, _PIVOT_RTOL * hmax, p):
-        if not fallbacks:
-            return False, 0.0
-        hmax = free_hessian(C, lower, upper, v, H, p, n)  # the failed attempt overwrote H
-        delta = _LEVENBERG_RTOL * hmax if hmax > 0.0 else 1.0
-        if not cholesky(H, delta, 0.0, p):
-            return False, 0.0
+        return shifted_direction(C, lower, upper, v, F, H, rhs, step)
+    return _substitute_direction(F, H, rhs, step, p)
+
+
+@njit(inline="always")
+def _substitute_direction(
+    F: FloatArray, L: FloatArray, rhs: FloatArray, step: FloatArray, p: int
+) -> tuple[bool, float]:
+    """``Δ`` from the factor ``L`` of :func:`cholesky`, or ``−F`` if rounding spoilt it."""
     for j in range(p):
         rhs[j] = -F[j]
-    cholesky_substitute(H, rhs, step, p)
+    cholesky_substitute(L, rhs, step, p)
     slope = 0.0
     for j in range(p):
         slope += F[j] * step[j]
     if not slope < 0.0:  # rounding spoilt Δ: fall back on the steepest descent of φ
-        if not fallbacks:
-            return False, 0.0
         slope = 0.0
         for j in range(p):
             step[j] = -F[j]
             slope -= F[j] * F[j]
     return True, slope
+
+
+@njit(**LEAF)
+def shifted_direction(
+    C: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    v: FloatArray,
+    F: FloatArray,
+    H: FloatArray,
+    rhs: FloatArray,
+    step: FloatArray,
+) -> tuple[bool, float]:
+    """:func:`newton_direction` after a breakdown: ``δ = 10⁻¹⁰ max_j H_jj`` (``H`` overwritten).
+
+    Not inlined, unlike the other helpers: the unrolled first step of
+    :func:`~dmfftc.solver.exact_kernel.exact_kernel` takes this fall-back too, for each of
+    its six sizes, and one compiled copy with the sizes read from ``C`` (the same arithmetic,
+    so the same bits) compiles in far less time than six unrolled ones: ``exact_kernel``
+    took 53 s to compile with it against 69 s with six inlined copies (one signature, an
+    empty cache), for about 4 % more time on the QPs of lost sweep episodes.
+    """
+    p, n = C.shape
+    hmax = free_hessian(C, lower, upper, v, H, p, n)  # the failed attempt overwrote H
+    delta = _LEVENBERG_RTOL * hmax if hmax > 0.0 else 1.0
+    if not cholesky(H, delta, 0.0, p):
+        return False, 0.0
+    return _substitute_direction(F, H, rhs, step, p)
 
 
 @njit(inline="always")
