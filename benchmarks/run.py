@@ -307,8 +307,8 @@ def campaign_episode_rows(table: Table, count: int) -> None:
     rebuilt QPs solved again in order by :class:`~dmfftc.solver.ExactSolver`, warm started
     as in the loop; most are certified infeasible): those solves start cold (after a failed
     call the warm start is dropped) and their command is the iterate at which the
-    certificate fires, not a unique
-    solution, so they cannot be made cheaper without changing the lost episodes' rows.
+    certificate fires, not a unique solution, so a cheaper iteration changes the lost
+    episodes' rows (docs/performance.md, "The exact solver's first step").
     """
     import warnings
 

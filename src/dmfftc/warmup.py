@@ -2,7 +2,7 @@
 
 The control loops are numba functions cached on disk (``cache=True``): the first use after an
 install (or a change of a kernel's source) compiles them, minutes on a small machine (a fresh
-install's ``dmfftc warmup``: 121 s on 2 cores at rest); later processes load them
+install's ``dmfftc warmup``: 169 s on 2 cores at rest); later processes load them
 from the cache in a fraction of a second. This module
 
 * times that step so that a run reports it as ``Result.compile_seconds``, apart from
