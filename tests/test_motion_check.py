@@ -92,3 +92,22 @@ def test_one_frames_terms_equal_numpys_reading_of_eq_h1():
     num, _ = motion_terms(big, np.ones(6), np.zeros(6), np.zeros(3), np.zeros(3), 0.0, 0.0, 0.09,
                           1e-18)  # fmt: skip
     assert num == np.inf
+
+
+def test_shapes_that_disagree_are_refused_before_the_kernel() -> None:
+    """The frames' terms run in a kernel without bounds checks: a bad shape must not reach it."""
+    from dmfftc.errors import MeasurementError
+
+    check = MotionCheck(1e-3, position_noise=1e-4, joint_noise=0.0)
+    J = np.ones((3, 4))
+    with pytest.raises(MeasurementError, match=r"J \(m, n\)"):
+        check.update(0.0, np.zeros(5), np.zeros(3), None, J)  # n = 5 against J's 4
+    with pytest.raises(MeasurementError, match=r"J \(m, n\)"):
+        check.update(0.0, np.zeros(4), np.zeros(2), None, J)  # m = 2 against J's 3
+    check.update(0.0, np.zeros(4), np.zeros(3), None, J)
+    check.update(0.1, np.arange(4), np.zeros(3), None, J)  # integers: taken as float64
+    with pytest.raises(MeasurementError, match="keep its shape"):
+        check.update(0.2, np.zeros(5), np.zeros(3), None, np.ones((3, 5)))
+    with pytest.raises(MeasurementError, match=r"J \(m, n\)"):
+        check.update(0.3, np.zeros(4), np.zeros(3), None, np.ones((3, 5)))
+    assert check.update(0.4, np.zeros(4), np.zeros(3), None, J) is False  # still working

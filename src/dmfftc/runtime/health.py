@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from dmfftc.errors import MeasurementError
+
 __all__ = [
     "ESTIMATE_RESET",
     "MOTION_LIMIT",
@@ -51,6 +53,11 @@ def count_warnings(counts: dict[str, int]) -> list[str]:
         out.append(f"gate re-acquired the measurements {counts['reacquired']} times")
     if counts.get("estimator_failures"):
         out.append(ESTIMATE_RESET)
+    if counts.get("solver_failures"):
+        out.append(
+            f"the solver returned a non-finite command {counts['solver_failures']} times: "
+            "those steps sent 0 (the joints held)"
+        )
     return out
 
 
@@ -228,6 +235,7 @@ class MotionCheck:
         from dmfftc.runtime.motion_kernel import motion_terms  # numba: imported on use only
 
         self._frame_terms = motion_terms
+        self._sizes: tuple[int, int] | None = None  # (m, n), fixed by the first update
         self.window_s = window_s
         self.limit = limit
         self._r2 = position_noise**2
@@ -243,6 +251,24 @@ class MotionCheck:
         self.z_max = 0.0  # the largest windowed statistic so far
         self.flagged_s: float | None = None
 
+    def _check_sizes(self, theta: np.ndarray, r: np.ndarray, J: np.ndarray) -> tuple[int, int]:
+        """Fix ``(m, n)`` at the first call and return them; refuse shapes that disagree."""
+        r_shape, J_shape = np.shape(r), np.shape(J)
+        n = theta.shape[0] if theta.ndim == 1 else -1
+        m = r_shape[0] if len(r_shape) == 1 else -1
+        if n < 1 or m < 1 or J_shape != (m, n):
+            raise MeasurementError(
+                f"MotionCheck.update: theta must be (n,), r (m,) and J (m, n); got "
+                f"{theta.shape}, {r_shape} and {J_shape}"
+            )
+        if self._sizes is None:
+            self._sizes = (m, n)
+        elif self._sizes != (m, n):
+            raise MeasurementError(
+                f"MotionCheck.update: J must keep its shape {self._sizes} (m, n), got {J_shape}"
+            )
+        return m, n
+
     def _theta_at(self, tau: float) -> np.ndarray | None:
         for t, th in reversed(self._hist):
             if t <= tau + 1e-9:
@@ -252,8 +278,17 @@ class MotionCheck:
     def update(
         self, t: float, theta: np.ndarray, r: np.ndarray, position_t: float | None, J: np.ndarray
     ) -> bool:
-        """Take an accepted sample at ``t`` [s] and the estimate after it; True once flagged."""
-        self._hist.append((t, theta.copy()))
+        """Take an accepted sample at ``t`` [s] and the estimate after it; True once flagged.
+
+        ``theta`` (n,) [rad], ``r`` (m,) [m] and ``J`` (m, n) [m/rad] are copied as float64;
+        their shapes must agree with each other and with the first call's (the frames' terms
+        run in a compiled kernel without bounds checks), else :class:`MeasurementError`.
+        """
+        theta = np.array(theta, dtype=np.float64)  # the kernel reads it: float64, a copy
+        sizes = self._sizes
+        if sizes is None or theta.shape != (sizes[1],):
+            sizes = self._check_sizes(theta, r, J)
+        self._hist.append((t, theta))
         if position_t is not None:
             if position_t == self._last_pt:
                 return False
@@ -261,7 +296,10 @@ class MotionCheck:
         th = self._theta_at(t if position_t is None else min(float(position_t), t))
         if th is None:
             return False
-        self._frames.append((t, th, r.copy(), J.copy()))
+        r, J = np.array(r, dtype=np.float64), np.array(J, dtype=np.float64)
+        if r.shape != (sizes[0],) or J.shape != sizes:
+            self._check_sizes(theta, r, J)
+        self._frames.append((t, th, r, J))
         while len(self._frames) > 2 and self._frames[1][0] <= t - MOTION_LAG + 1e-9:
             self._frames.popleft()  # keep the newest frame at least MOTION_LAG back
         t0, th0, r0, J0 = self._frames[0]
