@@ -47,7 +47,8 @@ def _state(c: DMFFTCController) -> tuple:
     theta, r, V, W, Jh, k = c.estimator.kernel_state()  # type: ignore[attr-defined]
     s = c.solver
     return (theta.tobytes(), r.tobytes(), V.tobytes(), W.tobytes(), Jh.tobytes(), k,
-            c._J_good.tobytes(), c.rejected_measurements, c.estimator_failures, c._restart,
+            c._J_good.tobytes(), c.rejected_measurements, c.estimator_failures,
+            c.solver_failures, c._restart,
             s.iterations, np.float64(s.residual).tobytes(), s.converged)  # fmt: skip
 
 

@@ -533,3 +533,32 @@ def test_clamp_commands_kernel_ready_path_equals_its_converting_path():
         assert violations(got, theta, *args) == []
     with pytest.raises(ConfigError, match="theta must have shape"):
         ctrl._clamp(np.zeros(N), np.zeros(N - 1))
+
+
+def test_a_solver_that_returns_nan_holds_the_joints_and_is_reported():
+    """A registered solver whose command is not finite: every such step sends 0, and the
+    count reaches the runtime's counters and its health warnings (the JSON and the summary
+    print those), not only a silent zero."""
+    from dmfftc.plant.kinematic import KinematicPlant
+    from dmfftc.runtime.target import Target
+    from dmfftc.scenario import get_scenario
+    from dmfftc.simulation import build_runtime
+    from dmfftc.solver import ExactSolver
+
+    class NaNSolver(ExactSolver):  # a subclass: the compiled step does not take it
+        def solve(self, C, d, lower, upper):  # type: ignore[no-untyped-def]
+            x = super().solve(C, d, lower, upper)
+            return x * np.nan
+
+    sc = get_scenario("paper-B")
+    plant = KinematicPlant(sc.robot, sc.integrator, task=sc.task)
+    meas = plant.reset(np.array(sc.theta0))
+    ctrl = build_runtime(sc, 3)
+    ctrl.start(meas, sc.robot.jacobian(np.array(sc.theta0)))  # track at once, no babbling
+    ctrl.core.solver = NaNSolver()
+    for _ in range(5):
+        cmd = ctrl.step(meas, Target(meas.position + 1e-3, np.zeros(3)))
+        assert np.array_equal(cmd, np.zeros(sc.robot.n))
+        meas = plant.step(cmd, sc.dt)
+    assert ctrl.counts["solver_failures"] == 5
+    assert any("non-finite command 5 times" in w for w in ctrl.health.warnings)

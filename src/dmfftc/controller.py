@@ -179,6 +179,9 @@ class DMFFTCController:
         self._restart = False
         self.rejected_measurements = 0
         self.estimator_failures = 0
+        #: Steps whose solver returned a non-finite command (sent as 0: the joints held);
+        #: never with the built-in solvers, possible with a registered one.
+        self.solver_failures = 0
         self._J_good = np.zeros((task_dim, n_joints))
         self._J0_norm = 0.0
         #: An estimate with ‖Ĵ‖_F above this multiple of ‖J0‖_F has blown up.
@@ -212,6 +215,7 @@ class DMFFTCController:
         self._J_good[:] = self.estimator.J
         self._J0_norm = float(np.linalg.norm(J0))
         self.estimator_failures = 0
+        self.solver_failures = 0
         self.solver.reset()
         self._set_locked(np.zeros(self.n, dtype=bool), check=False)
         self._restart = False
@@ -377,7 +381,8 @@ class DMFFTCController:
         x = self._solve() if self.objective is None else solve_with_objective(self, theta)
         if self._locked_idx.size:
             x[self._locked_idx] = 0.0
-        if not all_finite(x):  # never reached with the built-in solvers
+        if not all_finite(x):  # never with the built-in solvers: hold, and count it
+            self.solver_failures += 1
             return np.zeros(self.n)
         # the final safety clamp: a no-op on a well-posed QP (Eqs. (15), (17)), the guarantee
         # when it is not (a glitch far past a limit)

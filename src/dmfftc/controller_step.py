@@ -162,4 +162,7 @@ def step_compiled(
     est.set_steps(k)
     controller.estimator_failures += failed
     solver.record(problem, steps, res, status)  # raises on a malformed QP
-    return x if outcome == DONE else np.zeros(n)
+    if outcome == NONFINITE_X:  # as the Python step: hold, and count it
+        controller.solver_failures += 1
+        return np.zeros(n)
+    return x

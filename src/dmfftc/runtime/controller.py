@@ -189,7 +189,7 @@ class Controller:
 
     @property
     def counts(self) -> dict[str, int]:
-        """Rejected samples by cause, and estimator resets."""
+        """Rejected samples by cause, estimator resets and non-finite solver outputs."""
         return {
             "nonfinite": self.core.rejected_measurements + self._babble_nonfinite,
             "outlier": self.gate.counts[OUTLIER],
@@ -198,6 +198,7 @@ class Controller:
             "late": self._late,
             "missed": self._missed,
             "estimator_failures": self.core.estimator_failures,
+            "solver_failures": self.core.solver_failures,
         }
 
     # ---- control --------------------------------------------------------------------
