@@ -129,7 +129,9 @@ def step_compiled(
     Returns:
         The command [rad/s], a new array; ``None`` (nothing done) if an input is not a
         float64 vector of its length: the Python step then checks it and says what is
-        wrong, before any kernel reads it.
+        wrong, before any kernel reads it. Also ``None`` for a strided (non-contiguous)
+        vector, which the Python step takes: numba would compile this kernel again for that
+        layout (a minute, inside the caller's control loop), as the warm-up does not.
 
     Raises:
         ValueError: If the assembled QP is malformed (as the exact solver raises it).
@@ -139,6 +141,9 @@ def step_compiled(
     if not (is_vector(theta, n) and is_vector(r_e, m) and is_vector(r_d, m)
             and is_vector(rd_dot, m) and is_vector(speed_limit, n)):  # fmt: skip
         return None  # the Python step checks it (a leaf kernel does not bounds-check)
+    if not (theta.flags.c_contiguous and r_e.flags.c_contiguous and r_d.flags.c_contiguous
+            and rd_dot.flags.c_contiguous and speed_limit.flags.c_contiguous):  # fmt: skip
+        return None  # a strided view: numba would compile this kernel again, in the loop
     est = controller.estimator
     solver = controller.solver
     assert isinstance(est, ZeroingEstimator) and isinstance(solver, ExactSolver)
