@@ -3,8 +3,8 @@
 Each round is a fresh process that runs the first ``--episodes`` episodes of
 ``examples/sweep.toml`` through the fast engine and reports:
 
-* the loop's CPU time per episode (``time.thread_time`` around the compiled loop, the median
-  of 3 runs), summed over the episodes;
+* the loop's CPU time per episode (``benchmarks/run.py``'s ``loop_cpu_ms``: ``time.thread_time``
+  around the compiled loop, the median of 3 runs), summed over the episodes;
 * for the first ``--lost`` episodes that lose their path, the exact QP kernel alone on the
   QPs they solved (rebuilt from the result, as ``benchmarks/run.py`` does): the time of
   ``exact_kernel`` (its first step unrolled) over that of ``exact_kernel_loops``;
@@ -34,12 +34,12 @@ from pathlib import Path
 _HERE = Path(__file__).resolve().parent
 
 _ROUND = """
-import hashlib, json, statistics, sys, time, warnings
+import hashlib, json, sys, warnings
 sys.path.insert(0, {bench!r})
-from run import SWEEP, rebuild_qps
+from run import SWEEP, loop_cpu_ms, rebuild_qps
 from unrolled_kernels import exact_kernel_times
 from dmfftc.campaign import episodes, load_sweep_spec
-from dmfftc.engine import _prepare, _run_prepared, simulate_fast
+from dmfftc.engine import simulate_fast
 from dmfftc.errors import DmfftcError
 
 warnings.simplefilter("ignore")
@@ -53,13 +53,7 @@ for ep in episodes(spec)[:{episodes}]:
     except DmfftcError:  # e.g. a rank-deficient lock: a sweep row, not timed
         continue
     digest.update(repr((result.status, result.rmse_mm, result.max_error_mm)).encode())
-    times = []
-    for _ in range(3):
-        prep = _prepare(cfg)
-        start = time.thread_time()
-        _run_prepared(prep)
-        times.append(time.thread_time() - start)
-    loop += statistics.median(times)
+    loop += loop_cpu_ms(cfg, 3, warm=False) / 1e3
     if result.status == "tracking_lost" and lost < {lost}:
         lost += 1
         t, _ = exact_kernel_times(rebuild_qps(result), 3)

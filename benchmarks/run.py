@@ -81,16 +81,18 @@ def loop_ms(run: Callable[[ScenarioConfig], Result], config: ScenarioConfig, rep
     return 1e3 * statistics.median(run(config).loop_seconds for _ in range(repeats))
 
 
-def loop_cpu_ms(config: ScenarioConfig, repeats: int) -> float:
+def loop_cpu_ms(config: ScenarioConfig, repeats: int, warm: bool = True) -> float:
     """Median CPU time [ms] of this thread in the compiled loop of ``config`` (warm).
 
     As ``loop_seconds`` (the engine's own preparation and ``_run_prepared``, compilation
     outside), timed by ``time.thread_time``: on a machine shared with other work the wall
-    time also counts the time the thread waited for a core.
+    time also counts the time the thread waited for a core. ``warm = False``: the caller
+    has run ``config`` already (its kernels are loaded).
     """
     from dmfftc.engine import _prepare, _run_prepared
 
-    simulate_fast(config)  # warm: compile or load every kernel
+    if warm:
+        simulate_fast(config)  # compile or load every kernel
     times = []
     for _ in range(repeats):
         prep = _prepare(config)
@@ -312,7 +314,6 @@ def campaign_episode_rows(table: Table, count: int) -> None:
     """
     import warnings
 
-    from dmfftc.engine import _prepare, _run_prepared
     from dmfftc.solver import ExactSolver
 
     spec = load_sweep_spec(SWEEP)
@@ -330,13 +331,7 @@ def campaign_episode_rows(table: Table, count: int) -> None:
             except DmfftcError:  # e.g. a rank-deficient lock (InfeasibleError): as a sweep row
                 raised += 1
                 continue
-            times = []
-            for _ in range(3):
-                prep = _prepare(config)
-                start = time.thread_time()
-                _run_prepared(prep)
-                times.append(time.thread_time() - start)
-            cpu.setdefault(result.status, []).append(1e3 * statistics.median(times))
+            cpu.setdefault(result.status, []).append(loop_cpu_ms(config, 3, warm=False))
             if result.status == "tracking_lost" and len(infeasible) < 2:
                 solver = ExactSolver()
                 failed = 0
