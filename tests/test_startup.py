@@ -72,10 +72,17 @@ res = run(dmfftc.get_scenario("paper-B").with_overrides(duration=0.3))
 digest = hashlib.sha256()
 for a in (res.theta, res.r_e, res.command, res.J_est):
     digest.update(a.tobytes())
+summary = res.to_dict()  # what the command prints, a median among it
 print(json.dumps({"lean": numba_startup.installed(), "digest": digest.hexdigest(),
+                  "residual_median": summary["residual_median"],
                   "scipy.linalg": "scipy.linalg" in sys.modules,
-                  "matplotlib": "matplotlib" in sys.modules}))
+                  "matplotlib": "matplotlib" in sys.modules,
+                  "unneeded": [m for m in UNNEEDED if m in sys.modules]}))
 """
+#: Modules a warm run needs nothing from: numba's helpers' modules (named by the kernels'
+#: environments) and ``numpy.ma`` (imported by numba's ``typeof`` and by ``np.median``).
+UNNEEDED = ("numba.np.arrayobj", "numba.np.linalg", "numba.np.arraymath", "numpy.ma")
+_RUN = f"UNNEEDED = {UNNEEDED!r}" + _RUN
 
 
 def test_a_warm_run_loads_kernels_without_scipy_linalg_and_gives_numbas_own_results():
@@ -85,11 +92,15 @@ def test_a_warm_run_loads_kernels_without_scipy_linalg_and_gives_numbas_own_resu
     full = json.loads(_python(_RUN, **{numba_startup.ENV_OFF: "1"}))
     assert lean["lean"] is True and full["lean"] is False
     assert lean["digest"] == full["digest"]
+    assert lean["residual_median"] == full["residual_median"]
     assert not lean["scipy.linalg"] and not lean["matplotlib"]
+    assert lean["unneeded"] == []
+    assert "numba.np.arrayobj" in full["unneeded"]  # numba's own load imports it
     assert full["scipy.linalg"]  # what numba's own start-up imports (its BLAS check)
 
 
 _MODULE = """
+import numpy as np
 from numba import njit
 
 
@@ -104,6 +115,16 @@ def kernel(x):
     for v in x:
         s += helper(v) * v
     return s
+
+
+@njit(cache=True)
+def allocating(n):  # numba's helpers from numba.np.arrayobj, and a constant of its env
+    if n < 0:
+        raise ValueError("n must be at least 0")
+    out = np.zeros(n)
+    for i in range(n):
+        out[i] = 0.5 * i
+    return out
 """
 
 
@@ -186,6 +207,115 @@ def test_a_lazily_loaded_kernel_links_into_a_caller_compiled_later(tmp_path):
     for out in (first, second):
         assert out["direct"] == pytest.approx(out["reference"], rel=1e-12)
         assert out["linked"] == pytest.approx(out["direct"] + 1.0, rel=1e-12)
+
+
+_ENVIRONMENT = """
+import json, pickle, sys
+from dmfftc import numba_startup
+numba_startup.install()
+import numpy as np
+from numba import njit
+import lazy_kernels
+values = lazy_kernels.allocating(4).tolist()  # loaded from the cache in the second run
+arrayobj = "numba.np.arrayobj" in sys.modules
+try:
+    lazy_kernels.allocating(-1)
+    message = None
+except ValueError as error:  # the message is a constant of the kernel's environment
+    message = str(error)
+pickled = [pickle.dumps(ov.environment) for ov in lazy_kernels.allocating.overloads.values()]
+
+
+@njit
+def fresh(n):  # compiled now: numba's compiler imports numba.np.arrayobj for it
+    return np.zeros(n).sum() + lazy_kernels.allocating(n).sum()
+
+
+print(json.dumps({"lean": numba_startup.installed(), "values": values, "arrayobj": arrayobj,
+                  "message": message, "fresh": fresh(4),
+                  "pickled_by_numba": all(b"numba.core.environment" in p and b"dmfftc" not in p
+                                          for p in pickled)}))
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="ELF machine code only")
+def test_a_loaded_kernel_does_not_import_numbas_helper_modules_and_keeps_its_constants(tmp_path):
+    """The lazy environments: same values, same error message, pickled as numba's own."""
+    folder = _cached_module(tmp_path)
+    environ = {k: v for k, v in os.environ.items() if k != numba_startup.ENV_OFF}
+    environ["PYTHONPATH"] = os.pathsep.join((SRC, str(folder)))
+    runs = [subprocess.run([sys.executable, "-c", _ENVIRONMENT], capture_output=True,
+                           text=True, env=environ, check=True, cwd=folder)
+            for _ in range(2)]  # fmt: skip
+    first, second = (json.loads(r.stdout) for r in runs)  # the first compiles and caches
+    assert first["arrayobj"] and not second["arrayobj"]
+    for out in (first, second):
+        assert out["lean"] and out["pickled_by_numba"]
+        assert out["values"] == [0.0, 0.5, 1.0, 1.5]
+        assert out["message"] == "n must be at least 0"
+        assert out["fresh"] == pytest.approx(3.0, abs=1e-12)
+
+
+_TYPEOF = """
+import json, sys
+from dmfftc import numba_startup
+numba_startup.install()
+import numpy as np
+import numba
+from numba.core import errors
+from numba.core.typing import typeof
+
+base = np.arange(24.0).reshape(4, 6)
+frozen = np.ones(3)
+frozen.flags.writeable = False
+arrays = [base, np.asfortranarray(base), base[:, ::2], base[1], frozen, np.zeros((), np.int32),
+          np.zeros(2, np.complex128), np.zeros(5, bool), np.zeros((2, 3, 4), np.float32),
+          np.zeros(0)]
+
+
+def name(value):
+    try:
+        return str(numba.typeof(value))
+    except errors.NumbaError as error:
+        return type(error).__name__
+
+
+lean = [name(a) for a in arrays] + [name(np.zeros(2, dtype=[("a", "f8"), ("b", "O")]))]
+ma_after_typing = "numpy.ma" in sys.modules
+reference = [str(typeof._typeof_ndarray(a, None)) for a in arrays]
+subclass = [name(np.matrix(base)), str(typeof._typeof_ndarray(np.matrix(base), None))]
+masked = name(np.ma.masked_array([1.0, 2.0], mask=[False, True]))
+print(json.dumps({"lean": lean, "reference": reference, "ma": ma_after_typing,
+                  "patched": typeof.typeof_impl.registry[np.ndarray] is not typeof._typeof_ndarray,
+                  "masked": masked, "subclass": subclass}))
+"""
+
+
+def test_typing_an_exact_array_does_not_import_numpy_ma_and_gives_numbas_types():
+    out = json.loads(_python(_TYPEOF))
+    assert out["patched"] and not out["ma"]
+    assert out["lean"][:-1] == out["reference"]  # numba's own function, called directly
+    assert out["lean"][-1] == "NumbaValueError"  # a dtype numba cannot type, as numba says
+    assert out["masked"] == "NumbaTypeError"  # still refused once numpy.ma exists
+    assert out["subclass"][0] == out["subclass"][1]  # a subclass: numba's own function
+
+
+@pytest.mark.parametrize("size", [1, 2, 3, 4, 7, 10, 101, 1000])
+def test_the_median_of_a_result_is_numpys(size: int):
+    from dmfftc.result import median
+
+    rng = np.random.default_rng(size)
+    for values in (rng.normal(size=size), rng.integers(0, 3, size).astype(float),
+                   np.abs(rng.normal(size=size)) * 1e-17, np.full(size, np.inf)):  # fmt: skip
+        assert median(values) == float(np.median(values))  # the same float, not close
+        with_nan = values.copy()
+        with_nan[size // 2] = np.nan
+        assert np.isnan(median(with_nan)) and np.isnan(np.median(with_nan))
+    with np.errstate(invalid="ignore"):  # inf - inf, which np.median warns of too
+        assert np.isnan(median(np.array([-np.inf, np.inf]))) and np.isnan(
+            np.median(np.array([-np.inf, np.inf]))
+        )
+    assert np.isnan(median(np.zeros(0)))
 
 
 def test_lean_loading_is_installed_when_numba_was_imported_first():

@@ -25,6 +25,18 @@ reads from the parsed module at load, the names of the symbols it defines, it re
 the machine code's ELF symbol table instead (:func:`elf_defined_symbols`; a test checks the
 two sets equal). Code that is not ELF (macOS, Windows) is loaded as numba does.
 
+Two more imports serve nothing a loaded kernel does. Unpickling a kernel's environment
+(``numba.core.environment._rebuild_env``) imports the module the environment is named after,
+for its globals dict; numba's own helpers (``np.empty``, ``np.dot``: ``numba.np.arrayobj``,
+``numba.np.linalg``, ...) thus cost 0.05-0.08 s of imports. Only object-mode code reads an
+environment's globals (``PyLower``); numba's helpers are nopython, so their environment gets
+``{"__name__": module}`` while that module is not imported (:func:`_lazy_rebuild_env`;
+``consts``, which nopython code reads, as numba sets them). And numba types an array in
+Python (``_typeof_ndarray``) with ``isinstance(val, np.ma.MaskedArray)`` first, which imports
+``numpy.ma`` (0.01 s) though no exact ``ndarray`` can be one; for those the same function
+runs with ``np.ma.MaskedArray`` read as a class no value is an instance of
+(:func:`_lean_typeof_ndarray`).
+
 These are installed by import hooks when numba imports those modules (so that installing
 does not import numba), by the ``dmfftc`` command (:mod:`dmfftc.console`) for its own
 process; ``import dmfftc`` does not patch numba in a library user's process (call
@@ -40,7 +52,7 @@ import struct
 import sys
 from collections.abc import Sequence
 from types import ModuleType
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 if TYPE_CHECKING:
     from importlib.machinery import ModuleSpec
@@ -199,6 +211,90 @@ def _run_arraymath(run: Any, module: ModuleType) -> None:
         linalg.ensure_blas = real
 
 
+def _lazy_rebuild_env(modname: Any, consts: Any, env_name: str) -> Any:
+    """``numba.core.environment._rebuild_env``; a numba helper's module is not imported for it.
+
+    Pickles name it as numba's own (``__module__``, ``__qualname__`` below), so cache files
+    written in this process load in any other.
+    """
+    from numba.core import environment
+
+    env = environment.lookup_environment(env_name)
+    if env is not None:
+        return env
+    if not (isinstance(modname, str) and modname.startswith("numba.")) or modname in sys.modules:
+        return _ORIGINAL["_rebuild_env"](modname, consts, env_name)
+    env = environment.Environment({"__name__": modname})  # read by can_cache and __reduce__
+    env.consts[:] = consts
+    env.env_name = env_name
+    environment.Environment._memo[env_name] = env
+    return env
+
+
+_lazy_rebuild_env.__module__ = "numba.core.environment"
+_lazy_rebuild_env.__qualname__ = "_rebuild_env"
+
+
+class _NumpyWithoutMa:
+    """``numpy`` as :func:`_lean_typeof_ndarray`'s copy of numba's function reads it."""
+
+    class ma:  # noqa: N801 - stands for the module ``numpy.ma``
+        class MaskedArray:  # no exact ndarray is an instance of it, nor of numpy's
+            pass
+
+    def __getattr__(self, name: str) -> Any:
+        import numpy
+
+        return getattr(numpy, name)
+
+
+def _patch_typeof() -> None:
+    """Register :func:`_lean_typeof_ndarray` for ``np.ndarray``, if numba's function is known."""
+    import types
+
+    import numpy as np
+    from numba.core.typing import typeof
+
+    found = getattr(typeof, "_typeof_ndarray", None)
+    registry = getattr(getattr(typeof, "typeof_impl", None), "registry", {})
+    if not isinstance(found, types.FunctionType) or registry.get(np.ndarray) is not found:
+        return
+    original = cast(types.FunctionType, found)  # mypy does not narrow this isinstance
+    if "np" not in original.__code__.co_names:
+        return
+    names = {**original.__globals__, "np": _NumpyWithoutMa()}
+    copy = types.FunctionType(original.__code__, names, original.__name__,
+                              original.__defaults__, original.__closure__)  # fmt: skip
+    _ORIGINAL["_typeof_ndarray"] = original
+    _ORIGINAL["_typeof_exact_ndarray"] = copy
+    typeof.typeof_impl.register(np.ndarray)(_lean_typeof_ndarray)
+
+
+def _lean_typeof_ndarray(val: Any, c: Any) -> Any:
+    """numba's ``_typeof_ndarray``, without importing ``numpy.ma`` for an exact ``ndarray``."""
+    import numpy as np
+
+    if type(val) is np.ndarray:
+        return _ORIGINAL["_typeof_exact_ndarray"](val, c)
+    return _ORIGINAL["_typeof_ndarray"](val, c)  # a subclass: numba's own test
+
+
+def _patch_environment() -> None:
+    """Replace ``numba.core.environment._rebuild_env``, if it is the known one."""
+    from numba.core import environment
+
+    original = getattr(environment, "_rebuild_env", None)
+    needed = ("Environment", "lookup_environment")
+    if (
+        original is None
+        or "_rebuild_env" in _ORIGINAL
+        or not all(hasattr(environment, n) for n in needed)
+    ):
+        return
+    _ORIGINAL["_rebuild_env"] = original
+    environment._rebuild_env = _lazy_rebuild_env
+
+
 def _patch(caching: ModuleType) -> None:
     """Replace ``Cache.load_overload`` in numba's ``caching`` module, if it is the known one."""
     cache = getattr(caching, "Cache", None)
@@ -207,6 +303,8 @@ def _patch(caching: ModuleType) -> None:
         return  # another numba: keep its own path
     cache.load_overload = _lean_load_overload
     _patch_codegen()
+    _patch_environment()
+    _patch_typeof()
     _STATE["installed"] = True
 
 

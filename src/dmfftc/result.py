@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -16,7 +17,7 @@ from dmfftc.runtime.health import Health
 if TYPE_CHECKING:
     from dmfftc.scenario.config import ScenarioConfig
 
-__all__ = ["Result", "controller_name"]
+__all__ = ["Result", "controller_name", "median"]
 
 
 @dataclass
@@ -292,7 +293,7 @@ class Result:
             "paper_rmse_mm": cfg.paper_rmse_mm,
             "loop_seconds": self.loop_seconds,
             "compile_seconds": self.compile_seconds,
-            "residual_median": float(np.median(res)),
+            "residual_median": median(res),
             "residual_max": float(np.max(res)),
             "locked_joints": self.locked_motion(),
             "speed_limits": self.speed_limit_report(),
@@ -366,6 +367,23 @@ class Result:
         out["stroboscopic"] = directory / "stroboscopic.png"
         plot_stroboscopic(self).savefig(out["stroboscopic"], dpi=110)
         return out
+
+
+def median(values: np.ndarray) -> float:
+    """``np.median`` of the values, the same float, without ``np.median``'s import of ``numpy.ma``.
+
+    ``np.median`` tests its result for ``numpy.ma``'s masked arrays, which imports that module:
+    0.01 s of a warm ``dmfftc run`` that needs nothing else from it. NaN anywhere gives NaN,
+    as there; an empty input gives NaN (``np.median`` warns).
+    """
+    a = np.asarray(values, dtype=np.float64).ravel()
+    if a.size == 0 or bool(np.isnan(a).any()):
+        return math.nan
+    half = a.size // 2
+    if a.size % 2:
+        return float(np.partition(a, half)[half])
+    part = np.partition(a, (half - 1, half))
+    return float((part[half - 1] + part[half]) / 2.0)  # np.median's mean of the two
 
 
 def controller_name(config: ScenarioConfig) -> str:
