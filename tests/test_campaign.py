@@ -1,6 +1,7 @@
 """Fault campaigns: episodes, resumption after an interruption, executors, spec errors."""
 
 import csv
+import json
 import math
 import os
 import signal
@@ -137,6 +138,81 @@ def test_resume_skips_finished_episodes_and_drops_a_torn_row(tmp_path):
     keys = [r["key"] for r in rows]
     assert len(keys) == len(set(keys)) == 18
     assert {r["key"] for r in first} <= set(keys)
+
+
+def _tamper(out: Path, key: str, **cells: str) -> None:
+    """Rewrite the stored row ``key`` as another computation would have written it."""
+    path = out / "episodes.csv"
+    rows = [({**r, **cells} if r["key"] == key else r) for r in read_rows(path)]
+    with path.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=FIELDS)
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def test_a_resume_refuses_rows_this_dmfftc_does_not_reproduce(tmp_path, capsys):
+    from dmfftc.campaign.resume import REL_TOL, probe_rows
+
+    spec = SweepSpec(**SMALL)
+    out = tmp_path / "camp"
+    first = run_campaign(spec, out, workers=1, progress=False, limit=3)
+    record = json.loads((out / "sweep.json").read_text())
+    assert record["made_by"].startswith("dmfftc ")
+    assert probe_rows(first) == first[:1] and first[0]["status"] == "ok"
+    probe = first[0]  # the first row, tracked: every cell of it is compared
+    lost = dict(first[0], status="tracking_lost")
+    assert probe_rows([lost, *first[1:]]) == [lost, first[1]]  # and the first tracked one
+    rmse = float(probe["rmse_mm"])
+    _tamper(out, probe["key"], rmse_mm=repr(rmse * (1 + 100 * REL_TOL)))
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    with pytest.raises(ConfigError, match=rf"episode {probe['key']}: rmse_mm .*stored"):
+        run_campaign(spec, out, workers=1, progress=False)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # nothing written
+    spec_path = _spec_file(tmp_path)
+    cli = ["sweep", str(spec_path), "--out", str(out), "--jobs", "1", "--no-progress"]
+    assert main(cli) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "does not reproduce" in err[-1] and "Traceback" not in "".join(err)
+    _tamper(out, probe["key"], rmse_mm=probe["rmse_mm"], status="tracking_lost")
+    with pytest.raises(ConfigError, match="status 'ok', stored 'tracking_lost'"):
+        run_campaign(spec, out, workers=1, progress=False)
+    # a difference of rounding resumes; the row is kept as stored
+    close = repr(rmse * (1 + REL_TOL / 100))
+    _tamper(out, probe["key"], rmse_mm=close, status="ok")
+    rows = run_campaign(spec, out, workers=1, progress=False)
+    assert len(rows) == 18 and next(r for r in rows if r["key"] == probe["key"])["rmse_mm"] == close
+
+
+def test_a_lost_episode_is_run_again_for_its_status_not_its_chaotic_numbers(tmp_path):
+    spec = load_sweep_spec(Path(__file__).resolve().parents[1] / "examples" / "sweep.toml")
+    out = tmp_path / "lost"
+    (row,) = run_campaign(spec, out, workers=1, progress=False, limit=1)
+    assert row["status"] == "tracking_lost"  # the first start pose of the sweep loses it
+    _tamper(out, row["key"], rmse_mm=repr(2 * float(row["rmse_mm"])))  # another CPU's libm
+    assert len(run_campaign(spec, out, workers=1, progress=False, limit=1)) == 2
+    _tamper(out, row["key"], status="ok")
+    with pytest.raises(ConfigError, match="status 'tracking_lost', stored 'ok'"):
+        run_campaign(spec, out, workers=1, progress=False, limit=1)
+
+
+def test_a_finished_or_older_folder_resumes(tmp_path):
+    spec = SweepSpec(**{**SMALL, "poses": 1})
+    out = tmp_path / "camp"
+    rows = run_campaign(spec, out, workers=1, progress=False)
+    # nothing left to run: nothing is appended, so nothing is run again to check
+    _tamper(out, rows[0]["key"], rmse_mm="123.0")
+    assert len(run_campaign(spec, out, workers=1, progress=False)) == len(rows)
+    # a sweep.json written before made_by existed resumes, and gains it
+    record = json.loads((out / "sweep.json").read_text())
+    del record["made_by"]
+    (out / "sweep.json").write_text(json.dumps(record))
+    _tamper(out, rows[0]["key"], rmse_mm=rows[0]["rmse_mm"])
+    kept = read_rows(out / "episodes.csv")[1:]
+    (out / "episodes.csv").write_text(
+        ",".join(FIELDS) + "\n" + "".join(",".join(r.values()) + "\n" for r in kept)
+    )
+    assert len(run_campaign(spec, out, workers=1, progress=False)) == len(rows)
+    assert "made_by" in json.loads((out / "sweep.json").read_text())
 
 
 def test_killed_campaign_resumes_without_duplicates_or_gaps(tmp_path):

@@ -75,18 +75,17 @@ def test_a_file_written_before_the_new_columns_still_resumes(tmp_path: Path):
     old = FIELDS[: FIELDS.index("seconds") + 1]  # the columns before issue 14
     spec = SweepSpec(**SMALL)
     ep = episodes(spec)[0]
-    row = dict.fromkeys(old, "")
-    row.update(key=ep.key, faults="6", success="False", rmse_mm="1.0", seconds="0.1")
-    run_campaign(spec, tmp_path, workers=1, progress=False, limit=0)  # writes sweep.json
+    (first,) = run_campaign(spec, tmp_path, workers=1, progress=False, limit=1)
+    row = {k: first[k] for k in old}
     path = tmp_path / "episodes.csv"
-    with path.open("w", newline="") as fh:
+    with path.open("w", newline="") as fh:  # the file as a dmfftc before issue 14 wrote it
         w = csv.DictWriter(fh, fieldnames=old)
         w.writeheader()
         w.writerow(row)
     (kept,) = read_rows(path)
     assert kept["key"] == ep.key and kept["feasible"] == ""
-    rows = run_campaign(spec, tmp_path, workers=1, progress=False)
-    assert len(rows) == 2 and rows[0]["key"] == ep.key and rows[0]["rmse_mm"] == "1.0"
+    rows = run_campaign(spec, tmp_path, workers=1, progress=False)  # probes the old row
+    assert len(rows) == 2 and rows[0] == {**kept, "seconds": row["seconds"]}
 
 
 def test_coverage_example_campaigns_validate():

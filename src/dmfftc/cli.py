@@ -247,15 +247,18 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     spec = load_sweep_spec(args.spec)
     if args.scheduler is not None and args.workers is not None:
         raise ConfigError("give --scheduler (join a cluster) or --workers (start one), not both")
-    from dmfftc.campaign.runner import _check_executor, _check_resume
+    from dmfftc.campaign.resume import check_spec
+    from dmfftc.campaign.runner import _check_executor, read_rows
 
     out: Path = args.out if args.out is not None else Path(spec.name)
     check_output(out, "--out")
     _check_executor(args.scheduler, args.workers)
     planned = episodes(spec)  # validates the whole campaign before anything runs
     total = len(planned)
-    _check_resume(spec, out)
-    print(f"{spec.name}: {total} episodes -> {out / 'episodes.csv'}", file=sys.stderr)
+    done = read_rows(out / "episodes.csv")
+    check_spec(spec, out, done)  # the rows are checked again, and probed, by run_campaign
+    resumed = f" ({len(done)} done)" if done else ""
+    print(f"{spec.name}: {total} episodes -> {out / 'episodes.csv'}{resumed}", file=sys.stderr)
     start = time.perf_counter()
     rows = run_campaign(
         spec,

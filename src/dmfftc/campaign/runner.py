@@ -3,8 +3,10 @@
 Rows are appended to ``episodes.csv`` as episodes finish (one ``write`` and
 ``flush`` per chunk of episodes), so an interrupted campaign loses only the
 chunks in flight; a re-run reads the file, drops a torn last line, and skips
-the episodes whose key is already there. Metrics do not depend on the executor:
-every episode is deterministic given its inputs and seed.
+the episodes whose key is already there, once it has checked that the spec is the
+same and that this dmfftc reproduces a stored row (:mod:`dmfftc.campaign.resume`).
+Metrics do not depend on the executor: every episode is deterministic given its
+inputs and seed.
 """
 
 from __future__ import annotations
@@ -23,11 +25,11 @@ from pathlib import Path
 from typing import Any
 
 from dmfftc.campaign.progress import Progress
-from dmfftc.campaign.spec import Episode, SweepSpec, episodes, spec_digest
+from dmfftc.campaign.resume import SPEC_FILE, check_reproduced, check_spec
+from dmfftc.campaign.spec import Episode, SweepSpec, episodes
 from dmfftc.errors import BackendNotInstalledError, ConfigError, DmfftcError, EstimatorDivergedError
 from dmfftc.result import Result
 from dmfftc.scenario.config import ScenarioConfig
-from dmfftc.validation import one_line
 
 __all__ = ["FIELDS", "read_rows", "run_campaign", "run_episode"]
 
@@ -217,39 +219,6 @@ def _check_executor(scheduler: str | None, dask_workers: int | None) -> None:
             ) from None
 
 
-SPEC_FILE = "sweep.json"
-
-
-def _check_resume(spec: SweepSpec, out: Path) -> dict[str, object]:
-    """Refuse to resume into ``out`` a campaign of another spec (never mix their rows)."""
-    current = spec_digest(spec)
-    current["spec"].pop("name", None)
-    record = out / SPEC_FILE
-    rows = read_rows(out / "episodes.csv")
-    if not rows:
-        return current
-    shown = one_line(str(out))
-    if not record.is_file():
-        raise ConfigError(
-            f"{shown} holds episodes.csv of an unknown spec (no {SPEC_FILE}; an older dmfftc "
-            f"or another tool); use another --out, or delete {shown}"
-        )
-    try:
-        stored = json.loads(record.read_text())
-    except (OSError, ValueError):
-        stored = {}
-    if stored != current:
-        old = stored.get("spec", {}) if isinstance(stored, dict) else {}
-        changed = sorted(k for k, v in current["spec"].items() if old.get(k) != v)
-        if stored.get("base_config") != current["base_config"]:
-            changed.append("the base scenario's settings")
-        raise ConfigError(
-            f"{shown} holds a campaign of another spec (changed: {', '.join(changed) or '?'}); "
-            f"a resumed campaign must have the same spec: use another --out, or delete {shown}"
-        )
-    return current
-
-
 def _executor_map(
     chunks: list[list[Episode]],
     spec: SweepSpec,
@@ -335,7 +304,15 @@ def run_campaign(
     _check_executor(scheduler, dask_workers)
     # every name and setting checked before anything is written
     todo_all = episodes(spec) if planned is None else planned
-    record = _check_resume(spec, out)
+    path = out / "episodes.csv"
+    done = read_rows(path)
+    record = check_spec(spec, out, done)
+    seen = {r["key"] for r in done}
+    todo = [ep for ep in todo_all if ep.key not in seen]
+    if limit is not None:
+        todo = todo[:limit]
+    if todo:  # rows will be appended: to rows this code computes alike (before any write)
+        check_reproduced(spec, out, done, todo_all, _run_chunk, FIELDS)
     out.mkdir(parents=True, exist_ok=True)
     tmp = out / f".{SPEC_FILE}.tmp"
     tmp.write_text(json.dumps(record, indent=1, sort_keys=True))
@@ -343,13 +320,7 @@ def run_campaign(
     from dmfftc.scenario.dump import write_config
 
     write_config(spec.base_config(), out)
-    path = out / "episodes.csv"
-    done = read_rows(path)
-    seen = {r["key"] for r in done}
     _rewrite(path, done)  # drop a torn line and normalise before appending
-    todo = [ep for ep in todo_all if ep.key not in seen]
-    if limit is not None:
-        todo = todo[:limit]
     bar = Progress(len(seen) + len(todo), len(seen), sys.stderr) if progress else None
     local = scheduler is None and dask_workers is None
     if threads is None:
