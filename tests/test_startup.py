@@ -233,6 +233,7 @@ def fresh(n):  # compiled now: numba's compiler imports numba.np.arrayobj for it
 
 print(json.dumps({"lean": numba_startup.installed(), "values": values, "arrayobj": arrayobj,
                   "message": message, "fresh": fresh(4),
+                  "runtime_from_cache": numba_startup.runtime_from_cache(),
                   "pickled_by_numba": all(b"numba.core.environment" in p and b"dmfftc" not in p
                                           for p in pickled)}))
 """
@@ -244,12 +245,22 @@ def test_a_loaded_kernel_does_not_import_numbas_helper_modules_and_keeps_its_con
     folder = _cached_module(tmp_path)
     environ = {k: v for k, v in os.environ.items() if k != numba_startup.ENV_OFF}
     environ["PYTHONPATH"] = os.pathsep.join((SRC, str(folder)))
+    environ["NUMBA_CACHE_DIR"] = str(tmp_path / "cache")  # a cold cache, whatever is set
     runs = [subprocess.run([sys.executable, "-c", _ENVIRONMENT], capture_output=True,
                            text=True, env=environ, check=True, cwd=folder)
             for _ in range(2)]  # fmt: skip
     first, second = (json.loads(r.stdout) for r in runs)  # the first compiles and caches
     assert first["arrayobj"] and not second["arrayobj"]
-    for out in (first, second):
+    # numba's runtime module: compiled and written by the first, read by the second, which
+    # allocates and frees arrays with it and links it into a kernel compiled there (fresh)
+    (runtime,) = (tmp_path / "cache").rglob("dmfftc-runtime-*.nbo")
+    assert not first["runtime_from_cache"] and second["runtime_from_cache"]
+    runtime.write_bytes(b"not a pickle")  # a corrupted file: numba compiles it again
+    runs.append(subprocess.run([sys.executable, "-c", _ENVIRONMENT], capture_output=True,
+                               text=True, env=environ, check=True, cwd=folder))  # fmt: skip
+    third = json.loads(runs[-1].stdout)
+    assert not third["runtime_from_cache"] and runtime.read_bytes() != b"not a pickle"
+    for out in (first, second, third):
         assert out["lean"] and out["pickled_by_numba"]
         assert out["values"] == [0.0, 0.5, 1.0, 1.5]
         assert out["message"] == "n must be at least 0"

@@ -57,7 +57,7 @@ from typing import TYPE_CHECKING, Any, cast
 if TYPE_CHECKING:
     from importlib.machinery import ModuleSpec
 
-__all__ = ["ENV_OFF", "elf_defined_symbols", "install", "installed"]
+__all__ = ["ENV_OFF", "elf_defined_symbols", "install", "installed", "runtime_from_cache"]
 
 #: Set to ``1`` to keep numba's own start-up (refresh of every registry before a cache load).
 ENV_OFF = "DMFFTC_NUMBA_FULL_STARTUP"
@@ -65,6 +65,9 @@ _CACHING = "numba.core.caching"
 _ARRAYMATH = "numba.np.arraymath"
 _STATE = {"installed": False}
 _ORIGINAL: dict[str, Any] = {}  # numba's functions that the patches call
+#: The cache folder of the kernel being loaded (where the runtime's module is cached), and
+#: whether this process loaded that module from there.
+_RUNTIME: dict[str, Any] = {"folder": None, "loaded": False}
 
 
 def installed() -> bool:
@@ -76,7 +79,12 @@ def _lean_load_overload(self: Any, sig: Any, target_context: Any) -> Any:
     """``Cache.load_overload`` without the registry refresh: the runtime, then the load."""
     from numba.core.runtime import nrt
 
-    nrt.rtsys.initialize(target_context)
+    # the runtime's module is cached beside the kernel (_cached_runtime)
+    _RUNTIME["folder"] = getattr(self, "_cache_path", None)
+    try:
+        nrt.rtsys.initialize(target_context)  # once per process; then it returns at once
+    finally:
+        _RUNTIME["folder"] = None
     with self._guard_against_spurious_io_errors():
         return self._load_overload(sig, target_context)
     return None  # the guard swallowed an I/O error: a miss, as in numba
@@ -279,6 +287,73 @@ def _lean_typeof_ndarray(val: Any, c: Any) -> Any:
     return _ORIGINAL["_typeof_ndarray"](val, c)  # a subclass: numba's own test
 
 
+def runtime_from_cache() -> bool:
+    """Whether this process loaded numba's runtime module from :func:`_cached_runtime`'s file."""
+    return bool(_RUNTIME["loaded"])
+
+
+def _cached_runtime(ctx: Any) -> Any:
+    """``nrtdynmod.compile_nrt_functions``, its machine code kept in the kernels' cache folder.
+
+    numba compiles its runtime's LLVM module (``NRT_incref``, ``NRT_decref``, ...; 3 kB of
+    IR) in every process that initialises the runtime: 20-35 ms of a warm run. The file is
+    named by a hash of that IR, numba's and llvmlite's versions and the codegen's triple,
+    CPU and features (``magic_tuple``, what numba's own index checks), so another numba or
+    CPU never reads it. Anything unreadable compiles as numba does, and the file is written
+    again (atomically). Outside a cache load (no folder known) numba's own function runs.
+    """
+    import hashlib
+    import pickle
+
+    import llvmlite
+    import numba
+    from numba.core.runtime import nrtdynmod
+
+    folder = _RUNTIME["folder"]
+    if not folder:
+        return _ORIGINAL["compile_nrt_functions"](ctx)
+    ir_module, library = nrtdynmod.create_nrt_module(ctx)
+    codegen = ctx.codegen()
+    key = hashlib.sha256(
+        repr((numba.__version__, llvmlite.__version__, codegen.magic_tuple())).encode()
+        + str(ir_module).encode()
+    ).hexdigest()[:20]
+    path = os.path.join(folder, f"dmfftc-runtime-{key}.nbo")
+    try:
+        with open(path, "rb") as fh:
+            state = pickle.load(fh)
+        loaded = codegen.unserialize_library(state)
+    except Exception:  # no file, or any corruption (pickle, LLVM): compile as numba does
+        loaded = None
+    if loaded is not None and loaded.name == library.name:
+        _RUNTIME["loaded"] = True
+        return loaded
+    library.enable_object_caching()  # keeps the object code to write (2 kB)
+    library.add_ir_module(ir_module)
+    library.finalize()
+    try:
+        tmp = f"{path}.{os.getpid()}.tmp"
+        with open(tmp, "wb") as fh:
+            pickle.dump(library.serialize_using_object_code(), fh)
+        os.replace(tmp, path)
+    except OSError:  # a read-only cache folder: the next process compiles again
+        pass
+    return library
+
+
+def _patch_runtime() -> None:
+    """Make numba's runtime module come from :func:`_cached_runtime`, if numba's is known."""
+    from numba.core.runtime import nrt, nrtdynmod
+
+    needed = ("create_nrt_module", "compile_nrt_functions")
+    if "compile_nrt_functions" in _ORIGINAL or not all(hasattr(nrtdynmod, n) for n in needed):
+        return
+    if not hasattr(nrt.rtsys, "_init"):
+        return
+    _ORIGINAL["compile_nrt_functions"] = nrtdynmod.compile_nrt_functions
+    nrtdynmod.compile_nrt_functions = _cached_runtime
+
+
 def _patch_environment() -> None:
     """Replace ``numba.core.environment._rebuild_env``, if it is the known one."""
     from numba.core import environment
@@ -305,6 +380,7 @@ def _patch(caching: ModuleType) -> None:
     _patch_codegen()
     _patch_environment()
     _patch_typeof()
+    _patch_runtime()
     _STATE["installed"] = True
 
 
