@@ -1,0 +1,161 @@
+"""Where a scenario's compiled loop spends its time, per numba function (Linux ``perf``).
+
+``perf`` samples the machine code numba loaded, but names none of it (numba emits no perf
+map). This script runs the scenario again and again in a child process under ``perf record``;
+the child then writes the address, size and name of every function of the libraries numba
+loaded (read from their ELF symbol tables, addresses from numba's JIT engine), and the
+parent maps the samples onto them. numba's mangled names are shown as dotted paths
+(``dmfftc.displacement_prune.displacement_scan_pruned``); samples outside compiled code are
+shown by library and symbol (the interpreter, libm, the kernel). Shares are of all samples
+of the child, its set-up included: compare functions with each other, and with a second
+run of the same command. Inlined kernels are counted in their caller. Nothing here is a test.
+
+Run from the repository root (``perf`` must be allowed to sample the process: root, or
+``kernel.perf_event_paranoid`` ≤ 1)::
+
+    python benchmarks/jit_profile.py                      # paper-B, 6 s of runs
+    python benchmarks/jit_profile.py paper-B --detect     # the same with detect = true
+    python benchmarks/jit_profile.py paper-C --seconds 10 --top 40
+"""
+
+from __future__ import annotations
+
+import argparse
+import bisect
+import collections
+import os
+import re
+import shutil
+import struct
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+_CHILD = "DMFFTC_JIT_PROFILE_SYMBOLS"
+
+
+def _functions(code: bytes) -> list[tuple[str, int]]:
+    """``(name, size)`` of the functions an ELF64 object defines (``STT_FUNC``)."""
+    (shoff,) = struct.unpack_from("<Q", code, 0x28)
+    shentsize, shnum = struct.unpack_from("<HH", code, 0x3A)
+    sections = [struct.unpack_from("<IIQQQQII", code, shoff + i * shentsize) for i in range(shnum)]
+    out = []
+    for _, kind, _, _, offset, size, link, _ in sections:
+        if kind != 2:  # SHT_SYMTAB
+            continue
+        start, length = sections[link][4], sections[link][5]
+        strings = code[start : start + length]
+        for entry in range(size // 24):
+            at = offset + 24 * entry  # Elf64_Sym: name, info, other, shndx, value, size
+            name, info, _, shndx, _, fsize = struct.unpack_from("<IBBHQQ", code, at)
+            if shndx and name and (info & 0xF) == 2:
+                out.append((strings[name : strings.index(b"\0", name)].decode(), fsize))
+    return out
+
+
+def dotted(mangled: str) -> str:
+    """numba's ``_ZN<len><name>...`` as ``a.b.c`` (the rest of the mangled name dropped)."""
+    if not mangled.startswith("_ZN"):
+        return mangled
+    rest, parts = mangled[3:], []
+    while rest[:1].isdigit():
+        digits = re.match(r"\d+", rest)
+        assert digits is not None
+        length = int(digits.group())
+        rest = rest[len(digits.group()) :]
+        parts.append(rest[:length])
+        rest = rest[length:]
+    return ".".join(parts) or mangled[:60]
+
+
+def child(scenario: str, detect: bool, seconds: float, out: str) -> None:
+    """Run ``scenario`` for ``seconds``, then write the loaded functions to ``out``."""
+    import dataclasses
+    import time
+    import warnings
+
+    import numba.core.codegen as codegen
+
+    import dmfftc
+    from dmfftc.engine import simulate_fast
+
+    kept: list[object] = []
+    original = codegen.CPUCodeLibrary._set_compiled_object
+
+    def keep(self: object, value: bytes) -> None:  # the object code numba drops after loading
+        self._profile_object = value  # type: ignore[attr-defined]
+        kept.append(self)
+        original(self, value)
+
+    codegen.CPUCodeLibrary._set_compiled_object = keep  # type: ignore[method-assign]
+    warnings.simplefilter("ignore")
+    config = dmfftc.get_scenario(scenario)
+    if detect:
+        config = dataclasses.replace(config, detect=True)
+    simulate_fast(config)  # compiles, or loads from numba's cache
+    start = time.perf_counter()
+    runs = 0
+    while time.perf_counter() - start < seconds:
+        simulate_fast(config)
+        runs += 1
+    with open(out, "w") as fh:
+        fh.write(f"# runs {runs}\n")
+        for library in kept:
+            engine = library._codegen._engine  # type: ignore[attr-defined]
+            for name, size in _functions(library._profile_object):  # type: ignore[attr-defined]
+                address = engine.get_function_address(name)
+                if address:
+                    fh.write(f"{address:x} {size} {name}\n")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("scenario", nargs="?", default="paper-B")
+    parser.add_argument("--detect", action="store_true", help="run it with detect = true")
+    parser.add_argument("--seconds", type=float, default=6.0, help="how long to loop [s]")
+    parser.add_argument("--top", type=int, default=25, help="rows to print")
+    parser.add_argument("--frequency", type=int, default=4000, help="samples per second")
+    args = parser.parse_args()
+    if os.environ.get(_CHILD):
+        child(args.scenario, args.detect, args.seconds, os.environ[_CHILD])
+        return
+    if shutil.which("perf") is None:
+        sys.exit("jit_profile: needs Linux perf (apt install linux-tools-generic or similar)")
+    with tempfile.TemporaryDirectory() as tmp:
+        data, symbols = Path(tmp) / "perf.data", Path(tmp) / "symbols.txt"
+        cmd = ["perf", "record", "-q", "-F", str(args.frequency), "-o", str(data), "--",
+               sys.executable, __file__, *sys.argv[1:]]  # fmt: skip
+        subprocess.run(cmd, check=True, env={**os.environ, _CHILD: str(symbols)})
+        table = [line.split(" ", 2) for line in symbols.read_text().splitlines()]
+        runs = table.pop(0)[2]
+        funcs = sorted((int(a, 16), int(s), dotted(n.strip())) for a, s, n in table)
+        starts = [f[0] for f in funcs]
+        script = subprocess.run(["perf", "script", "-i", str(data), "-F", "ip,sym,dso"],
+                                capture_output=True, text=True, check=True).stdout  # fmt: skip
+    shares: collections.Counter[str] = collections.Counter()
+    total = 0
+    for line in script.splitlines():
+        fields = line.split()
+        if not fields:
+            continue
+        total += 1
+        try:
+            ip = int(fields[0], 16)
+        except ValueError:
+            continue
+        i = bisect.bisect_right(starts, ip) - 1
+        if i >= 0 and ip < funcs[i][0] + max(funcs[i][1], 1):
+            shares["[numba] " + funcs[i][2]] += 1
+        else:
+            shares[" ".join(fields[1:])[:80]] += 1
+    what = f"{args.scenario}{' detect' if args.detect else ''}"
+    print(f"{what}: {runs} runs in {args.seconds:g} s, {total} samples")
+    compiled = sum(v for k, v in shares.items() if k.startswith("[numba]"))
+    print(f"in numba's compiled code: {100 * compiled / max(total, 1):.1f} %")
+    for name, count in shares.most_common(args.top):
+        print(f"{100 * count / total:6.2f} %  {name}")
+
+
+if __name__ == "__main__":
+    main()
