@@ -1,6 +1,6 @@
 """What a cached numba kernel's load does for nothing, left out (a lean load).
 
-Two more imports serve nothing a loaded kernel does. Unpickling a kernel's environment
+Two imports of a load serve nothing a loaded kernel does. Unpickling a kernel's environment
 (``numba.core.environment._rebuild_env``) imports the module the environment is named after,
 for its globals dict; numba's own helpers (``np.empty``, ``np.dot``: ``numba.np.arrayobj``,
 ``numba.np.linalg``, ...) thus cost 0.05-0.08 s of imports. Only object-mode code reads an
@@ -10,10 +10,11 @@ environment's globals (``PyLower``); numba's helpers are nopython, so their envi
 Python (``_typeof_ndarray``) with ``isinstance(val, np.ma.MaskedArray)`` first, which imports
 ``numpy.ma`` (0.01 s) though no exact ``ndarray`` can be one; for those the same function
 runs with ``np.ma.MaskedArray`` read as a class no value is an instance of
-(:func:`_lean_typeof_ndarray`).
+(:func:`_lean_typeof_ndarray`; ``np.median`` imports it too, so the run's summary takes
+:func:`dmfftc.result.median`).
 
-And numba compiles its runtime's LLVM module in every process that initialises the runtime;
-:func:`_cached_runtime` keeps its machine code beside the kernels'.
+And numba compiles its runtime's LLVM module in every process that initialises the runtime
+(20-35 ms); :func:`_cached_runtime` keeps its machine code beside the kernels'.
 
 Installed by :func:`dmfftc.numba_startup.install` (through :func:`patch`).
 """
