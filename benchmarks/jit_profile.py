@@ -16,6 +16,7 @@ Run from the repository root (``perf`` must be allowed to sample the process: ro
     python benchmarks/jit_profile.py                      # paper-B, 6 s of runs
     python benchmarks/jit_profile.py paper-B --detect     # the same with detect = true
     python benchmarks/jit_profile.py paper-C --seconds 10 --top 40
+    python benchmarks/jit_profile.py paper-B --noise 1e-4 --estimator auto --detect
 """
 
 from __future__ import annotations
@@ -69,8 +70,8 @@ def dotted(mangled: str) -> str:
     return ".".join(parts) or mangled[:60]
 
 
-def child(scenario: str, detect: bool, seconds: float, out: str) -> None:
-    """Run ``scenario`` for ``seconds``, then write the loaded functions to ``out``."""
+def child(args: argparse.Namespace, out: str) -> None:
+    """Run the scenario of ``args`` for ``args.seconds``, then write the functions to ``out``."""
     import dataclasses
     import time
     import warnings
@@ -90,13 +91,18 @@ def child(scenario: str, detect: bool, seconds: float, out: str) -> None:
 
     codegen.CPUCodeLibrary._set_compiled_object = keep  # type: ignore[method-assign]
     warnings.simplefilter("ignore")
-    config = dmfftc.get_scenario(scenario)
-    if detect:
+    config = dmfftc.get_scenario(args.scenario)
+    if args.noise:
+        sensors = dataclasses.replace(config.sensors, position_noise=args.noise)
+        config = dataclasses.replace(config, sensors=sensors)
+    if args.detect:
         config = dataclasses.replace(config, detect=True)
-    simulate_fast(config)  # compiles, or loads from numba's cache
+    if args.estimator:
+        config = config.with_overrides(estimator=args.estimator)
+    simulate_fast(config)  # compiles, or loads from numba's cache; refuses what it cannot run
     start = time.perf_counter()
     runs = 0
-    while time.perf_counter() - start < seconds:
+    while time.perf_counter() - start < args.seconds:
         simulate_fast(config)
         runs += 1
     with open(out, "w") as fh:
@@ -113,12 +119,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("scenario", nargs="?", default="paper-B")
     parser.add_argument("--detect", action="store_true", help="run it with detect = true")
+    parser.add_argument("--noise", type=float, default=0.0, help="end-effector noise σr [m]")
+    parser.add_argument("--estimator", help="the estimator by name (auto: fused on noise)")
     parser.add_argument("--seconds", type=float, default=6.0, help="how long to loop [s]")
     parser.add_argument("--top", type=int, default=25, help="rows to print")
     parser.add_argument("--frequency", type=int, default=4000, help="samples per second")
     args = parser.parse_args()
     if os.environ.get(_CHILD):
-        child(args.scenario, args.detect, args.seconds, os.environ[_CHILD])
+        child(args, os.environ[_CHILD])
         return
     if shutil.which("perf") is None:
         sys.exit("jit_profile: needs Linux perf (apt install linux-tools-generic or similar)")
@@ -149,7 +157,10 @@ def main() -> None:
             shares["[numba] " + funcs[i][2]] += 1
         else:
             shares[" ".join(fields[1:])[:80]] += 1
-    what = f"{args.scenario}{' detect' if args.detect else ''}"
+    what = args.scenario + "".join(
+        f" {label}" for label, on in (("detect", args.detect), (f"σr={args.noise:g}", args.noise),
+                                      (f"estimator={args.estimator}", args.estimator)) if on
+    )  # fmt: skip
     print(f"{what}: {runs} runs in {args.seconds:g} s, {total} samples")
     compiled = sum(v for k, v in shares.items() if k.startswith("[numba]"))
     print(f"in numba's compiled code: {100 * compiled / max(total, 1):.1f} %")
