@@ -311,6 +311,48 @@ def test_typing_an_exact_array_does_not_import_numpy_ma_and_gives_numbas_types()
     assert out["subclass"][0] == out["subclass"][1]  # a subclass: numba's own function
 
 
+_CONFIG = """
+import json, sys
+from pathlib import Path
+from dmfftc import numba_startup
+numba_startup.install()
+import numba
+from numba.core import config
+at_import = ["yaml" in sys.modules, config.DISABLE_PERFORMANCE_WARNINGS]
+Path(".numba_config.yaml").write_text("disable_performance_warnings: 1\\n")
+config.reload_config()  # numba reads the file now, with yaml imported then
+print(json.dumps({"at_import": at_import, "after": config.DISABLE_PERFORMANCE_WARNINGS,
+                  "yaml": "yaml" in sys.modules, "lean": numba_startup.installed()}))
+"""
+
+
+def test_numbas_config_file_is_read_though_yaml_is_imported_only_for_it(tmp_path):
+    pytest.importorskip("yaml")
+    environ = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_DISABLE_PERF")}
+    environ.pop(numba_startup.ENV_OFF, None)
+    environ["PYTHONPATH"] = SRC
+
+    def run(folder: Path, **extra: str) -> dict:
+        folder.mkdir()
+        out = subprocess.run([sys.executable, "-c", _CONFIG], capture_output=True, text=True,
+                             env={**environ, **extra}, check=True, cwd=folder)  # fmt: skip
+        return json.loads(out.stdout)
+
+    lean = run(tmp_path / "lean")
+    full = run(tmp_path / "full", **{numba_startup.ENV_OFF: "1"})
+    assert lean["lean"] and not full["lean"]
+    assert lean["at_import"] == [False, 0] and full["at_import"] == [True, 0]
+    assert lean["after"] == full["after"] == 1 and lean["yaml"]
+    present = tmp_path / "present"  # a file there at import: numba's own path, yaml and all
+    present.mkdir()
+    (present / ".numba_config.yaml").write_text("disable_performance_warnings: 1\n")
+    code = "from dmfftc import numba_startup; numba_startup.install()\nimport sys, numba\n"
+    code += "print(numba.core.config.DISABLE_PERFORMANCE_WARNINGS, 'yaml' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=environ, check=True, cwd=present)  # fmt: skip
+    assert out.stdout.split() == ["1", "True"]
+
+
 @pytest.mark.parametrize("size", [1, 2, 3, 4, 7, 10, 101, 1000])
 def test_the_median_of_a_result_is_numpys(size: int):
     from dmfftc.result import median

@@ -14,7 +14,10 @@ runs with ``np.ma.MaskedArray`` read as a class no value is an instance of
 :func:`dmfftc.result.median`).
 
 And numba compiles its runtime's LLVM module in every process that initialises the runtime
-(20-35 ms); :func:`_cached_runtime` keeps its machine code beside the kernels'.
+(20-35 ms); :func:`_cached_runtime` keeps its machine code beside the kernels'. Its config
+module imports ``yaml`` (10-20 ms) to read a ``.numba_config.yaml`` in the working
+directory; without that file :func:`run_config` lets it see no ``yaml`` and then gives it
+one that is imported when first used (a file written later and ``reload_config()``).
 
 Installed by :func:`dmfftc.numba_startup.install` (through :func:`patch`).
 """
@@ -27,7 +30,7 @@ import sys
 from collections.abc import Iterator
 from typing import Any, cast
 
-__all__ = ["patch", "runtime_cached_in", "runtime_from_cache"]
+__all__ = ["patch", "run_config", "runtime_cached_in", "runtime_from_cache"]
 
 _ORIGINAL: dict[str, Any] = {}  # numba's functions that the patches call
 #: The cache folder of the kernel being loaded (where the runtime's module is cached), and
@@ -50,6 +53,52 @@ def runtime_cached_in(folder: str | None) -> Iterator[None]:
         yield
     finally:
         _RUNTIME["folder"] = None
+
+
+class _NoYaml:
+    """A meta path finder under which ``import yaml`` fails (see :func:`run_config`)."""
+
+    def find_spec(self, fullname: str, path: Any = None, target: Any = None) -> None:
+        if fullname == "yaml" or fullname.startswith("yaml."):
+            raise ModuleNotFoundError(f"{fullname} (imported when numba reads a config file)")
+        return None
+
+
+class _LazyYaml:
+    """``yaml`` for numba's config module, imported on first use."""
+
+    def __getattr__(self, name: str) -> Any:
+        import yaml
+
+        return getattr(yaml, name)
+
+
+def run_config(run: Any, module: Any) -> None:
+    """Execute ``numba.core.config`` (``run(module)``) without importing ``yaml`` for nothing.
+
+    numba reads ``.numba_config.yaml`` of the working directory at import (and again on
+    ``reload_config()``), and imports ``yaml`` for it whether the file is there or not.
+    Without the file (and with ``yaml`` installed, not yet imported) the module runs with
+    ``import yaml`` failing, then gets ``_HAVE_YAML = True`` and a ``yaml`` imported when
+    used: the same settings, ``yaml`` not imported.
+    """
+    import importlib.util
+
+    if "yaml" in sys.modules or os.path.isfile(".numba_config.yaml"):
+        run(module)
+        return
+    if importlib.util.find_spec("yaml") is None:
+        run(module)
+        return
+    blocker = _NoYaml()
+    sys.meta_path.insert(0, blocker)
+    try:
+        run(module)
+    finally:
+        sys.meta_path.remove(blocker)
+    if getattr(module, "_HAVE_YAML", None) is False and "yaml" not in vars(module):
+        module.yaml = _LazyYaml()
+        module._HAVE_YAML = True
 
 
 def _lazy_rebuild_env(modname: Any, consts: Any, env_name: str) -> Any:

@@ -18,7 +18,8 @@ when compiled code first calls BLAS.
 
 Two more steps of a load are made lean in :mod:`dmfftc.numba_bitcode` (a cached kernel's
 LLVM bitcode parsed only when it is linked) and :mod:`dmfftc.numba_lean_load` (no numba
-helper module or ``numpy.ma`` imported for nothing, numba's runtime module cached).
+helper module, ``numpy.ma`` or ``yaml`` imported for nothing, numba's runtime module
+cached).
 
 These are installed by import hooks when numba imports those modules (so that installing
 does not import numba), by the ``dmfftc`` command (:mod:`dmfftc.console`) for its own
@@ -49,6 +50,7 @@ __all__ = ["ENV_OFF", "elf_defined_symbols", "install", "installed", "runtime_fr
 ENV_OFF = "DMFFTC_NUMBA_FULL_STARTUP"
 _CACHING = "numba.core.caching"
 _ARRAYMATH = "numba.np.arraymath"
+_CONFIG = "numba.core.config"
 _STATE = {"installed": False}
 
 
@@ -115,14 +117,14 @@ def _patch(caching: ModuleType) -> None:
 
 
 class _Hook:
-    """Wraps the execution of numba's caching and arraymath modules when they are imported.
+    """Wraps the execution of numba's caching, arraymath and config modules when imported.
 
     A meta path finder (``importlib.abc.MetaPathFinder``'s protocol, not its class, whose
     import would cost ``import dmfftc`` more than the rest of it).
     """
 
     def __init__(self) -> None:
-        self.pending = {_CACHING, _ARRAYMATH}
+        self.pending = {_CACHING, _ARRAYMATH, _CONFIG}
 
     def find_spec(
         self, fullname: str, path: Sequence[str] | None, target: ModuleType | None = None
@@ -141,6 +143,8 @@ class _Hook:
         def exec_module(module: ModuleType) -> None:
             if fullname == _ARRAYMATH:
                 _run_arraymath(run, module)
+            elif fullname == _CONFIG:
+                numba_lean_load.run_config(run, module)
             else:
                 run(module)
                 _patch(module)
@@ -176,7 +180,8 @@ def install() -> None:
     if caching is not None:  # numba was imported before dmfftc
         _patch(caching)
         hook.pending.discard(_CACHING)
-    if _ARRAYMATH in sys.modules:
-        hook.pending.discard(_ARRAYMATH)
+    for imported in (_ARRAYMATH, _CONFIG):
+        if imported in sys.modules:
+            hook.pending.discard(imported)
     if hook.pending:
         sys.meta_path.insert(0, hook)
