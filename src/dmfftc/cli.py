@@ -248,11 +248,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     if args.scheduler is not None and args.workers is not None:
         raise ConfigError("give --scheduler (join a cluster) or --workers (start one), not both")
     from dmfftc.campaign.resume import check_spec
-    from dmfftc.campaign.runner import _check_executor, read_rows
+    from dmfftc.campaign.runner import check_executor, read_rows
 
     out: Path = args.out if args.out is not None else Path(spec.name)
     check_output(out, "--out")
-    _check_executor(args.scheduler, args.workers)
+    check_executor(args.scheduler, args.workers)
     planned = episodes(spec)  # validates the whole campaign before anything runs
     total = len(planned)
     done = read_rows(out / "episodes.csv")

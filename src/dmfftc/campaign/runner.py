@@ -31,7 +31,7 @@ from dmfftc.errors import BackendNotInstalledError, ConfigError, DmfftcError, Es
 from dmfftc.result import Result
 from dmfftc.scenario.config import ScenarioConfig
 
-__all__ = ["FIELDS", "read_rows", "run_campaign", "run_episode"]
+__all__ = ["FIELDS", "check_executor", "read_rows", "run_campaign", "run_episode"]
 
 FIELDS = (
     "key",
@@ -207,7 +207,7 @@ def _die_with_parent(parent: int) -> None:
     threading.Thread(target=watch, daemon=True).start()
 
 
-def _check_executor(scheduler: str | None, dask_workers: int | None) -> None:
+def check_executor(scheduler: str | None, dask_workers: int | None) -> None:
     """Fail on a missing Dask before anything is written."""
     if scheduler is not None or dask_workers is not None:
         try:
@@ -301,7 +301,7 @@ def run_campaign(
             the fast engine runs every episode. The rows are the same either way.
         planned: ``episodes(spec)`` if the caller has it already (it is not rebuilt).
     """
-    _check_executor(scheduler, dask_workers)
+    check_executor(scheduler, dask_workers)
     # every name and setting checked before anything is written
     todo_all = episodes(spec) if planned is None else planned
     path = out / "episodes.csv"
