@@ -206,11 +206,11 @@ def test_a_finished_or_older_folder_resumes(tmp_path):
     record = json.loads((out / "sweep.json").read_text())
     del record["made_by"]
     (out / "sweep.json").write_text(json.dumps(record))
-    _tamper(out, rows[0]["key"], rmse_mm=rows[0]["rmse_mm"])
-    kept = read_rows(out / "episodes.csv")[1:]
-    (out / "episodes.csv").write_text(
-        ",".join(FIELDS) + "\n" + "".join(",".join(r.values()) + "\n" for r in kept)
-    )
+    kept = [r for r in read_rows(out / "episodes.csv") if r["key"] != rows[0]["key"]]
+    with (out / "episodes.csv").open("w", newline="") as fh:  # one episode left to run
+        writer = csv.DictWriter(fh, fieldnames=FIELDS)
+        writer.writeheader()
+        writer.writerows(kept)
     assert len(run_campaign(spec, out, workers=1, progress=False)) == len(rows)
     assert "made_by" in json.loads((out / "sweep.json").read_text())
 
