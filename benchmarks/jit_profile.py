@@ -27,32 +27,12 @@ import collections
 import os
 import re
 import shutil
-import struct
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
 _CHILD = "DMFFTC_JIT_PROFILE_SYMBOLS"
-
-
-def _functions(code: bytes) -> list[tuple[str, int]]:
-    """``(name, size)`` of the functions an ELF64 object defines (``STT_FUNC``)."""
-    (shoff,) = struct.unpack_from("<Q", code, 0x28)
-    shentsize, shnum = struct.unpack_from("<HH", code, 0x3A)
-    sections = [struct.unpack_from("<IIQQQQII", code, shoff + i * shentsize) for i in range(shnum)]
-    out = []
-    for _, kind, _, _, offset, size, link, _ in sections:
-        if kind != 2:  # SHT_SYMTAB
-            continue
-        start, length = sections[link][4], sections[link][5]
-        strings = code[start : start + length]
-        for entry in range(size // 24):
-            at = offset + 24 * entry  # Elf64_Sym: name, info, other, shndx, value, size
-            name, info, _, shndx, _, fsize = struct.unpack_from("<IBBHQQ", code, at)
-            if shndx and name and (info & 0xF) == 2:
-                out.append((strings[name : strings.index(b"\0", name)].decode(), fsize))
-    return out
 
 
 def dotted(mangled: str) -> str:
@@ -80,6 +60,7 @@ def child(args: argparse.Namespace, out: str) -> None:
 
     import dmfftc
     from dmfftc.engine import simulate_fast
+    from dmfftc.numba_bitcode import ELF_FUNCTION, elf_symbols
 
     kept: list[object] = []
     original = codegen.CPUCodeLibrary._set_compiled_object
@@ -109,7 +90,8 @@ def child(args: argparse.Namespace, out: str) -> None:
         fh.write(f"# runs {runs}\n")
         for library in kept:
             engine = library._codegen._engine  # type: ignore[attr-defined]
-            for name, size in _functions(library._profile_object):  # type: ignore[attr-defined]
+            symbols = elf_symbols(library._profile_object) or []  # type: ignore[attr-defined]
+            for name, _, size in (e for e in symbols if e[1] == ELF_FUNCTION):
                 address = engine.get_function_address(name)
                 if address:
                     fh.write(f"{address:x} {size} {name}\n")

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import dmfftc
-from dmfftc import numba_startup
+from dmfftc import numba_bitcode, numba_startup
 
 SRC = str(Path(__file__).resolve().parents[1] / "src")
 HEAVY = ("matplotlib", "scipy", "mujoco", "cyclonedds", "dask", "numba", "pydantic")
@@ -151,6 +151,11 @@ def test_the_elf_symbol_table_names_the_symbols_the_bitcode_defines(tmp_path, mo
         symbols = numba_startup.elf_defined_symbols(code)
         if sys.platform.startswith("linux"):
             assert kind == "object" and symbols == defined and len(defined) >= 2
+            functions = {g.name for g in module.functions if not g.is_declaration}
+            entries = numba_bitcode.elf_symbols(code) or []
+            elf_functions = {n for n, k, size in entries if k == numba_bitcode.ELF_FUNCTION}
+            assert elf_functions == functions  # what benchmarks/jit_profile.py maps samples to
+            assert all(size > 0 for _, k, size in entries if k == numba_bitcode.ELF_FUNCTION)
         else:
             assert symbols is None  # Mach-O or COFF: numba's own load
     assert numba_startup.elf_defined_symbols(b"\x7fELF" + bytes(10)) is None  # truncated

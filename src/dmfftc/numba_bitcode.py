@@ -17,7 +17,7 @@ from __future__ import annotations
 import struct
 from typing import Any
 
-__all__ = ["elf_defined_symbols", "patch_codegen"]
+__all__ = ["ELF_FUNCTION", "elf_defined_symbols", "elf_symbols", "patch_codegen"]
 
 _ORIGINAL: dict[str, Any] = {}  # numba's functions that the patches call
 
@@ -28,14 +28,19 @@ _ELF_SYMBOL = [("name", "<u4"), ("info", "u1"), ("other", "u1"), ("shndx", "<u2"
 _ELF_NOT_SYMBOLS = (3, 4)  # STT_SECTION, STT_FILE: entries of the table that name no symbol
 
 
-def elf_defined_symbols(code: bytes) -> frozenset[str] | None:
-    """Names of the symbols that an ELF64 little-endian object ``code`` defines, else ``None``.
+#: ``Elf64_Sym`` types: a function (``STT_FUNC``).
+ELF_FUNCTION = 2
 
-    What numba's ``JitEngine._load_defined_symbols`` takes from the LLVM module the object was
-    compiled from (its functions and global variables that are not declarations). Read from
-    the section headers and the symbol table (``SHT_SYMTAB``, 24-byte entries; a symbol with
-    section index 0 is undefined) as the ELF specification lays them out: a format parse
-    by hand, because no dependency of the package reads ELF and this runs on every load.
+
+def elf_symbols(code: bytes) -> list[tuple[str, int, int]] | None:
+    """``(name, type, size)`` of the symbols an ELF64 little-endian object defines, else None.
+
+    ``type`` is the symbol's ``STT_*`` (``info & 0xF``: :data:`ELF_FUNCTION` for a function),
+    ``size`` its size [bytes]. Read from the section headers and the symbol table
+    (``SHT_SYMTAB``, 24-byte entries; a symbol with section index 0 is undefined) as the ELF
+    specification lays them out: a format parse by hand, because no dependency of the
+    package reads ELF and this runs on every load. ``None`` if ``code`` is not ELF64
+    little-endian, has no symbol table, or a malformed one.
     """
     if len(code) < 64 or code[:4] != b"\x7fELF" or code[4] != 2 or code[5] != 1:
         return None  # not ELF64 little-endian
@@ -45,8 +50,21 @@ def elf_defined_symbols(code: bytes) -> frozenset[str] | None:
         return None  # a malformed table: numba's own load (which reads the bitcode)
 
 
-def _elf_symbols(code: bytes) -> frozenset[str] | None:
-    """The parse of :func:`elf_defined_symbols`; ``None`` without a symbol table."""
+def elf_defined_symbols(code: bytes) -> frozenset[str] | None:
+    """Names of the symbols that an ELF64 little-endian object ``code`` defines, else ``None``.
+
+    What numba's ``JitEngine._load_defined_symbols`` takes from the LLVM module the object was
+    compiled from (its functions and global variables that are not declarations): the
+    entries of :func:`elf_symbols` that name a symbol (not a section or the file).
+    """
+    symbols = elf_symbols(code)
+    if symbols is None:
+        return None
+    return frozenset(name for name, kind, _ in symbols if kind not in _ELF_NOT_SYMBOLS)
+
+
+def _elf_symbols(code: bytes) -> list[tuple[str, int, int]] | None:
+    """The parse of :func:`elf_symbols`; ``None`` without a symbol table."""
     import numpy as np
 
     (shoff,) = struct.unpack_from("<Q", code, 0x28)
@@ -54,7 +72,7 @@ def _elf_symbols(code: bytes) -> frozenset[str] | None:
     if shentsize < 64 or shoff + shnum * shentsize > len(code):
         return None
     sections = [struct.unpack_from("<IIQQQQII", code, shoff + i * shentsize) for i in range(shnum)]
-    names: set[str] = set()
+    out: list[tuple[str, int, int]] = []
     dtype = np.dtype(_ELF_SYMBOL)
     tables = 0
     for _, kind, _, _, offset, size, link, _ in sections:
@@ -65,11 +83,10 @@ def _elf_symbols(code: bytes) -> frozenset[str] | None:
         strings = code[start : start + length]
         table = np.frombuffer(code, dtype=dtype, count=size // dtype.itemsize, offset=offset)
         for entry in table[(table["shndx"] != 0) & (table["name"] != 0)]:
-            if (int(entry["info"]) & 0xF) in _ELF_NOT_SYMBOLS:
-                continue
             first = int(entry["name"])
-            names.add(strings[first : strings.index(b"\0", first)].decode())
-    return frozenset(names) if tables else None
+            name = strings[first : strings.index(b"\0", first)].decode()
+            out.append((name, int(entry["info"]) & 0xF, int(entry["size"])))
+    return out if tables else None
 
 
 def _lean_unserialize(cls: Any, codegen: Any, state: Any) -> Any:
