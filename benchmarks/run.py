@@ -300,6 +300,34 @@ def campaign_rows(table: Table, limit: int | None) -> None:
         )
     a, b = walls.values()
     table.row("threads / processes wall time", f"{a / b:.2f}×")
+    planning_rows(table, spec)
+
+
+def planning_rows(table: Table, spec: Any) -> None:
+    """CPU time of planning the campaign (``episodes``), whatever ``limit``, and its parts."""
+    import json
+
+    from dmfftc.scenario.dump import scenario_to_dict
+
+    planned, times = [], []
+    for _ in range(3):
+        start = time.process_time()
+        planned = episodes(spec)
+        times.append(time.process_time() - start)
+    base = spec.base_config()
+    start = time.process_time()
+    configs = [ep.config(base, spec) for ep in planned]
+    built = time.process_time()
+    docs = [scenario_to_dict(c) for c in configs]
+    dumped = time.process_time()
+    for doc in docs:
+        json.dumps(doc, sort_keys=True, allow_nan=True, separators=(",", ":"))
+    end = time.process_time()
+    table.row(
+        f"planning: `episodes(spec)`, all {len(planned)} episodes (run before any limit)",
+        f"{statistics.median(times):.2f} s: configurations {built - start:.2f} s, scenario "
+        f"documents {dumped - built:.2f} s, their JSON {end - dumped:.2f} s (CPU, median of 3)",
+    )
 
 
 def campaign_episode_rows(table: Table, count: int) -> None:
