@@ -9,7 +9,10 @@ Each round is a fresh process that runs the first ``--episodes`` episodes of
   QPs they solved (rebuilt from the result, as ``benchmarks/run.py`` does): the time of
   ``exact_kernel`` (its first step unrolled) over that of ``exact_kernel_loops``;
 * a digest of the episodes' results (status, RMSE and largest error, ``repr``), so that two
-  checkouts can be seen to give the same ones.
+  checkouts can be seen to give the same ones;
+* with ``--outcomes K`` (this checkout only, no timing): for the first ``K`` episodes that
+  lose their path, how their QPs end when ``ExactSolver`` solves them again in order
+  (warm-started as in the loop): certified infeasible, converged, at ``max_iterations``.
 
 With ``--baseline-src DIR`` the rounds alternate with the same process on another
 checkout's ``src`` (a ``git worktree`` of an older commit), so that a change of the
@@ -19,6 +22,7 @@ Run from the repository root::
 
     python benchmarks/lost_episodes.py
     python benchmarks/lost_episodes.py --rounds 3 --baseline-src /tmp/old/src
+    python benchmarks/lost_episodes.py --rounds 0 --outcomes 5
 """
 
 from __future__ import annotations
@@ -64,6 +68,60 @@ print(json.dumps({{"loop": loop, "kernel": kernel, "loops": loops, "lost": lost,
 """
 
 
+def outcomes(count: int) -> None:
+    """Print how the QPs of the first ``count`` lost sweep episodes end (see the docstring)."""
+    import collections
+    import warnings
+
+    import numpy as np
+
+    sys.path.insert(0, str(_HERE))
+    from run import SWEEP, rebuild_qps
+
+    from dmfftc.campaign import episodes, load_sweep_spec
+    from dmfftc.engine import simulate_fast
+    from dmfftc.errors import DmfftcError
+    from dmfftc.solver.exact import ExactSolver
+    from dmfftc.solver.exact_kernel import EXACT_CONVERGED, EXACT_INFEASIBLE, exact_kernel
+
+    warnings.simplefilter("ignore")
+    spec = load_sweep_spec(SWEEP)
+    base = spec.base_config()
+    print(f"how the QPs of the first {count} lost episodes of examples/sweep.toml end "
+          "(ExactSolver, in order, warm-started):")  # fmt: skip
+    found = 0
+    for index, ep in enumerate(episodes(spec)):
+        if found == count:
+            break
+        try:
+            result = simulate_fast(ep.config(base, spec))
+        except DmfftcError:
+            continue
+        if result.status != "tracking_lost":
+            continue
+        found += 1
+        solver = ExactSolver()
+        tally: collections.Counter[str] = collections.Counter()
+        for C, d, lower, upper in rebuild_qps(result):
+            u, work, H = solver.workspace(*C.shape)
+            x = np.empty(C.shape[1])
+            k, res, status = exact_kernel(C, d, lower, upper, u, x, solver.max_iterations,
+                                          solver.tol, work, H)  # fmt: skip
+            solver.record(0, k, res, status)  # the warm start kept or dropped, as in the loop
+            if status == EXACT_INFEASIBLE:
+                tally["infeasible after 1 step" if k <= 1 else "infeasible after more"] += 1
+            elif status == EXACT_CONVERGED:
+                tally["converged in 0 steps" if k == 0 else
+                      "converged in 1-10" if k <= 10 else "converged in more"] += 1  # fmt: skip
+            elif k >= solver.max_iterations:
+                tally[f"at max_iterations ({solver.max_iterations})"] += 1
+            else:
+                tally["stalled or non-finite"] += 1
+        faults = "+".join(str(j) for j in ep.faults)
+        print(f"  episode {index} (locked {faults}): "
+              + ", ".join(f"{key} {value}" for key, value in sorted(tally.items())))  # fmt: skip
+
+
 def _round(src: str, episodes: int, lost: int) -> dict[str, float | str]:
     """One process on the package in ``src``: its figures (seconds) and digest."""
     env = dict(os.environ, PYTHONPATH=src)
@@ -79,7 +137,12 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=40, help="first episodes of the sweep")
     parser.add_argument("--lost", type=int, default=6, help="lost episodes whose QPs are timed")
     parser.add_argument("--baseline-src", help="another checkout's src folder, run beside")
+    parser.add_argument("--outcomes", type=int, default=0, help="lost episodes' QP outcomes")
     args = parser.parse_args()
+    if args.outcomes:
+        outcomes(args.outcomes)
+    if args.rounds < 1:
+        return
     sources = {"this checkout": str(_HERE.parent / "src")}
     if args.baseline_src:
         sources["baseline"] = str(Path(args.baseline_src).resolve())
