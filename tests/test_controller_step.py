@@ -144,24 +144,32 @@ def test_an_input_that_is_not_kernel_ready_takes_the_python_step_and_its_error()
     assert messages[0] == messages[1] and "7 joint angles" in messages[0]
 
 
-def test_a_strided_vector_takes_the_python_step_with_the_same_command():
-    """A strided view would make numba compile the big kernel again for that layout, inside
-    the caller's loop: step_compiled declines it (None) and the Python step gives the same
-    command as for the contiguous copy."""
+@pytest.mark.parametrize("kind", ["strided", "read-only"])
+def test_a_vector_numba_types_apart_takes_the_python_step_with_the_same_command(kind: str):
+    """A strided view or a read-only buffer is another numba type: numba would compile the
+    big kernel again for it, inside the caller's loop. step_compiled declines it (None),
+    compiles nothing, and the Python step gives the same command as for a C array."""
+    import dmfftc.controller_step as compiled
     from dmfftc.controller_step import step_compiled
 
     robot = random_dh_robot(5, n=7)
     theta = np.full(7, 0.1)
-    strided = np.repeat(theta, 2)[::2]  # the same values, stride 2
-    assert not strided.flags.c_contiguous
+    others = {
+        "strided": lambda: np.repeat(theta, 2)[::2],  # the same values, stride 2
+        "read-only": lambda: np.frombuffer(theta.tobytes()),  # as a message's buffer
+    }
+    other = others[kind]()
+    assert not other.flags.carray
+    signatures = len(compiled.compiled_step.signatures)
     cmds = []
-    for view in (theta, strided):
+    for view in (theta, other):
         fast, _ = _pair(1)
         fast.reset(Measurement(theta, robot.position(theta)), robot.jacobian(theta))
         meas = Measurement(view, robot.position(theta))
         args = (np.array([0.3, 0.1, 0.5]), np.zeros(3), np.full(7, 1.0))
         declined = step_compiled(fast, meas, *args) is None
-        assert declined == (view is strided)
+        assert declined == (view is other)
         fast.reset(Measurement(theta, robot.position(theta)), robot.jacobian(theta))
         cmds.append(fast.step_checked(meas, args[0], args[1], np.zeros(7, bool), args[2]))
     np.testing.assert_array_equal(cmds[0], cmds[1])
+    assert len(compiled.compiled_step.signatures) <= max(signatures, 1)  # nothing compiled

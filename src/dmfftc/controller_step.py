@@ -129,9 +129,11 @@ def step_compiled(
     Returns:
         The command [rad/s], a new array; ``None`` (nothing done) if an input is not a
         float64 vector of its length: the Python step then checks it and says what is
-        wrong, before any kernel reads it. Also ``None`` for a strided (non-contiguous)
-        vector, which the Python step takes: numba would compile this kernel again for that
-        layout (a minute, inside the caller's control loop), as the warm-up does not.
+        wrong, before any kernel reads it. Also ``None`` for a vector that is not a C
+        array (``flags.carray``: contiguous, aligned, writeable; a strided view, or a
+        read-only buffer such as ``np.frombuffer`` of a message), which the Python step
+        takes: numba types those apart and would compile this kernel again for them (tens
+        of seconds, inside the caller's control loop), as the warm-up does not.
 
     Raises:
         ValueError: If the assembled QP is malformed (as the exact solver raises it).
@@ -141,9 +143,9 @@ def step_compiled(
     if not (is_vector(theta, n) and is_vector(r_e, m) and is_vector(r_d, m)
             and is_vector(rd_dot, m) and is_vector(speed_limit, n)):  # fmt: skip
         return None  # the Python step checks it (a leaf kernel does not bounds-check)
-    if not (theta.flags.c_contiguous and r_e.flags.c_contiguous and r_d.flags.c_contiguous
-            and rd_dot.flags.c_contiguous and speed_limit.flags.c_contiguous):  # fmt: skip
-        return None  # a strided view: numba would compile this kernel again, in the loop
+    if not (theta.flags.carray and r_e.flags.carray and r_d.flags.carray
+            and rd_dot.flags.carray and speed_limit.flags.carray):  # fmt: skip
+        return None  # another numba type (strided, read-only): a compile, in the loop
     est = controller.estimator
     solver = controller.solver
     assert isinstance(est, ZeroingEstimator) and isinstance(solver, ExactSolver)
