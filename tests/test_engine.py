@@ -126,7 +126,7 @@ def test_fall_back_to_the_last_finite_estimate(
 ):
     """Taylor–Zhang plant, DS-II without a dead band: the estimate overflows and is reset.
 
-    With the exact solver the steps run in the leaf loop of the commonest episode
+    With either solver the steps run in the leaf loop of the commonest episode
     (``engine_plain.plain_steps``), whose fall-back branch this reaches.
     """
     base = get_scenario("paper-A")

@@ -23,6 +23,8 @@ DONE, RANK_CHECK, BAD_PROBLEM, DIVERGED = 0, 1, 2, 3
 #: pause): plant step, estimator step, restart flag, rejected count, the last solve's ``n``
 #: and ``p`` (its warm start's shape), estimator failures.
 PLANT_K, EST_K, RESTART, REJECTED, SOL_N, SOL_P, EST_FAILURES = range(7)
+#: Solver kinds (``ipar[3]``).
+SOLVER_LVI, SOLVER_EXACT = 0, 1
 
 
 @njit(**LEAF)

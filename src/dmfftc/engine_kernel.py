@@ -38,6 +38,8 @@ from dmfftc.engine_glue import (
     RESTART,
     SOL_N,
     SOL_P,
+    SOLVER_EXACT,
+    SOLVER_LVI,
     _copy,
     _finite,
     _plant_step,
@@ -66,7 +68,7 @@ from dmfftc.solver.exact import EXACT_CONVERGED, exact_kernel
 from dmfftc.solver.lvi import lvi_kernel
 
 #: Solver kinds (``ipar[3]``).
-_LVI, _EXACT = 0, 1
+_LVI, _EXACT = SOLVER_LVI, SOLVER_EXACT
 #: Kernel return codes.
 _DONE, _RANK_CHECK, _BAD_PROBLEM, _DIVERGED = DONE, RANK_CHECK, BAD_PROBLEM, DIVERGED
 #: Slots of the integer state vector (it carries the loop state across a pause).
@@ -192,12 +194,14 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
     u = ybuf[: C.shape[0]]  # the exact solver's multipliers (p changes only at a resume)
     work = np.empty(7 * n + 4 * (m + n))  # enough for either solver
     code, problem, k = _DONE, PROBLEM_OK, k0
-    # ideal sensors, DS-I/DS-II, exact solver, faults told: the leaf loop of engine_plain
-    plain = not (fused_on or detect_on) and ipar[3] == _EXACT and sense[2][S_SENSED] == 0
+    # ideal sensors, DS-I/DS-II, faults told: the leaf loop of engine_plain
+    plain = not (fused_on or detect_on) and sense[2][S_SENSED] == 0
     while True:
         if plain and not (resume and k == k0):
             counts = np.array([plant_k, est_k, 1 if restart else 0, rejected, failures])
-            scratch = (C, d, H, lo, hi, x, v, rd, vd, slim, u, work)
+            p = C.shape[0]
+            y = ybuf[: n + p]  # the LVI solver's [x; u] (the exact solver's u is ybuf[:p])
+            scratch = (C, d, H, lo, hi, x, v, rd, vd, slim, u, work, y, y[:n], y[n:])
             code, k, problem, last_res = plain_steps(
                 dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, want, scratch, k,
                 counts, last_res,

@@ -1,8 +1,9 @@
 """The steps of the fast engine's commonest episode as one leaf kernel (issue 13).
 
 :func:`plain_steps` runs the steps of :func:`dmfftc.engine_kernel._episode_kernel` for an
-episode with ideal sensors, the zeroing estimator (DS-I/DS-II), the exact solver and the
-controller told the faults (``detect = false``): the paper scenarios and the ideal campaigns.
+episode with ideal sensors, the zeroing estimator (DS-I/DS-II), either solver (``lvi`` or
+``exact``) and the controller told the faults (``detect = false``): the paper scenarios and
+the ideal campaigns.
 It is the same loop body, the same kernels called in the same order on the same arrays (the
 results are the same bits, tested against the readable loop), compiled as a leaf kernel
 (:data:`dmfftc.kernel_options.LEAF`): the general loop keeps numba's reference counting
@@ -30,6 +31,7 @@ from dmfftc.engine_glue import (
     RANK_CHECK,
     SOL_N,
     SOL_P,
+    SOLVER_LVI,
     _plant_step,
     _reset_estimator,
     copy1,
@@ -53,8 +55,9 @@ from dmfftc.estimator.zeroing import zeroing_update
 from dmfftc.kernel_options import LEAF
 from dmfftc.runtime.guard import _sent_kernel
 from dmfftc.runtime.safety import clamp_kernel
-from dmfftc.solver.base import PROBLEM_OK, check_problem_kernel
+from dmfftc.solver.base import PROBLEM_OK, check_problem_kernel, kkt_residual_kernel
 from dmfftc.solver.exact import EXACT_CONVERGED, exact_kernel
+from dmfftc.solver.lvi import lvi_kernel
 
 __all__ = ["plain_steps"]
 
@@ -68,16 +71,32 @@ _plant = njit(inline="always")(_plant_step.py_func)
 
 @njit(**LEAF)
 def plain_steps(  # type: ignore[no-untyped-def]
-    dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, want, scratch, k, counts, last_res
+    dh,
+    path,
+    limits,
+    fpar,
+    ipar,
+    plant,
+    est,
+    ctrl,
+    out,
+    sense,
+    want,
+    scratch,
+    k,
+    counts,
+    last_res,
 ):
     """Steps ``k..N`` of :func:`~dmfftc.engine_kernel._episode_kernel` (see the module).
 
     Args:
         dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense: As for
             :func:`~dmfftc.engine_kernel._episode_kernel`; the sensors ideal, no fused
-            estimator, no detector, ``ipar[3]`` the exact solver.
+            estimator, no detector, ``ipar[3]`` either solver.
         want: The locked set the controller is told at this step (the detector's ``T_WANT``).
-        scratch: ``(C, d, H, lo, hi, x, v, rd, vd, slim, u, work)`` of the general loop.
+        scratch: ``(C, d, H, lo, hi, x, v, rd, vd, slim, u, work, y, yx, yu)`` of the general
+            loop: ``u`` the exact solver's multipliers, ``y`` the LVI solver's ``[x; u]``
+            (``yx``, ``yu`` its parts).
         k: First step (not a resumed one: its rank check is the general loop's).
         counts: ``[plant_k, est_k, restart, rejected, failures]`` in, updated in place.
         last_res: The residual [1] of the last solve so far.
@@ -90,7 +109,7 @@ def plain_steps(  # type: ignore[no-untyped-def]
     P, Vd, locked_tl, limit_tl, gain_tl, changes = path
     dt, mu1, beta, mu2, min_speed, tol = fpar[0], fpar[1], fpar[2], fpar[3], fpar[4], fpar[5]
     order, feedforward, taylor_zhang = ipar[0], ipar[1] != 0, ipar[2] != 0
-    max_iterations = ipar[4]
+    lvi, max_iterations = ipar[3] == SOLVER_LVI, ipar[4]
     theta, _, pos, plant_locked, plant_limit, plant_gain = plant
     J = est[4][0]
     locked, _, istate, _, J_good = ctrl
@@ -98,7 +117,7 @@ def plain_steps(  # type: ignore[no-untyped-def]
     sf, mtheta, mpos, theta_ref = sense[3], sense[7], sense[8], sense[14]
     moved, cmd_sum, speed = sense[11], sense[12], sense[13]
     known_locked, known_limit, late_gap = sense[15], sense[16], sense[19]
-    C, d, H, lo, hi, x, v, rd, vd, slim, u, work = scratch
+    C, d, H, lo, hi, x, v, rd, vd, slim, u, work, y, yx, yu = scratch
     lower, upper, vmax = limits
     n, N, p = theta.shape[0], P.shape[0] - 1, C.shape[0]
     sol_n, sol_p = SOL_N, SOL_P  # the slots of istate the general loop uses too
@@ -155,14 +174,30 @@ def plain_steps(  # type: ignore[no-untyped-def]
                 problem = check_problem_kernel(C, d, lo, hi)
                 code = BAD_PROBLEM
                 break
-            # ExactSolver.solve: warm start unless n, p changed or the last call failed
-            if istate[sol_n] != n or istate[sol_p] != p:
-                for j in range(p):
-                    u[j] = 0.0
+            if lvi:  # LVISolver.solve: keep x, restart u when p changes
+                if istate[sol_n] != n:
+                    for j in range(n + p):
+                        y[j] = 0.0
+                elif istate[sol_p] != p:
+                    for j in range(p):
+                        yu[j] = 0.0
                 istate[sol_n], istate[sol_p] = n, p
-            _, last_res, status = exact_kernel(C, d, lo, hi, u, x, max_iterations, tol, work, H)
-            if status != EXACT_CONVERGED:
-                istate[sol_n] = -1
+                _, last_res, finite = lvi_kernel(C, d, lo, hi, y, max_iterations, tol, work)
+                if not finite:
+                    for j in range(p):
+                        yu[j] = 0.0
+                    for j in range(n):
+                        yx[j] = min(max(0.0, lo[j]), hi[j])
+                    last_res = kkt_residual_kernel(C, d, lo, hi, yx, yu)
+                copy1(yx, x)
+            else:  # ExactSolver.solve: warm start unless n, p changed or the last call failed
+                if istate[sol_n] != n or istate[sol_p] != p:
+                    for j in range(p):
+                        u[j] = 0.0
+                    istate[sol_n], istate[sol_p] = n, p
+                _, last_res, status = exact_kernel(C, d, lo, hi, u, x, max_iterations, tol, work, H)
+                if status != EXACT_CONVERGED:
+                    istate[sol_n] = -1
             for j in range(n):
                 if locked[j]:
                     x[j] = 0.0
