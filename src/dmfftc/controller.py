@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -47,6 +48,19 @@ from dmfftc.solver.base import Solver
 __all__ = ["DMFFTCController", "assemble_qp"]
 
 FloatArray = npt.NDArray[np.float64]
+#: ``(runs_compiled, step_compiled)`` of :mod:`dmfftc.controller_step`, imported at the first
+#: step (that module imports this one, and ``import dmfftc`` does not need it); an import
+#: statement inside every step cost 1-2 µs of its 11.
+_COMPILED_STEP: tuple[Any, Any] | None = None
+
+
+def _compiled_step() -> tuple[Any, Any]:
+    """Import :mod:`dmfftc.controller_step` once; its ``(runs_compiled, step_compiled)``."""
+    global _COMPILED_STEP
+    from dmfftc.controller_step import runs_compiled, step_compiled
+
+    _COMPILED_STEP = (runs_compiled, step_compiled)
+    return _COMPILED_STEP
 
 
 @njit(cache=True)
@@ -321,8 +335,7 @@ class DMFFTCController:
     ) -> np.ndarray:
         """:meth:`step` on inputs already checked: contiguous float64 vectors of the right
         lengths and a bool mask (the streaming runtime checks them once at its entry)."""
-        from dmfftc.controller_step import runs_compiled, step_compiled
-
+        runs_compiled, step_compiled = _COMPILED_STEP or _compiled_step()
         if locked.tobytes() == self._locked_key and runs_compiled(self):
             cmd = step_compiled(self, measurement, r_d, rd_dot, speed_limit)
             if cmd is not None:  # None: an input the Python step checks and refuses
