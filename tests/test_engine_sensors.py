@@ -76,19 +76,30 @@ def test_a_noisy_campaign_chunk_in_one_parallel_call_equals_the_readable_runs():
         _assert_same(out, simulate(cfg))
 
 
+def test_what_the_compiled_loop_leaves_to_the_readable_one():
+    """Encoder noise under the fused filter (its joint-angle filter) runs in the readable loop."""
+    reason = unsupported_reason(_noisy("fused", joint_noise=1e-4))
+    assert reason is not None and "joint-angle filter" in reason
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
 @pytest.mark.parametrize(
-    ("estimator", "sensors", "words"),
+    ("estimator", "sensors"),
     [
-        ("fused", dict(joint_noise=1e-4), "joint-angle filter"),
-        ("ds1", dict(position_noise=1e-4), "motion check"),
-        ("ds2", dict(joint_noise=1e-5), "motion check"),
+        ("ds1", dict(position_noise=1e-5)),
+        ("ds2", dict(joint_noise=1e-5)),
+        ("ds1", dict(position_noise=1e-5, camera_rate=100.0, camera_latency=0.02)),  # stamps
     ],
 )
-def test_what_the_compiled_loop_leaves_to_the_readable_one(estimator, sensors, words):
-    """Encoder noise under the fused filter (its joint-angle filter) and differencing
-    estimators on noise (the motion check that flags them) run in the readable loop."""
-    reason = unsupported_reason(_noisy(estimator, **sensors))
-    assert reason is not None and words in reason
+def test_differencing_estimators_on_noise_run_compiled_with_the_motion_check(estimator, sensors):
+    """DS-I/DS-II on noisy sensors: the runtime's motion check (Eq. (H1)) flags them; the
+    fast engine runs it over the logged run, with the same flag, reason and warnings."""
+    cfg = _noisy(estimator, **sensors)
+    assert unsupported_reason(cfg) is None
+    fast, readable = simulate_fast(cfg), simulate(cfg)
+    flagged = [w for w in readable.health.warnings if "no longer predicts the measured" in w]
+    assert flagged  # the readable runtime flagged it (the path is exercised)
+    _assert_same(fast, readable)  # Result.health equal: the motion check's line included
 
 
 def test_auto_on_noisy_sensors_is_the_fused_filter_and_runs_compiled():
@@ -121,8 +132,9 @@ def test_the_gate_rejects_the_same_outliers_in_both_loops():
 
 @pytest.mark.filterwarnings("ignore::UserWarning")
 def test_a_noisy_campaign_gives_the_readable_rows_on_threads(tmp_path):
-    """Encoder noise, ds1 and auto (fused): episodes the compiled loop leaves to the readable
-    one (the motion check, the joint-angle filter) give the readable runs' rows on threads."""
+    """Encoder noise, ds1 and auto (fused): the ds1 episodes run compiled, those the compiled
+    loop leaves to the readable one (the fused joint-angle filter) run there; all give the
+    readable runs' rows on threads."""
     from dmfftc.campaign import SweepSpec, episodes, run_campaign
 
     spec = SweepSpec(name="noisy", base="paper-B", duration=0.5, min_faults=1, max_faults=1,
@@ -135,8 +147,21 @@ def test_a_noisy_campaign_gives_the_readable_rows_on_threads(tmp_path):
     assert len(rows) == len(planned) == 8
     for ep in planned:
         cfg = ep.config(base, spec)
-        assert cfg.sensors.joint_noise == 1e-4 and unsupported_reason(cfg) is not None
+        assert cfg.sensors.joint_noise == 1e-4
+        assert (unsupported_reason(cfg) is None) == (cfg.estimator.kind == "ds1")
         ref = simulate(cfg)
         row = by_key[ep.key]
         assert abs(float(row["rmse_mm"]) - ref.rmse_mm) <= 1e-9 * max(1.0, ref.rmse_mm)
         assert row["status"] == ref.status
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_a_run_lost_by_the_motion_check_alone_is_lost_in_both_loops():
+    """With a loss threshold no error reaches, the motion check's flag is the run's status."""
+    cfg = _noisy("ds1", position_noise=1e-5)
+    cfg = replace(cfg, health=replace(cfg.health, loss_floor_mm=1e9))
+    fast, readable = simulate_fast(cfg), simulate(cfg)
+    assert readable.status == "tracking_lost"
+    assert readable.health.reason.startswith("the Jacobian estimate no longer predicts")
+    _assert_same(fast, readable)
+    assert fast.health.first_loss_s == readable.health.first_loss_s

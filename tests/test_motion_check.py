@@ -8,6 +8,7 @@ import warnings
 import numpy as np
 import pytest
 
+from dmfftc.errors import MeasurementError
 from dmfftc.runtime.health import MOTION_LIMIT, MOTION_PERSIST, MotionCheck
 from dmfftc.scenario import get_scenario
 from dmfftc.simulation import simulate
@@ -111,3 +112,65 @@ def test_shapes_that_disagree_are_refused_before_the_kernel() -> None:
     with pytest.raises(MeasurementError, match=r"J \(m, n\)"):
         check.update(0.3, np.zeros(4), np.zeros(3), None, np.ones((3, 5)))
     assert check.update(0.4, np.zeros(4), np.zeros(3), None, J) is False  # still working
+
+
+def _logged_run(seed: int, K: int, rate_every: int, latency: int, bad_from: int, rejected: float):
+    """A logged run for :meth:`MotionCheck.replay`: a camera every ``rate_every`` samples,
+    ``latency`` samples late, an estimate that turns wrong at sample ``bad_from`` (if ≥ 0),
+    and a share ``rejected`` of the samples refused by the gate."""
+    rng = np.random.default_rng(seed)
+    dt = 1e-3
+    t = np.arange(K) * dt + 0.25  # the sensors' clock (babbling before)
+    theta = np.cumsum(1e-3 * np.array([1.0, -0.5, 0.7]) + 1e-4 * rng.normal(size=(K, 3)), axis=0)
+    frame = np.maximum((np.arange(K) - latency) // rate_every * rate_every, 0)
+    r = theta[frame] @ J_TRUE.T + 1e-5 * rng.normal(size=(K, 3))
+    pt = t[frame] if rate_every > 1 or latency > 0 else np.full(K, np.nan)
+    rot = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    J = np.repeat(J_TRUE[None], K, axis=0) + 1e-3 * rng.normal(size=(K, 3, 3))
+    if bad_from >= 0:
+        J[bad_from:] = rot @ J[bad_from:]
+    accepted = rng.random(K) >= rejected
+    return accepted, t, pt, theta, r, J
+
+
+@pytest.mark.parametrize(
+    ("seed", "rate_every", "latency", "bad_from", "rejected"),
+    [
+        (0, 1, 0, 600, 0.0),  # every sample a frame, no stamps: the ideal sensors' case
+        (1, 1, 0, -1, 0.0),  # a right estimate: no flag
+        (2, 10, 0, 900, 0.05),  # a 100 Hz camera, some samples refused
+        (3, 33, 30, 400, 0.0),  # a 30 Hz camera 30 ms late: stamps repeat
+        (4, 10, 20, 1500, 0.2),
+    ],
+)
+def test_replay_flags_where_update_would_with_the_same_z(
+    seed: int, rate_every: int, latency: int, bad_from: int, rejected: float
+) -> None:
+    """The fast engine's motion check (compiled, over a logged run) is MotionCheck.update's."""
+    K = 4000
+    accepted, t, pt, theta, r, J = _logged_run(seed, K, rate_every, latency, bad_from, rejected)
+    ref = MotionCheck(1e-3, position_noise=1e-5, joint_noise=0.0)
+    want, z_want = -1, float("nan")
+    for k in range(K):
+        if accepted[k] and ref.update(
+            t[k], theta[k], r[k], None if np.isnan(pt[k]) else float(pt[k]), J[k]
+        ):
+            want, z_want = k, ref.z
+            break
+    fresh = MotionCheck(1e-3, position_noise=1e-5, joint_noise=0.0)
+    k, z = fresh.replay(accepted, t, pt, theta, r, J)
+    assert k == want
+    assert (bad_from >= 0) == (k >= 0)  # the wrong estimates are flagged, the right one not
+    if k >= 0:
+        assert z == z_want  # the same arithmetic in the same order: equal, not close
+        assert z > MOTION_LIMIT
+    assert fresh.flagged_s is None  # the replay leaves the check's own state alone
+
+
+def test_replay_refuses_arrays_that_disagree() -> None:
+    accepted, t, pt, theta, r, J = _logged_run(0, 100, 1, 0, -1, 0.0)
+    check = MotionCheck(1e-3, position_noise=1e-5, joint_noise=0.0)
+    with pytest.raises(MeasurementError, match=r"theta \(K, n\)"):
+        check.replay(accepted, t, pt, theta[:-1], r, J)
+    with pytest.raises(MeasurementError, match="MotionCheck.replay"):
+        check.replay(accepted, t, pt, theta, r, J[:, :2])

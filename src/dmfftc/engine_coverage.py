@@ -58,11 +58,6 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
             f'(joint_noise > 0), track = "frame" and structure = "revolute" run in the '
             f"readable loop only{hint}"
         )
-    if kind in ("ds1", "ds2") and not config.sensors.ideal:
-        return (
-            f"{kind} on noisy sensors: the runtime's motion check (Eq. (H1)), which flags it, "
-            f"runs in the readable loop only{hint}"
-        )
     if config.task != "position":
         return f"the fast engine runs the position task only, not {config.task!r}{hint}"
     if config.detect and config.sensors.joint_noise > 0:

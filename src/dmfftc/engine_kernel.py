@@ -233,6 +233,9 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
                 if sf[F_LAST_GAP] > sf[F_STALE_AFTER]:  # Controller.step: "arrived late"
                     sense[19][k] = sf[F_LAST_GAP]
             ok = verdict == ACCEPTED
+            sense[20][k] = ok  # for the motion check after the loop (motion_replay)
+            if sense[21].shape[0] > 0:
+                sense[21][k], sense[22][k] = sf[F_TIME], sf[F_HELD_T]
             if ok and detect_on:  # Controller._track: the detector, on the estimate so far
                 tracked = detect_track(det, mtheta, k, k * dt, J, known_locked, limits[2])
                 if tracked > 0:  # the believed locks changed: settle (allocates, so apart)

@@ -116,7 +116,7 @@ def plain_steps(  # type: ignore[no-untyped-def]
     theta_out, r_e_out, command, J_est, residual = out
     sf, mtheta, mpos, theta_ref = sense[3], sense[7], sense[8], sense[14]
     moved, cmd_sum, speed = sense[11], sense[12], sense[13]
-    known_locked, known_limit, late_gap = sense[15], sense[16], sense[19]
+    known_locked, known_limit, late_gap, accepted = sense[15], sense[16], sense[19], sense[20]
     C, d, H, lo, hi, x, v, rd, vd, slim, u, work, y, yx, yu = scratch
     lower, upper, vmax = limits
     n, N, p = theta.shape[0], P.shape[0] - 1, C.shape[0]
@@ -142,6 +142,7 @@ def plain_steps(  # type: ignore[no-untyped-def]
             if sf[F_LAST_GAP] > sf[F_STALE_AFTER]:  # Controller.step: "arrived late"
                 late_gap[k] = sf[F_LAST_GAP]
         ok = verdict == ACCEPTED
+        accepted[k] = ok  # for the motion check after the loop (motion_replay)
         if ok:
             take1(locked_tl, k, want)
         if verdict == NONFINITE:  # DMFFTCController.step: command 0, restart later

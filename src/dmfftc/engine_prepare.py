@@ -137,4 +137,7 @@ def sense_arguments(
         np.empty((N + 1, n)) if sensed is not None else np.empty((0, n)),
         np.empty((N + 1, m)) if sensed is not None else np.empty((0, m)),
         np.full(N + 1, np.nan),  # the gap [s] before each late accepted sample
+        np.zeros(N + 1, dtype=np.bool_),  # whether each sample passed the gate
+        np.full(N + 1 if sensed is not None else 0, np.nan),  # its stamps: Measurement.t
+        np.full(N + 1 if sensed is not None else 0, np.nan),  # and .position_t [s]
     )

@@ -30,6 +30,7 @@ __all__ = [
     "MotionCheck",
     "count_warnings",
     "first_loss",
+    "implausible_message",
 ]
 
 #: The warning of a run whose estimate became non-finite (and was reset).
@@ -151,11 +152,7 @@ class HealthMonitor:
 
     def implausible(self, t: float, z: float, limit: float) -> None:
         """Mark the run lost at ``t`` [s]: Ĵ mispredicts the measured motion (Eq. (H1))."""
-        msg = (
-            f"the Jacobian estimate no longer predicts the measured motion (normalised "
-            f"prediction error {z:.3g} > {limit:g} for {MOTION_PERSIST:g} s up to t = {t:.4g} s "
-            f"against the declared sensor noise): the estimate is wrong or the declared noise is"
-        )
+        msg = implausible_message(t, z, limit)
         self.warn(msg)
         if self.status == "ok":
             self.status = "tracking_lost"
@@ -185,6 +182,15 @@ class HealthMonitor:
         return Health(self.status, self.first_loss_s, self.reason, tuple(self.warnings))
 
 
+def implausible_message(t: float, z: float, limit: float) -> str:
+    """The warning and loss reason of a motion check that flagged at ``t`` [s] with ``z``."""
+    return (
+        f"the Jacobian estimate no longer predicts the measured motion (normalised "
+        f"prediction error {z:.3g} > {limit:g} for {MOTION_PERSIST:g} s up to t = {t:.4g} s "
+        f"against the declared sensor noise): the estimate is wrong or the declared noise is"
+    )
+
+
 #: Window of :class:`MotionCheck` [s] (at least ``MOTION_FRAMES`` frames).
 MOTION_WINDOW = 0.5
 MOTION_FRAMES = 5
@@ -198,6 +204,8 @@ MOTION_REL = 0.3
 MOTION_FLOOR = 1e-9
 #: The baseline of each prediction [s]: the frame at least this far back (or the oldest).
 MOTION_LAG = 0.05
+#: Samples of joint angles :class:`MotionCheck` keeps to find the one a frame was taken at.
+MOTION_HISTORY = 4096
 
 
 class MotionCheck:
@@ -240,7 +248,7 @@ class MotionCheck:
         self.limit = limit
         self._r2 = position_noise**2
         self._t2 = joint_noise**2
-        self._hist: deque[tuple[float, np.ndarray]] = deque(maxlen=4096)
+        self._hist: deque[tuple[float, np.ndarray]] = deque(maxlen=MOTION_HISTORY)
         self._terms: deque[tuple[float, float, float]] = deque()
         self._num = self._den = 0.0
         self._frames: deque[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = deque()
@@ -268,6 +276,55 @@ class MotionCheck:
                 f"MotionCheck.update: J must keep its shape {self._sizes} (m, n), got {J_shape}"
             )
         return m, n
+
+    def replay(
+        self,
+        accepted: np.ndarray,
+        t: np.ndarray,
+        position_t: np.ndarray,
+        theta: np.ndarray,
+        r: np.ndarray,
+        J: np.ndarray,
+    ) -> tuple[int, float]:
+        """Where :meth:`update` would first flag a logged run: ``(k, z)``, or ``(-1, nan)``.
+
+        For a fresh check, as if :meth:`update` were called at every sample ``k`` with
+        ``accepted[k]``, in order: ``t`` (K,) [s], ``position_t`` (K,) [s] (NaN for
+        ``None``), ``theta`` (K, n) [rad], ``r`` (K, m) [m], ``J`` (K, m, n) [m/rad]; the
+        same arithmetic in one compiled pass (:func:`~dmfftc.runtime.motion_kernel.motion_replay`,
+        the fast engine's motion check). Leaves this check's own state alone.
+        """
+        from dmfftc.runtime.motion_kernel import motion_replay
+
+        K = len(accepted)
+        f64 = np.float64
+        arrays = (
+            np.ascontiguousarray(accepted, dtype=np.bool_),
+            np.ascontiguousarray(t, dtype=f64),
+            np.ascontiguousarray(position_t, dtype=f64),
+            np.ascontiguousarray(theta, dtype=f64),
+            np.ascontiguousarray(r, dtype=f64),
+            np.ascontiguousarray(J, dtype=f64),
+        )
+        _, tm, pt, th, rr, JJ = arrays
+        m, n = (JJ.shape[1], JJ.shape[2]) if JJ.ndim == 3 else (-1, -1)
+        if not (
+            tm.shape == pt.shape == (K,)
+            and th.shape == (K, n)
+            and rr.shape == (K, m)
+            and JJ.shape == (K, m, n)
+        ):  # the kernel has no bounds checks
+            raise MeasurementError(
+                f"MotionCheck.replay: accepted, t and position_t must be (K,), theta (K, n), "
+                f"r (K, m) and J (K, m, n); got {np.shape(accepted)}, {tm.shape}, {pt.shape}, "
+                f"{th.shape}, {rr.shape} and {JJ.shape}"
+            )
+        consts = np.array(
+            [self._r2, self._t2, MOTION_REL**2, MOTION_FLOOR**2, self.window_s, self.limit,
+             MOTION_LAG, MOTION_FRAMES, MOTION_PERSIST]
+        )  # fmt: skip
+        k, z = motion_replay(*arrays, consts, MOTION_HISTORY)
+        return int(k), float(z)
 
     def _theta_at(self, tau: float) -> np.ndarray | None:
         for t, th in reversed(self._hist):
