@@ -165,3 +165,32 @@ def test_a_run_lost_by_the_motion_check_alone_is_lost_in_both_loops():
     assert readable.health.reason.startswith("the Jacobian estimate no longer predicts")
     _assert_same(fast, readable)
     assert fast.health.first_loss_s == readable.health.first_loss_s
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+@pytest.mark.parametrize(
+    ("estimator", "tau", "sensors"),
+    [
+        ("ds1", 0.005, {}),  # ideal sensors: the general loop, not the leaf one
+        ("ds1", 0.02, dict(position_noise=1e-5)),
+        ("ds2", 0.01, dict(joint_noise=1e-5)),
+    ],
+)
+def test_a_prefilter_before_ds1_ds2_runs_compiled_and_equals_the_readable_loop(
+    estimator, tau, sensors
+):
+    """``estimator.filter_tau > 0``: ``FilteredEstimator``'s two stages in the loop."""
+    cfg = _noisy(estimator, duration=4.0, **sensors)
+    cfg = replace(cfg, estimator=replace(cfg.estimator, filter_tau=tau))
+    assert unsupported_reason(cfg) is None
+    fast, readable = simulate_fast(cfg), simulate(cfg)
+    _assert_same(fast, readable)
+    plain = simulate_fast(replace(cfg, estimator=replace(cfg.estimator, filter_tau=0.0)))
+    assert float(np.max(np.abs(plain.J_est - fast.J_est))) > 1e-6  # the prefilter acted
+
+
+def test_a_prefilter_before_the_fused_estimator_stays_in_the_readable_loop():
+    cfg = _noisy("fused", position_noise=1e-4)
+    cfg = replace(cfg, estimator=replace(cfg.estimator, filter_tau=0.01))
+    reason = unsupported_reason(cfg)
+    assert reason is not None and "prefilter" in reason

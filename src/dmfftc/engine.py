@@ -56,6 +56,8 @@ from dmfftc.engine_sensors import F_STALE_AFTER, S_OUTLIERS, S_REACQUIRED, S_STA
 from dmfftc.errors import ConfigError, EstimatorDivergedError
 from dmfftc.estimator import motor_babbling
 from dmfftc.estimator.babbling import babble_samples
+from dmfftc.estimator.base import Estimator
+from dmfftc.estimator.filtered import FilteredEstimator
 from dmfftc.estimator.fused import FusedEstimator
 from dmfftc.estimator.zeroing import ZeroingEstimator
 from dmfftc.faults import FaultSchedule
@@ -107,9 +109,12 @@ def _solver_settings(controller: DMFFTCController) -> tuple[int, int, float]:
     solver = controller.solver
     if type(controller) is not DMFFTCController or controller.position_model is not None:
         raise ConfigError("the fast engine mirrors DMFFTCController only; use dmfftc.simulate")
-    if type(controller.estimator) not in (ZeroingEstimator, FusedEstimator):
-        raise ConfigError("the fast engine mirrors ZeroingEstimator and FusedEstimator only; "
-                          "use dmfftc.simulate")  # fmt: skip
+    estimator: Estimator = controller.estimator
+    if type(estimator) is FilteredEstimator and type(estimator.inner) is ZeroingEstimator:
+        estimator = estimator.inner  # a prefilter in front of DS-I/DS-II
+    if type(estimator) not in (ZeroingEstimator, FusedEstimator):
+        raise ConfigError("the fast engine mirrors ZeroingEstimator (also behind a prefilter) "
+                          "and FusedEstimator only; use dmfftc.simulate")  # fmt: skip
     if type(solver) is LVISolver and solver.warm_start:
         return _LVI, solver.iterations_per_call, solver.tol
     if type(solver) is ExactSolver and not solver.strict:
@@ -303,6 +308,11 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
     kind, iterations, tol = _solver_settings(controller)
     estimator = controller.estimator
     fused = estimator if isinstance(estimator, FusedEstimator) else None
+    # a prefilter in front of DS-I/DS-II: its two stages as FilteredEstimator.reset left them
+    alpha, fq, fr = 0.0, np.zeros((2, 0)), np.zeros((2, 0))
+    if isinstance(estimator, FilteredEstimator):
+        alpha, fq, fr = estimator.alpha, estimator._q.copy(), estimator._r.copy()
+        estimator = estimator.inner
     # (the zeroing estimator's settings; unread when the fused one runs)
     order, feedforward, mu2, min_speed = 0, False, 0.0, 0.0
     if isinstance(estimator, ZeroingEstimator):
@@ -328,10 +338,10 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
         robot.dh_arrays,
         (P, V, locked_tl, limit_tl, gain_tl, changes),
         (controller.theta_lo, controller.theta_hi, controller.vmax),
-        np.array([dt, controller.mu1, controller.beta, mu2, min_speed, tol]),
+        np.array([dt, controller.mu1, controller.beta, mu2, min_speed, tol, alpha]),
         np.array([order, feedforward, tz, kind, iterations, fused is not None], dtype=np.int64),
         (theta_p, hist, pos, np.zeros(n, bool), np.full(n, np.inf), np.ones(n)),
-        (meas.theta.copy(), meas.position.copy(), np.zeros((3, n)), np.zeros((3, m)), Jh),
+        (meas.theta.copy(), meas.position.copy(), np.zeros((3, n)), np.zeros((3, m)), Jh, fq, fr),
         (np.zeros(n, bool), np.zeros(2 * n + m), istate, np.array([np.nan]), J0.copy()),
         (theta, r_e, command, J_est, residual),
         sense_arguments(config, sensed, meas, N),

@@ -66,8 +66,8 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
         return f"the health policy on_loss = {config.health.on_loss!r} acts inside the loop{hint}"
     if SOLVERS.get(solver) is not _SOLVERS.get(solver, False):
         return f"the fast engine supports the solvers {', '.join(_SOLVERS)}, not {solver!r}{hint}"
-    if config.estimator.filter_tau > 0:
-        return f"the fast engine runs the estimators without a prefilter (filter_tau = 0){hint}"
+    if config.estimator.filter_tau > 0 and kind not in ("ds1", "ds2"):
+        return f"the fast engine runs a prefilter (filter_tau > 0) before ds1/ds2 only{hint}"
     if kind not in _ESTIMATORS:
         names = ", ".join(_ESTIMATORS)
         return f"the fast engine supports the estimators {names}, not {kind!r}{hint}"

@@ -112,14 +112,46 @@ def _plant_step(cmd, plant, dh, k, dt, taylor_zhang, v):  # type: ignore[no-unty
 
 @njit(**LEAF)
 def _reset_estimator(est, theta, pos, J):  # type: ignore[no-untyped-def]
-    """``ZeroingEstimator.reset(J, θ, r_e)`` in place (``J`` may be ``Jh[0]`` itself)."""
-    est_theta, est_r, Vh, Wh, Jh = est
+    """``ZeroingEstimator.reset(J, θ, r_e)`` in place (``J`` may be ``Jh[0]`` itself).
+
+    ``est`` starts with ``(θ, r_e, V, W, Jh)`` of the zeroing estimator (the fast engine's
+    tuple also carries the prefilter's state behind them: :func:`prefilter_start`).
+    """
+    est_theta, est_r, Vh, Wh, Jh = est[0], est[1], est[2], est[3], est[4]
     _copy(theta, est_theta)
     _copy(pos, est_r)
     Vh[:] = 0.0
     Wh[:] = 0.0
     for i in (2, 1, 0):  # Jh[0] last: J may be a view of it
         _copy(J, Jh[i])
+
+
+@njit(**LEAF)
+def prefilter_start(fq, fr, theta, pos):  # type: ignore[no-untyped-def]
+    """``FilteredEstimator._start(θ, r_e)``: both stages of the prefilter at the sample.
+
+    ``fq`` (2, n) and ``fr`` (2, m) are the stages of the angles and the position; (2, 0)
+    arrays (no prefilter, ``estimator.filter_tau = 0``) make this a no-op.
+    """
+    for s in range(fq.shape[0]):
+        for j in range(fq.shape[1]):
+            fq[s, j] = theta[j]
+        for i in range(fr.shape[1]):
+            fr[s, i] = pos[i]
+
+
+@njit(**LEAF)
+def prefilter(fq, fr, theta, pos, alpha):  # type: ignore[no-untyped-def]
+    """``FilteredEstimator.update``'s two first-order stages, in place (the estimator then
+    takes ``fq[1]``, ``fr[1]``): ``q0 += α(θ − q0)``, ``q1 += α(q0 − q1)``, the same for ``r``."""
+    for j in range(fq.shape[1]):
+        fq[0, j] += alpha * (theta[j] - fq[0, j])
+    for j in range(fq.shape[1]):
+        fq[1, j] += alpha * (fq[0, j] - fq[1, j])
+    for i in range(fr.shape[1]):
+        fr[0, i] += alpha * (pos[i] - fr[0, i])
+    for i in range(fr.shape[1]):
+        fr[1, i] += alpha * (fr[0, i] - fr[1, i])
 
 
 # Inlined (numba IR) copies for the leaf loop of :mod:`dmfftc.engine_plain`, one per array

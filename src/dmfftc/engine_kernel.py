@@ -47,6 +47,8 @@ from dmfftc.engine_glue import (
     _reset_estimator,
     _same,
     _take,
+    prefilter,
+    prefilter_start,
 )
 from dmfftc.engine_plain import plain_steps
 from dmfftc.engine_sensors import (
@@ -138,11 +140,14 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
         path: ``(r_d, ṙ_d, locked, speed_limit, effectiveness, changes)``: the desired path
             [m], [m/s] (N+1, m), the known joint condition (N+1, n) and where it changes.
         limits: The controller's ``(θ⁻, θ⁺, θ̇⁺)`` [rad, rad, rad/s], (n,) each.
-        fpar: ``[φ [s], μ1 [1/s], β [1/s], μ2 [1/s], min_speed [rad/s], solver tol]``.
+        fpar: ``[φ [s], μ1 [1/s], β [1/s], μ2 [1/s], min_speed [rad/s], solver tol, α]``:
+            ``α = 1 − exp(−φ/τ)`` of the prefilter (``estimator.filter_tau = τ``; 0: none).
         ipar: ``[order, feedforward, taylor_zhang, solver (0 lvi, 1 exact), iterations,
             fused]``: ``fused`` 1 runs the fused estimator (``fz``) instead of ``est``.
         plant: ``(θ [rad], (θ_{k−1}; θ_{k−2}), r_e [m], locked, speed_limit, effectiveness)``.
-        est: ``(θ, r, V, W, Jh)``, the state of ``zeroing_update``.
+        est: ``(θ, r, V, W, Jh, fq, fr)``: the state of ``zeroing_update``, then the
+            prefilter's two stages of the angles (2, n) and the position (2, m) ((2, 0)
+            without a prefilter: ``FilteredEstimator`` around DS-I/DS-II).
         ctrl: ``(locked, ybuf, istate, fstate, J_good)``: the controller's locked set, the
             solver's warm start (lvi ``[x; u]``, exact ``u``; length 2n + m), the integer
             state (slots ``_PLANT_K`` ...; ``_SOL_N``, ``_SOL_P``: ``n``, ``p`` of the last
@@ -153,7 +158,8 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
             (:mod:`dmfftc.engine_sensors`): ``(σθ z, σr z, si, sf, pending times, pending
             samples, held sample, measured θ, measured r, gate θ, gate r, gate |motion|,
             gate Σ motion, gate speeds, clamp θ, known locked, known speed limits,
-            measured θ log, measured r log, gap before each late sample)``.
+            measured θ log, measured r log, gap before each late sample, whether each sample
+            passed the gate, its stamps Measurement.t and .position_t)``.
         fz: The ``fused`` estimator's state (:mod:`dmfftc.engine_fused`), when ``ipar[5]``.
         det: The detector's state (:mod:`dmfftc.engine_detect`; ``detect = true`` when its
             ``di[0]``), and the locked set and speed limits the QP gets.
@@ -169,6 +175,7 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
     """
     P, Vd, locked_tl, limit_tl, gain_tl, changes = path
     dt, mu1, beta, mu2, min_speed, tol = fpar[0], fpar[1], fpar[2], fpar[3], fpar[4], fpar[5]
+    alpha = fpar[6]  # the prefilter's 1 − exp(−φ/τ) (0: none)
     order, feedforward, taylor_zhang = ipar[0], ipar[1] != 0, ipar[2] != 0
     theta, _, pos, plant_locked, plant_limit, plant_gain = plant
     Jh = est[4]
@@ -195,7 +202,7 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
     work = np.empty(7 * n + 4 * (m + n))  # enough for either solver
     code, problem, k = _DONE, PROBLEM_OK, k0
     # ideal sensors, DS-I/DS-II, faults told: the leaf loop of engine_plain
-    plain = not (fused_on or detect_on) and sense[2][S_SENSED] == 0
+    plain = not (fused_on or detect_on) and sense[2][S_SENSED] == 0 and alpha == 0.0
     while True:
         if plain and not (resume and k == k0):
             counts = np.array([plant_k, est_k, 1 if restart else 0, rejected, failures])
@@ -256,13 +263,19 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
                     fused_jacobian(fz, J)
                 else:
                     _reset_estimator(est, mtheta, mpos, J)
+                    prefilter_start(est[5], est[6], mtheta, mpos)
                 est_k, restart = 0, False
             elif fused_on:  # FusedEstimator.observe
                 fused_observe(fz, mtheta, mpos, sf[F_TIME], sf[F_HELD_T])
                 fused_jacobian(fz, J)
+            elif alpha > 0.0:  # FilteredEstimator.update: the low-passed sample to DS-I/DS-II
+                fq, fr = est[5], est[6]
+                prefilter(fq, fr, mtheta, mpos, alpha)
+                est_k = zeroing_update(fq[1], fr[1], est[0], est[1], est[2], est[3], est[4],
+                                       est_k, order, dt, mu2, min_speed, feedforward)  # fmt: skip
             else:
-                est_k = zeroing_update(mtheta, mpos, *est, est_k, order, dt, mu2, min_speed,
-                                       feedforward)  # fmt: skip
+                est_k = zeroing_update(mtheta, mpos, est[0], est[1], est[2], est[3], est[4],
+                                       est_k, order, dt, mu2, min_speed, feedforward)  # fmt: skip
             if ok and _finite(J):
                 _copy(J, J_good)
             elif ok:  # DMFFTCController.step: back to the last finite estimate
@@ -272,6 +285,7 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
                     fused_jacobian(fz, J)
                 else:
                     _reset_estimator(est, mtheta, mpos, J_good)
+                    prefilter_start(est[5], est[6], mtheta, mpos)
                 est_k = 0
             if ok and not _same(want, locked):
                 code = _RANK_CHECK

@@ -154,8 +154,8 @@ def plain_steps(  # type: ignore[no-untyped-def]
             _reset_estimator(est, mtheta, mpos, J)
             est_k, restart = 0, False
         else:
-            est_k = zeroing_update(mtheta, mpos, *est, est_k, order, dt, mu2, min_speed,
-                                   feedforward)  # fmt: skip
+            est_k = zeroing_update(mtheta, mpos, est[0], est[1], est[2], est[3], est[4], est_k,
+                                   order, dt, mu2, min_speed, feedforward)  # fmt: skip
         if ok and finite2(J):
             copy2(J, J_good)
         elif ok:  # DMFFTCController.step: back to the last finite estimate
