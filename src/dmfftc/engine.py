@@ -38,6 +38,7 @@ from dmfftc.controller import DMFFTCController
 from dmfftc.engine_coverage import supports, unsupported_reason
 from dmfftc.engine_detect import D_OVERFLOW, T_DI, T_WANT, detect_arguments, detection_fields
 from dmfftc.engine_fused import fused_arguments
+from dmfftc.engine_health import runtime_health
 from dmfftc.engine_kernel import (
     _BAD_PROBLEM,
     _DIVERGED,
@@ -52,7 +53,7 @@ from dmfftc.engine_kernel import (
 )
 from dmfftc.engine_plain import plain_steps
 from dmfftc.engine_prepare import sense_arguments
-from dmfftc.engine_sensors import F_STALE_AFTER, S_OUTLIERS, S_REACQUIRED, S_STALE
+from dmfftc.engine_sensors import S_OUTLIERS, S_STALE
 from dmfftc.errors import ConfigError, EstimatorDivergedError
 from dmfftc.estimator import motor_babbling
 from dmfftc.estimator.babbling import babble_samples
@@ -65,7 +66,6 @@ from dmfftc.kernel_cache import refresh_kernel_cache
 from dmfftc.plant.base import Measurement, Plant
 from dmfftc.plant.kinematic import KinematicPlant
 from dmfftc.result import Result
-from dmfftc.runtime.health import MOTION_LIMIT, Health, MotionCheck, implausible_message
 from dmfftc.scenario.config import ScenarioConfig
 from dmfftc.sensors import SensedPlant
 from dmfftc.simulation import build_controller
@@ -203,59 +203,9 @@ class _Prepared:
                       r_measured=sense[18] if sensed else r_e,
                       outlier_measurements=int(si[S_OUTLIERS]),
                       stale_measurements=int(si[S_STALE]),
-                      runtime_health=self._health(), compile_seconds=compile_seconds,
+                      runtime_health=runtime_health(self.config, self.args),
+                      compile_seconds=compile_seconds,
                       **detection_fields(self.args[11], self.config))  # fmt: skip
-
-    def _health(self) -> Health:
-        """The runtime's warnings (``Controller.health``); the status comes from the series."""
-        from dmfftc.runtime.core import config_warnings
-        from dmfftc.runtime.health import count_warnings
-
-        cfg = self.config
-        istate, sense = self.args[7][2], self.args[9]
-        si, stale_after = sense[2], float(sense[3][F_STALE_AFTER])
-        warnings = config_warnings(cfg.estimator, cfg.dt, cfg.sensors)
-        flag_k, z = self._motion_flag()
-        late = sense[19]
-        lost: tuple[str, float | None, str] = ("ok", None, "")
-        for k in np.flatnonzero(np.isfinite(late) | (np.arange(late.shape[0]) == flag_k)):
-            if np.isfinite(late[k]):  # the gate's warning comes before the step's motion check
-                gap = float(late[k])
-                line = (f"measurements arrived late: a gap of {gap:.3g} s > safety.stale_after = "
-                        f"{stale_after:.3g} s (see counts['late'])")  # fmt: skip
-                if line not in warnings:
-                    warnings.append(line)
-            if k == flag_k:  # Controller.step: HealthMonitor.implausible at t = k φ
-                t = int(k) * cfg.dt
-                line = implausible_message(t, z, MOTION_LIMIT)
-                if line not in warnings:
-                    warnings.append(line)
-                lost = ("tracking_lost", t, line)
-        counts = {"nonfinite": int(istate[_REJECTED]), "outlier": int(si[S_OUTLIERS]),
-                  "stale": int(si[S_STALE]), "reacquired": int(si[S_REACQUIRED]),
-                  "estimator_failures": int(istate[_EST_FAILURES])}  # fmt: skip
-        return Health(*lost, tuple(warnings + count_warnings(counts)))
-
-    def _motion_flag(self) -> tuple[int, float]:
-        """The runtime's motion check (Eq. (H1)) over the logged run: ``(k, z)`` or ``(-1, nan)``.
-
-        The loop changes no command for it (``health.on_loss = "continue"``), so it runs here
-        on what the runtime would have handed ``MotionCheck.update`` at each accepted sample:
-        the measured angles and position, their stamps (ideal sensors: the runtime's clock
-        ``k φ``, no position stamp) and the estimate after the step.
-        """
-        cfg = self.config
-        theta, r_e, _, J_est, _ = self.args[8]
-        sense = self.args[9]
-        N = J_est.shape[0] - 1
-        sensed = not cfg.sensors.ideal
-        theta_m, r_m = (sense[17], sense[18]) if sensed else (theta, r_e)
-        if sensed:
-            tm, pt = sense[21][:N], sense[22][:N]
-        else:
-            tm, pt = np.arange(N) * cfg.dt, np.full(N, np.nan)
-        check = MotionCheck(cfg.dt, cfg.sensors.position_noise, cfg.sensors.joint_noise)
-        return check.replay(sense[20][:N], tm, pt, theta_m[:N], r_m[:N], J_est[1:])
 
 
 @functools.lru_cache(maxsize=16)
