@@ -174,19 +174,21 @@ def test_a_run_lost_by_the_motion_check_alone_is_lost_in_both_loops():
         ("ds1", 0.005, {}),  # ideal sensors: the general loop, not the leaf one
         ("ds1", 0.02, dict(position_noise=1e-5)),
         ("ds2", 0.01, dict(joint_noise=1e-5)),
+        ("broyden", 0.01, dict(joint_noise=1e-5)),
+        ("broyden", 0.0, dict(position_noise=1e-5)),  # Broyden on camera noise, no prefilter
     ],
 )
-def test_a_prefilter_before_ds1_ds2_runs_compiled_and_equals_the_readable_loop(
-    estimator, tau, sensors
-):
-    """``estimator.filter_tau > 0``: ``FilteredEstimator``'s two stages in the loop."""
+def test_a_prefilter_and_broyden_run_compiled_and_equal_the_readable_loop(estimator, tau, sensors):
+    """``estimator.filter_tau > 0``: ``FilteredEstimator``'s two stages in the loop (and
+    Broyden's update, behind it or alone)."""
     cfg = _noisy(estimator, duration=4.0, **sensors)
     cfg = replace(cfg, estimator=replace(cfg.estimator, filter_tau=tau))
     assert unsupported_reason(cfg) is None
     fast, readable = simulate_fast(cfg), simulate(cfg)
     _assert_same(fast, readable)
-    plain = simulate_fast(replace(cfg, estimator=replace(cfg.estimator, filter_tau=0.0)))
-    assert float(np.max(np.abs(plain.J_est - fast.J_est))) > 1e-6  # the prefilter acted
+    if tau > 0:
+        plain = simulate_fast(replace(cfg, estimator=replace(cfg.estimator, filter_tau=0.0)))
+        assert float(np.max(np.abs(plain.J_est - fast.J_est))) > 1e-6  # the prefilter acted
 
 
 def test_a_prefilter_before_the_fused_estimator_stays_in_the_readable_loop():

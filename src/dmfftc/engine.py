@@ -58,6 +58,7 @@ from dmfftc.errors import ConfigError, EstimatorDivergedError
 from dmfftc.estimator import motor_babbling
 from dmfftc.estimator.babbling import babble_samples
 from dmfftc.estimator.base import Estimator
+from dmfftc.estimator.broyden import BroydenEstimator
 from dmfftc.estimator.filtered import FilteredEstimator
 from dmfftc.estimator.fused import FusedEstimator
 from dmfftc.estimator.zeroing import ZeroingEstimator
@@ -110,11 +111,14 @@ def _solver_settings(controller: DMFFTCController) -> tuple[int, int, float]:
     if type(controller) is not DMFFTCController or controller.position_model is not None:
         raise ConfigError("the fast engine mirrors DMFFTCController only; use dmfftc.simulate")
     estimator: Estimator = controller.estimator
-    if type(estimator) is FilteredEstimator and type(estimator.inner) is ZeroingEstimator:
-        estimator = estimator.inner  # a prefilter in front of DS-I/DS-II
-    if type(estimator) not in (ZeroingEstimator, FusedEstimator):
-        raise ConfigError("the fast engine mirrors ZeroingEstimator (also behind a prefilter) "
-                          "and FusedEstimator only; use dmfftc.simulate")  # fmt: skip
+    inner = (ZeroingEstimator, BroydenEstimator)
+    if type(estimator) is FilteredEstimator and type(estimator.inner) in inner:
+        estimator = estimator.inner  # a prefilter in front of DS-I/DS-II or Broyden
+    if type(estimator) not in (*inner, FusedEstimator):
+        raise ConfigError(
+            "the fast engine mirrors ZeroingEstimator, BroydenEstimator (also behind a "
+            "prefilter) and FusedEstimator only; use dmfftc.simulate"
+        )
     if type(solver) is LVISolver and solver.warm_start:
         return _LVI, solver.iterations_per_call, solver.tol
     if type(solver) is ExactSolver and not solver.strict:
@@ -263,11 +267,14 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
     if isinstance(estimator, FilteredEstimator):
         alpha, fq, fr = estimator.alpha, estimator._q.copy(), estimator._r.copy()
         estimator = estimator.inner
-    # (the zeroing estimator's settings; unread when the fused one runs)
-    order, feedforward, mu2, min_speed = 0, False, 0.0, 0.0
+    # (the zeroing estimator's settings, or Broyden's; unread when the fused one runs)
+    order, feedforward, mu2, min_speed, gain = 0, False, 0.0, 0.0, 0.0
     if isinstance(estimator, ZeroingEstimator):
         order, feedforward = estimator.order, estimator.feedforward
         mu2, min_speed = estimator.mu2, estimator.min_speed
+    broyden = type(estimator) is BroydenEstimator
+    if isinstance(estimator, BroydenEstimator):
+        gain, min_speed = estimator.gain, estimator.min_speed
 
     detector = None
     if config.detect:  # Controller.start: a fresh detector, reset at the start pose
@@ -288,8 +295,10 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
         robot.dh_arrays,
         (P, V, locked_tl, limit_tl, gain_tl, changes),
         (controller.theta_lo, controller.theta_hi, controller.vmax),
-        np.array([dt, controller.mu1, controller.beta, mu2, min_speed, tol, alpha]),
-        np.array([order, feedforward, tz, kind, iterations, fused is not None], dtype=np.int64),
+        np.array([dt, controller.mu1, controller.beta, mu2, min_speed, tol, alpha, gain]),
+        np.array(
+            [order, feedforward, tz, kind, iterations, fused is not None, broyden], dtype=np.int64
+        ),
         (theta_p, hist, pos, np.zeros(n, bool), np.full(n, np.inf), np.ones(n)),
         (meas.theta.copy(), meas.position.copy(), np.zeros((3, n)), np.zeros((3, m)), Jh, fq, fr),
         (np.zeros(n, bool), np.zeros(2 * n + m), istate, np.array([np.nan]), J0.copy()),

@@ -63,6 +63,7 @@ from dmfftc.engine_sensors import (
     sense_kernel,
     sent_kernel,
 )
+from dmfftc.estimator.broyden import broyden_update
 from dmfftc.estimator.zeroing import zeroing_update
 from dmfftc.runtime.safety import clamp_kernel
 from dmfftc.solver.base import PROBLEM_OK, check_problem_kernel, kkt_residual_kernel
@@ -92,6 +93,7 @@ _KERNEL_MODULES = (
     "dmfftc.robot",
     "dmfftc.controller",
     "dmfftc.estimator.zeroing",
+    "dmfftc.estimator.broyden",
     "dmfftc.solver.base",
     "dmfftc.solver.lvi",
     "dmfftc.solver.lvi_unrolled",
@@ -140,10 +142,12 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
         path: ``(r_d, ṙ_d, locked, speed_limit, effectiveness, changes)``: the desired path
             [m], [m/s] (N+1, m), the known joint condition (N+1, n) and where it changes.
         limits: The controller's ``(θ⁻, θ⁺, θ̇⁺)`` [rad, rad, rad/s], (n,) each.
-        fpar: ``[φ [s], μ1 [1/s], β [1/s], μ2 [1/s], min_speed [rad/s], solver tol, α]``:
-            ``α = 1 − exp(−φ/τ)`` of the prefilter (``estimator.filter_tau = τ``; 0: none).
+        fpar: ``[φ [s], μ1 [1/s], β [1/s], μ2 [1/s], min_speed [rad/s], solver tol, α, γ]``:
+            ``α = 1 − exp(−φ/τ)`` of the prefilter (``estimator.filter_tau = τ``; 0: none),
+            ``γ`` Broyden's gain.
         ipar: ``[order, feedforward, taylor_zhang, solver (0 lvi, 1 exact), iterations,
-            fused]``: ``fused`` 1 runs the fused estimator (``fz``) instead of ``est``.
+            fused, broyden]``: ``fused`` 1 runs the fused estimator (``fz``) instead of
+            ``est``, ``broyden`` 1 Broyden's update on ``est`` instead of DS-I/DS-II.
         plant: ``(θ [rad], (θ_{k−1}; θ_{k−2}), r_e [m], locked, speed_limit, effectiveness)``.
         est: ``(θ, r, V, W, Jh, fq, fr)``: the state of ``zeroing_update``, then the
             prefilter's two stages of the angles (2, n) and the position (2, m) ((2, 0)
@@ -175,7 +179,8 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
     """
     P, Vd, locked_tl, limit_tl, gain_tl, changes = path
     dt, mu1, beta, mu2, min_speed, tol = fpar[0], fpar[1], fpar[2], fpar[3], fpar[4], fpar[5]
-    alpha = fpar[6]  # the prefilter's 1 − exp(−φ/τ) (0: none)
+    alpha, gain = fpar[6], fpar[7]  # the prefilter's 1 − exp(−φ/τ) (0: none), Broyden's γ
+    broyden = ipar[6] != 0  # BroydenEstimator instead of DS-I/DS-II (est: its θ, r and Ĵ)
     order, feedforward, taylor_zhang = ipar[0], ipar[1] != 0, ipar[2] != 0
     theta, _, pos, plant_locked, plant_limit, plant_gain = plant
     Jh = est[4]
@@ -202,7 +207,7 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
     work = np.empty(7 * n + 4 * (m + n))  # enough for either solver
     code, problem, k = _DONE, PROBLEM_OK, k0
     # ideal sensors, DS-I/DS-II, faults told: the leaf loop of engine_plain
-    plain = not (fused_on or detect_on) and sense[2][S_SENSED] == 0 and alpha == 0.0
+    plain = not (fused_on or detect_on or broyden) and sense[2][S_SENSED] == 0 and alpha == 0.0
     while True:
         if plain and not (resume and k == k0):
             counts = np.array([plant_k, est_k, 1 if restart else 0, rejected, failures])
@@ -268,14 +273,18 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
             elif fused_on:  # FusedEstimator.observe
                 fused_observe(fz, mtheta, mpos, sf[F_TIME], sf[F_HELD_T])
                 fused_jacobian(fz, J)
-            elif alpha > 0.0:  # FilteredEstimator.update: the low-passed sample to DS-I/DS-II
-                fq, fr = est[5], est[6]
-                prefilter(fq, fr, mtheta, mpos, alpha)
-                est_k = zeroing_update(fq[1], fr[1], est[0], est[1], est[2], est[3], est[4],
-                                       est_k, order, dt, mu2, min_speed, feedforward)  # fmt: skip
             else:
-                est_k = zeroing_update(mtheta, mpos, est[0], est[1], est[2], est[3], est[4],
-                                       est_k, order, dt, mu2, min_speed, feedforward)  # fmt: skip
+                eth, er = mtheta, mpos
+                if alpha > 0.0:  # FilteredEstimator.update: the low-passed sample to the inner
+                    prefilter(est[5], est[6], mtheta, mpos, alpha)
+                    eth, er = est[5][1], est[6][1]
+                if broyden:  # BroydenEstimator.update (V[0], W[0] its scratch Δθ, Δr)
+                    broyden_update(eth, er, est[0], est[1], est[2][0], est[3][0], J, gain,
+                                   min_speed * dt)  # fmt: skip
+                else:
+                    est_k = zeroing_update(eth, er, est[0], est[1], est[2], est[3], est[4],
+                                           est_k, order, dt, mu2, min_speed,
+                                           feedforward)  # fmt: skip
             if ok and _finite(J):
                 _copy(J, J_good)
             elif ok:  # DMFFTCController.step: back to the last finite estimate
