@@ -176,11 +176,15 @@ def test_a_run_lost_by_the_motion_check_alone_is_lost_in_both_loops():
         ("ds2", 0.01, dict(joint_noise=1e-5)),
         ("broyden", 0.01, dict(joint_noise=1e-5)),
         ("broyden", 0.0, dict(position_noise=1e-5)),  # Broyden on camera noise, no prefilter
+        ("rls", 0.01, dict(position_noise=1e-5)),
+        ("rls", 0.0, dict(joint_noise=1e-5)),
     ],
 )
-def test_a_prefilter_and_broyden_run_compiled_and_equal_the_readable_loop(estimator, tau, sensors):
+def test_a_prefilter_broyden_and_rls_run_compiled_and_equal_the_readable_loop(
+    estimator, tau, sensors
+):
     """``estimator.filter_tau > 0``: ``FilteredEstimator``'s two stages in the loop (and
-    Broyden's update, behind it or alone)."""
+    Broyden's and RLS's updates, behind it or alone)."""
     cfg = _noisy(estimator, duration=4.0, **sensors)
     cfg = replace(cfg, estimator=replace(cfg.estimator, filter_tau=tau))
     assert unsupported_reason(cfg) is None

@@ -61,6 +61,7 @@ from dmfftc.estimator.base import Estimator
 from dmfftc.estimator.broyden import BroydenEstimator
 from dmfftc.estimator.filtered import FilteredEstimator
 from dmfftc.estimator.fused import FusedEstimator
+from dmfftc.estimator.rls import RLSEstimator
 from dmfftc.estimator.zeroing import ZeroingEstimator
 from dmfftc.faults import FaultSchedule
 from dmfftc.kernel_cache import refresh_kernel_cache
@@ -111,13 +112,13 @@ def _solver_settings(controller: DMFFTCController) -> tuple[int, int, float]:
     if type(controller) is not DMFFTCController or controller.position_model is not None:
         raise ConfigError("the fast engine mirrors DMFFTCController only; use dmfftc.simulate")
     estimator: Estimator = controller.estimator
-    inner = (ZeroingEstimator, BroydenEstimator)
+    inner = (ZeroingEstimator, BroydenEstimator, RLSEstimator)
     if type(estimator) is FilteredEstimator and type(estimator.inner) in inner:
         estimator = estimator.inner  # a prefilter in front of DS-I/DS-II or Broyden
     if type(estimator) not in (*inner, FusedEstimator):
         raise ConfigError(
-            "the fast engine mirrors ZeroingEstimator, BroydenEstimator (also behind a "
-            "prefilter) and FusedEstimator only; use dmfftc.simulate"
+            "the fast engine mirrors ZeroingEstimator, BroydenEstimator, RLSEstimator (also "
+            "behind a prefilter) and FusedEstimator only; use dmfftc.simulate"
         )
     if type(solver) is LVISolver and solver.warm_start:
         return _LVI, solver.iterations_per_call, solver.tol
@@ -272,9 +273,14 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
     if isinstance(estimator, ZeroingEstimator):
         order, feedforward = estimator.order, estimator.feedforward
         mu2, min_speed = estimator.mu2, estimator.min_speed
-    broyden = type(estimator) is BroydenEstimator
+    secant, lam, p_max, p0 = 0, 1.0, 0.0, 0.0  # (Broyden's and RLS's)
+    rls_state = (np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(0))  # P, P², Ph
     if isinstance(estimator, BroydenEstimator):
-        gain, min_speed = estimator.gain, estimator.min_speed
+        secant, gain, min_speed = 1, estimator.gain, estimator.min_speed
+    elif isinstance(estimator, RLSEstimator):  # its P as reset left it: p0 I
+        secant, lam, p_max, p0 = 2, estimator.forgetting, estimator.p_max, estimator.p0
+        min_speed = estimator.min_speed
+        rls_state = (estimator.P.copy(), np.zeros((n, n)), np.zeros(n))
 
     detector = None
     if config.detect:  # Controller.start: a fresh detector, reset at the start pose
@@ -295,12 +301,23 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
         robot.dh_arrays,
         (P, V, locked_tl, limit_tl, gain_tl, changes),
         (controller.theta_lo, controller.theta_hi, controller.vmax),
-        np.array([dt, controller.mu1, controller.beta, mu2, min_speed, tol, alpha, gain]),
         np.array(
-            [order, feedforward, tz, kind, iterations, fused is not None, broyden], dtype=np.int64
+            [dt, controller.mu1, controller.beta, mu2, min_speed, tol, alpha, gain, lam, p_max, p0]
+        ),
+        np.array(
+            [order, feedforward, tz, kind, iterations, fused is not None, secant], dtype=np.int64
         ),
         (theta_p, hist, pos, np.zeros(n, bool), np.full(n, np.inf), np.ones(n)),
-        (meas.theta.copy(), meas.position.copy(), np.zeros((3, n)), np.zeros((3, m)), Jh, fq, fr),
+        (
+            meas.theta.copy(),
+            meas.position.copy(),
+            np.zeros((3, n)),
+            np.zeros((3, m)),
+            Jh,
+            fq,
+            fr,
+            *rls_state,
+        ),
         (np.zeros(n, bool), np.zeros(2 * n + m), istate, np.array([np.nan]), J0.copy()),
         (theta, r_e, command, J_est, residual),
         sense_arguments(config, sensed, meas, N),

@@ -21,9 +21,9 @@ __all__ = ["supports", "unsupported_reason"]
 
 #: Solver names the engine mirrors, with the class each must be registered as.
 _SOLVERS = {"exact": ExactSolver, "lvi": LVISolver}
-#: Estimator names the engine mirrors (``ZeroingEstimator``, ``BroydenEstimator``, and
-#: ``FusedEstimator`` on declared sensors).
-_ESTIMATORS = ("ds1", "ds2", "broyden", "fused")
+#: Estimator names the engine mirrors (``ZeroingEstimator``, ``BroydenEstimator``,
+#: ``RLSEstimator``, and ``FusedEstimator`` on declared sensors).
+_ESTIMATORS = ("ds1", "ds2", "broyden", "rls", "fused")
 
 
 def unsupported_reason(config: ScenarioConfig) -> str | None:
@@ -66,9 +66,10 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
         return f"the health policy on_loss = {config.health.on_loss!r} acts inside the loop{hint}"
     if SOLVERS.get(solver) is not _SOLVERS.get(solver, False):
         return f"the fast engine supports the solvers {', '.join(_SOLVERS)}, not {solver!r}{hint}"
-    if config.estimator.filter_tau > 0 and kind not in ("ds1", "ds2", "broyden"):
+    if config.estimator.filter_tau > 0 and kind not in ("ds1", "ds2", "broyden", "rls"):
         return (
-            f"the fast engine runs a prefilter (filter_tau > 0) before ds1/ds2/broyden only{hint}"
+            "the fast engine runs a prefilter (filter_tau > 0) before ds1, ds2, broyden and "
+            f"rls only{hint}"
         )
     if kind not in _ESTIMATORS:
         names = ", ".join(_ESTIMATORS)

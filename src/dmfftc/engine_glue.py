@@ -154,6 +154,14 @@ def prefilter(fq, fr, theta, pos, alpha):  # type: ignore[no-untyped-def]
         fr[1, i] += alpha * (fr[0, i] - fr[1, i])
 
 
+@njit(**LEAF)
+def rls_start(P, p0):  # type: ignore[no-untyped-def]
+    """``RLSEstimator._allocate``'s ``P = p0 I`` [1/rad²] in place (a (0, 0) ``P``: no-op)."""
+    for a in range(P.shape[0]):
+        for b in range(P.shape[1]):
+            P[a, b] = p0 * (1.0 if a == b else 0.0)
+
+
 # Inlined (numba IR) copies for the leaf loop of :mod:`dmfftc.engine_plain`, one per array
 # rank (numba types an inlined body before it prunes the branches of another rank): a call
 # of a compiled function costs more than these few loads and stores.

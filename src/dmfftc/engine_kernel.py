@@ -49,6 +49,7 @@ from dmfftc.engine_glue import (
     _take,
     prefilter,
     prefilter_start,
+    rls_start,
 )
 from dmfftc.engine_plain import plain_steps
 from dmfftc.engine_sensors import (
@@ -64,6 +65,7 @@ from dmfftc.engine_sensors import (
     sent_kernel,
 )
 from dmfftc.estimator.broyden import broyden_update
+from dmfftc.estimator.rls import rls_update
 from dmfftc.estimator.zeroing import zeroing_update
 from dmfftc.runtime.safety import clamp_kernel
 from dmfftc.solver.base import PROBLEM_OK, check_problem_kernel, kkt_residual_kernel
@@ -94,6 +96,8 @@ _KERNEL_MODULES = (
     "dmfftc.controller",
     "dmfftc.estimator.zeroing",
     "dmfftc.estimator.broyden",
+    "dmfftc.estimator.rls",
+    "dmfftc.estimator.kalman",  # rls_update's helpers
     "dmfftc.solver.base",
     "dmfftc.solver.lvi",
     "dmfftc.solver.lvi_unrolled",
@@ -142,16 +146,17 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
         path: ``(r_d, ṙ_d, locked, speed_limit, effectiveness, changes)``: the desired path
             [m], [m/s] (N+1, m), the known joint condition (N+1, n) and where it changes.
         limits: The controller's ``(θ⁻, θ⁺, θ̇⁺)`` [rad, rad, rad/s], (n,) each.
-        fpar: ``[φ [s], μ1 [1/s], β [1/s], μ2 [1/s], min_speed [rad/s], solver tol, α, γ]``:
-            ``α = 1 − exp(−φ/τ)`` of the prefilter (``estimator.filter_tau = τ``; 0: none),
-            ``γ`` Broyden's gain.
+        fpar: ``[φ [s], μ1 [1/s], β [1/s], μ2 [1/s], min_speed [rad/s], solver tol, α, γ, λ,
+            p_max, p0]``: ``α = 1 − exp(−φ/τ)`` of the prefilter (``estimator.filter_tau =
+            τ``; 0: none), ``γ`` Broyden's gain, RLS's forgetting factor and bounds [1/rad²].
         ipar: ``[order, feedforward, taylor_zhang, solver (0 lvi, 1 exact), iterations,
-            fused, broyden]``: ``fused`` 1 runs the fused estimator (``fz``) instead of
-            ``est``, ``broyden`` 1 Broyden's update on ``est`` instead of DS-I/DS-II.
+            fused, secant]``: ``fused`` 1 runs the fused estimator (``fz``) instead of
+            ``est``, ``secant`` 1 Broyden's and 2 RLS's update on ``est`` instead of DS-I/DS-II.
         plant: ``(θ [rad], (θ_{k−1}; θ_{k−2}), r_e [m], locked, speed_limit, effectiveness)``.
-        est: ``(θ, r, V, W, Jh, fq, fr)``: the state of ``zeroing_update``, then the
-            prefilter's two stages of the angles (2, n) and the position (2, m) ((2, 0)
-            without a prefilter: ``FilteredEstimator`` around DS-I/DS-II).
+        est: ``(θ, r, V, W, Jh, fq, fr, P, P2, Ph)``: the state of ``zeroing_update``, then
+            the prefilter's two stages of the angles (2, n) and the position (2, m) ((2, 0)
+            without a prefilter: ``FilteredEstimator`` around the estimator), then RLS's
+            ``P`` (n, n) and its scratch ((0, 0), (0,) for the other estimators).
         ctrl: ``(locked, ybuf, istate, fstate, J_good)``: the controller's locked set, the
             solver's warm start (lvi ``[x; u]``, exact ``u``; length 2n + m), the integer
             state (slots ``_PLANT_K`` ...; ``_SOL_N``, ``_SOL_P``: ``n``, ``p`` of the last
@@ -180,7 +185,8 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
     P, Vd, locked_tl, limit_tl, gain_tl, changes = path
     dt, mu1, beta, mu2, min_speed, tol = fpar[0], fpar[1], fpar[2], fpar[3], fpar[4], fpar[5]
     alpha, gain = fpar[6], fpar[7]  # the prefilter's 1 − exp(−φ/τ) (0: none), Broyden's γ
-    broyden = ipar[6] != 0  # BroydenEstimator instead of DS-I/DS-II (est: its θ, r and Ĵ)
+    lam, p_max, p0 = fpar[8], fpar[9], fpar[10]  # the RLS estimator's λ, P bound and P0
+    secant = ipar[6]  # 1: Broyden, 2: RLS instead of DS-I/DS-II (est: their θ, r and Ĵ)
     order, feedforward, taylor_zhang = ipar[0], ipar[1] != 0, ipar[2] != 0
     theta, _, pos, plant_locked, plant_limit, plant_gain = plant
     Jh = est[4]
@@ -207,7 +213,7 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
     work = np.empty(7 * n + 4 * (m + n))  # enough for either solver
     code, problem, k = _DONE, PROBLEM_OK, k0
     # ideal sensors, DS-I/DS-II, faults told: the leaf loop of engine_plain
-    plain = not (fused_on or detect_on or broyden) and sense[2][S_SENSED] == 0 and alpha == 0.0
+    plain = not (fused_on or detect_on) and secant == 0 and sense[2][S_SENSED] == 0 and alpha == 0
     while True:
         if plain and not (resume and k == k0):
             counts = np.array([plant_k, est_k, 1 if restart else 0, rejected, failures])
@@ -278,9 +284,12 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
                 if alpha > 0.0:  # FilteredEstimator.update: the low-passed sample to the inner
                     prefilter(est[5], est[6], mtheta, mpos, alpha)
                     eth, er = est[5][1], est[6][1]
-                if broyden:  # BroydenEstimator.update (V[0], W[0] its scratch Δθ, Δr)
+                if secant == 1:  # BroydenEstimator.update (V[0], W[0] its scratch Δθ, Δr)
                     broyden_update(eth, er, est[0], est[1], est[2][0], est[3][0], J, gain,
                                    min_speed * dt)  # fmt: skip
+                elif secant == 2:  # RLSEstimator.update (P, P2, Ph: est[7:10])
+                    rls_update(eth, er, est[0], est[1], est[2][0], est[3][0], est[9], est[8], J,
+                               est[7], lam, p_max, min_speed * dt)  # fmt: skip
                 else:
                     est_k = zeroing_update(eth, er, est[0], est[1], est[2], est[3], est[4],
                                            est_k, order, dt, mu2, min_speed,
@@ -295,6 +304,7 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
                 else:
                     _reset_estimator(est, mtheta, mpos, J_good)
                     prefilter_start(est[5], est[6], mtheta, mpos)
+                    rls_start(est[7], p0)  # SecantEstimator.reset: RLS's P = p0 I again
                 est_k = 0
             if ok and not _same(want, locked):
                 code = _RANK_CHECK
