@@ -132,3 +132,31 @@ def test_reproduce_skips_a_scenario_whose_extra_is_missing(tmp_path, monkeypatch
     assert "pip install" in row.skipped and row.passed is None
     text = report.write_report(rows, tmp_path, 50).read_text()
     assert "| paper-exp-drawing |" in text and "skipped:" in text
+
+
+def test_reproduce_compiles_each_scenarios_kernels_before_its_timed_loop(tmp_path, monkeypatch):
+    """The report's loop times hold no compiling: each run is warmed first (warm_readable)."""
+    import dmfftc.report as report
+
+    calls: list[tuple[str, str, float]] = []
+    real = report.simulate
+
+    def warm(cfg):
+        calls.append(("warm", cfg.controller.solver, cfg.duration))
+        return 1.5
+
+    def run(cfg):
+        calls.append(("simulate", cfg.controller.solver, cfg.duration))
+        return real(cfg.with_overrides(duration=0.05))  # short: the order is under test
+
+    monkeypatch.setattr(report, "warm_readable", warm)
+    monkeypatch.setattr(report, "simulate", run)
+    rows = report.reproduce(tmp_path, scenarios=("paper-B",), figures=False)
+    assert [c[:2] for c in calls] == [
+        ("warm", "lvi"),
+        ("simulate", "lvi"),
+        ("warm", "exact"),
+        ("simulate", "exact"),
+    ]
+    assert calls[0][2] == calls[1][2]  # the very configuration that is then run
+    assert [r.solver for r in rows] == ["lvi×50", "exact"]

@@ -12,6 +12,7 @@ from dmfftc.estimator import resolve_estimator
 from dmfftc.result import Result
 from dmfftc.scenario import get_scenario
 from dmfftc.simulation import simulate
+from dmfftc.warmup import warm_readable
 
 __all__ = ["REPRODUCED", "Row", "reproduce", "write_report"]
 
@@ -108,7 +109,10 @@ def reproduce(
         for solver in ("lvi", "exact"):
             cfg = base.with_overrides(solver=solver, iterations=lvi_iterations)
             try:
+                # the readable loop's kernels first, so that its loop time holds no compiling
+                compile_seconds = warm_readable(cfg)
                 result = simulate(cfg)
+                result.compile_seconds = compile_seconds
             except BackendNotInstalledError as exc:
                 nan = math.nan
                 rows.append(
