@@ -72,3 +72,37 @@ def test_run_reports_compile_seconds_in_the_json(engine: str):
     assert d["loop_seconds"] == result.loop_seconds > 0.0
     if engine == "readable":
         assert warm_readable(config) == 0.0  # warmed once per kind of scenario and process
+
+
+_LOOP_COMPILES = """
+import dataclasses, json, sys
+from numba.core.registry import CPUDispatcher
+from dmfftc.scenario import get_scenario
+from dmfftc.simulation import simulate
+from dmfftc.warmup import warm_readable
+
+def overloads():
+    return {f"{name}.{k}": len(v.overloads) for name, mod in list(sys.modules.items())
+            if name.startswith("dmfftc") for k, v in vars(mod).items()
+            if isinstance(v, CPUDispatcher)}
+
+base = get_scenario("paper-E").with_overrides(solver="exact")
+faults = tuple(dataclasses.replace(f, start=0.1 * f.start, end=0.1 * f.end) for f in base.faults)
+config = dataclasses.replace(base, faults=faults, duration=2.5)  # locks at 1 s and 2 s
+warm_readable(config)
+before = overloads()
+simulate(config)
+after = overloads()
+print(json.dumps({k: [before.get(k, 0), v] for k, v in after.items() if v != before.get(k, 0)}))
+"""
+
+
+def test_the_warm_up_leaves_no_kernel_to_compile_in_the_timed_loop():
+    """A fault that starts mid-run (paper-E's locks, here at 1 s and 2 s) takes the
+    controller's Python step; warm_readable runs its faults from the first step, so the
+    timed readable loop loads or compiles no kernel signature of its own (a fresh process)."""
+    p = subprocess.run(
+        [sys.executable, "-c", _LOOP_COMPILES], capture_output=True, text=True, timeout=600
+    )
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert json.loads(p.stdout.strip().splitlines()[-1]) == {}

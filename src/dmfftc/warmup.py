@@ -93,14 +93,17 @@ def _readable_key(config: ScenarioConfig) -> tuple[object, ...]:
     """What decides which numba kernels (and type signatures) the readable loop compiles."""
     c, e, s = config.controller, config.estimator, config.sensors
     return (c.kind, c.solver, e.kind, e.filter_tau > 0, config.plant.kind, config.task,
-            config.detect, s.ideal, config.integrator, config.robot.n)  # fmt: skip
+            config.detect, s.ideal, config.integrator, config.robot.n,
+            tuple(sorted({f.kind for f in config.faults})))  # fmt: skip
 
 
 def warm_readable(config: ScenarioConfig) -> float:
     """Compile (or load) the kernels :func:`dmfftc.simulate` needs for ``config``.
 
     Runs ``config`` for two steps once per kind of scenario and process (the first steps
-    call every kernel of the loop), inside :func:`compiling`.
+    call every kernel of the loop), inside :func:`compiling`. Its faults start at the first
+    step there: a change of the locked set takes the controller's Python step for a step
+    (its own kernels), which a fault at 10 s would otherwise compile inside the timed loop.
 
     Args:
         config: The scenario about to be run.
@@ -113,9 +116,18 @@ def warm_readable(config: ScenarioConfig) -> float:
         return 0.0
     from dmfftc.simulation import simulate
 
-    short = config.with_overrides(duration=2 * config.dt)
-    with compiling() as watch, contextlib.suppress(Exception):  # the real run reports errors
-        simulate(short)
+    at_start = tuple(dataclasses.replace(f, start=0.0) for f in config.faults)
+    # all faults at once; if the free joints cannot serve that, each alone
+    attempts = [at_start] + ([(f,) for f in at_start] if len(at_start) > 1 else [])
+    with compiling() as watch:
+        for faults in attempts:
+            short = dataclasses.replace(config, faults=faults, duration=2 * config.dt)
+            try:
+                simulate(short)
+            except Exception:  # the real run reports its errors
+                continue
+            if faults is at_start:
+                break
     _READABLE_WARM.add(key)
     return watch.seconds
 
