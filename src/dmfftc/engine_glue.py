@@ -16,6 +16,9 @@ from numba import njit
 
 from dmfftc.kernel_options import LEAF
 from dmfftc.robot import dh_position
+from dmfftc.solver.base import kkt_residual_kernel
+from dmfftc.solver.exact import EXACT_CONVERGED, exact_kernel
+from dmfftc.solver.lvi import lvi_kernel
 
 #: Return codes of the step loops.
 DONE, RANK_CHECK, BAD_PROBLEM, DIVERGED = 0, 1, 2, 3
@@ -160,6 +163,56 @@ def rls_start(P, p0):  # type: ignore[no-untyped-def]
     for a in range(P.shape[0]):
         for b in range(P.shape[1]):
             P[a, b] = p0 * (1.0 if a == b else 0.0)
+
+
+# The two solvers' wrappers, inlined (numba IR) into both step loops (the general one of
+# engine_kernel and the leaf one of engine_plain): the same operations in one place.
+
+
+@njit(inline="always")
+def lvi_solve(C, d, lo, hi, y, x, istate, iterations, tol, work):  # type: ignore[no-untyped-def]
+    """``LVISolver.solve`` in place: its ``x`` into ``x`` (n,); the residual [1] returned.
+
+    ``y`` is the warm start ``[x; u]`` (n + p,): ``x`` kept and ``u`` restarted from 0 when
+    ``p`` changed (all of it when ``n`` did, as recorded in ``istate[SOL_N]``, ``[SOL_P]``);
+    on non-finite iterates ``y = [clip(0, lo, hi); 0]`` and its KKT residual.
+    """
+    n, p = x.shape[0], C.shape[0]
+    if istate[SOL_N] != n:
+        for j in range(n + p):
+            y[j] = 0.0
+    elif istate[SOL_P] != p:
+        for j in range(n, n + p):
+            y[j] = 0.0
+    istate[SOL_N], istate[SOL_P] = n, p
+    _, res, finite = lvi_kernel(C, d, lo, hi, y, iterations, tol, work)
+    if not finite:
+        for j in range(n, n + p):
+            y[j] = 0.0
+        for j in range(n):
+            y[j] = min(max(0.0, lo[j]), hi[j])
+        res = kkt_residual_kernel(C, d, lo, hi, y[:n], y[n:])
+    for j in range(n):
+        x[j] = y[j]
+    return res
+
+
+@njit(inline="always")
+def exact_solve(C, d, lo, hi, u, x, istate, iterations, tol, work, H):  # type: ignore[no-untyped-def]
+    """``ExactSolver.solve`` in place: ``x`` (n,) and the residual [1] returned.
+
+    Warm-started from the multipliers ``u`` (p,) unless ``n``, ``p`` changed or the last
+    call failed (``istate[SOL_N] = -1``).
+    """
+    n, p = x.shape[0], C.shape[0]
+    if istate[SOL_N] != n or istate[SOL_P] != p:
+        for j in range(p):
+            u[j] = 0.0
+        istate[SOL_N], istate[SOL_P] = n, p
+    _, res, status = exact_kernel(C, d, lo, hi, u, x, iterations, tol, work, H)
+    if status != EXACT_CONVERGED:
+        istate[SOL_N] = -1
+    return res
 
 
 # Inlined (numba IR) copies for the leaf loop of :mod:`dmfftc.engine_plain`, one per array

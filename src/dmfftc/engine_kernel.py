@@ -47,6 +47,8 @@ from dmfftc.engine_glue import (
     _reset_estimator,
     _same,
     _take,
+    exact_solve,
+    lvi_solve,
     prefilter,
     prefilter_start,
     rls_start,
@@ -68,9 +70,7 @@ from dmfftc.estimator.broyden import broyden_update
 from dmfftc.estimator.rls import rls_update
 from dmfftc.estimator.zeroing import zeroing_update
 from dmfftc.runtime.safety import clamp_kernel
-from dmfftc.solver.base import PROBLEM_OK, check_problem_kernel, kkt_residual_kernel
-from dmfftc.solver.exact import EXACT_CONVERGED, exact_kernel
-from dmfftc.solver.lvi import lvi_kernel
+from dmfftc.solver.base import PROBLEM_OK, check_problem_kernel
 
 #: Solver kinds (``ipar[3]``).
 _LVI, _EXACT = SOLVER_LVI, SOLVER_EXACT
@@ -204,7 +204,6 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
     n, m, N = theta.shape[0], pos.shape[0], P.shape[0] - 1
     plant_k, est_k, restart = istate[_PLANT_K], istate[_EST_K], istate[_RESTART] != 0
     rejected, failures = istate[_REJECTED], istate[_EST_FAILURES]
-    sol = istate[_SOL_N : _SOL_P + 1]
     last_res = fstate[0]
     C, d, H = _fault_rows(locked, m)
     lo, hi, x, v = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
@@ -219,7 +218,7 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
             counts = np.array([plant_k, est_k, 1 if restart else 0, rejected, failures])
             p = C.shape[0]
             y = ybuf[: n + p]  # the LVI solver's [x; u] (the exact solver's u is ybuf[:p])
-            scratch = (C, d, H, lo, hi, x, v, rd, vd, slim, u, work, y, y[:n], y[n:])
+            scratch = (C, d, H, lo, hi, x, v, rd, vd, slim, u, work, y)
             code, k, problem, last_res = plain_steps(
                 dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, want, scratch, k,
                 counts, last_res,
@@ -329,27 +328,11 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
                 code = _BAD_PROBLEM
                 break
             p = C.shape[0]
-            if ipar[3] == _LVI:  # LVISolver.solve: keep x, restart u when p changes
-                if sol[0] != n:
-                    ybuf[: n + p] = 0.0
-                elif sol[1] != p:
-                    ybuf[n : n + p] = 0.0
-                sol[0], sol[1] = n, p
+            if ipar[3] == _LVI:
                 y = ybuf[: n + p]
-                _, last_res, finite = lvi_kernel(C, d, lo, hi, y, ipar[4], tol, work)
-                if not finite:
-                    y[:] = 0.0
-                    for j in range(n):
-                        y[j] = min(max(0.0, lo[j]), hi[j])
-                    last_res = kkt_residual_kernel(C, d, lo, hi, y[:n], y[n:])
-                x[:] = y[:n]
-            else:  # ExactSolver.solve: warm start unless n, p changed or the last call failed
-                if sol[0] != n or sol[1] != p:
-                    u[:] = 0.0
-                    sol[0], sol[1] = n, p
-                _, last_res, status = exact_kernel(C, d, lo, hi, u, x, ipar[4], tol, work, H)
-                if status != EXACT_CONVERGED:
-                    sol[0] = -1
+                last_res = lvi_solve(C, d, lo, hi, y, x, istate, ipar[4], tol, work)
+            else:
+                last_res = exact_solve(C, d, lo, hi, u, x, istate, ipar[4], tol, work, H)
             for j in range(n):
                 if locked[j]:
                     x[j] = 0.0

@@ -29,15 +29,15 @@ from dmfftc.engine_glue import (
     BAD_PROBLEM,
     DONE,
     RANK_CHECK,
-    SOL_N,
-    SOL_P,
     SOLVER_LVI,
     _plant_step,
     _reset_estimator,
     copy1,
     copy2,
+    exact_solve,
     finite1,
     finite2,
+    lvi_solve,
     put1,
     put2,
     same1,
@@ -55,9 +55,7 @@ from dmfftc.estimator.zeroing import zeroing_update
 from dmfftc.kernel_options import LEAF
 from dmfftc.runtime.guard import _sent_kernel
 from dmfftc.runtime.safety import clamp_kernel
-from dmfftc.solver.base import PROBLEM_OK, check_problem_kernel, kkt_residual_kernel
-from dmfftc.solver.exact import EXACT_CONVERGED, exact_kernel
-from dmfftc.solver.lvi import lvi_kernel
+from dmfftc.solver.base import PROBLEM_OK, check_problem_kernel
 
 __all__ = ["plain_steps"]
 
@@ -94,9 +92,8 @@ def plain_steps(  # type: ignore[no-untyped-def]
             :func:`~dmfftc.engine_kernel._episode_kernel`; the sensors ideal, no fused
             estimator, no detector, ``ipar[3]`` either solver.
         want: The locked set the controller is told at this step (the detector's ``T_WANT``).
-        scratch: ``(C, d, H, lo, hi, x, v, rd, vd, slim, u, work, y, yx, yu)`` of the general
-            loop: ``u`` the exact solver's multipliers, ``y`` the LVI solver's ``[x; u]``
-            (``yx``, ``yu`` its parts).
+        scratch: ``(C, d, H, lo, hi, x, v, rd, vd, slim, u, work, y)`` of the general
+            loop: ``u`` the exact solver's multipliers, ``y`` the LVI solver's ``[x; u]``.
         k: First step (not a resumed one: its rank check is the general loop's).
         counts: ``[plant_k, est_k, restart, rejected, failures]`` in, updated in place.
         last_res: The residual [1] of the last solve so far.
@@ -117,10 +114,9 @@ def plain_steps(  # type: ignore[no-untyped-def]
     sf, mtheta, mpos, theta_ref = sense[3], sense[7], sense[8], sense[14]
     moved, cmd_sum, speed = sense[11], sense[12], sense[13]
     known_locked, known_limit, late_gap, accepted = sense[15], sense[16], sense[19], sense[20]
-    C, d, H, lo, hi, x, v, rd, vd, slim, u, work, y, yx, yu = scratch
+    C, d, H, lo, hi, x, v, rd, vd, slim, u, work, y = scratch
     lower, upper, vmax = limits
-    n, N, p = theta.shape[0], P.shape[0] - 1, C.shape[0]
-    sol_n, sol_p = SOL_N, SOL_P  # the slots of istate the general loop uses too
+    n, N = theta.shape[0], P.shape[0] - 1
     plant_k, est_k, restart = counts[0], counts[1], counts[2] != 0
     rejected, failures = counts[3], counts[4]
     code, problem = DONE, PROBLEM_OK
@@ -175,30 +171,10 @@ def plain_steps(  # type: ignore[no-untyped-def]
                 problem = check_problem_kernel(C, d, lo, hi)
                 code = BAD_PROBLEM
                 break
-            if lvi:  # LVISolver.solve: keep x, restart u when p changes
-                if istate[sol_n] != n:
-                    for j in range(n + p):
-                        y[j] = 0.0
-                elif istate[sol_p] != p:
-                    for j in range(p):
-                        yu[j] = 0.0
-                istate[sol_n], istate[sol_p] = n, p
-                _, last_res, finite = lvi_kernel(C, d, lo, hi, y, max_iterations, tol, work)
-                if not finite:
-                    for j in range(p):
-                        yu[j] = 0.0
-                    for j in range(n):
-                        yx[j] = min(max(0.0, lo[j]), hi[j])
-                    last_res = kkt_residual_kernel(C, d, lo, hi, yx, yu)
-                copy1(yx, x)
-            else:  # ExactSolver.solve: warm start unless n, p changed or the last call failed
-                if istate[sol_n] != n or istate[sol_p] != p:
-                    for j in range(p):
-                        u[j] = 0.0
-                    istate[sol_n], istate[sol_p] = n, p
-                _, last_res, status = exact_kernel(C, d, lo, hi, u, x, max_iterations, tol, work, H)
-                if status != EXACT_CONVERGED:
-                    istate[sol_n] = -1
+            if lvi:
+                last_res = lvi_solve(C, d, lo, hi, y, x, istate, max_iterations, tol, work)
+            else:
+                last_res = exact_solve(C, d, lo, hi, u, x, istate, max_iterations, tol, work, H)
             for j in range(n):
                 if locked[j]:
                     x[j] = 0.0
