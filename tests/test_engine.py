@@ -20,7 +20,7 @@ from dmfftc.simulation import simulate  # the readable loop (dmfftc.simulate pic
 
 TOL = 1e-9
 SOLVERS = [("lvi", 50), ("exact", None)]
-ESTIMATORS = ["ds1", "ds2", "broyden", "rls"]
+ESTIMATORS = ["ds1", "ds2", "broyden", "rls", "kalman"]
 
 
 def early_faults(name: str, scale: float, duration: float) -> ScenarioConfig:

@@ -10,6 +10,7 @@ import pytest
 from dmfftc import get_scenario
 from dmfftc.batch import simulate_many
 from dmfftc.engine import simulate_fast, unsupported_reason
+from dmfftc.errors import ConfigError
 from dmfftc.scenario.config import ScenarioConfig
 from dmfftc.simulation import simulate
 
@@ -178,13 +179,15 @@ def test_a_run_lost_by_the_motion_check_alone_is_lost_in_both_loops():
         ("broyden", 0.0, dict(position_noise=1e-5)),  # Broyden on camera noise, no prefilter
         ("rls", 0.01, dict(position_noise=1e-5)),
         ("rls", 0.0, dict(joint_noise=1e-5)),
+        ("kalman", 0.01, dict(position_noise=1e-5)),
+        ("kalman", 0.0, dict(joint_noise=1e-5)),
     ],
 )
-def test_a_prefilter_broyden_and_rls_run_compiled_and_equal_the_readable_loop(
+def test_a_prefilter_and_the_secant_estimators_run_compiled_and_equal_the_readable_loop(
     estimator, tau, sensors
 ):
     """``estimator.filter_tau > 0``: ``FilteredEstimator``'s two stages in the loop (and
-    Broyden's and RLS's updates, behind it or alone)."""
+    Broyden's, RLS's and Kalman's updates, behind it or alone)."""
     cfg = _noisy(estimator, duration=4.0, **sensors)
     cfg = replace(cfg, estimator=replace(cfg.estimator, filter_tau=tau))
     assert unsupported_reason(cfg) is None
@@ -193,6 +196,33 @@ def test_a_prefilter_broyden_and_rls_run_compiled_and_equal_the_readable_loop(
     if tau > 0:
         plain = simulate_fast(replace(cfg, estimator=replace(cfg.estimator, filter_tau=0.0)))
         assert float(np.max(np.abs(plain.J_est - fast.J_est))) > 1e-6  # the prefilter acted
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_kalmans_noise_at_rest_acts_in_the_compiled_loop_as_in_the_readable_one():
+    """A dead band wide enough that many steps fall in it (0.05 rad/s): there the time update
+    runs only with ``noise_at_rest``, so the two settings give two estimates."""
+    runs = []
+    for at_rest in (False, True):
+        cfg = _noisy("kalman", duration=2.0, position_noise=1e-5)
+        params = {"min_speed": 0.05, "q": 1e-2, "noise_at_rest": at_rest}
+        cfg = replace(cfg, estimator=replace(cfg.estimator, params=params))
+        assert unsupported_reason(cfg) is None
+        fast = simulate_fast(cfg)
+        _assert_same(fast, simulate(cfg))
+        runs.append(fast)
+    assert float(np.max(np.abs(runs[0].J_est - runs[1].J_est))) > 1e-9  # the setting acted
+
+
+def test_the_kalman_hessian_state_stays_in_the_readable_loop():
+    cfg = _noisy("kalman", duration=0.1, position_noise=1e-5)
+    cfg = replace(cfg, estimator=replace(cfg.estimator, params={"hessian": 0.1}))
+    reason = unsupported_reason(cfg)
+    assert reason is not None and "Hessian state" in reason
+    with pytest.raises(ConfigError, match="Hessian state"):
+        simulate_fast(cfg)
+    bad = replace(cfg, estimator=replace(cfg.estimator, params={"hessian": "a lot"}))
+    assert unsupported_reason(bad) is not None  # the readable loop's own check reports it
 
 
 def test_a_prefilter_before_the_fused_estimator_stays_in_the_readable_loop():

@@ -37,6 +37,7 @@ import numpy as np
 from dmfftc.controller import DMFFTCController
 from dmfftc.engine_coverage import supports, unsupported_reason
 from dmfftc.engine_detect import D_OVERFLOW, T_DI, T_WANT, detect_arguments, detection_fields
+from dmfftc.engine_estimator import estimator_arguments, mirrored
 from dmfftc.engine_fused import fused_arguments
 from dmfftc.engine_health import runtime_health
 from dmfftc.engine_kernel import (
@@ -57,12 +58,6 @@ from dmfftc.engine_sensors import S_OUTLIERS, S_STALE
 from dmfftc.errors import ConfigError, EstimatorDivergedError
 from dmfftc.estimator import motor_babbling
 from dmfftc.estimator.babbling import babble_samples
-from dmfftc.estimator.base import Estimator
-from dmfftc.estimator.broyden import BroydenEstimator
-from dmfftc.estimator.filtered import FilteredEstimator
-from dmfftc.estimator.fused import FusedEstimator
-from dmfftc.estimator.rls import RLSEstimator
-from dmfftc.estimator.zeroing import ZeroingEstimator
 from dmfftc.faults import FaultSchedule
 from dmfftc.kernel_cache import refresh_kernel_cache
 from dmfftc.plant.base import Measurement, Plant
@@ -111,15 +106,7 @@ def _solver_settings(controller: DMFFTCController) -> tuple[int, int, float]:
     solver = controller.solver
     if type(controller) is not DMFFTCController or controller.position_model is not None:
         raise ConfigError("the fast engine mirrors DMFFTCController only; use dmfftc.simulate")
-    estimator: Estimator = controller.estimator
-    inner = (ZeroingEstimator, BroydenEstimator, RLSEstimator)
-    if type(estimator) is FilteredEstimator and type(estimator.inner) in inner:
-        estimator = estimator.inner  # a prefilter in front of DS-I/DS-II or Broyden
-    if type(estimator) not in (*inner, FusedEstimator):
-        raise ConfigError(
-            "the fast engine mirrors ZeroingEstimator, BroydenEstimator, RLSEstimator (also "
-            "behind a prefilter) and FusedEstimator only; use dmfftc.simulate"
-        )
+    mirrored(controller.estimator)  # or ConfigError
     if type(solver) is LVISolver and solver.warm_start:
         return _LVI, solver.iterations_per_call, solver.tol
     if type(solver) is ExactSolver and not solver.strict:
@@ -261,26 +248,7 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
     controller = build_controller(config, n, m)
     controller.reset(meas, J0)
     kind, iterations, tol = _solver_settings(controller)
-    estimator = controller.estimator
-    fused = estimator if isinstance(estimator, FusedEstimator) else None
-    # a prefilter in front of DS-I/DS-II: its two stages as FilteredEstimator.reset left them
-    alpha, fq, fr = 0.0, np.zeros((2, 0)), np.zeros((2, 0))
-    if isinstance(estimator, FilteredEstimator):
-        alpha, fq, fr = estimator.alpha, estimator._q.copy(), estimator._r.copy()
-        estimator = estimator.inner
-    # (the zeroing estimator's settings, or Broyden's; unread when the fused one runs)
-    order, feedforward, mu2, min_speed, gain = 0, False, 0.0, 0.0, 0.0
-    if isinstance(estimator, ZeroingEstimator):
-        order, feedforward = estimator.order, estimator.feedforward
-        mu2, min_speed = estimator.mu2, estimator.min_speed
-    secant, lam, p_max, p0 = 0, 1.0, 0.0, 0.0  # (Broyden's and RLS's)
-    rls_state = (np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(0))  # P, P², Ph
-    if isinstance(estimator, BroydenEstimator):
-        secant, gain, min_speed = 1, estimator.gain, estimator.min_speed
-    elif isinstance(estimator, RLSEstimator):  # its P as reset left it: p0 I
-        secant, lam, p_max, p0 = 2, estimator.forgetting, estimator.p_max, estimator.p0
-        min_speed = estimator.min_speed
-        rls_state = (estimator.P.copy(), np.zeros((n, n)), np.zeros(n))
+    ea = estimator_arguments(controller.estimator, n)
 
     detector = None
     if config.detect:  # Controller.start: a fresh detector, reset at the start pose
@@ -297,16 +265,16 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
     command, residual = np.zeros((N + 1, n)), np.zeros(N + 1)
     J_est[0] = J0
     tz = config.integrator == "taylor-zhang"
+    fpar = [dt, controller.mu1, controller.beta, ea.mu2, ea.min_speed, tol, ea.alpha, ea.gain]
+    fpar += [ea.lam, ea.p_max, ea.p0, ea.qdt, ea.rvar]
+    ipar = [ea.order, ea.feedforward, tz, kind, iterations, ea.fused is not None, ea.secant]
+    ipar.append(ea.at_rest)
     args = (
         robot.dh_arrays,
         (P, V, locked_tl, limit_tl, gain_tl, changes),
         (controller.theta_lo, controller.theta_hi, controller.vmax),
-        np.array(
-            [dt, controller.mu1, controller.beta, mu2, min_speed, tol, alpha, gain, lam, p_max, p0]
-        ),
-        np.array(
-            [order, feedforward, tz, kind, iterations, fused is not None, secant], dtype=np.int64
-        ),
+        np.array(fpar),
+        np.array(ipar, dtype=np.int64),
         (theta_p, hist, pos, np.zeros(n, bool), np.full(n, np.inf), np.ones(n)),
         (
             meas.theta.copy(),
@@ -314,14 +282,13 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
             np.zeros((3, n)),
             np.zeros((3, m)),
             Jh,
-            fq,
-            fr,
-            *rls_state,
+            *ea.stages,
+            *ea.state,
         ),
         (np.zeros(n, bool), np.zeros(2 * n + m), istate, np.array([np.nan]), J0.copy()),
         (theta, r_e, command, J_est, residual),
         sense_arguments(config, sensed, meas, N),
-        fused_arguments(fused, n, m),
+        fused_arguments(ea.fused, n, m),
         detect_arguments(
             detector, config.health.blowup_ratio, controller._J0_norm, controller.rank_tol, n, N
         ),

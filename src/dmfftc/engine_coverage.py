@@ -22,8 +22,9 @@ __all__ = ["supports", "unsupported_reason"]
 #: Solver names the engine mirrors, with the class each must be registered as.
 _SOLVERS = {"exact": ExactSolver, "lvi": LVISolver}
 #: Estimator names the engine mirrors (``ZeroingEstimator``, ``BroydenEstimator``,
-#: ``RLSEstimator``, and ``FusedEstimator`` on declared sensors).
-_ESTIMATORS = ("ds1", "ds2", "broyden", "rls", "fused")
+#: ``RLSEstimator``, ``KalmanEstimator`` without its Hessian state, and ``FusedEstimator`` on
+#: declared sensors: :mod:`dmfftc.engine_estimator`).
+_ESTIMATORS = ("ds1", "ds2", "broyden", "rls", "kalman", "fused")
 
 
 def unsupported_reason(config: ScenarioConfig) -> str | None:
@@ -66,10 +67,15 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
         return f"the health policy on_loss = {config.health.on_loss!r} acts inside the loop{hint}"
     if SOLVERS.get(solver) is not _SOLVERS.get(solver, False):
         return f"the fast engine supports the solvers {', '.join(_SOLVERS)}, not {solver!r}{hint}"
-    if config.estimator.filter_tau > 0 and kind not in ("ds1", "ds2", "broyden", "rls"):
+    if config.estimator.filter_tau > 0 and kind not in ("ds1", "ds2", "broyden", "rls", "kalman"):
         return (
-            "the fast engine runs a prefilter (filter_tau > 0) before ds1, ds2, broyden and "
-            f"rls only{hint}"
+            "the fast engine runs a prefilter (filter_tau > 0) before ds1, ds2, broyden, rls "
+            f"and kalman only{hint}"
+        )
+    if kind == "kalman" and _positive_setting(config.estimator.params, "hessian"):
+        return (
+            "the Kalman estimator's Hessian state (hessian > 0) runs in the readable loop "
+            f"only{hint}"
         )
     if kind not in _ESTIMATORS:
         names = ", ".join(_ESTIMATORS)
@@ -92,6 +98,15 @@ def _fused_beyond_kernel(params: Any) -> bool:
         or params.get("track", "filter") != "filter"
         or params.get("structure", "none") != "none"
     )
+
+
+def _positive_setting(params: Any, name: str) -> bool:
+    """Whether ``params[name]`` is set to anything but a number <= 0 (then the readable
+    loop runs it, and the estimator's own check reports a value that is not a number)."""
+    try:
+        return float(params.get(name, 0.0)) > 0.0
+    except (TypeError, ValueError):
+        return True
 
 
 def supports(config: ScenarioConfig) -> bool:

@@ -67,6 +67,7 @@ from dmfftc.engine_sensors import (
     sent_kernel,
 )
 from dmfftc.estimator.broyden import broyden_update
+from dmfftc.estimator.kalman import kalman_update
 from dmfftc.estimator.rls import rls_update
 from dmfftc.estimator.zeroing import zeroing_update
 from dmfftc.runtime.safety import clamp_kernel
@@ -97,7 +98,7 @@ _KERNEL_MODULES = (
     "dmfftc.estimator.zeroing",
     "dmfftc.estimator.broyden",
     "dmfftc.estimator.rls",
-    "dmfftc.estimator.kalman",  # rls_update's helpers
+    "dmfftc.estimator.kalman",  # kalman_update, and rls_update's helpers
     "dmfftc.solver.base",
     "dmfftc.solver.lvi",
     "dmfftc.solver.lvi_unrolled",
@@ -147,16 +148,20 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
             [m], [m/s] (N+1, m), the known joint condition (N+1, n) and where it changes.
         limits: The controller's ``(θ⁻, θ⁺, θ̇⁺)`` [rad, rad, rad/s], (n,) each.
         fpar: ``[φ [s], μ1 [1/s], β [1/s], μ2 [1/s], min_speed [rad/s], solver tol, α, γ, λ,
-            p_max, p0]``: ``α = 1 − exp(−φ/τ)`` of the prefilter (``estimator.filter_tau =
-            τ``; 0: none), ``γ`` Broyden's gain, RLS's forgetting factor and bounds [1/rad²].
+            p_max, p0, qφ, r]``: ``α = 1 − exp(−φ/τ)`` of the prefilter
+            (``estimator.filter_tau = τ``; 0: none), ``γ`` Broyden's gain, RLS's forgetting
+            factor, RLS's or Kalman's bounds of ``P``, Kalman's process noise per gap and
+            measurement variance (:mod:`dmfftc.engine_estimator`).
         ipar: ``[order, feedforward, taylor_zhang, solver (0 lvi, 1 exact), iterations,
-            fused, secant]``: ``fused`` 1 runs the fused estimator (``fz``) instead of
-            ``est``, ``secant`` 1 Broyden's and 2 RLS's update on ``est`` instead of DS-I/DS-II.
+            fused, secant, noise_at_rest]``: ``fused`` 1 runs the fused estimator (``fz``)
+            instead of ``est``, ``secant`` 1 Broyden's, 2 RLS's and 3 Kalman's update on
+            ``est`` instead of DS-I/DS-II (``noise_at_rest``: Kalman's setting).
         plant: ``(θ [rad], (θ_{k−1}; θ_{k−2}), r_e [m], locked, speed_limit, effectiveness)``.
         est: ``(θ, r, V, W, Jh, fq, fr, P, P2, Ph)``: the state of ``zeroing_update``, then
             the prefilter's two stages of the angles (2, n) and the position (2, m) ((2, 0)
-            without a prefilter: ``FilteredEstimator`` around the estimator), then RLS's
-            ``P`` (n, n) and its scratch ((0, 0), (0,) for the other estimators).
+            without a prefilter: ``FilteredEstimator`` around the estimator), then RLS's or
+            Kalman's ``P`` (n, n) and scratch ((0, 0), (0,) for the others; Kalman's ``P2``
+            (0, 0)).
         ctrl: ``(locked, ybuf, istate, fstate, J_good)``: the controller's locked set, the
             solver's warm start (lvi ``[x; u]``, exact ``u``; length 2n + m), the integer
             state (slots ``_PLANT_K`` ...; ``_SOL_N``, ``_SOL_P``: ``n``, ``p`` of the last
@@ -185,8 +190,9 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
     P, Vd, locked_tl, limit_tl, gain_tl, changes = path
     dt, mu1, beta, mu2, min_speed, tol = fpar[0], fpar[1], fpar[2], fpar[3], fpar[4], fpar[5]
     alpha, gain = fpar[6], fpar[7]  # the prefilter's 1 − exp(−φ/τ) (0: none), Broyden's γ
-    lam, p_max, p0 = fpar[8], fpar[9], fpar[10]  # the RLS estimator's λ, P bound and P0
-    secant = ipar[6]  # 1: Broyden, 2: RLS instead of DS-I/DS-II (est: their θ, r and Ĵ)
+    lam, p_max, p0 = fpar[8], fpar[9], fpar[10]  # RLS's λ; RLS's or Kalman's P bound and P0
+    qdt, rvar, at_rest = fpar[11], fpar[12], ipar[7] != 0  # Kalman's qφ, r and noise_at_rest
+    secant = ipar[6]  # 1 Broyden, 2 RLS, 3 Kalman instead of DS-I/DS-II (est: their θ, r, Ĵ)
     order, feedforward, taylor_zhang = ipar[0], ipar[1] != 0, ipar[2] != 0
     theta, _, pos, plant_locked, plant_limit, plant_gain = plant
     Jh = est[4]
@@ -289,6 +295,9 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
                 elif secant == 2:  # RLSEstimator.update (P, P2, Ph: est[7:10])
                     rls_update(eth, er, est[0], est[1], est[2][0], est[3][0], est[9], est[8], J,
                                est[7], lam, p_max, min_speed * dt)  # fmt: skip
+                elif secant == 3:  # KalmanEstimator.update without the Hessian (P, Ph)
+                    kalman_update(eth, er, est[0], est[1], est[2][0], est[3][0], est[9], J,
+                                  est[7], qdt, rvar, p_max, min_speed * dt, at_rest)  # fmt: skip
                 else:
                     est_k = zeroing_update(eth, er, est[0], est[1], est[2], est[3], est[4],
                                            est_k, order, dt, mu2, min_speed,
@@ -303,7 +312,7 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
                 else:
                     _reset_estimator(est, mtheta, mpos, J_good)
                     prefilter_start(est[5], est[6], mtheta, mpos)
-                    rls_start(est[7], p0)  # SecantEstimator.reset: RLS's P = p0 I again
+                    rls_start(est[7], p0)  # SecantEstimator.reset: RLS's, Kalman's P = p0 I
                 est_k = 0
             if ok and not _same(want, locked):
                 code = _RANK_CHECK

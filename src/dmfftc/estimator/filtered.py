@@ -67,3 +67,8 @@ class FilteredEstimator(Estimator):
     @property
     def J(self) -> np.ndarray:
         return self.inner.J
+
+    def stages(self) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of the two filter stages of the angles (2, n) [rad] and the position (2, m)
+        [m], row 1 the output the inner estimator sees ((2, 0) before :meth:`reset`)."""
+        return self._q.copy(), self._r.copy()
