@@ -71,6 +71,19 @@ def test_matches_readable_path(case: str, solver: str, iterations: int | None, e
     assert_same(simulate_fast(config), simulate(config))
 
 
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_the_kalman_hessian_state_matches_readable_path(case: str):
+    """The Kalman filter with its Hessian state (Eqs. (K1h), (K2h)), through locks and
+    releases (the restarts of the differences)."""
+    config = CASES[case]().with_overrides(estimator="kalman")
+    params = {"hessian": 0.03}
+    config = dataclasses.replace(
+        config, estimator=dataclasses.replace(config.estimator, params=params)
+    )
+    assert supports(config)
+    assert_same(simulate_fast(config), simulate(config))
+
+
 def test_matches_on_the_real_paper_e_transition():
     """paper-E as it is, past its first fault change at 10 s."""
     config = get_scenario("paper-E").with_overrides(duration=10.5, estimator="ds2")

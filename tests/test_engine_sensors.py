@@ -10,7 +10,9 @@ import pytest
 from dmfftc import get_scenario
 from dmfftc.batch import simulate_many
 from dmfftc.engine import simulate_fast, unsupported_reason
-from dmfftc.errors import ConfigError
+from dmfftc.engine_estimator import estimator_arguments
+from dmfftc.engine_glue import secant_start
+from dmfftc.estimator import KalmanEstimator, RLSEstimator
 from dmfftc.scenario.config import ScenarioConfig
 from dmfftc.simulation import simulate
 
@@ -214,15 +216,41 @@ def test_kalmans_noise_at_rest_acts_in_the_compiled_loop_as_in_the_readable_one(
     assert float(np.max(np.abs(runs[0].J_est - runs[1].J_est))) > 1e-9  # the setting acted
 
 
-def test_the_kalman_hessian_state_stays_in_the_readable_loop():
-    cfg = _noisy("kalman", duration=0.1, position_noise=1e-5)
-    cfg = replace(cfg, estimator=replace(cfg.estimator, params={"hessian": 0.1}))
-    reason = unsupported_reason(cfg)
-    assert reason is not None and "Hessian state" in reason
-    with pytest.raises(ConfigError, match="Hessian state"):
-        simulate_fast(cfg)
-    bad = replace(cfg, estimator=replace(cfg.estimator, params={"hessian": "a lot"}))
-    assert unsupported_reason(bad) is not None  # the readable loop's own check reports it
+@pytest.mark.filterwarnings("ignore::UserWarning")
+@pytest.mark.parametrize(
+    ("tau", "sensors"),
+    [(0.0, {}), (0.01, dict(position_noise=1e-5)), (0.0, dict(joint_noise=1e-5))],
+)
+def test_the_kalman_hessian_state_runs_compiled_and_equals_the_readable_loop(tau, sensors):
+    """``estimator.hessian > 0`` (Eqs. (K1h), (K2h)): ``kalman_hessian_update`` in the loop."""
+    cfg = _noisy("kalman", duration=3.0, **sensors)
+    params = {"hessian": 0.03, "p_hessian": 0.1}
+    cfg = replace(cfg, estimator=replace(cfg.estimator, filter_tau=tau, params=params))
+    assert unsupported_reason(cfg) is None
+    fast = simulate_fast(cfg)
+    _assert_same(fast, simulate(cfg))
+    plain = simulate_fast(replace(cfg, estimator=replace(cfg.estimator, params={})))
+    assert float(np.max(np.abs(plain.J_est - fast.J_est))) > 1e-6  # the Hessian state acted
+
+
+@pytest.mark.parametrize("hessian", [0.0, 0.03])
+def test_the_loops_secant_reset_is_the_estimators_own(hessian):
+    """The fall-back to the last finite estimate resets RLS's and Kalman's state as
+    ``SecantEstimator.reset`` does (``engine_glue.secant_start``; no test run reaches it)."""
+    rng = np.random.default_rng(3)
+    J0, theta0, r0 = rng.standard_normal((3, 6)), rng.standard_normal(6), rng.standard_normal(3)
+    kalman = KalmanEstimator(0.001, p0=2e-6, hessian=hessian, p_hessian=0.2)
+    rls = RLSEstimator(0.001, p0=5.0)
+    for est in (kalman, rls):
+        est.reset(J0, theta0, r0)
+        args = estimator_arguments(est, 6, 3)
+        P, Hp = args.state[0], args.state[3]
+        P[:] = rng.standard_normal(P.shape)  # as a run leaves them
+        Hp[:] = rng.standard_normal(Hp.shape)
+        secant_start(P, Hp, args.p0, args.p_hessian)
+        own = est.hessian_state()[:2] if est is kalman and hessian > 0 else (est.P, Hp * 0.0)
+        assert np.array_equal(P, own[0]) and np.array_equal(Hp, own[1])
+    assert estimator_arguments(kalman, 6, 3).secant == (4 if hessian > 0 else 3)
 
 
 def test_a_prefilter_before_the_fused_estimator_stays_in_the_readable_loop():

@@ -248,7 +248,7 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
     controller = build_controller(config, n, m)
     controller.reset(meas, J0)
     kind, iterations, tol = _solver_settings(controller)
-    ea = estimator_arguments(controller.estimator, n)
+    ea = estimator_arguments(controller.estimator, n, m)
 
     detector = None
     if config.detect:  # Controller.start: a fresh detector, reset at the start pose
@@ -266,7 +266,7 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
     J_est[0] = J0
     tz = config.integrator == "taylor-zhang"
     fpar = [dt, controller.mu1, controller.beta, ea.mu2, ea.min_speed, tol, ea.alpha, ea.gain]
-    fpar += [ea.lam, ea.p_max, ea.p0, ea.qdt, ea.rvar]
+    fpar += [ea.lam, ea.p_max, ea.p0, ea.qdt, ea.rvar, ea.hessian2, ea.p_hessian]
     ipar = [ea.order, ea.feedforward, tz, kind, iterations, ea.fused is not None, ea.secant]
     ipar.append(ea.at_rest)
     args = (

@@ -22,8 +22,8 @@ __all__ = ["supports", "unsupported_reason"]
 #: Solver names the engine mirrors, with the class each must be registered as.
 _SOLVERS = {"exact": ExactSolver, "lvi": LVISolver}
 #: Estimator names the engine mirrors (``ZeroingEstimator``, ``BroydenEstimator``,
-#: ``RLSEstimator``, ``KalmanEstimator`` without its Hessian state, and ``FusedEstimator`` on
-#: declared sensors: :mod:`dmfftc.engine_estimator`).
+#: ``RLSEstimator``, ``KalmanEstimator``, and ``FusedEstimator`` on declared sensors:
+#: :mod:`dmfftc.engine_estimator`).
 _ESTIMATORS = ("ds1", "ds2", "broyden", "rls", "kalman", "fused")
 
 
@@ -72,11 +72,6 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
             "the fast engine runs a prefilter (filter_tau > 0) before ds1, ds2, broyden, rls "
             f"and kalman only{hint}"
         )
-    if kind == "kalman" and _positive_setting(config.estimator.params, "hessian"):
-        return (
-            "the Kalman estimator's Hessian state (hessian > 0) runs in the readable loop "
-            f"only{hint}"
-        )
     if kind not in _ESTIMATORS:
         names = ", ".join(_ESTIMATORS)
         return f"the fast engine supports the estimators {names}, not {kind!r}{hint}"
@@ -98,15 +93,6 @@ def _fused_beyond_kernel(params: Any) -> bool:
         or params.get("track", "filter") != "filter"
         or params.get("structure", "none") != "none"
     )
-
-
-def _positive_setting(params: Any, name: str) -> bool:
-    """Whether ``params[name]`` is set to anything but a number <= 0 (then the readable
-    loop runs it, and the estimator's own check reports a value that is not a number)."""
-    try:
-        return float(params.get(name, 0.0)) > 0.0
-    except (TypeError, ValueError):
-        return True
 
 
 def supports(config: ScenarioConfig) -> bool:

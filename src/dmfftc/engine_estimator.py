@@ -6,8 +6,8 @@ its class calls, so the readable and the compiled loop share one kernel per equa
 * :class:`~dmfftc.estimator.zeroing.ZeroingEstimator` (DS-I, DS-II: ``zeroing_update``);
 * :class:`~dmfftc.estimator.broyden.BroydenEstimator` (``broyden_update``);
 * :class:`~dmfftc.estimator.rls.RLSEstimator` (``rls_update``);
-* :class:`~dmfftc.estimator.kalman.KalmanEstimator` without its Hessian state
-  (``kalman_update``);
+* :class:`~dmfftc.estimator.kalman.KalmanEstimator` (``kalman_update``; with its Hessian
+  state, ``kalman_hessian_update``);
 * each of these behind the prefilter :class:`~dmfftc.estimator.filtered.FilteredEstimator`;
 * :class:`~dmfftc.estimator.fused.FusedEstimator` (:mod:`dmfftc.engine_fused`).
 
@@ -34,6 +34,7 @@ from dmfftc.estimator.zeroing import ZeroingEstimator
 __all__ = [
     "SECANT_BROYDEN",
     "SECANT_KALMAN",
+    "SECANT_KALMAN_HESSIAN",
     "SECANT_NONE",
     "SECANT_RLS",
     "EstimatorArguments",
@@ -42,7 +43,7 @@ __all__ = [
 ]
 
 #: ``ipar[6]`` of the kernel: which update runs on ``est`` (DS-I/DS-II when none).
-SECANT_NONE, SECANT_BROYDEN, SECANT_RLS, SECANT_KALMAN = 0, 1, 2, 3
+SECANT_NONE, SECANT_BROYDEN, SECANT_RLS, SECANT_KALMAN, SECANT_KALMAN_HESSIAN = 0, 1, 2, 3, 4
 _SECANT = {
     BroydenEstimator: SECANT_BROYDEN,
     RLSEstimator: SECANT_RLS,
@@ -70,7 +71,12 @@ class EstimatorArguments(NamedTuple):
     qdt: float  #: Kalman's process noise per gap ``qφ`` [(m/rad)²]
     rvar: float  #: Kalman's measurement variance ``r`` [m²]
     at_rest: bool  #: Kalman's ``noise_at_rest``
-    state: tuple[np.ndarray, np.ndarray, np.ndarray]  #: ``(P, P2, Ph)`` ((0, 0), (0, 0), (0,))
+    hessian2: float  #: Kalman's ``hessian²`` [(m/rad²)²/rad] (0: no Hessian state)
+    p_hessian: float  #: Kalman's bound of a Hessian entry's variance [(m/rad²)²]
+    #: ``(P, P2, Ph, Hp, g, idx)``: RLS's or Kalman's ``P`` and scratch (with the Hessian
+    #: state: ``Σ``, its scratch ``A`` and ``Σg``, the packed Hessians, ``g``, the packed
+    #: index); (0, 0), (0, 0), (0,), (m, 0), (0,), (0, 0) when unused
+    state: tuple[np.ndarray, ...]
 
 
 def mirrored(estimator: Estimator) -> Estimator:
@@ -82,11 +88,6 @@ def mirrored(estimator: Estimator) -> Estimator:
     inner = estimator
     if type(estimator) is FilteredEstimator and type(estimator.inner) in _INNER:
         inner = estimator.inner
-    if type(inner) is KalmanEstimator and inner.hessian > 0:
-        raise ConfigError(
-            "the fast engine mirrors the Kalman estimator without its Hessian state only "
-            "(estimator.hessian = 0); use dmfftc.simulate"
-        )
     if type(inner) not in (*_INNER, FusedEstimator):
         raise ConfigError(
             "the fast engine mirrors ZeroingEstimator, BroydenEstimator, RLSEstimator, "
@@ -96,8 +97,9 @@ def mirrored(estimator: Estimator) -> Estimator:
     return inner
 
 
-def estimator_arguments(estimator: Estimator, n: int) -> EstimatorArguments:
-    """The settings and state of ``estimator`` (reset already) for the kernel, ``n`` joints.
+def estimator_arguments(estimator: Estimator, n: int, m: int) -> EstimatorArguments:
+    """The settings and state of ``estimator`` (reset already) for the kernel (``n`` joints,
+    ``m`` task coordinates).
 
     Raises:
         ConfigError: the loop does not mirror ``estimator`` (:func:`mirrored`).
@@ -108,7 +110,9 @@ def estimator_arguments(estimator: Estimator, n: int) -> EstimatorArguments:
         alpha, stages = estimator.alpha, estimator.stages()
     order, feedforward, mu2, min_speed, gain = 0, False, 0.0, 0.0, 0.0
     lam, p_max, p0, qdt, rvar, at_rest = 1.0, 0.0, 0.0, 0.0, 0.0, False
+    hessian2, p_hessian = 0.0, 0.0
     state = (np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(0))
+    hessian_state = (np.zeros((m, 0)), np.zeros(0), np.zeros((0, 0), dtype=np.int64))
     if isinstance(inner, ZeroingEstimator):
         order, feedforward = inner.order, inner.feedforward
         mu2, min_speed = inner.mu2, inner.min_speed
@@ -121,9 +125,15 @@ def estimator_arguments(estimator: Estimator, n: int) -> EstimatorArguments:
         p_max, p0, min_speed = inner.p_max, inner.p0, inner.min_speed
         qdt, rvar, at_rest = inner.q * inner.dt, inner.r, inner.noise_at_rest
         state = (inner.P.copy(), np.zeros((0, 0)), np.zeros(n))
+        if inner.hessian > 0:  # Σ (s, s) and its scratch A, Σg; Hp, g, the packed index
+            hessian2, p_hessian = inner.hessian**2, inner.p_hessian
+            sigma, hp, g, sg, a = inner.hessian_state()
+            state, hessian_state = (sigma, a, sg), (hp, g, inner.packed_index.copy())
     fused = inner if isinstance(inner, FusedEstimator) else None
     secant = _SECANT.get(type(inner), SECANT_NONE)
+    if secant == SECANT_KALMAN and hessian2 > 0.0:
+        secant = SECANT_KALMAN_HESSIAN
     return EstimatorArguments(
         fused, alpha, stages, order, feedforward, mu2, min_speed, gain, secant, lam, p_max,
-        p0, qdt, rvar, at_rest, state,
+        p0, qdt, rvar, at_rest, hessian2, p_hessian, (*state, *hessian_state),
     )  # fmt: skip

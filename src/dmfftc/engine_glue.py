@@ -158,11 +158,21 @@ def prefilter(fq, fr, theta, pos, alpha):  # type: ignore[no-untyped-def]
 
 
 @njit(**LEAF)
-def rls_start(P, p0):  # type: ignore[no-untyped-def]
-    """``RLSEstimator._allocate``'s ``P = p0 I`` [1/rad²] in place (a (0, 0) ``P``: no-op)."""
-    for a in range(P.shape[0]):
-        for b in range(P.shape[1]):
-            P[a, b] = p0 * (1.0 if a == b else 0.0)
+def secant_start(P, Hp, p0, p_hessian):  # type: ignore[no-untyped-def]
+    """``_allocate`` of RLS and Kalman in place: ``P = diag(p0 I_n, p_hessian I)``, ``Hp = 0``.
+
+    ``P`` is (s, s) with ``s = n + Hp.shape[1]`` (the Kalman filter's Hessian state; no
+    Hessian columns: ``P = p0 I``); a (0, 0) ``P`` (no secant estimator) makes it a no-op.
+    """
+    s = P.shape[0]
+    n = s - Hp.shape[1]
+    for a in range(s):
+        for b in range(s):
+            P[a, b] = 0.0
+        P[a, a] = p0 if a < n else p_hessian
+    for i in range(Hp.shape[0]):
+        for c in range(Hp.shape[1]):
+            Hp[i, c] = 0.0
 
 
 # The two solvers' wrappers, inlined (numba IR) into both step loops (the general one of

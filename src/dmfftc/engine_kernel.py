@@ -51,7 +51,7 @@ from dmfftc.engine_glue import (
     lvi_solve,
     prefilter,
     prefilter_start,
-    rls_start,
+    secant_start,
 )
 from dmfftc.engine_plain import plain_steps
 from dmfftc.engine_sensors import (
@@ -67,7 +67,7 @@ from dmfftc.engine_sensors import (
     sent_kernel,
 )
 from dmfftc.estimator.broyden import broyden_update
-from dmfftc.estimator.kalman import kalman_update
+from dmfftc.estimator.kalman import kalman_hessian_update, kalman_update
 from dmfftc.estimator.rls import rls_update
 from dmfftc.estimator.zeroing import zeroing_update
 from dmfftc.runtime.safety import clamp_kernel
@@ -99,6 +99,7 @@ _KERNEL_MODULES = (
     "dmfftc.estimator.broyden",
     "dmfftc.estimator.rls",
     "dmfftc.estimator.kalman",  # kalman_update, and rls_update's helpers
+    "dmfftc.estimator.kalman_hessian",
     "dmfftc.solver.base",
     "dmfftc.solver.lvi",
     "dmfftc.solver.lvi_unrolled",
@@ -148,20 +149,23 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
             [m], [m/s] (N+1, m), the known joint condition (N+1, n) and where it changes.
         limits: The controller's ``(θ⁻, θ⁺, θ̇⁺)`` [rad, rad, rad/s], (n,) each.
         fpar: ``[φ [s], μ1 [1/s], β [1/s], μ2 [1/s], min_speed [rad/s], solver tol, α, γ, λ,
-            p_max, p0, qφ, r]``: ``α = 1 − exp(−φ/τ)`` of the prefilter
+            p_max, p0, qφ, r, hessian², p_hessian]``: ``α = 1 − exp(−φ/τ)`` of the prefilter
             (``estimator.filter_tau = τ``; 0: none), ``γ`` Broyden's gain, RLS's forgetting
-            factor, RLS's or Kalman's bounds of ``P``, Kalman's process noise per gap and
-            measurement variance (:mod:`dmfftc.engine_estimator`).
+            factor, RLS's or Kalman's bounds of ``P``, Kalman's process noise per gap,
+            measurement variance and Hessian walk (:mod:`dmfftc.engine_estimator`).
         ipar: ``[order, feedforward, taylor_zhang, solver (0 lvi, 1 exact), iterations,
             fused, secant, noise_at_rest]``: ``fused`` 1 runs the fused estimator (``fz``)
-            instead of ``est``, ``secant`` 1 Broyden's, 2 RLS's and 3 Kalman's update on
-            ``est`` instead of DS-I/DS-II (``noise_at_rest``: Kalman's setting).
+            instead of ``est``, ``secant`` 1 Broyden's, 2 RLS's, 3 Kalman's and 4 Kalman's
+            with the Hessian state on ``est`` instead of DS-I/DS-II (``noise_at_rest``:
+            Kalman's setting).
         plant: ``(θ [rad], (θ_{k−1}; θ_{k−2}), r_e [m], locked, speed_limit, effectiveness)``.
         est: ``(θ, r, V, W, Jh, fq, fr, P, P2, Ph)``: the state of ``zeroing_update``, then
             the prefilter's two stages of the angles (2, n) and the position (2, m) ((2, 0)
             without a prefilter: ``FilteredEstimator`` around the estimator), then RLS's or
             Kalman's ``P`` (n, n) and scratch ((0, 0), (0,) for the others; Kalman's ``P2``
-            (0, 0)).
+            (0, 0)), then the Kalman filter's Hessian state ``Hp``, its scratch ``g`` and
+            ``packed_index`` (its ``P`` (s, s), ``P2`` and ``Ph`` its scratch ``A``, ``Σg``):
+            :mod:`dmfftc.engine_estimator`.
         ctrl: ``(locked, ybuf, istate, fstate, J_good)``: the controller's locked set, the
             solver's warm start (lvi ``[x; u]``, exact ``u``; length 2n + m), the integer
             state (slots ``_PLANT_K`` ...; ``_SOL_N``, ``_SOL_P``: ``n``, ``p`` of the last
@@ -192,7 +196,8 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
     alpha, gain = fpar[6], fpar[7]  # the prefilter's 1 − exp(−φ/τ) (0: none), Broyden's γ
     lam, p_max, p0 = fpar[8], fpar[9], fpar[10]  # RLS's λ; RLS's or Kalman's P bound and P0
     qdt, rvar, at_rest = fpar[11], fpar[12], ipar[7] != 0  # Kalman's qφ, r and noise_at_rest
-    secant = ipar[6]  # 1 Broyden, 2 RLS, 3 Kalman instead of DS-I/DS-II (est: their θ, r, Ĵ)
+    hessian2, p_hessian = fpar[13], fpar[14]  # Kalman's Hessian state: hessian², its P bound
+    secant = ipar[6]  # 1 Broyden, 2 RLS, 3 Kalman, 4 Kalman + H, else DS-I/DS-II (engine_estimator)
     order, feedforward, taylor_zhang = ipar[0], ipar[1] != 0, ipar[2] != 0
     theta, _, pos, plant_locked, plant_limit, plant_gain = plant
     Jh = est[4]
@@ -298,6 +303,11 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
                 elif secant == 3:  # KalmanEstimator.update without the Hessian (P, Ph)
                     kalman_update(eth, er, est[0], est[1], est[2][0], est[3][0], est[9], J,
                                   est[7], qdt, rvar, p_max, min_speed * dt, at_rest)  # fmt: skip
+                elif secant == 4:  # KalmanEstimator._update_hessian (Σ, A, Σg, Hp, g, idx)
+                    kalman_hessian_update(eth, er, est[0], est[1], est[2][0], est[3][0], J,
+                                          est[10], est[7], est[11], est[9], est[12], est[8], qdt,
+                                          rvar, p_max, hessian2, p_hessian,
+                                          min_speed * dt)  # fmt: skip
                 else:
                     est_k = zeroing_update(eth, er, est[0], est[1], est[2], est[3], est[4],
                                            est_k, order, dt, mu2, min_speed,
@@ -312,7 +322,7 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
                 else:
                     _reset_estimator(est, mtheta, mpos, J_good)
                     prefilter_start(est[5], est[6], mtheta, mpos)
-                    rls_start(est[7], p0)  # SecantEstimator.reset: RLS's, Kalman's P = p0 I
+                    secant_start(est[7], est[10], p0, p_hessian)  # SecantEstimator.reset
                 est_k = 0
             if ok and not _same(want, locked):
                 code = _RANK_CHECK

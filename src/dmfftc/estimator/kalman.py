@@ -65,14 +65,16 @@ from numba import njit
 
 from dmfftc.errors import ConfigError
 from dmfftc.estimator.broyden import SecantEstimator, as_number, secant_pair
-from dmfftc.estimator.kalman_hessian import (
-    hessian_measurement_update,
-    hessian_predict,
-    packed_index,
-)
+from dmfftc.estimator.kalman_hessian import cap_trace, kalman_hessian_update, packed_index
 from dmfftc.validation import positive
 
-__all__ = ["KalmanEstimator", "block_measurement_update", "cap_trace", "kalman_update"]
+__all__ = [
+    "KalmanEstimator",
+    "block_measurement_update",
+    "cap_trace",
+    "kalman_hessian_update",
+    "kalman_update",
+]
 
 
 # Hand-written on purpose (issue 12): this update runs inside compiled (numba) loops (the
@@ -123,20 +125,6 @@ def block_measurement_update(
             P[a, b] = v
             P[b, a] = v
     return S
-
-
-@njit(cache=True)
-def cap_trace(P: np.ndarray, cap: float) -> None:
-    """Scale ``P`` in place so that ``trace(P) ≤ cap`` (a numerical backstop)."""
-    n = P.shape[0]
-    tr = 0.0
-    for a in range(n):
-        tr += P[a, a]
-    if tr > cap:
-        s = cap / tr
-        for a in range(n):
-            for b in range(n):
-                P[a, b] *= s
 
 
 @njit(cache=True)
@@ -329,25 +317,36 @@ class KalmanEstimator(SecantEstimator):
 
     def _update_hessian(self, theta: np.ndarray, r_e: np.ndarray) -> np.ndarray:
         """One step with the Hessian state: Eq. (K1h), then Eq. (K2h)."""
-        ss = secant_pair(theta, r_e, self._theta, self._r, self._dtheta, self._dr)
-        if ss <= 0.0 or ss < self._min_step * self._min_step:
-            return self._J  # not finite (ss < 0) or at rest: nothing to learn, nothing moves
-        hessian_measurement_update(
-            self._J, self._Hp, self._P, self._dtheta, self._dr, self._g, self._Ph, self._idx, self.r
-        )
-        q_h = self.hessian**2 * math.sqrt(ss)
-        n = self._J.shape[1]
-        hessian_predict(
+        kalman_hessian_update(
+            theta,
+            r_e,
+            self._theta,
+            self._r,
+            self._dtheta,
+            self._dr,
             self._J,
             self._Hp,
             self._P,
-            self._dtheta,
+            self._g,
+            self._Ph,
             self._idx,
             self._A,
             self.q * self.dt,
+            self.r,
             self.p_max,
-            q_h,
+            self.hessian**2,
             self.p_hessian,
+            self._min_step,
         )
-        cap_trace(self._P, n * self.p_max + (self._P.shape[0] - n) * self.p_hessian)
         return self._J
+
+    def hessian_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(Σ, Hp, g, Σg, A)``: copies of the Hessian state and its scratch (Σ (s, s),
+        packed Hessians (m, n(n+1)/2), scratch (s,), (s,), (s, s)), for a compiled loop that
+        runs :func:`kalman_hessian_update` itself (:mod:`dmfftc.engine_estimator`)."""
+        return self._P.copy(), self._Hp.copy(), self._g.copy(), self._Ph.copy(), self._A.copy()
+
+    @property
+    def packed_index(self) -> np.ndarray:
+        """``packed_index(n)`` of the Hessian state ((0, 0) when it is off)."""
+        return self._idx

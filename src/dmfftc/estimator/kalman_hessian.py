@@ -40,7 +40,15 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["hessian_measurement_update", "hessian_predict", "packed_index"]
+from dmfftc.estimator.broyden import secant_pair
+
+__all__ = [
+    "cap_trace",
+    "hessian_measurement_update",
+    "hessian_predict",
+    "kalman_hessian_update",
+    "packed_index",
+]
 
 
 def packed_index(n: int) -> np.ndarray:
@@ -182,3 +190,68 @@ def hessian_predict(
             S_[b, a] = v
     for a in range(s):
         S_[a, a] += qdt if a < n else q_h
+
+
+@njit(cache=True)
+def cap_trace(P: np.ndarray, cap: float) -> None:
+    """Scale ``P`` in place so that ``trace(P) ≤ cap`` (a numerical backstop)."""
+    n = P.shape[0]
+    tr = 0.0
+    for a in range(n):
+        tr += P[a, a]
+    if tr > cap:
+        s = cap / tr
+        for a in range(n):
+            for b in range(n):
+                P[a, b] *= s
+
+
+@njit(cache=True)
+def kalman_hessian_update(
+    theta: np.ndarray,
+    r: np.ndarray,
+    prev_theta: np.ndarray,
+    prev_r: np.ndarray,
+    dtheta: np.ndarray,
+    dr: np.ndarray,
+    J: np.ndarray,
+    Hp: np.ndarray,
+    P: np.ndarray,
+    g: np.ndarray,
+    Pg: np.ndarray,
+    idx: np.ndarray,
+    A: np.ndarray,
+    qdt: float,
+    rvar: float,
+    p_max: float,
+    hessian2: float,
+    p_hessian: float,
+    min_step: float,
+) -> int:
+    """One step with the Hessian state, in place: Eq. (K1h), then Eq. (K2h), then the cap.
+
+    Args:
+        theta, r, prev_theta, prev_r, dtheta, dr: as :func:`kalman_update`.
+        J: (m, n) [m/rad]; Hp: packed Hessians (m, n(n+1)/2) [m/rad²].
+        P: shared covariance Σ (s, s), s = n + n(n+1)/2.
+        g, Pg: scratch (s,); A: scratch (s, s); idx: ``packed_index(n)``.
+        qdt: ``qφ`` [(m/rad)²]; rvar: ``r`` [m²]; p_max: bound of a ``J`` entry's variance.
+        hessian2: ``hessian²`` [(m/rad²)²/rad]: the walk of ``H`` per radian of motion.
+        p_hessian: initial and largest variance of a Hessian entry [(m/rad²)²].
+        min_step: dead band ``min_speed · φ`` [rad] on ‖Δθ‖.
+
+    Returns:
+        1 after an update, 0 at rest (nothing learnt, nothing moves), -1 for a non-finite
+        sample (ignored).
+    """
+    ss = secant_pair(theta, r, prev_theta, prev_r, dtheta, dr)
+    if ss < 0.0:
+        return -1
+    if ss == 0.0 or ss < min_step * min_step:
+        return 0
+    hessian_measurement_update(J, Hp, P, dtheta, dr, g, Pg, idx, rvar)
+    q_h = hessian2 * math.sqrt(ss)
+    hessian_predict(J, Hp, P, dtheta, idx, A, qdt, p_max, q_h, p_hessian)
+    n = J.shape[1]
+    cap_trace(P, n * p_max + (P.shape[0] - n) * p_hessian)
+    return 1
