@@ -84,6 +84,43 @@ def test_the_kalman_hessian_state_matches_readable_path(case: str):
     assert_same(simulate_fast(config), simulate(config))
 
 
+OBJECTIVES = ["mid-range", "speed-margin", "limit-aware", "smooth", "excite"]
+
+
+@pytest.mark.parametrize("objective", OBJECTIVES)
+@pytest.mark.parametrize(("case", "solver"), [("paper-B", "exact"), ("paper-E", "lvi")])
+def test_the_objectives_match_readable_path(objective: str, case: str, solver: str):
+    """QP2 under each built-in objective (dmfftc.objective.kernels in both loops), through
+    paper-E's lock and release."""
+    config = CASES[case]().with_overrides(objective=objective, solver=solver, iterations=50)
+    assert supports(config)
+    assert_same(simulate_fast(config), simulate(config))
+
+
+def test_an_objective_the_loop_does_not_mirror_runs_readable(monkeypatch):
+    """A registered objective that is not a compiled built-in: refused by the fast engine
+    with its reason, run by ``run`` (engine "auto") in the readable loop."""
+    from dmfftc.engine import run
+    from dmfftc.objective import OBJECTIVES as REGISTRY
+    from dmfftc.objective import Objective
+
+    class Still(Objective):  # p = 0, S = 1: the paper's QP
+        name = "still"
+
+        def preference(self, theta, lo, hi):
+            return None, None
+
+    monkeypatch.setitem(REGISTRY, "still", Still)
+    config = CASES["paper-B"]().with_overrides(objective="still", duration=0.5)
+    reason = unsupported_reason(config)
+    assert reason is not None and "built-in objectives only, not 'still'" in reason
+    with pytest.raises(ConfigError, match="built-in objectives only"):
+        simulate_fast(config)
+    result = run(config)
+    ref = simulate(config.with_overrides(objective="min-norm"))
+    assert np.array_equal(result.command, ref.command)  # p = 0, S = 1: the paper's QP
+
+
 def test_matches_on_the_real_paper_e_transition():
     """paper-E as it is, past its first fault change at 10 s."""
     config = get_scenario("paper-E").with_overrides(duration=10.5, estimator="ds2")

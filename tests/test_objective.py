@@ -84,7 +84,7 @@ def test_mid_range_preference_is_the_scaled_negative_gradient():
 
     q = np.array([0.3, 1.0, 3.5, -1.0, 0.5, 2.0])
     p, s = obj.preference(q, -np.ones(6), np.ones(6))
-    assert s is None
+    assert s is None or np.all(s == 1.0)  # S = I (the compiled built-ins give ones)
     g = np.array([(H(q + 1e-6 * e) - H(q - 1e-6 * e)) / 2e-6 for e in np.eye(6)])
     h = np.where(fin, (np.where(fin, hi, 0) - np.where(fin, lo, 0)) / 2, 0.0)
     np.testing.assert_allclose(p, -obj.gain * v * h * g, atol=1e-6)  # 0 on unlimited joints
@@ -111,7 +111,7 @@ def test_smooth_prefers_a_fraction_of_the_last_command():
     obj.solved(np.array([0.2, -0.4, 0.0]))
     p, s = obj.preference(np.zeros(3), -np.ones(3), np.ones(3))
     np.testing.assert_allclose(p, obj.memory * np.array([0.2, -0.4, 0.0]), rtol=1e-15)
-    assert s is None
+    assert s is None or np.all(s == 1.0)  # S = I (the compiled built-ins give ones)
 
 
 def test_an_objective_on_the_pseudoinverse_is_refused():
@@ -132,10 +132,81 @@ def test_excite_prefers_a_small_sinusoid_per_joint_and_passes_it_in_the_null_spa
     f = np.array(Excite.frequencies[:3])
     want = Excite.amplitude * np.array([0.5, 1.0, 1.0]) * np.sin(2 * np.pi * f * 0.25)
     np.testing.assert_allclose(p, want, rtol=1e-12)  # an unlimited joint: amplitude of 1 rad/s
-    assert s is None
+    assert s is None or np.all(s == 1.0)  # S = I (the compiled built-ins give ones)
     # with a task row C θ̇ = 0 the QP keeps p's null-space part: θ̇ = (I − C⁺C) p
     C, d = np.array([[1.0, 1.0, 0.0]]), np.zeros(1)
     ctrl = _Ctrl(C, d, -10 * np.ones(3), 10 * np.ones(3), np.array([], dtype=int), obj)
     x = solve_with_objective(ctrl, np.zeros(3))
     P = np.eye(3) - np.linalg.pinv(C) @ C
     np.testing.assert_allclose(x, P @ want, atol=1e-9)
+
+
+def _limits(rng, n):
+    """Joint limits with some joints unlimited and speed limits with some infinite."""
+    lower = np.where(rng.uniform(size=n) < 0.3, -np.inf, -rng.uniform(1.0, 3.0, n))
+    upper = np.where(np.isfinite(lower), rng.uniform(1.0, 3.0, n), np.inf)
+    vmax = np.where(rng.uniform(size=n) < 0.2, np.inf, rng.uniform(0.5, 1.5, n))
+    return lower, upper, vmax
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_compiled_preferences_equal_the_numpy_formulas(seed):
+    """Each built-in's (p, S) from its kernel against the formula of its docstring in numpy
+    (the implementation before the kernels): equal bit for bit (excite: to 1e-15, libm's
+    sine against numpy's)."""
+    from dmfftc.objective.builtin import Excite, LimitAware, Smooth, SpeedMargin
+
+    rng = np.random.default_rng(seed)
+    n = 7
+    lower, upper, vmax = _limits(rng, n)
+    theta = np.clip(rng.uniform(-2.5, 2.5, n), lower + 0.1, upper - 0.1)
+    v = np.where(np.isfinite(vmax), vmax, 1.0)
+    fin = np.isfinite(lower) & np.isfinite(upper)
+    theta[np.flatnonzero(fin)[0]] = lower[fin][0] + 0.01  # limit-aware's floor of 0.05 binds
+    mid = np.where(fin, 0.5 * (np.where(fin, lower, 0) + np.where(fin, upper, 0)), 0.0)
+    half = np.where(fin, 0.5 * (np.where(fin, upper, 0) - np.where(fin, lower, 0)), np.inf)
+    drift = -MidRange.gain * v * (theta - mid) / half
+    args = (lower, upper, vmax, 1e-3)
+    p, s = MidRange(*args).preference(theta, lower, upper)
+    assert np.array_equal(p, drift) and np.all(s == 1.0)
+    p, s = SpeedMargin(*args).preference(theta, lower, upper)
+    assert np.all(p == 0.0) and np.array_equal(s, v)
+    p, s = LimitAware(*args).preference(theta, lower, upper)
+    dist = np.minimum(theta - lower, upper - theta)
+    assert np.array_equal(p, drift)
+    assert np.array_equal(s, v * np.clip(dist / LimitAware.margin, 0.05, 1.0))
+    smooth = Smooth(*args)
+    smooth.solved(rng.normal(size=n))
+    p, _ = smooth.preference(theta, lower, upper)
+    assert np.array_equal(p, Smooth.memory * smooth.last)
+    excite = Excite(*args)
+    excite.k = int(rng.integers(0, 100_000))
+    p, _ = excite.preference(theta, lower, upper)
+    f = np.array([Excite.frequencies[i % len(Excite.frequencies)] for i in range(n)])
+    want = Excite.amplitude * v * np.sin(2 * np.pi * f * excite.k * 1e-3)
+    np.testing.assert_allclose(p, want, rtol=1e-15, atol=1e-17)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_substitution_kernel_equals_its_numpy_formulas(seed):
+    """``objective_problem``: p clipped and zero on locks, C S, d − C p (to 1e-15 of the
+    sum: another summation order), (ξ± − p)/S; ``objective_command``: p + S y."""
+    from dmfftc.objective.kernels import objective_command, objective_problem
+
+    rng = np.random.default_rng(seed)
+    n, q = 6, 4
+    C, d = rng.normal(size=(q, n)), rng.normal(size=q)
+    lo, hi = -rng.uniform(0.1, 1.0, n), rng.uniform(0.1, 1.0, n)
+    p, s = rng.normal(size=n), rng.uniform(0.3, 2.0, n)
+    locked = rng.uniform(size=n) < 0.3
+    want_p = np.clip(p, lo, hi)
+    want_p[locked] = 0.0
+    Cs, ds, los, his = np.empty_like(C), np.empty(q), np.empty(n), np.empty(n)
+    objective_problem(C, d, lo, hi, p, s, locked, Cs, ds, los, his)
+    assert np.array_equal(p, want_p)
+    assert np.array_equal(Cs, C * s[None, :])
+    np.testing.assert_allclose(ds, d - C @ want_p, rtol=0, atol=1e-15 * (1 + np.abs(C).sum()))
+    assert np.array_equal(los, (lo - want_p) / s) and np.array_equal(his, (hi - want_p) / s)
+    y, x = rng.normal(size=n), np.empty(n)
+    objective_command(p, s, y, x)
+    assert np.array_equal(x, p + s * y)

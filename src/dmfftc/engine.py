@@ -60,6 +60,8 @@ from dmfftc.estimator import motor_babbling
 from dmfftc.estimator.babbling import babble_samples
 from dmfftc.faults import FaultSchedule
 from dmfftc.kernel_cache import refresh_kernel_cache
+from dmfftc.objective import Objective
+from dmfftc.objective.builtin import CompiledObjective
 from dmfftc.plant.base import Measurement, Plant
 from dmfftc.plant.kinematic import KinematicPlant
 from dmfftc.result import Result
@@ -292,8 +294,29 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
         detect_arguments(
             detector, config.health.blowup_ratio, controller._J0_norm, controller.rank_tol, n, N
         ),
+        objective_arguments(controller.objective, n),
     )
     return _Prepared(config, controller, times, J0, args)
+
+
+def objective_arguments(objective: Objective | None, n: int) -> tuple[np.ndarray, ...]:
+    """The ``ob`` argument of the kernel for QP2's objective (None: the paper's min-norm).
+
+    Raises:
+        ConfigError: ``objective`` is not one the compiled loop mirrors.
+    """
+    if objective is None:
+        zeros = np.zeros(n)
+        return (np.zeros(2, dtype=np.int64), np.zeros(4), np.ones(1), zeros, zeros, zeros, zeros)
+    if not isinstance(objective, CompiledObjective):
+        raise ConfigError(
+            f"the fast engine mirrors the built-in objectives only, not {objective.name!r}; "
+            "use dmfftc.simulate"
+        )
+    code, par, freqs = objective.kernel_arguments()
+    state = np.array([code, objective.k], dtype=np.int64)
+    limits = (objective.lower.copy(), objective.upper.copy(), objective.vmax.copy())
+    return (state, par, freqs, *limits, objective.last.copy())
 
 
 def _rank_check(prep: _Prepared, k: int) -> None:

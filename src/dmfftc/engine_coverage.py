@@ -11,6 +11,8 @@ from __future__ import annotations
 from typing import Any
 
 from dmfftc.estimator import resolve_estimator
+from dmfftc.objective import OBJECTIVES, Objective
+from dmfftc.objective.builtin import CompiledObjective
 from dmfftc.plant.kinematic import INTEGRATORS
 from dmfftc.scenario.config import ScenarioConfig
 from dmfftc.solver import SOLVERS
@@ -42,8 +44,11 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
     ctrl_kind = config.controller.kind
     if ctrl_kind != "model-free":
         return f"the fast engine runs the model-free controller only, not {ctrl_kind!r}{hint}"
-    if config.controller.objective != "min-norm":
-        return f"the fast engine runs the min-norm objective only{hint}"
+    objective = config.controller.objective
+    if objective != "min-norm" and not issubclass(
+        OBJECTIVES.get(objective, Objective), CompiledObjective
+    ):
+        return f"the fast engine runs the built-in objectives only, not {objective!r}{hint}"
     if config.plant.kind != "kinematic":
         return f"the fast engine runs the kinematic plant only, not {config.plant.kind!r}{hint}"
     if kind == "fused" and config.sensors.ideal:

@@ -70,6 +70,13 @@ from dmfftc.estimator.broyden import broyden_update
 from dmfftc.estimator.kalman import kalman_hessian_update, kalman_update
 from dmfftc.estimator.rls import rls_update
 from dmfftc.estimator.zeroing import zeroing_update
+from dmfftc.objective.kernels import (
+    OBJ_NONE,
+    OBJ_SMOOTH,
+    objective_command,
+    objective_preference,
+    objective_problem,
+)
 from dmfftc.runtime.safety import clamp_kernel
 from dmfftc.solver.base import PROBLEM_OK, check_problem_kernel
 
@@ -112,6 +119,7 @@ _KERNEL_MODULES = (
     "dmfftc.engine_detect",
     "dmfftc.engine_glue",
     "dmfftc.engine_plain",
+    "dmfftc.objective.kernels",
     "dmfftc.observer",
     "dmfftc.observer_kernel",
     "dmfftc.displacement_prune",  # the displacement scan compiled into the loop
@@ -136,10 +144,17 @@ def _fault_rows(locked, m):  # type: ignore[no-untyped-def]
     return C, np.zeros(p), np.empty((p, p))
 
 
+@njit(cache=True)
+def _objective_scratch(C, n):  # type: ignore[no-untyped-def]
+    """``(Cs, ds, p, s, ξ⁻_y, ξ⁺_y)`` of :func:`~dmfftc.objective.kernels.objective_problem`."""
+    q = C.shape[0]
+    return np.empty((q, n)), np.empty(q), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+
+
 # nogil: the threads of dmfftc.batch_pool run one episode each in this kernel at the same time
 @njit(cache=True, nogil=True)
 def _episode_kernel(  # type: ignore[no-untyped-def]
-    dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, fz, det, k0, resume
+    dh, path, limits, fpar, ipar, plant, est, ctrl, out, sense, fz, det, ob, k0, resume
 ):
     """Steps ``k0..N`` of :func:`~dmfftc.simulation.simulate`, all state updated in place.
 
@@ -181,6 +196,8 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
         fz: The ``fused`` estimator's state (:mod:`dmfftc.engine_fused`), when ``ipar[5]``.
         det: The detector's state (:mod:`dmfftc.engine_detect`; ``detect = true`` when its
             ``di[0]``), and the locked set and speed limits the QP gets.
+        ob: The objective of QP2 (:mod:`dmfftc.objective.kernels`): ``([code, solves so
+            far], par, freqs, θ⁻, θ⁺, θ̇⁺, last command)``; code ``OBJ_NONE``: min-norm.
         k0: First step.
         resume: Step ``k0`` passed its rank check (measurement and estimate already done):
             install the new locked set and go on.
@@ -217,6 +234,8 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
     rejected, failures = istate[_REJECTED], istate[_EST_FAILURES]
     last_res = fstate[0]
     C, d, H = _fault_rows(locked, m)
+    okind, ocount = ob[0][0], ob[0][1]  # the objective (OBJ_NONE: min-norm), its solves so far
+    Cs, ds, pv, sv, los, his = _objective_scratch(C, n)
     lo, hi, x, v = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     rd, vd, slim = np.empty(m), np.empty(m), np.empty(n)  # this step's r_d, ṙ_d, speed limits
     u = ybuf[: C.shape[0]]  # the exact solver's multipliers (p changes only at a resume)
@@ -224,6 +243,7 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
     code, problem, k = _DONE, PROBLEM_OK, k0
     # ideal sensors, DS-I/DS-II, faults told: the leaf loop of engine_plain
     plain = not (fused_on or detect_on) and secant == 0 and sense[2][S_SENSED] == 0 and alpha == 0
+    plain = plain and okind == OBJ_NONE
     while True:
         if plain and not (resume and k == k0):
             counts = np.array([plant_k, est_k, 1 if restart else 0, rejected, failures])
@@ -330,6 +350,7 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
         else:  # the rank check passed: DMFFTCController._set_locked
             locked[:] = want
             C, d, H = _fault_rows(locked, m)
+            Cs, ds, pv, sv, los, his = _objective_scratch(C, n)
             u = ybuf[: C.shape[0]]
         if ok:
             _take(P, k, rd)
@@ -347,11 +368,22 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
                 code = _BAD_PROBLEM
                 break
             p = C.shape[0]
+            qC, qd, qlo, qhi = C, d, lo, hi
+            if okind != OBJ_NONE:  # solve_with_objective: the QP in y, θ̇ = p + S y
+                objective_preference(okind, mtheta, ob[3], ob[4], ob[5], ocount, dt, ob[6],
+                                     ob[1], ob[2], pv, sv)  # fmt: skip
+                ocount += 1
+                objective_problem(C, d, lo, hi, pv, sv, locked, Cs, ds, los, his)
+                qC, qd, qlo, qhi = Cs, ds, los, his
             if ipar[3] == _LVI:
                 y = ybuf[: n + p]
-                last_res = lvi_solve(C, d, lo, hi, y, x, istate, ipar[4], tol, work)
+                last_res = lvi_solve(qC, qd, qlo, qhi, y, x, istate, ipar[4], tol, work)
             else:
-                last_res = exact_solve(C, d, lo, hi, u, x, istate, ipar[4], tol, work, H)
+                last_res = exact_solve(qC, qd, qlo, qhi, u, x, istate, ipar[4], tol, work, H)
+            if okind != OBJ_NONE:
+                objective_command(pv, sv, x, x)
+                if okind == OBJ_SMOOTH:  # Smooth.solved: the command before the locks' zeros
+                    _copy(x, ob[6])
             for j in range(n):
                 if locked[j]:
                     x[j] = 0.0
@@ -375,4 +407,5 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
     istate[_PLANT_K], istate[_EST_K], istate[_RESTART] = plant_k, est_k, 1 if restart else 0
     istate[_REJECTED], istate[_EST_FAILURES] = rejected, failures
     fstate[0] = last_res
+    ob[0][1] = ocount
     return code, k, problem

@@ -83,20 +83,31 @@ def solve_with_objective(controller: Any, theta: np.ndarray) -> np.ndarray:
     """QP2 of ``controller`` (as assembled in ``_C``, ``_d``, ``_lo``, ``_hi``) under its objective.
 
     The substitution ``θ̇ = p + S y`` of the module docstring; ``p`` is clipped into
-    ``[ξ⁻, ξ⁺]`` and zero on locked joints, so that ``y = 0`` is within the bounds.
+    ``[ξ⁻, ξ⁺]`` and zero on locked joints, so that ``y = 0`` is within the bounds. The
+    substitution is :func:`~dmfftc.objective.kernels.objective_problem` and
+    :func:`~dmfftc.objective.kernels.objective_command`, the kernels the fast engine runs.
     """
+    from dmfftc.objective.kernels import objective_command, objective_problem
+
     obj: Objective = controller.objective
     C, d, lo, hi = controller._C, controller._d, controller._lo, controller._hi
     p, s = obj.preference(theta, lo, hi)
     obj.k += 1
-    if p is None:
-        p = np.zeros(theta.shape[0])
-    p = np.clip(p, lo, hi)
-    p[controller._locked_idx] = 0.0
-    if s is None:
-        s = np.ones(theta.shape[0])
-    Cs = C * s[None, :]
-    y = controller.solver.solve(Cs, d - C @ p, (lo - p) / s, (hi - p) / s)
-    x = np.asarray(p + s * y, dtype=float)
+    n = theta.shape[0]
+    p = np.zeros(n) if p is None else np.array(p, dtype=float)  # a copy: clipped in place
+    s = np.ones(n) if s is None else np.ascontiguousarray(s, dtype=float)
+    if p.shape != (n,) or s.shape != (n,):
+        raise ConfigError(
+            f"objective {type(obj).__name__}: preference() must return p and S of shape ({n},), "
+            f"got {p.shape} and {s.shape}"
+        )
+    locked = np.zeros(n, dtype=bool)
+    locked[controller._locked_idx] = True
+    Cs, ds = np.empty_like(C), np.empty_like(d)
+    los, his = np.empty(n), np.empty(n)
+    objective_problem(C, d, lo, hi, p, s, locked, Cs, ds, los, his)
+    y = controller.solver.solve(Cs, ds, los, his)
+    x = np.empty(n)
+    objective_command(p, s, np.asarray(y, dtype=float), x)
     obj.solved(x)
     return x

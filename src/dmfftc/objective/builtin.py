@@ -1,23 +1,76 @@
-"""Built-in objectives (model-free: they read the measured joint angles and the datasheet)."""
+"""Built-in objectives (model-free: they read the measured joint angles and the datasheet).
+
+All but :class:`ReferenceTracking` compute their ``(p, S)`` in one compiled kernel,
+:func:`dmfftc.objective.kernels.objective_preference`, which the fast engine's loop calls
+too (:meth:`CompiledObjective.kernel_arguments`).
+"""
 
 from __future__ import annotations
+
+from typing import ClassVar
 
 import numpy as np
 
 from dmfftc.errors import ConfigError
 from dmfftc.objective.base import Objective, register
+from dmfftc.objective.kernels import (
+    OBJ_EXCITE,
+    OBJ_LIMIT_AWARE,
+    OBJ_MID_RANGE,
+    OBJ_SMOOTH,
+    OBJ_SPEED_MARGIN,
+    objective_preference,
+    preference_arrays,
+)
 
-__all__ = ["LimitAware", "MidRange", "ReferenceTracking", "Smooth", "SpeedMargin"]
+__all__ = [
+    "CompiledObjective",
+    "Excite",
+    "LimitAware",
+    "MidRange",
+    "ReferenceTracking",
+    "Smooth",
+    "SpeedMargin",
+]
 
 
-def _finite_half_range(lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    finite = np.isfinite(lower) & np.isfinite(upper)
-    lo, hi = np.where(finite, lower, 0.0), np.where(finite, upper, 0.0)
-    return np.where(finite, 0.5 * (lo + hi), 0.0), np.where(finite, 0.5 * (hi - lo), np.inf)
+class CompiledObjective(Objective):
+    """An objective whose ``(p, S)`` is :func:`~dmfftc.objective.kernels.objective_preference`
+    of its ``code`` (one of the ``OBJ_*`` codes), with the class settings below."""
+
+    code: ClassVar[int]
+    gain: ClassVar[float] = 0.0  #: κ of the mid-range drift [-]
+    margin: ClassVar[float] = 1.0  #: δ0 of the limit margin [rad]
+    memory: ClassVar[float] = 0.0  #: α of the smooth objective [-]
+    amplitude: ClassVar[float] = 0.0  #: a of the excitation, a fraction of θ̇⁺ [-]
+    frequencies: ClassVar[tuple[float, ...]] = (1.0,)  #: the excitation's f_i [Hz]
+
+    def __init__(
+        self, lower: np.ndarray, upper: np.ndarray, velocity_limit: np.ndarray, dt: float
+    ) -> None:
+        super().__init__(lower, upper, velocity_limit, dt)
+        self.last = np.zeros(len(self.lower))  # the previous command [rad/s] (smooth)
+
+    def kernel_arguments(self) -> tuple[int, np.ndarray, np.ndarray]:
+        """``(code, par, freqs)`` of :func:`~dmfftc.objective.kernels.objective_preference`."""
+        par = np.array([self.gain, self.margin, self.memory, self.amplitude], dtype=float)
+        return self.code, par, np.array(self.frequencies, dtype=float)
+
+    def preference(
+        self, theta: np.ndarray, lo: np.ndarray, hi: np.ndarray
+    ) -> tuple[np.ndarray | None, np.ndarray | None]:
+        code, par, freqs = self.kernel_arguments()
+        p, s = preference_arrays(len(self.lower))
+        theta = np.ascontiguousarray(theta, dtype=float)
+        objective_preference(
+            code, theta, self.lower, self.upper, self.vmax, self.k, self.dt, self.last, par,
+            freqs, p, s,
+        )  # fmt: skip
+        return p, s
 
 
 @register
-class MidRange(Objective):
+class MidRange(CompiledObjective):
     """Drift towards the middle of each finite joint range (gradient projection).
 
     ``p_i = −κ θ̇⁺_i (θ_i − θ_mid,i) / h_i`` with ``h_i`` the half range [rad] and
@@ -26,18 +79,12 @@ class MidRange(Objective):
     """
 
     name = "mid-range"
+    code = OBJ_MID_RANGE
     gain = 0.5
-
-    def preference(
-        self, theta: np.ndarray, lo: np.ndarray, hi: np.ndarray
-    ) -> tuple[np.ndarray | None, np.ndarray | None]:
-        mid, half = _finite_half_range(self.lower, self.upper)
-        v = np.where(np.isfinite(self.vmax), self.vmax, 1.0)
-        return -self.gain * v * (theta - mid) / half, None
 
 
 @register
-class SpeedMargin(Objective):
+class SpeedMargin(CompiledObjective):
     """Share the motion by speed capacity: ``min Σ (θ̇_i/θ̇⁺_i)²`` (``S = θ̇⁺``, ``p = 0``).
 
     Every joint then works at the same fraction of its own limit, which keeps the
@@ -45,15 +92,11 @@ class SpeedMargin(Objective):
     """
 
     name = "speed-margin"
-
-    def preference(
-        self, theta: np.ndarray, lo: np.ndarray, hi: np.ndarray
-    ) -> tuple[np.ndarray | None, np.ndarray | None]:
-        return None, np.where(np.isfinite(self.vmax), self.vmax, 1.0)
+    code = OBJ_SPEED_MARGIN
 
 
 @register
-class LimitAware(Objective):
+class LimitAware(CompiledObjective):
     """Speed margin and joint-limit margin together.
 
     ``S_i = θ̇⁺_i · clip(δ_i / δ0, 0.05, 1)`` with ``δ_i`` the distance to the nearer
@@ -62,17 +105,9 @@ class LimitAware(Objective):
     """
 
     name = "limit-aware"
+    code = OBJ_LIMIT_AWARE
     margin = 0.5
     gain = 0.5
-
-    def preference(
-        self, theta: np.ndarray, lo: np.ndarray, hi: np.ndarray
-    ) -> tuple[np.ndarray | None, np.ndarray | None]:
-        mid, half = _finite_half_range(self.lower, self.upper)
-        v = np.where(np.isfinite(self.vmax), self.vmax, 1.0)
-        dist = np.minimum(theta - self.lower, self.upper - theta)
-        s = v * np.clip(dist / self.margin, 0.05, 1.0)
-        return -self.gain * v * (theta - mid) / half, s
 
 
 @register
@@ -116,7 +151,7 @@ class ReferenceTracking(Objective):
 
 
 @register
-class Smooth(Objective):
+class Smooth(CompiledObjective):
     """Change the command little from one instant to the next: ``p = α θ̇_{k−1}``, ``S = 1``.
 
     ``min ½‖θ̇ − α θ̇_{k−1}‖²`` (α = ``memory``) keeps the null-space motion of the
@@ -126,25 +161,15 @@ class Smooth(Objective):
     """
 
     name = "smooth"
+    code = OBJ_SMOOTH
     memory = 0.99
-
-    def __init__(
-        self, lower: np.ndarray, upper: np.ndarray, velocity_limit: np.ndarray, dt: float
-    ) -> None:
-        super().__init__(lower, upper, velocity_limit, dt)
-        self.last = np.zeros(len(self.lower))
-
-    def preference(
-        self, theta: np.ndarray, lo: np.ndarray, hi: np.ndarray
-    ) -> tuple[np.ndarray | None, np.ndarray | None]:
-        return self.memory * self.last, None
 
     def solved(self, command: np.ndarray) -> None:
         self.last = command.copy()
 
 
 @register
-class Excite(Objective):
+class Excite(CompiledObjective):
     """Keep exciting the null space: ``p = a θ̇⁺ ⊙ sin(2π f_i t)``, ``S = 1``.
 
     A model-free estimator learns ``J`` only along the joint motion it sees; the paper's
@@ -157,13 +182,6 @@ class Excite(Objective):
     """
 
     name = "excite"
+    code = OBJ_EXCITE
     amplitude = 0.05
     frequencies = (0.37, 0.61, 0.83, 1.13, 1.37, 1.61, 1.87, 2.11, 2.39, 2.63)
-
-    def preference(
-        self, theta: np.ndarray, lo: np.ndarray, hi: np.ndarray
-    ) -> tuple[np.ndarray | None, np.ndarray | None]:
-        n = len(theta)
-        f = np.array([self.frequencies[i % len(self.frequencies)] for i in range(n)])
-        vmax = np.where(np.isfinite(self.vmax), self.vmax, 1.0)
-        return self.amplitude * vmax * np.sin(2 * np.pi * f * self.k * self.dt), None
