@@ -22,13 +22,14 @@ SRC = str(Path(__file__).resolve().parents[1] / "src")
 def test_a_cold_cache_run_reports_its_compile_time_apart(tmp_path: Path):
     """A fresh NUMBA_CACHE_DIR: the compilation goes into compile_seconds, not loop_seconds.
 
-    The readable loop compiles the fewest kernels of a real run (about 1 min on a busy
-    2-core machine; the fast engine's cold compile, 2-3 min, is what the rest of the suite
-    compiles and keeps); both engines time it with the same ``warmup.compiling`` block.
+    The readable loop with the pseudoinverse controller compiles the fewest kernels of a
+    real run (about 4 s; with a QP solver about 1.5 min on a busy 2-core machine, which the
+    rest of the suite compiles and keeps); every run times it with the same
+    ``warmup.compiling`` block.
     """
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba"), "PYTHONPATH": SRC}
     cmd = [sys.executable, "-m", "dmfftc.cli", "run", "paper-B", "--duration", "0.1", "--json",
-           "--engine", "readable"]  # fmt: skip
+           "--engine", "readable", "--controller", "pseudoinverse"]  # fmt: skip
     out = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True)
     summary = json.loads(out.stdout)  # stdout is the JSON alone: the notice goes to stderr
     assert any((tmp_path / "numba").rglob("*.nbi")), "the run did not use the fresh cache"
