@@ -41,6 +41,7 @@ from bench_util import (
     median_seconds,
     process_seconds,
 )
+from coverage_campaign import coverage_rows
 from fused_step import FusedController  # the helpers beside this script
 from lvi_kernels import lvi_kernel_times
 from reference_loop import reference_seconds
@@ -463,7 +464,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--only",
         choices=("campaign",),
-        help="only these rows: 'campaign' runs the campaign, episode and noisy-campaign rows",
+        help="only these rows: 'campaign' runs the campaign, episode, noisy- and "
+        "coverage-campaign rows",
     )
     args = parser.parse_args(argv)
     quick = args.quick
@@ -482,6 +484,7 @@ def main(argv: list[str] | None = None) -> int:
         campaign_rows(table, limit=100 if quick else None)
         campaign_episode_rows(table, 6 if quick else 20)
         noisy_campaign_rows(table, limit=10 if quick else 100)
+        coverage_rows(table, limit=10 if quick else 40)
         table.print()
         print()
         for line in machine_lines(load_only=True):
@@ -609,6 +612,7 @@ def main(argv: list[str] | None = None) -> int:
     campaign_rows(table, limit=100 if quick else None)
     campaign_episode_rows(table, 6 if quick else 20)
     noisy_campaign_rows(table, limit=10 if quick else 100)
+    coverage_rows(table, limit=10 if quick else 40)
 
     if not quick:
         table.section("cold start: first call with an empty numba cache (NUMBA_CACHE_DIR)")
