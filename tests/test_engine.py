@@ -20,7 +20,7 @@ from dmfftc.simulation import simulate  # the readable loop (dmfftc.simulate pic
 
 TOL = 1e-9
 SOLVERS = [("lvi", 50), ("exact", None)]
-ESTIMATORS = ["ds1", "ds2", "broyden", "rls", "kalman"]
+ESTIMATORS = ["ds1", "ds2", "broyden", "rls", "kalman", "fused"]
 
 
 def early_faults(name: str, scale: float, duration: float) -> ScenarioConfig:
@@ -221,17 +221,10 @@ def test_unsupported_solver_is_a_clear_config_error():
         simulate_fast(config)
 
 
-def test_unsupported_estimators_are_refused():
-    others = [k for k in available_estimators() if k not in ESTIMATORS]
+def test_every_estimator_runs_compiled_and_an_unknown_one_is_refused():
+    assert sorted(available_estimators()) == sorted(ESTIMATORS)  # the matrix above has them all
     with pytest.raises(ConfigError, match="estimator 'no-such-estimator' is unknown"):
         get_scenario("paper-B").with_overrides(estimator="no-such-estimator")  # refused up front
-    for kind in others:
-        config = get_scenario("paper-B").with_overrides(estimator=kind)
-        assert not supports(config), kind
-        # fused runs compiled on declared sensors only (tests/test_engine_sensors.py)
-        match = "fused estimator on declared" if kind == "fused" else f"not '{kind}'"
-        with pytest.raises(ConfigError, match=match):
-            simulate_fast(config)
 
 
 @pytest.mark.parametrize("name", ["paper-A", "paper-B", "paper-C", "paper-E", "paper-F", "paper-G"])

@@ -107,9 +107,16 @@ def test_differencing_estimators_on_noise_run_compiled_with_the_motion_check(est
 
 def test_auto_on_noisy_sensors_is_the_fused_filter_and_runs_compiled():
     assert unsupported_reason(_noisy("auto", position_noise=1e-4)) is None
-    ideal = get_scenario("paper-B").with_overrides(estimator="fused")
-    reason = unsupported_reason(ideal)  # fused on ideal sensors: frames without stamps
-    assert reason is not None and "fused estimator on declared" in reason
+
+
+def test_the_fused_filter_on_ideal_sensors_takes_unstamped_frames_in_both_loops():
+    """Ideal sensors give samples without stamps: each a new frame at the filter's clock
+    plus φ (``fused_observe``'s unstamped branch); the path is kept (paper-B, 4 s)."""
+    ideal = get_scenario("paper-B").with_overrides(estimator="fused", duration=4.0)
+    assert ideal.sensors.ideal and unsupported_reason(ideal) is None
+    fast = simulate_fast(ideal)
+    _assert_same(fast, simulate(ideal))
+    assert fast.status == "ok" and fast.rmse_mm < 0.1  # [mm]
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")

@@ -3,8 +3,10 @@
 :func:`simulate_fast` runs a scenario made of the built-in components (the model-free
 controller on the position task, the kinematic plant (Euler or Taylor–Zhang) with ideal or
 declared sensors (:mod:`dmfftc.engine_sensors`: encoder and camera noise, camera rate and
-latency, the runtime's gate and clamp), DS-I/DS-II and, on declared sensors, the fused
-filter (:mod:`dmfftc.engine_fused`), the ``lvi`` and ``exact`` solvers, the known fault
+latency, the runtime's gate and clamp), DS-I/DS-II, Broyden, RLS, Kalman (with or without its
+Hessian state), the fused filter (:mod:`dmfftc.engine_fused`) and the prefilter
+(:mod:`dmfftc.engine_estimator`), QP2's built-in objectives, the ``lvi`` and ``exact``
+solvers, the known fault
 timeline: locks, speed limits, effectiveness, or ``detect = true`` on noise-free encoders:
 :mod:`dmfftc.engine_detect`) and returns the same
 :class:`~dmfftc.result.Result` as :func:`~dmfftc.simulation.simulate` (the tests check 1e-9;

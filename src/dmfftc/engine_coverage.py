@@ -24,8 +24,7 @@ __all__ = ["supports", "unsupported_reason"]
 #: Solver names the engine mirrors, with the class each must be registered as.
 _SOLVERS = {"exact": ExactSolver, "lvi": LVISolver}
 #: Estimator names the engine mirrors (``ZeroingEstimator``, ``BroydenEstimator``,
-#: ``RLSEstimator``, ``KalmanEstimator``, and ``FusedEstimator`` on declared sensors:
-#: :mod:`dmfftc.engine_estimator`).
+#: ``RLSEstimator``, ``KalmanEstimator`` and ``FusedEstimator``: :mod:`dmfftc.engine_estimator`).
 _ESTIMATORS = ("ds1", "ds2", "broyden", "rls", "kalman", "fused")
 
 
@@ -51,8 +50,6 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
         return f"the fast engine runs the built-in objectives only, not {objective!r}{hint}"
     if config.plant.kind != "kinematic":
         return f"the fast engine runs the kinematic plant only, not {config.plant.kind!r}{hint}"
-    if kind == "fused" and config.sensors.ideal:
-        return f"the fast engine runs the fused estimator on declared (non-ideal) sensors{hint}"
     if kind == "fused" and config.sensors.joint_noise > 0:
         return (
             "the fused estimator's joint-angle filter (Eq. (F0), driven by the commands sent) "

@@ -226,26 +226,36 @@ def _correct_at(fz, y, tau, m):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def fused_observe(fz, theta, y, t, pt):  # type: ignore[no-untyped-def]
-    """``FusedEstimator.observe(Measurement(θ, y, t, position_t = pt))`` in place."""
+def fused_observe(fz, theta, y, t, pt, stamped):  # type: ignore[no-untyped-def]
+    """``FusedEstimator.observe(Measurement(θ, y, t, position_t = pt))`` in place.
+
+    ``stamped`` False: a measurement without stamps (``t`` and ``position_t`` None, the
+    ideal sensors' samples): taken at the filter's clock plus φ, a new frame every call;
+    ``t`` and ``pt`` are then not read.
+    """
     fi, ff, r0 = fz[16], fz[17], fz[18]
     m = y.shape[0]
     for j in range(theta.shape[0]):
         if not math.isfinite(theta[j]):
             return
-    if fi[I_FIRST] != 0:
+    if not stamped:
+        t = ff[G_T] + ff[G_DT]
+    elif fi[I_FIRST] != 0:  # align the clock of the reset
         fz[2][fi[I_HEAD]] = t - ff[G_DT]
     _advance(fz, theta, t, m)
-    tau = pt
-    if fi[I_FIRST] == 0:
-        new = fi[I_HAS_LAST] == 0 or pt != ff[G_LAST_PT]
+    if not stamped:
+        new, tau = True, t
     else:
-        new = False
-        for i in range(m):
-            if y[i] != r0[i]:
-                new = True
-    ff[G_LAST_PT] = tau
-    fi[I_HAS_LAST] = 1
+        tau = pt
+        if fi[I_FIRST] == 0:
+            new = fi[I_HAS_LAST] == 0 or pt != ff[G_LAST_PT]
+        else:
+            new = False
+            for i in range(m):
+                if y[i] != r0[i]:
+                    new = True
+        ff[G_LAST_PT] = tau
+        fi[I_HAS_LAST] = 1
     fi[I_FIRST] = 0
     finite = True
     for i in range(m):

@@ -307,7 +307,7 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
                     prefilter_start(est[5], est[6], mtheta, mpos)
                 est_k, restart = 0, False
             elif fused_on:  # FusedEstimator.observe
-                fused_observe(fz, mtheta, mpos, sf[F_TIME], sf[F_HELD_T])
+                fused_observe(fz, mtheta, mpos, sf[F_TIME], sf[F_HELD_T], sense[2][S_SENSED] != 0)
                 fused_jacobian(fz, J)
             else:
                 eth, er = mtheta, mpos
