@@ -64,11 +64,18 @@ def _alive(pid: int) -> bool:
 @pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="needs /proc (Linux)")
 def test_pool_workers_die_with_the_main_process(tmp_path):
     spec = tmp_path / "spec.toml"
-    # kalman: the readable loop, so worker processes (the fast engine would use threads)
+    # the pseudoinverse controller: the readable loop, so worker processes (the fast engine
+    # would use threads; kalman, used here before, runs compiled since 2026-12-24)
     spec.write_text(
         'name = "k"\nbase = "paper-B"\nduration = 20.0\nmax_faults = 1\nposes = 4\n'
-        'estimators = ["kalman"]\n'
+        'controllers = ["pseudoinverse"]\n'
     )
+    from dmfftc.campaign import episodes, load_sweep_spec
+    from dmfftc.engine import unsupported_reason
+
+    loaded = load_sweep_spec(spec)
+    first = episodes(loaded)[0].config(loaded.base_config(), loaded)
+    assert unsupported_reason(first) is not None  # else the episodes run on threads
     cmd = [sys.executable, "-m", "dmfftc", "sweep", str(spec), "--out", str(tmp_path / "o")]
     cmd += ["--jobs", "2", "--chunk", "1", "--no-progress"]
     proc = subprocess.Popen(cmd, env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
