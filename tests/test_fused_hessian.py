@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,9 +14,11 @@ from dmfftc.errors import ConfigError
 from dmfftc.estimator import FusedEstimator, make_estimator
 from dmfftc.estimator.fused_kernels import fused_predict_hessian, hessian_noise
 from dmfftc.plant.base import Measurement
-from dmfftc.scenario import get_scenario
+from dmfftc.scenario import get_scenario, load_scenario
 from dmfftc.scenario.config import ScenarioConfig
 from dmfftc.simulation import simulate
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 #: The settings of ``benchmarks/noise.py --variant hessian``.
 HESSIAN = {
@@ -140,9 +143,30 @@ def _with(cfg: ScenarioConfig, params: dict[str, float | str]) -> ScenarioConfig
 def test_the_fast_engine_leaves_what_it_does_not_mirror_to_the_readable_loop() -> None:
     cfg = get_scenario("paper-B").with_overrides(position_noise=1e-4)
     assert unsupported_reason(cfg) is None
-    for params in ({"hessian": 0.03, "drift_rate": 0.0}, {"track": "frame"}, {"joint_noise": 1e-3}):
+    assert unsupported_reason(_with(cfg, {"hessian": 0.03, "drift_rate": 0.0})) is None
+    for params in ({"track": "frame"}, {"joint_noise": 1e-3}):
         reason = unsupported_reason(_with(cfg, params))
         assert reason is not None and "readable loop" in reason
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+@pytest.mark.parametrize("sensors", [{}, {"position_noise": 1e-4}])
+def test_the_hessian_state_runs_compiled_and_equals_the_readable_loop(sensors) -> None:
+    """The fused filter with its Hessian state (Eqs. (F1h), (F2h); the dense covariance)
+    on ideal sensors (examples/paper-B-fused-hessian.toml) and on camera noise, 3 s: the
+    fast engine's arrays are the readable loop's, and H changes the estimate."""
+    from dmfftc.engine import simulate_fast
+
+    cfg = load_scenario(EXAMPLES / "paper-B-fused-hessian.toml").with_overrides(duration=3.0)
+    cfg = dataclasses.replace(cfg, sensors=dataclasses.replace(cfg.sensors, **sensors))
+    assert unsupported_reason(cfg) is None
+    fast, ref = simulate_fast(cfg), simulate(cfg)
+    for name in ("theta", "command", "r_e", "J_est", "residual"):
+        diff = float(np.max(np.abs(getattr(fast, name) - getattr(ref, name))))
+        assert diff <= 1e-9, name
+    assert fast.status == ref.status and fast.health == ref.health
+    plain = simulate_fast(_with(cfg, {"hessian": 0.0}))
+    assert float(np.max(np.abs(plain.J_est - fast.J_est))) > 1e-6
 
 
 def test_the_kernel_state_refuses_a_fused_filter_it_does_not_mirror() -> None:

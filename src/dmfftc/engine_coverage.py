@@ -57,9 +57,8 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
         )
     if kind == "fused" and _fused_beyond_kernel(config.estimator.params):
         return (
-            "the fused estimator's Hessian state (hessian > 0), encoder noise in its params "
-            f'(joint_noise > 0), track = "frame" and structure = "revolute" run in the '
-            f"readable loop only{hint}"
+            "the fused estimator's encoder noise in its params (joint_noise > 0), "
+            f'track = "frame" and structure = "revolute" run in the readable loop only{hint}'
         )
     if config.task != "position":
         return f"the fast engine runs the position task only, not {config.task!r}{hint}"
@@ -86,12 +85,12 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
 def _fused_beyond_kernel(params: Any) -> bool:
     """Whether fused ``params`` ask for what :mod:`dmfftc.engine_fused` does not mirror.
 
-    The kernel mirrors the per-axis filter only (no encoder noise): ``joint_noise`` in the
-    params overrides the declared sensors' and brings the joint-angle filter (Eq. (F0)).
+    The kernel mirrors the per-axis filter and the Hessian state (no encoder noise):
+    ``joint_noise`` in the params overrides the declared sensors' and brings the joint-angle
+    filter (Eq. (F0)).
     """
     return (
-        float(params.get("hessian", 0.0)) > 0.0
-        or float(params.get("joint_noise", 0.0)) > 0.0
+        float(params.get("joint_noise", 0.0)) > 0.0
         or params.get("track", "filter") != "filter"
         or params.get("structure", "none") != "none"
     )

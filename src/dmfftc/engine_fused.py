@@ -17,16 +17,23 @@ from numba import njit
 from dmfftc.errors import ConfigError
 from dmfftc.estimator.fused import FusedEstimator
 from dmfftc.estimator.fused_axis import axis_correct, axis_predict, axis_reset
-from dmfftc.estimator.fused_kernels import fused_correct, fused_predict
+from dmfftc.estimator.fused_kernels import (
+    fused_correct,
+    fused_predict,
+    fused_predict_hessian,
+    hessian_noise,
+)
 
 __all__ = ["fused_arguments", "fused_observe", "fused_reset", "fused_restart"]
 
 #: Slots of the integer state ``fi``.
-#: ``I_AXIS`` 1: ``P`` and the ring hold the per-axis covariance (:mod:`.estimator.fused_axis`).
-I_HEAD, I_COUNT, I_FIRST, I_HAS_LAST, I_STALE, I_REJECTED, I_RATE, I_ON, I_AXIS = range(9)
+#: ``I_AXIS`` 1: ``P`` and the ring hold the per-axis covariance (:mod:`.estimator.fused_axis`);
+#: ``I_HESS`` 1: the state holds the Hessian ``H`` (Eqs. (F1h), (F2h)), ``P`` is dense.
+I_HEAD, I_COUNT, I_FIRST, I_HAS_LAST, I_STALE, I_REJECTED, I_RATE, I_ON, I_AXIS, I_HESS = range(10)
 #: Slots of the float state ``ff``.
 (G_T, G_MOTION2, G_LAST_PT, G_NIS, G_DT, G_ALPHA, G_THETA_VAR, G_DRIFT, G_POS_DRIFT,
- G_DRIFT_RATE, G_P_MAX, G_R_VAR, G_P_POS, G_P0, G_P_RATE) = range(15)  # fmt: skip
+ G_DRIFT_RATE, G_P_MAX, G_R_VAR, G_P_POS, G_P0, G_P_RATE, G_HESS2,
+ G_P_HESS) = range(17)  # fmt: skip
 _TIME_TOL = 1e-9
 
 
@@ -40,22 +47,26 @@ def fused_arguments(est: FusedEstimator | None, n: int, m: int) -> tuple[np.ndar
         return (z1, z2, z1, z2, np.zeros((1, 1, 1)), np.zeros((1, n)), np.zeros((1, 4)),
                 np.zeros(n), np.zeros(m), np.zeros(n), np.zeros(n), np.zeros((m, m)),
                 np.zeros((1, m)), np.zeros((1, m)), np.zeros(m), np.zeros(m),
-                np.zeros(9, dtype=np.int64), np.zeros(15), np.zeros(m))  # fmt: skip
-    if not est._axis:  # unsupported_reason refuses these scenarios; a direct caller too
+                np.zeros(10, dtype=np.int64), np.zeros(17), np.zeros(m))  # fmt: skip
+    hess = est.hessian > 0  # the dense covariance with the Hessian state (FusedEstimator.reset)
+    if not (est._axis or (hess and est._theta_var == 0.0 and not est._rev)) or est._track_frame:
+        # unsupported_reason refuses these scenarios; a direct caller too
         raise ConfigError(
-            "the compiled loop mirrors the fused filter without encoder noise or Hessian state "
-            "only (estimator.params joint_noise = 0, hessian = 0); use dmfftc.simulate"
+            "the compiled loop mirrors the fused filter without encoder noise, axis state "
+            'or track = "frame" only (estimator.params joint_noise = 0, structure = "none", '
+            'track = "filter"); use dmfftc.simulate'
         )
-    fi = np.zeros(9, dtype=np.int64)
-    fi[I_AXIS] = 1
+    fi = np.zeros(10, dtype=np.int64)
+    fi[I_AXIS], fi[I_HESS] = (1, 0) if est._axis else (0, 1)
     fi[I_HEAD], fi[I_COUNT], fi[I_FIRST] = est._head, est._count, 1 if est._first else 0
     fi[I_RATE], fi[I_ON] = 1 if est._rate else 0, 1
-    ff = np.zeros(15)
+    ff = np.zeros(17)
     ff[G_T], ff[G_MOTION2], ff[G_NIS] = est._t, est._motion2, est.nis
     ff[G_DT], ff[G_ALPHA], ff[G_THETA_VAR] = est.dt, est._alpha, est._theta_var
     ff[G_DRIFT], ff[G_POS_DRIFT], ff[G_DRIFT_RATE] = est.drift, est.position_drift, est.drift_rate
     ff[G_P_MAX], ff[G_R_VAR], ff[G_P_POS] = est.p_max, est._r_var, est.p_position
     ff[G_P0], ff[G_P_RATE] = est.p0, est.p_rate
+    ff[G_HESS2], ff[G_P_HESS] = est.hessian**2, est.p_hessian  # _noise's q_hess, the H prior
     return (est._x.copy(), est._P.copy(), est._T.copy(), est._X.copy(), est._PB.copy(),
             est._D.copy(), est._Q.copy(), est._theta.copy(), est._rhat.copy(),
             est._dtheta.copy(), est._h.copy(), est._S.copy(), est._K.copy(), est._A.copy(),
@@ -92,6 +103,8 @@ def fused_reset(fz, J0, theta0, r0):  # type: ignore[no-untyped-def]
         if fi[I_RATE] != 0:
             for i in range(m * n):
                 P[m + m * n + i, m + m * n + i] = ff[G_P_RATE]
+        if fi[I_HESS] != 0:  # a symmetric prior of H (Eq. (F2h))
+            hessian_noise(P, m, n, ff[G_P_HESS])
     for i in range(m):
         for j in range(n):
             x[m + i * n + j] = J0[i, j]
@@ -119,6 +132,9 @@ def _predict(fz, x, P, dtheta, q, m):  # type: ignore[no-untyped-def]
     if fz[16][I_AXIS] != 0:
         axis_predict(x, P, dtheta, m, q[0], q[1], q[2], fz[17][G_DT], q[3], fz[16][I_RATE] != 0,
                      fz[10])  # fmt: skip
+        return
+    if fz[16][I_HESS] != 0:
+        fused_predict_hessian(x, P, dtheta, m, q[0], q[1], q[3], q[2])
         return
     fused_predict(x, P, dtheta, m, q[0], q[1], q[2], fz[17][G_DT], q[3], fz[16][I_RATE] != 0,
                   0.0, fz[10])  # fmt: skip
@@ -156,6 +172,8 @@ def _advance(fz, theta, t, m):  # type: ignore[no-untyped-def]
     q_jac = ff[G_DRIFT] ** 2 * math.sqrt(moved2)
     q_pos = ff[G_POS_DRIFT] ** 2 * ff[G_DT]
     q_rate = ff[G_DRIFT_RATE] ** 2 * ff[G_DT]
+    if fi[I_HESS] != 0:  # the 4th slot is q_hess (Eq. (F2h)): H walks along the path
+        q_rate = ff[G_HESS2] * math.sqrt(moved2)
     shrink = 1.0 - min(q_jac / ff[G_P_MAX], 0.5)
     L = T.shape[0]  # _push (the ring's next row holds q, no temporary array)
     h = (fi[I_HEAD] + 1) % L
