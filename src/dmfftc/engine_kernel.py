@@ -174,7 +174,7 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
             with the Hessian state on ``est`` instead of DS-I/DS-II (``noise_at_rest``:
             Kalman's setting).
         plant: ``(θ [rad], (θ_{k−1}; θ_{k−2}), r_e [m], locked, speed_limit, effectiveness)``.
-        est: ``(θ, r, V, W, Jh, fq, fr, P, P2, Ph)``: the state of ``zeroing_update``, then
+        est: ``(θ, r, V, W, Jh, fq, fr, P, P2, Ph, Hp, g, idx)``: ``zeroing_update``'s state, then
             the prefilter's two stages of the angles (2, n) and the position (2, m) ((2, 0)
             without a prefilter: ``FilteredEstimator`` around the estimator), then RLS's or
             Kalman's ``P`` (n, n) and scratch ((0, 0), (0,) for the others; Kalman's ``P2``
