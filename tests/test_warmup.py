@@ -107,3 +107,38 @@ def test_the_warm_up_leaves_no_kernel_to_compile_in_the_timed_loop():
     )
     assert p.returncode == 0, p.stderr[-2000:]
     assert json.loads(p.stdout.strip().splitlines()[-1]) == {}
+
+
+_SECOND_KIND = """
+import json, sys
+from numba.core.registry import CPUDispatcher
+from dmfftc.scenario import get_scenario
+from dmfftc.simulation import simulate
+from dmfftc.warmup import warm_readable
+
+def overloads():
+    return {f"{name}.{k}": len(v.overloads) for name, mod in list(sys.modules.items())
+            if name.startswith("dmfftc") for k, v in vars(mod).items()
+            if isinstance(v, CPUDispatcher)}
+
+first = get_scenario("paper-B").with_overrides(duration=0.05, estimator="kalman")
+warm_readable(first)
+simulate(first)
+second = first.with_overrides(objective=sys.argv[1])  # the same kind but for its objective
+warm_readable(second)
+before = overloads()
+simulate(second)
+after = overloads()
+print(json.dumps({k: [before.get(k, 0), v] for k, v in after.items() if v != before.get(k, 0)}))
+"""
+
+
+def test_a_run_with_another_objective_is_warmed_apart():
+    """The objectives compute their (p, S) in kernels of their own: warm_readable tells a run
+    by its objective too, so a second run in the same process that differs only by its
+    objective compiles nothing in its timed loop."""
+    p = subprocess.run(
+        [sys.executable, "-c", _SECOND_KIND, "smooth"], capture_output=True, text=True, timeout=600
+    )
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert json.loads(p.stdout.strip().splitlines()[-1]) == {}

@@ -92,8 +92,11 @@ _READABLE_WARM: set[tuple[object, ...]] = set()
 def _readable_key(config: ScenarioConfig) -> tuple[object, ...]:
     """What decides which numba kernels (and type signatures) the readable loop compiles."""
     c, e, s = config.controller, config.estimator, config.sensors
-    return (c.kind, c.solver, e.kind, e.filter_tau > 0, config.plant.kind, config.task,
-            config.detect, s.ideal, config.integrator, config.robot.n,
+    # the objective and the estimator's params choose kernels too (the objectives' kernels,
+    # the Kalman and fused filters' Hessian state, ...)
+    params = tuple(sorted((k, repr(v)) for k, v in e.params.items()))
+    return (c.kind, c.solver, c.objective, e.kind, params, e.filter_tau > 0, config.plant.kind,
+            config.task, config.detect, s.ideal, config.integrator, config.robot.n,
             tuple(sorted({f.kind for f in config.faults})))  # fmt: skip
 
 
