@@ -210,3 +210,14 @@ def test_the_substitution_kernel_equals_its_numpy_formulas(seed):
     y, x = rng.normal(size=n), np.empty(n)
     objective_command(p, s, y, x)
     assert np.array_equal(x, p + s * y)
+
+
+def test_the_compiled_preferences_and_the_substitution_refuse_wrong_shapes():
+    """Shapes are checked before the kernels (which do not bounds-check) see them."""
+    lower, upper, vmax = -np.ones(3), np.ones(3), np.ones(3)
+    obj = MidRange(lower, upper, vmax, 1e-3)
+    with pytest.raises(ConfigError, match="must have 3 entries"):
+        obj.preference(np.zeros(4), lower, upper)
+    ctrl = _Ctrl(np.ones((1, 4)), np.zeros(1), -np.ones(3), np.ones(3), np.array([], int), obj)
+    with pytest.raises(ConfigError, match=r"C \(1, 3\)"):
+        solve_with_objective(ctrl, np.zeros(3))

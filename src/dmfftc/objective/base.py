@@ -96,10 +96,13 @@ def solve_with_objective(controller: Any, theta: np.ndarray) -> np.ndarray:
     n = theta.shape[0]
     p = np.zeros(n) if p is None else np.array(p, dtype=float)  # a copy: clipped in place
     s = np.ones(n) if s is None else np.ascontiguousarray(s, dtype=float)
-    if p.shape != (n,) or s.shape != (n,):
+    q = d.shape[0]
+    shapes = (p.shape, s.shape, lo.shape, hi.shape)
+    if C.shape != (q, n) or any(shape != (n,) for shape in shapes):
         raise ConfigError(
-            f"objective {type(obj).__name__}: preference() must return p and S of shape ({n},), "
-            f"got {p.shape} and {s.shape}"
+            f"objective {type(obj).__name__}: preference() must return p and S of shape ({n},) "
+            f"for a QP of C ({q}, {n}) and bounds ({n},); got p {p.shape}, S {s.shape}, C "
+            f"{C.shape}, bounds {lo.shape} and {hi.shape}"
         )
     locked = np.zeros(n, dtype=bool)
     locked[controller._locked_idx] = True

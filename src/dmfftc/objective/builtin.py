@@ -54,14 +54,23 @@ class CompiledObjective(Objective):
     def kernel_arguments(self) -> tuple[int, np.ndarray, np.ndarray]:
         """``(code, par, freqs)`` of :func:`~dmfftc.objective.kernels.objective_preference`."""
         par = np.array([self.gain, self.margin, self.memory, self.amplitude], dtype=float)
-        return self.code, par, np.array(self.frequencies, dtype=float)
+        freqs = np.array(self.frequencies, dtype=float)
+        if freqs.ndim != 1 or freqs.size == 0:
+            raise ConfigError(f"objective {self.name!r}: frequencies must be a non-empty list [Hz]")
+        return self.code, par, freqs
 
     def preference(
         self, theta: np.ndarray, lo: np.ndarray, hi: np.ndarray
     ) -> tuple[np.ndarray | None, np.ndarray | None]:
         code, par, freqs = self.kernel_arguments()
-        p, s = preference_arrays(len(self.lower))
+        n = len(self.lower)
         theta = np.ascontiguousarray(theta, dtype=float)
+        if theta.shape != (n,) or self.upper.shape != (n,) or self.vmax.shape != (n,):
+            raise ConfigError(  # the kernel has no bounds checks
+                f"objective {self.name!r}: theta, the joint limits and the speed limits must "
+                f"have {n} entries, got {theta.shape}, {self.upper.shape} and {self.vmax.shape}"
+            )
+        p, s = preference_arrays(n)
         objective_preference(
             code, theta, self.lower, self.upper, self.vmax, self.k, self.dt, self.last, par,
             freqs, p, s,
