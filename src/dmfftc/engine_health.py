@@ -18,7 +18,7 @@ import numpy as np
 
 from dmfftc.engine_glue import EST_FAILURES, REJECTED
 from dmfftc.engine_sensors import F_STALE_AFTER, S_OUTLIERS, S_REACQUIRED, S_STALE
-from dmfftc.runtime.health import MOTION_LIMIT, Health, MotionCheck, implausible_message
+from dmfftc.runtime.health import Health, MotionCheck, implausible_message
 from dmfftc.scenario.config import ScenarioConfig
 
 __all__ = ["motion_flag", "runtime_health"]
@@ -42,7 +42,7 @@ def runtime_health(config: ScenarioConfig, args: tuple[Any, ...]) -> Health:
     istate, sense = args[7][2], args[9]
     si, stale_after = sense[2], float(sense[3][F_STALE_AFTER])
     warnings = config_warnings(config.estimator, config.dt, config.sensors)
-    flag_k, z = motion_flag(config, args)
+    flag_k, z, limit = motion_flag(config, args)
     late = sense[19]
     lost: tuple[str, float | None, str] = ("ok", None, "")
     for k in np.flatnonzero(np.isfinite(late) | (np.arange(late.shape[0]) == flag_k)):
@@ -54,7 +54,7 @@ def runtime_health(config: ScenarioConfig, args: tuple[Any, ...]) -> Health:
                 warnings.append(line)
         if k == flag_k:  # Controller.step: HealthMonitor.implausible at t = k φ
             t = int(k) * config.dt
-            line = implausible_message(t, z, MOTION_LIMIT)
+            line = implausible_message(t, z, limit)
             if line not in warnings:
                 warnings.append(line)
             lost = ("tracking_lost", t, line)
@@ -64,8 +64,9 @@ def runtime_health(config: ScenarioConfig, args: tuple[Any, ...]) -> Health:
     return Health(*lost, tuple(warnings + count_warnings(counts)))
 
 
-def motion_flag(config: ScenarioConfig, args: tuple[Any, ...]) -> tuple[int, float]:
-    """The runtime's motion check (Eq. (H1)) over the logged run: ``(k, z)`` or ``(-1, nan)``.
+def motion_flag(config: ScenarioConfig, args: tuple[Any, ...]) -> tuple[int, float, float]:
+    """The runtime's motion check (Eq. (H1)) over the logged run: ``(k, z, limit)``, with
+    ``k = -1`` and ``z = nan`` when it does not flag (``limit``: the check's threshold).
 
     It runs on what the runtime would have handed ``MotionCheck.update`` at each accepted
     sample: the measured angles [rad] and position [m], their stamps [s] (ideal sensors: the
@@ -81,4 +82,5 @@ def motion_flag(config: ScenarioConfig, args: tuple[Any, ...]) -> tuple[int, flo
     else:
         tm, pt = np.arange(N) * config.dt, np.full(N, np.nan)
     check = MotionCheck(config.dt, config.sensors.position_noise, config.sensors.joint_noise)
-    return check.replay(sense[20][:N], tm, pt, theta_m[:N], r_m[:N], J_est[1:])
+    k, z = check.replay(sense[20][:N], tm, pt, theta_m[:N], r_m[:N], J_est[1:])
+    return k, z, check.limit
