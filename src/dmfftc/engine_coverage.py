@@ -26,6 +26,8 @@ _SOLVERS = {"exact": ExactSolver, "lvi": LVISolver}
 #: Estimator names the engine mirrors (``ZeroingEstimator``, ``BroydenEstimator``,
 #: ``RLSEstimator``, ``KalmanEstimator`` and ``FusedEstimator``: :mod:`dmfftc.engine_estimator`).
 _ESTIMATORS = ("ds1", "ds2", "broyden", "rls", "kalman", "fused")
+#: Those the engine runs behind the prefilter ``estimator.filter_tau`` (all but ``fused``).
+_PREFILTERED = tuple(k for k in _ESTIMATORS if k != "fused")
 
 
 def unsupported_reason(config: ScenarioConfig) -> str | None:
@@ -68,11 +70,9 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
         return f"the health policy on_loss = {config.health.on_loss!r} acts inside the loop{hint}"
     if SOLVERS.get(solver) is not _SOLVERS.get(solver, False):
         return f"the fast engine supports the solvers {', '.join(_SOLVERS)}, not {solver!r}{hint}"
-    if config.estimator.filter_tau > 0 and kind not in ("ds1", "ds2", "broyden", "rls", "kalman"):
-        return (
-            "the fast engine runs a prefilter (filter_tau > 0) before ds1, ds2, broyden, rls "
-            f"and kalman only{hint}"
-        )
+    if config.estimator.filter_tau > 0 and kind not in _PREFILTERED:
+        names = ", ".join(_PREFILTERED)
+        return f"the fast engine runs a prefilter (filter_tau > 0) before {names} only{hint}"
     if kind not in _ESTIMATORS:
         names = ", ".join(_ESTIMATORS)
         return f"the fast engine supports the estimators {names}, not {kind!r}{hint}"
