@@ -423,13 +423,13 @@ def test_detection_inside_the_runtime_gives_the_old_glues_commands_bit_for_bit()
     np.testing.assert_array_equal(res.command[:-1], _reference_detect_loop(cfg))
 
 
-def test_a_scenarios_stop_policy_holds_after_the_loss_in_simulate():
-    from dmfftc.engine import run, unsupported_reason
+@pytest.mark.parametrize("engine", ["readable", "fast"])
+def test_a_scenarios_stop_policy_holds_after_the_loss_in_simulate(engine):
+    from dmfftc.engine import run
 
     cfg = _out_of_reach()
     cfg = dataclasses.replace(cfg, health=HealthConfig(on_loss="stop"))
-    assert "on_loss" in (unsupported_reason(cfg) or "")
-    res = run(cfg)  # auto: the readable loop, where the policy acts
+    res = run(cfg, engine)  # tests/test_engine_stop.py: the two loops against each other
     assert res.status == "tracking_lost"
     k = round(res.first_loss_s / cfg.dt) + round(cfg.health.loss_persistence / cfg.dt) - 1
     assert np.any(res.command[k - 1] != 0)

@@ -29,6 +29,7 @@ SVD, same :class:`~dmfftc.errors.InfeasibleError`) and the kernel resumes.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import functools
 import time
@@ -41,7 +42,8 @@ from dmfftc.engine_coverage import supports, unsupported_reason
 from dmfftc.engine_detect import D_OVERFLOW, T_DI, T_WANT, detect_arguments, detection_fields
 from dmfftc.engine_estimator import estimator_arguments, mirrored
 from dmfftc.engine_fused import fused_arguments
-from dmfftc.engine_health import runtime_health
+from dmfftc.engine_glue import HOLD
+from dmfftc.engine_health import loss_step, runtime_health
 from dmfftc.engine_kernel import (
     _BAD_PROBLEM,
     _DIVERGED,
@@ -57,7 +59,7 @@ from dmfftc.engine_kernel import (
 from dmfftc.engine_plain import plain_steps
 from dmfftc.engine_prepare import sense_arguments
 from dmfftc.engine_sensors import S_OUTLIERS, S_STALE
-from dmfftc.errors import ConfigError, EstimatorDivergedError
+from dmfftc.errors import ConfigError, EstimatorDivergedError, InfeasibleError
 from dmfftc.estimator import motor_babbling
 from dmfftc.estimator.babbling import babble_samples
 from dmfftc.faults import FaultSchedule
@@ -123,11 +125,14 @@ def load_kernel(prep: _Prepared) -> None:
     """Compile ``prep``'s kernel, or load it from numba's cache, before its loop is timed.
 
     A no-op call: step N only records the current measurement (rewritten at the end), so
-    that compiling or loading is not in ``loop_seconds``. The cache is refreshed first if a
+    that compiling or loading is not in ``loop_seconds``; under ``health.on_loss = "stop"``
+    the replays that find the loss step too. The cache is refreshed first if a
     module compiled into the kernel changed (:func:`_refresh_cache`).
     """
     _refresh_cache()
     _episode_kernel(*prep.args, prep.config.steps, False)  # type: ignore[call-arg]
+    if prep.config.health.on_loss == "stop":  # the replays _run_prepared calls in its loop
+        loss_step(prep.config, prep.args, 0)  # nothing logged yet: nothing is found
 
 
 def simulate_fast(config: ScenarioConfig) -> Result:
@@ -264,7 +269,7 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
     theta_p, pos = true.theta.copy(), true.position.copy()
     Jh = np.empty((3, m, n))
     Jh[:] = J0
-    istate = np.array([plant_k, 0, 0, 0, -1, 0, 0], dtype=np.int64)
+    istate = np.array([plant_k, 0, 0, 0, -1, 0, 0, N + 1], dtype=np.int64)  # N + 1: no hold
     theta, r_e, J_est = np.empty((N + 1, n)), np.empty((N + 1, m)), np.empty((N + 1, m, n))
     command, residual = np.zeros((N + 1, n)), np.zeros(N + 1)
     J_est[0] = J0
@@ -330,14 +335,51 @@ def _rank_check(prep: _Prepared, k: int) -> None:
 
 
 def _run_prepared(prep: _Prepared) -> None:
-    """Run every step of ``prep`` (the kernel, pausing for the Python rank checks)."""
+    """Run every step of ``prep`` (the kernel, pausing for the Python rank checks).
+
+    Under ``health.on_loss = "stop"`` the runtime commands zero at the step at which it calls
+    the run lost and holds from then on. The loop first runs as under ``continue`` (the same
+    steps up to the loss); the loss step is then found in what it logged
+    (:func:`~dmfftc.engine_health.loss_step`: the runtime's monitor and motion check), and the
+    episode runs again from a copy of its start, holding from that step
+    (:func:`_hold_from_loss`). A run that raised (an infeasible task, a diverged estimate)
+    after the loss step is the runtime's hold too, not the error.
+    """
+    start = copy.deepcopy(prep.args) if prep.config.health.on_loss == "stop" else None
+    if not _steps(prep, start):
+        _hold_from_loss(prep, start, prep.config.steps)
+
+
+def _steps(prep: _Prepared, start: tuple[Any, ...] | None) -> bool:
+    """The kernel's run with its pauses; True if an error after the loss made it hold."""
     k, resume = 0, False
     while True:
         code, k, problem = _episode_kernel(*prep.args, k, resume)  # type: ignore[call-arg]
         if code == _DONE:
-            return
-        pause(prep, int(code), k, int(problem))
+            return False
+        try:
+            pause(prep, int(code), k, int(problem))
+        except (InfeasibleError, EstimatorDivergedError, ConfigError):
+            if _hold_from_loss(prep, start, int(k)):  # the runtime was holding by then
+                return True
+            raise
         resume = True
+
+
+def _hold_from_loss(prep: _Prepared, start: tuple[Any, ...] | None, end: int) -> bool:
+    """Run ``prep`` again from ``start`` (its arguments before the run; ``None``: not under
+    ``on_loss = "stop"``) holding from its loss step before ``end``; whether there was one.
+    ``prep`` then holds the new run's arguments."""
+    if start is None:
+        return False
+    k = loss_step(prep.config, prep.args, end)
+    if k < 0:
+        return False
+    start[7][2][HOLD] = k
+    again = dataclasses.replace(prep, args=start)
+    _steps(again, None)
+    prep.args = again.args
+    return True
 
 
 def pause(prep: _Prepared, code: int, k: int, problem: int) -> None:

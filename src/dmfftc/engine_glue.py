@@ -1,17 +1,19 @@
 """Small compiled helpers of the fast engine's step loops (engine_kernel, engine_plain).
 
-Plain loops on arrays instead of NumPy expressions or views (numba builds and
-reference-counts a view at every step), the kinematic plant's step and the zeroing
-estimator's reset: leaf kernels (no allocation, no reference counting:
-:data:`dmfftc.kernel_options.LEAF`), and at the end copies of the array helpers for one
-rank each that numba inlines into the leaf loop of ``engine_plain``.
-Hand-written loops, as everything that runs inside numba.
+First the loop's set-up when the locked set changes (the rows of Eq. (7) and the
+objective's scratch: they allocate, so they are not leaf kernels); then plain loops on
+arrays instead of NumPy expressions or views (numba builds and reference-counts a view at
+every step), the kinematic plant's step and the zeroing estimator's reset: leaf kernels (no
+allocation, no reference counting: :data:`dmfftc.kernel_options.LEAF`), and at the end
+copies of the array helpers for one rank each that numba inlines into the leaf loop of
+``engine_plain``. Hand-written loops, as everything that runs inside numba.
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from dmfftc.kernel_options import LEAF
@@ -24,10 +26,34 @@ from dmfftc.solver.lvi import lvi_kernel
 DONE, RANK_CHECK, BAD_PROBLEM, DIVERGED = 0, 1, 2, 3
 #: Slots of the loops' integer state vector ``istate`` (it carries the loop state across a
 #: pause): plant step, estimator step, restart flag, rejected count, the last solve's ``n``
-#: and ``p`` (its warm start's shape), estimator failures.
-PLANT_K, EST_K, RESTART, REJECTED, SOL_N, SOL_P, EST_FAILURES = range(7)
+#: and ``p`` (its warm start's shape), estimator failures, and the step at which the runtime
+#: stops (``health.on_loss = "stop"``: that step's command is zero and the runtime holds from
+#: then on; past the last step: never).
+PLANT_K, EST_K, RESTART, REJECTED, SOL_N, SOL_P, EST_FAILURES, HOLD = range(8)
 #: Solver kinds (``ipar[3]``).
 SOLVER_LVI, SOLVER_EXACT = 0, 1
+
+
+@njit(cache=True)
+def fault_rows(locked, m):  # type: ignore[no-untyped-def]
+    """``C`` (zeros but the unit rows of Eq. (7) below row ``m``), ``d`` (zeros) and ``H``."""
+    n = locked.shape[0]
+    p = m + int(locked.sum())
+    C = np.zeros((p, n))
+    r = m
+    for j in range(n):
+        if locked[j]:
+            C[r, j] = 1.0
+            r += 1
+    return C, np.zeros(p), np.empty((p, p))
+
+
+@njit(cache=True)
+def objective_scratch(C, n):  # type: ignore[no-untyped-def]
+    """``(Cs, ds, p, s, ξ⁻_y, ξ⁺_y)``: the scratch of
+    :func:`~dmfftc.objective.kernels.objective_problem`."""
+    q = C.shape[0]
+    return np.empty((q, n)), np.empty(q), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
 
 
 @njit(**LEAF)

@@ -32,6 +32,7 @@ from dmfftc.engine_glue import (
     DONE,
     EST_FAILURES,
     EST_K,
+    HOLD,
     PLANT_K,
     RANK_CHECK,
     REJECTED,
@@ -48,7 +49,9 @@ from dmfftc.engine_glue import (
     _same,
     _take,
     exact_solve,
+    fault_rows,
     lvi_solve,
+    objective_scratch,
     prefilter,
     prefilter_start,
     secant_start,
@@ -82,6 +85,8 @@ from dmfftc.solver.base import PROBLEM_OK, check_problem_kernel
 
 #: Solver kinds (``ipar[3]``).
 _LVI, _EXACT = SOLVER_LVI, SOLVER_EXACT
+#: The gate's verdict while the runtime holds (none of engine_sensors' verdicts).
+_HELD = -1
 #: Kernel return codes.
 _DONE, _RANK_CHECK, _BAD_PROBLEM, _DIVERGED = DONE, RANK_CHECK, BAD_PROBLEM, DIVERGED
 #: Slots of the integer state vector (it carries the loop state across a pause).
@@ -128,27 +133,6 @@ _KERNEL_MODULES = (
     "dmfftc.runtime.guard",
     "dmfftc.runtime.safety",
 )
-
-
-@njit(cache=True)
-def _fault_rows(locked, m):  # type: ignore[no-untyped-def]
-    """``C`` (zeros but the unit rows of Eq. (7) below row ``m``), ``d`` (zeros) and ``H``."""
-    n = locked.shape[0]
-    p = m + int(locked.sum())
-    C = np.zeros((p, n))
-    r = m
-    for j in range(n):
-        if locked[j]:
-            C[r, j] = 1.0
-            r += 1
-    return C, np.zeros(p), np.empty((p, p))
-
-
-@njit(cache=True)
-def _objective_scratch(C, n):  # type: ignore[no-untyped-def]
-    """``(Cs, ds, p, s, ξ⁻_y, ξ⁺_y)`` of :func:`~dmfftc.objective.kernels.objective_problem`."""
-    q = C.shape[0]
-    return np.empty((q, n)), np.empty(q), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
 
 
 # nogil: the threads of dmfftc.batch_pool run one episode each in this kernel at the same time
@@ -231,11 +215,12 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
     theta_meas_out, r_meas_out = sense[17], sense[18]
     n, m, N = theta.shape[0], pos.shape[0], P.shape[0] - 1
     plant_k, est_k, restart = istate[_PLANT_K], istate[_EST_K], istate[_RESTART] != 0
+    hold = istate[HOLD]  # health.on_loss = "stop": the step of the loss (past N: none)
     rejected, failures = istate[_REJECTED], istate[_EST_FAILURES]
     last_res = fstate[0]
-    C, d, H = _fault_rows(locked, m)
+    C, d, H = fault_rows(locked, m)
     okind, ocount = ob[0][0], ob[0][1]  # the objective (OBJ_NONE: min-norm), its solves so far
-    Cs, ds, pv, sv, los, his = _objective_scratch(C, n)
+    Cs, ds, pv, sv, los, his = objective_scratch(C, n)
     lo, hi, x, v = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     rd, vd, slim = np.empty(m), np.empty(m), np.empty(n)  # this step's r_d, ṙ_d, speed limits
     u = ybuf[: C.shape[0]]  # the exact solver's multipliers (p changes only at a resume)
@@ -243,7 +228,7 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
     code, problem, k = _DONE, PROBLEM_OK, k0
     # ideal sensors, DS-I/DS-II, faults told: the leaf loop of engine_plain
     plain = not (fused_on or detect_on) and secant == 0 and sense[2][S_SENSED] == 0 and alpha == 0
-    plain = plain and okind == OBJ_NONE
+    plain = plain and okind == OBJ_NONE and hold > N
     while True:
         if plain and not (resume and k == k0):
             counts = np.array([plant_k, est_k, 1 if restart else 0, rejected, failures])
@@ -275,7 +260,9 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
                 if not detect_on:  # with detect = true the controller is told nothing
                     known_locked[:] = locked_tl[k]
                     known_limit[:] = limit_tl[k]
-            verdict = gate_kernel(mtheta, mpos, dt, sense)  # Controller.step: the gate
+            # Controller.step: the gate; while holding (after the loss step under on_loss =
+            # "stop") no gate and no estimator: the branches below of a rejected sample
+            verdict = _HELD if k > hold else gate_kernel(mtheta, mpos, dt, sense)
             if verdict == ACCEPTED:
                 _copy(mtheta, theta_ref)
                 if sf[F_LAST_GAP] > sf[F_STALE_AFTER]:  # Controller.step: "arrived late"
@@ -349,8 +336,8 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
                 break
         else:  # the rank check passed: DMFFTCController._set_locked
             locked[:] = want
-            C, d, H = _fault_rows(locked, m)
-            Cs, ds, pv, sv, los, his = _objective_scratch(C, n)
+            C, d, H = fault_rows(locked, m)
+            Cs, ds, pv, sv, los, his = objective_scratch(C, n)
             u = ybuf[: C.shape[0]]
         if ok:
             _take(P, k, rd)
@@ -391,6 +378,8 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
             x[:] = 0.0
         if ok and detect_on:  # Controller._track: the degraded scaling undone, the probes
             detect_command(det, k * dt, x)
+        if k == hold:  # Controller.step: lost under on_loss = "stop": command zero and hold
+            x[:] = 0.0
         # Controller._send: the safety clamp at the last accepted sample, then the gate's record
         clamp_kernel(x, theta_ref, limits[0], limits[1], limits[2], known_limit, known_locked)
         sent_kernel(x, dt, sense)

@@ -50,14 +50,16 @@ def estimate(cfg: ScenarioConfig) -> Estimate:
     n, m = cfg.robot.n, task_dim(cfg.task)
     steps = cfg.duration / cfg.dt
     # θ, command, r_e, r_d, ṙ_d, the Jacobian estimate, the residual and a time stamp,
-    # float64, and a copy when the result is assembled
-    per_step = 8.0 * (2 * n + 3 * m + m * n + 2) * 2
+    # float64, and a copy when the result is assembled; under health.on_loss = "stop" the
+    # fast engine keeps a copy of the run's start too, and a lost run runs twice
+    stop = cfg.health.on_loss == "stop"
+    per_step = 8.0 * (2 * n + 3 * m + m * n + 2) * (3 if stop else 2)
     iterations = cfg.controller.iterations if cfg.controller.solver == "lvi" else 1
     substeps = max(cfg.dt / cfg.plant.timestep, 1.0) if cfg.plant.kind == "mujoco" else 1.0
     vmax = min(cfg.robot.velocity_limit)
     probe = cfg.estimator.babble_step / (vmax * cfg.dt) if math.isfinite(vmax) else 1.0
     babble = n * (2 if cfg.estimator.babble_scheme == "central" else 1) * max(probe, 1.0)
-    work = steps * (iterations + substeps) + babble * substeps
+    work = steps * (iterations + substeps) * (2 if stop else 1) + babble * substeps
     return Estimate(steps=steps, memory=(steps + 1) * per_step, work=work)
 
 

@@ -31,6 +31,7 @@ __all__ = [
     "count_warnings",
     "first_loss",
     "implausible_message",
+    "loss_message",
 ]
 
 #: The warning of a run whose estimate became non-finite (and was reset).
@@ -170,16 +171,19 @@ class HealthMonitor:
         if self._run == self.need and self.status == "ok":
             self.status = "tracking_lost"
             self.first_loss_s = self._run_start
-            self.reason = (
-                f"tracking error above {self.threshold_mm:.3g} mm for "
-                f"{self.need} samples from t = {self._run_start:.4g} s"
-            )
+            self.reason = loss_message(self.threshold_mm, self.need, self._run_start)
             return True
         return False
 
     def health(self) -> Health:
         """The current :class:`Health`."""
         return Health(self.status, self.first_loss_s, self.reason, tuple(self.warnings))
+
+
+def loss_message(threshold_mm: float, need: int, start: float) -> str:
+    """The reason of a :class:`HealthMonitor` loss: ``need`` samples above ``threshold_mm``
+    [mm] from ``start`` [s]."""
+    return f"tracking error above {threshold_mm:.3g} mm for {need} samples from t = {start:.4g} s"
 
 
 def implausible_message(t: float, z: float, limit: float) -> str:
