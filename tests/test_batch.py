@@ -17,6 +17,12 @@ from dmfftc.scenario import get_scenario
 ARRAYS = ("theta", "command", "r_e", "J_est", "r_d", "rd_dot", "J0", "residual", "locked")
 
 
+def _readable_only(config):  # type: ignore[no-untyped-def]
+    """``config`` under the pseudoinverse baseline, which the fast engine does not run."""
+    controller = dataclasses.replace(config.controller, kind="pseudoinverse")
+    return dataclasses.replace(config, controller=controller)
+
+
 def _configs() -> list:
     e = get_scenario("paper-E")
     early = tuple(dataclasses.replace(f, start=f.start * 0.1, end=f.end * 0.1) for f in e.faults)
@@ -24,7 +30,7 @@ def _configs() -> list:
         get_scenario("paper-B").with_overrides(duration=1.5),
         dataclasses.replace(e, faults=early, duration=2.5),  # pauses twice for rank checks
         get_scenario("paper-B").with_overrides(duration=1.5, solver="lvi", iterations=20),
-        get_scenario("paper-B").with_overrides(duration=1.5, joint_noise=1e-4),  # unsupported
+        _readable_only(get_scenario("paper-B").with_overrides(duration=1.5)),  # unsupported
         get_scenario("paper-A").with_overrides(duration=1.5, estimator="ds2"),
     ]
 

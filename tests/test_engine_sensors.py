@@ -80,9 +80,11 @@ def test_a_noisy_campaign_chunk_in_one_parallel_call_equals_the_readable_runs():
 
 
 def test_what_the_compiled_loop_leaves_to_the_readable_one():
-    """Encoder noise under the fused filter (its joint-angle filter) runs in the readable loop."""
-    reason = unsupported_reason(_noisy("fused", joint_noise=1e-4))
-    assert reason is not None and "joint-angle filter" in reason
+    """detect = true on encoder noise runs in the readable loop (tests/test_engine_detect.py);
+    encoder noise under the fused filter runs compiled (tests/test_engine_fused_noise.py)."""
+    assert unsupported_reason(_noisy("fused", joint_noise=1e-4)) is None
+    reason = unsupported_reason(replace(_noisy("fused", joint_noise=1e-4), detect=True))
+    assert reason is not None and "noise-free encoders" in reason
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")
@@ -142,9 +144,8 @@ def test_the_gate_rejects_the_same_outliers_in_both_loops():
 
 @pytest.mark.filterwarnings("ignore::UserWarning")
 def test_a_noisy_campaign_gives_the_readable_rows_on_threads(tmp_path):
-    """Encoder noise, ds1 and auto (fused): the ds1 episodes run compiled, those the compiled
-    loop leaves to the readable one (the fused joint-angle filter) run there; all give the
-    readable runs' rows on threads."""
+    """Encoder noise, ds1 and auto (fused, its joint-angle filter): every episode runs
+    compiled and gives the readable run's row on threads."""
     from dmfftc.campaign import SweepSpec, episodes, run_campaign
 
     spec = SweepSpec(name="noisy", base="paper-B", duration=0.5, min_faults=1, max_faults=1,
@@ -158,7 +159,7 @@ def test_a_noisy_campaign_gives_the_readable_rows_on_threads(tmp_path):
     for ep in planned:
         cfg = ep.config(base, spec)
         assert cfg.sensors.joint_noise == 1e-4
-        assert (unsupported_reason(cfg) is None) == (cfg.estimator.kind == "ds1")
+        assert unsupported_reason(cfg) is None, cfg.estimator.kind
         ref = simulate(cfg)
         row = by_key[ep.key]
         assert abs(float(row["rmse_mm"]) - ref.rmse_mm) <= 1e-9 * max(1.0, ref.rmse_mm)

@@ -144,9 +144,9 @@ def test_the_fast_engine_leaves_what_it_does_not_mirror_to_the_readable_loop() -
     cfg = get_scenario("paper-B").with_overrides(position_noise=1e-4)
     assert unsupported_reason(cfg) is None
     assert unsupported_reason(_with(cfg, {"hessian": 0.03, "drift_rate": 0.0})) is None
-    for params in ({"track": "frame"}, {"joint_noise": 1e-3}):
-        reason = unsupported_reason(_with(cfg, params))
-        assert reason is not None and "readable loop" in reason
+    assert unsupported_reason(_with(cfg, {"joint_noise": 1e-3})) is None  # Eq. (F0) compiled
+    reason = unsupported_reason(_with(cfg, {"track": "frame"}))
+    assert reason is not None and "readable loop" in reason
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")
@@ -170,12 +170,12 @@ def test_the_hessian_state_runs_compiled_and_equals_the_readable_loop(sensors) -
 
 
 def test_the_kernel_state_refuses_a_fused_filter_it_does_not_mirror() -> None:
-    """Encoder noise given in the params (not the sensors) once ran a different filter."""
+    """A direct caller of fused_arguments with the frame offset is refused too."""
     from dmfftc.engine_fused import fused_arguments
 
-    est = make_estimator("fused", 1e-3, position_noise=1e-4, joint_noise=1e-3)
+    est = make_estimator("fused", 1e-3, position_noise=1e-4, joint_noise=1e-3, track="frame")
     est.reset(np.zeros((3, 6)), np.zeros(6), np.zeros(3))
-    with pytest.raises(ConfigError, match="joint_noise = 0"):
+    with pytest.raises(ConfigError, match='track = "frame"'):
         fused_arguments(est, 6, 3)
 
 

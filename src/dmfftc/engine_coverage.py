@@ -8,9 +8,8 @@ readable loop (:func:`dmfftc.simulation.simulate`) runs every scenario, and
 
 from __future__ import annotations
 
-from typing import Any
-
 from dmfftc.estimator import resolve_estimator
+from dmfftc.estimator.fused_defaults import default_structure
 from dmfftc.objective import OBJECTIVES, Objective
 from dmfftc.objective.builtin import CompiledObjective
 from dmfftc.plant.kinematic import INTEGRATORS
@@ -52,20 +51,19 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
         return f"the fast engine runs the built-in objectives only, not {objective!r}{hint}"
     if config.plant.kind != "kinematic":
         return f"the fast engine runs the kinematic plant only, not {config.plant.kind!r}{hint}"
-    if kind == "fused" and config.sensors.joint_noise > 0:
+    if kind == "fused" and _fused_beyond_kernel(config):
         return (
-            "the fused estimator's joint-angle filter (Eq. (F0), driven by the commands sent) "
-            f"runs in the readable loop only{hint}"
-        )
-    if kind == "fused" and _fused_beyond_kernel(config.estimator.params):
-        return (
-            "the fused estimator's encoder noise in its params (joint_noise > 0), "
-            f'track = "frame" and structure = "revolute" run in the readable loop only{hint}'
+            'the fused estimator\'s track = "frame" and structure = "revolute" (its default '
+            "where both the camera and the encoders are declared noisy; estimator.params "
+            f'structure = "none" runs compiled) run in the readable loop only{hint}'
         )
     if config.task != "position":
         return f"the fast engine runs the position task only, not {config.task!r}{hint}"
     if config.detect and config.sensors.joint_noise > 0:
-        return f"the fast engine runs detect = true on noise-free encoders only{hint}"
+        return (
+            "the fast engine runs detect = true on noise-free encoders only (the detector's "
+            f"verdicts for encoder noise run in the readable loop){hint}"
+        )
     if SOLVERS.get(solver) is not _SOLVERS.get(solver, False):
         return f"the fast engine supports the solvers {', '.join(_SOLVERS)}, not {solver!r}{hint}"
     if config.estimator.filter_tau > 0 and kind not in _PREFILTERED:
@@ -80,18 +78,16 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
     return None
 
 
-def _fused_beyond_kernel(params: Any) -> bool:
-    """Whether fused ``params`` ask for what :mod:`dmfftc.engine_fused` does not mirror.
+def _fused_beyond_kernel(config: ScenarioConfig) -> bool:
+    """Whether ``config``'s fused filter is one :mod:`dmfftc.engine_fused` does not mirror.
 
-    The kernel mirrors the per-axis filter and the Hessian state (no encoder noise):
-    ``joint_noise`` in the params overrides the declared sensors' and brings the joint-angle
-    filter (Eq. (F0)).
+    The kernel mirrors the per-axis and the dense filter, the Hessian state and the
+    joint-angle filter of encoder noise (Eq. (F0)), not the frame offset or the axis state
+    (``structure = "revolute"``, given or by :func:`~dmfftc.estimator.default_structure`).
     """
-    return (
-        float(params.get("joint_noise", 0.0)) > 0.0
-        or params.get("track", "filter") != "filter"
-        or params.get("structure", "none") != "none"
-    )
+    params = config.estimator.params
+    structure = params.get("structure", default_structure(config.sensors, params))
+    return params.get("track", "filter") != "filter" or structure != "none"
 
 
 def supports(config: ScenarioConfig) -> bool:

@@ -1,6 +1,7 @@
 """The ``fused`` estimator in the compiled loop: the glue of ``FusedEstimator``.
 
-The mathematics (Eqs. (F1)–(F6)) is :func:`~dmfftc.estimator.fused_kernels.fused_predict` and
+The mathematics (Eqs. (F0)–(F6)) is :func:`~dmfftc.estimator.joint_filter.joint_filter_step`,
+:func:`~dmfftc.estimator.fused_kernels.fused_predict` and
 :func:`~dmfftc.estimator.fused_kernels.fused_correct`, called as the class calls them; what
 is here is the class's bookkeeping (the ring of past states for late frames, the motion
 average of Eq. (F2), which frame is new) on the arrays of :func:`fused_arguments`, for
@@ -23,17 +24,21 @@ from dmfftc.estimator.fused_kernels import (
     fused_predict_hessian,
     hessian_noise,
 )
+from dmfftc.estimator.joint_filter import joint_filter_step, mean_variance
+from dmfftc.kernel_options import LEAF
 
-__all__ = ["fused_arguments", "fused_observe", "fused_reset", "fused_restart"]
+__all__ = ["fused_arguments", "fused_commanded", "fused_observe", "fused_reset", "fused_restart"]
 
 #: Slots of the integer state ``fi``.
 #: ``I_AXIS`` 1: ``P`` and the ring hold the per-axis covariance (:mod:`.estimator.fused_axis`);
 #: ``I_HESS`` 1: the state holds the Hessian ``H`` (Eqs. (F1h), (F2h)), ``P`` is dense.
-I_HEAD, I_COUNT, I_FIRST, I_HAS_LAST, I_STALE, I_REJECTED, I_RATE, I_ON, I_AXIS, I_HESS = range(10)
+#: ``I_HAS_U`` 1: a command was sent since the reset (``FusedEstimator._u``, Eq. (F0)).
+(I_HEAD, I_COUNT, I_FIRST, I_HAS_LAST, I_STALE, I_REJECTED, I_RATE, I_ON, I_AXIS, I_HESS,
+ I_HAS_U) = range(11)  # fmt: skip
 #: Slots of the float state ``ff``.
 (G_T, G_MOTION2, G_LAST_PT, G_NIS, G_DT, G_ALPHA, G_THETA_VAR, G_DRIFT, G_POS_DRIFT,
  G_DRIFT_RATE, G_P_MAX, G_R_VAR, G_P_POS, G_P0, G_P_RATE, G_HESS2,
- G_P_HESS) = range(17)  # fmt: skip
+ G_P_HESS, G_SLIP) = range(18)  # fmt: skip
 _TIME_TOL = 1e-9
 
 
@@ -47,30 +52,33 @@ def fused_arguments(est: FusedEstimator | None, n: int, m: int) -> tuple[np.ndar
         return (z1, z2, z1, z2, np.zeros((1, 1, 1)), np.zeros((1, n)), np.zeros((1, 4)),
                 np.zeros(n), np.zeros(m), np.zeros(n), np.zeros(n), np.zeros((m, m)),
                 np.zeros((1, m)), np.zeros((1, m)), np.zeros(m), np.zeros(m),
-                np.zeros(10, dtype=np.int64), np.zeros(17), np.zeros(m))  # fmt: skip
-    hess = est.hessian > 0  # the dense covariance with the Hessian state (FusedEstimator.reset)
-    if not (est._axis or (hess and est._theta_var == 0.0 and not est._rev)) or est._track_frame:
-        # unsupported_reason refuses these scenarios; a direct caller too
+                np.zeros(11, dtype=np.int64), np.zeros(18), np.zeros(m),
+                np.zeros((3, n)))  # fmt: skip
+    if est._rev or est._track_frame:  # unsupported_reason refuses these scenarios
         raise ConfigError(
-            "the compiled loop mirrors the fused filter without encoder noise, axis state "
-            'or track = "frame" only (estimator.params joint_noise = 0, structure = "none", '
-            'track = "filter"); use dmfftc.simulate'
+            "the compiled loop mirrors the fused filter without its axis state or "
+            'track = "frame" (structure = "none", track = "filter" only); use dmfftc.simulate'
         )
-    fi = np.zeros(10, dtype=np.int64)
-    fi[I_AXIS], fi[I_HESS] = (1, 0) if est._axis else (0, 1)
+    fi = np.zeros(11, dtype=np.int64)
+    # the per-axis covariance, else dense (encoder noise and/or the Hessian state)
+    fi[I_AXIS], fi[I_HESS] = (1 if est._axis else 0), (1 if est._hess else 0)
     fi[I_HEAD], fi[I_COUNT], fi[I_FIRST] = est._head, est._count, 1 if est._first else 0
     fi[I_RATE], fi[I_ON] = 1 if est._rate else 0, 1
-    ff = np.zeros(17)
+    fi[I_HAS_U] = 0 if est._u is None else 1
+    ff = np.zeros(18)
     ff[G_T], ff[G_MOTION2], ff[G_NIS] = est._t, est._motion2, est.nis
     ff[G_DT], ff[G_ALPHA], ff[G_THETA_VAR] = est.dt, est._alpha, est._theta_var
     ff[G_DRIFT], ff[G_POS_DRIFT], ff[G_DRIFT_RATE] = est.drift, est.position_drift, est.drift_rate
     ff[G_P_MAX], ff[G_R_VAR], ff[G_P_POS] = est.p_max, est._r_var, est.p_position
     ff[G_P0], ff[G_P_RATE] = est.p0, est.p_rate
     ff[G_HESS2], ff[G_P_HESS] = est.hessian**2, est.p_hessian  # _noise's q_hess, the H prior
+    ff[G_SLIP] = est.joint_slip
+    joints = est._joints  # the joint-angle filter (Eq. (F0)): rows θ̂, its variances, φu
+    jf = np.array([joints.theta, joints.var, np.zeros(n) if est._u is None else est._u])
     return (est._x.copy(), est._P.copy(), est._T.copy(), est._X.copy(), est._PB.copy(),
             est._D.copy(), est._Q.copy(), est._theta.copy(), est._rhat.copy(),
             est._dtheta.copy(), est._h.copy(), est._S.copy(), est._K.copy(), est._A.copy(),
-            est._nu.copy(), est._rtmp.copy(), fi, ff, est._r0.copy())  # fmt: skip
+            est._nu.copy(), est._rtmp.copy(), fi, ff, est._r0.copy(), jf)  # fmt: skip
 
 
 @njit(cache=True)
@@ -111,6 +119,10 @@ def fused_reset(fz, J0, theta0, r0):  # type: ignore[no-untyped-def]
         rhat[i] = r0[i]
         fr0[i] = r0[i]
     ftheta[:] = theta0
+    jf = fz[19]  # JointAngleFilter.reset; no command since (FusedEstimator._u None)
+    for j in range(n):
+        jf[0, j], jf[1, j] = theta0[j], ff[G_THETA_VAR]
+    fi[I_HAS_U] = 0
     fi[I_HAS_LAST], fi[I_FIRST] = 0, 1
     ff[G_T], ff[G_MOTION2] = 0.0, 0.0
     T[:] = -math.inf
@@ -163,12 +175,19 @@ def _advance(fz, theta, t, m):  # type: ignore[no-untyped-def]
     )
     dtheta, fi, ff = fz[9], fz[16], fz[17]
     n = theta.shape[0]
+    moved = fi[I_HAS_U] != 0
+    th = theta  # without encoder noise θ̂ is the reading (JointAngleFilter.step)
+    if ff[G_THETA_VAR] > 0.0:  # Eq. (F0): the increments of θ̂
+        jf = fz[19]
+        th = jf[0]
+        joint_filter_step(th, jf[1], theta, jf[2], moved, ff[G_THETA_VAR], ff[G_SLIP])
     for j in range(n):
-        dtheta[j] = theta[j] - ftheta[j]
-        ftheta[j] = theta[j]
+        dtheta[j] = th[j] - ftheta[j]
+        ftheta[j] = th[j]
     a = ff[G_ALPHA]  # _noise: Eq. (F2)
     ff[G_MOTION2] += a * (np.dot(dtheta, dtheta) - ff[G_MOTION2])
-    moved2 = max(ff[G_MOTION2] - 2.0 * n * ff[G_THETA_VAR], 0.0)
+    inc_var = 0.0 if moved else 2.0 * ff[G_THETA_VAR]  # Eq. (F0) filters the increments
+    moved2 = max(ff[G_MOTION2] - n * inc_var, 0.0)
     q_jac = ff[G_DRIFT] ** 2 * math.sqrt(moved2)
     q_pos = ff[G_POS_DRIFT] ** 2 * ff[G_DT]
     q_rate = ff[G_DRIFT_RATE] ** 2 * ff[G_DT]
@@ -220,8 +239,8 @@ def _correct_at(fz, y, tau, m):  # type: ignore[no-untyped-def]
     if fi[I_AXIS] != 0:
         nis = axis_correct(x, P, y, n, ff[G_R_VAR], fz[12], fz[13], fz[14], fz[15])
     else:
-        nis = fused_correct(x, P, y, n, ff[G_R_VAR], ff[G_THETA_VAR], fz[11], fz[12], fz[13],
-                            fz[14], fz[15])  # fmt: skip
+        nis = fused_correct(x, P, y, n, ff[G_R_VAR], mean_variance(fz[19][1]), fz[11], fz[12],
+                            fz[13], fz[14], fz[15])  # fmt: skip
     if nis < 0.0:
         fi[I_REJECTED] += 1
         return
@@ -300,3 +319,18 @@ def fused_jacobian(fz, J):  # type: ignore[no-untyped-def]
     for i in range(m):
         for j in range(n):
             J[i, j] = x[m + i * n + j]
+
+
+@njit(**LEAF)
+def fused_commanded(jf, fi, u, dt):  # type: ignore[no-untyped-def]
+    """``FusedEstimator.commanded(u, dt)`` on the state's ``fz[19]`` (its row 2) and
+    ``fz[16]``: the move ``φu`` [rad] the joint-angle filter predicts with (Eq. (F0)); a
+    non-finite command or gap forgets it. (Two arrays, not the state: a call hands each
+    array of a tuple over with its reference count, which the step loop pays every step.)"""
+    ok = math.isfinite(dt)
+    for j in range(u.shape[0]):
+        ok = ok and math.isfinite(u[j])
+    fi[I_HAS_U] = 1 if ok else 0
+    if ok:
+        for j in range(u.shape[0]):
+            jf[2, j] = u[j] * dt

@@ -25,7 +25,13 @@ from dmfftc.engine_detect import (
     detect_settle,
     detect_track,
 )
-from dmfftc.engine_fused import fused_jacobian, fused_observe, fused_reset, fused_restart
+from dmfftc.engine_fused import (
+    fused_commanded,
+    fused_jacobian,
+    fused_observe,
+    fused_reset,
+    fused_restart,
+)
 from dmfftc.engine_glue import (
     BAD_PROBLEM,
     DIVERGED,
@@ -130,6 +136,7 @@ _KERNEL_MODULES = (
     "dmfftc.displacement_prune",  # the displacement scan compiled into the loop
     "dmfftc.estimator.fused_kernels",
     "dmfftc.estimator.fused_axis",
+    "dmfftc.estimator.joint_filter",
     "dmfftc.runtime.guard",
     "dmfftc.runtime.safety",
 )
@@ -383,6 +390,8 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
         # Controller._send: the safety clamp at the last accepted sample, then the gate's record
         clamp_kernel(x, theta_ref, limits[0], limits[1], limits[2], known_limit, known_locked)
         sent_kernel(x, dt, sense)
+        if fused_on:  # FusedEstimator.commanded: the move its joint-angle filter predicts
+            fused_commanded(fz[19], fz[16], x, dt)
         if detect_on:
             _copy(x, det[T_LAST])
             detect_log(det, k, False)

@@ -416,7 +416,7 @@ class FusedEstimator(Estimator):
                 y,
                 self.n,
                 self._r_var,
-                float(self._joints.var.mean()),
+                self._joints.mean_var,  # summed left to right (numpy's order up to n = 7)
                 self._S,
                 self._K,
                 self._A,
