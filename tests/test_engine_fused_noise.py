@@ -1,8 +1,9 @@
-"""The fused filter's joint-angle filter (Eq. (F0), encoder noise) in the fast engine.
+"""The fused filter on encoder noise (Eq. (F0)) and its revolute chain in the fast engine.
 
 The kernel against the numpy reading of Eq. (F0) it replaced, and the compiled loop against
-the readable one on encoder noise, with camera noise, late frames, the Hessian state, the
-params' own ``joint_noise`` and a lock. Timing is never asserted here.
+the readable one on encoder noise, with camera noise (the revolute chain by default, and
+unstructured), late frames, the Hessian state, the params' own ``joint_noise`` and a lock.
+Timing is never asserted here.
 """
 
 from __future__ import annotations
@@ -104,15 +105,17 @@ def _assert_same(fast: Result, readable: Result) -> None:
 
 CASES = {
     "encoders": lambda: _noisy(joint_noise=1e-4),
-    # both noises: the default structure is "revolute" (readable), "none" runs compiled
-    "encoders+camera": lambda: _with(
+    # both noises: the default structure is the revolute chain's (Eqs. (F8)–(F10))
+    "encoders+camera": lambda: _noisy(joint_noise=1e-4, position_noise=1e-4),
+    "encoders+camera-unstructured": lambda: _with(
         _noisy(joint_noise=1e-4, position_noise=1e-4), structure="none"
     ),
-    # frames at 100 Hz, 20 ms late: the ring's replays with filtered increments
-    "late-frames": lambda: _with(
-        _noisy(joint_noise=1e-4, position_noise=1e-4, camera_rate=100.0, camera_latency=0.02),
-        structure="none",
+    # frames at 100 Hz, 20 ms late: the ring's replays with filtered increments (revolute)
+    "late-frames": lambda: _noisy(
+        joint_noise=1e-4, position_noise=1e-4, camera_rate=100.0, camera_latency=0.02
     ),
+    # the revolute chain on a noise-free encoder and camera noise (given, not the default)
+    "revolute-camera": lambda: _with(_noisy(position_noise=1e-4), structure="revolute"),
     # the dense covariance with the Hessian state (Eqs. (F1h), (F2h))
     "hessian": lambda: _with(
         _noisy(joint_noise=1e-4, position_noise=1e-4), hessian=0.03, drift_rate=0.0
@@ -137,10 +140,8 @@ def test_encoder_noise_under_the_fused_filter_runs_compiled_and_equals_the_reada
 
 
 def test_what_the_fused_kernel_still_leaves_to_the_readable_loop() -> None:
-    cfg = _noisy(joint_noise=1e-4)
-    for params in ({"track": "frame"}, {"structure": "revolute", "drift_rate": 0.0}):
-        reason = unsupported_reason(_with(cfg, **params))  # type: ignore[arg-type]
-        assert reason is not None and "readable loop" in reason
-    # both noises declared: the default structure is the revolute chain's, and says so
-    reason = unsupported_reason(_noisy(joint_noise=1e-4, position_noise=1e-4))
-    assert reason is not None and 'structure = "none" runs compiled' in reason
+    """The frame offset (Eq. (F7)) only; the revolute chain runs compiled."""
+    cfg = _noisy(joint_noise=1e-4, position_noise=1e-4)
+    assert unsupported_reason(cfg) is None
+    reason = unsupported_reason(_with(cfg, track="frame"))  # type: ignore[arg-type]
+    assert reason is not None and "readable loop" in reason

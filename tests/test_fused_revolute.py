@@ -158,22 +158,33 @@ def test_structure_off_leaves_the_filter_unchanged() -> None:
     assert a.axes is None
 
 
-def test_the_fast_engine_leaves_the_revolute_structure_to_the_readable_loop() -> None:
-    """The compiled loop does not mirror (F8)–(F10): such a scenario is refused there with
-    a reason, and the readable loop runs it (σθ = 0, where the defaults run compiled)."""
-    import dataclasses
+def test_the_revolute_prediction_kernel_equals_its_numpy_reading() -> None:
+    """revolute_predict (compiled) against numpy's ``F P Fᵀ``, scaling and symmetrising on
+    the same transition (1e-12 relative: the two BLAS products may round apart)."""
+    from dmfftc.estimator.revolute import revolute_predict
 
-    from dmfftc.engine import unsupported_reason
-    from dmfftc.simulation import simulate
-
-    cfg = get_scenario("paper-B").with_overrides(position_noise=1e-4, duration=0.2)
-    assert unsupported_reason(cfg) is None
-    est = dataclasses.replace(cfg.estimator, kind="fused", params={"structure": "revolute"})
-    cfg = dataclasses.replace(cfg, estimator=est)
-    reason = unsupported_reason(cfg)
-    assert reason is not None and 'structure = "revolute"' in reason
-    res = simulate(cfg)
-    assert res.status == "ok" and res.rmse_mm < 0.1
+    rng = np.random.default_rng(8)
+    n, m = 6, 3
+    N = m + m * n + 3 * n
+    x = rng.normal(size=N)
+    A = rng.normal(size=(N, N))
+    P = A @ A.T / N
+    dtheta = 1e-3 * rng.normal(size=n)
+    q_pos, q_jac, q_axis, shrink = 1e-10, 2e-9, 3e-8, 0.9
+    F = np.zeros((N, N))
+    x_ref = x.copy()
+    revolute_transition(x_ref, dtheta, m, F, np.zeros((n, 3)), np.zeros((n, 3)))
+    Pn = F @ P @ F.T
+    g = np.sqrt(shrink)
+    Pn[m : m + m * n, :] *= g
+    Pn[:, m : m + m * n] *= g
+    ref = 0.5 * (Pn + Pn.T) + np.diag(np.r_[[q_pos] * m, [q_jac] * (m * n), [q_axis] * (3 * n)])
+    got = P.copy()
+    revolute_predict(x, got, dtheta, m, q_pos, q_jac, q_axis, shrink, np.zeros((N, N)),
+                     np.zeros((n, 3)), np.zeros((n, 3)))  # fmt: skip
+    np.testing.assert_array_equal(x, x_ref)
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-15)
+    np.testing.assert_array_equal(got, got.T)
 
 
 def test_late_frames_are_replayed_through_the_structured_prediction() -> None:

@@ -4,8 +4,8 @@
 controller on the position task, the kinematic plant (Euler or Taylor–Zhang) with ideal or
 declared sensors (:mod:`dmfftc.engine_sensors`: encoder and camera noise, camera rate and
 latency, the runtime's gate and clamp), DS-I/DS-II, Broyden, RLS, Kalman (with or without its
-Hessian state), the fused filter (:mod:`dmfftc.engine_fused`: its Hessian state and its
-joint-angle filter of encoder noise too) and the prefilter
+Hessian state), the fused filter (:mod:`dmfftc.engine_fused`: its Hessian state, its
+revolute chain and its joint-angle filter of encoder noise too) and the prefilter
 (:mod:`dmfftc.engine_estimator`), QP2's built-in objectives, the ``lvi`` and ``exact``
 solvers, the known fault
 timeline: locks, speed limits, effectiveness, or ``detect = true`` on noise-free encoders:

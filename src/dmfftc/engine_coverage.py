@@ -9,7 +9,6 @@ readable loop (:func:`dmfftc.simulation.simulate`) runs every scenario, and
 from __future__ import annotations
 
 from dmfftc.estimator import resolve_estimator
-from dmfftc.estimator.fused_defaults import default_structure
 from dmfftc.objective import OBJECTIVES, Objective
 from dmfftc.objective.builtin import CompiledObjective
 from dmfftc.plant.kinematic import INTEGRATORS
@@ -51,12 +50,8 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
         return f"the fast engine runs the built-in objectives only, not {objective!r}{hint}"
     if config.plant.kind != "kinematic":
         return f"the fast engine runs the kinematic plant only, not {config.plant.kind!r}{hint}"
-    if kind == "fused" and _fused_beyond_kernel(config):
-        return (
-            'the fused estimator\'s track = "frame" and structure = "revolute" (its default '
-            "where both the camera and the encoders are declared noisy; estimator.params "
-            f'structure = "none" runs compiled) run in the readable loop only{hint}'
-        )
+    if kind == "fused" and config.estimator.params.get("track", "filter") != "filter":
+        return f'the fused estimator\'s track = "frame" runs in the readable loop only{hint}'
     if config.task != "position":
         return f"the fast engine runs the position task only, not {config.task!r}{hint}"
     if config.detect and config.sensors.joint_noise > 0:
@@ -76,18 +71,6 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
         names = ", ".join(INTEGRATORS)
         return f"the fast engine supports the integrators {names}, not {config.integrator!r}"
     return None
-
-
-def _fused_beyond_kernel(config: ScenarioConfig) -> bool:
-    """Whether ``config``'s fused filter is one :mod:`dmfftc.engine_fused` does not mirror.
-
-    The kernel mirrors the per-axis and the dense filter, the Hessian state and the
-    joint-angle filter of encoder noise (Eq. (F0)), not the frame offset or the axis state
-    (``structure = "revolute"``, given or by :func:`~dmfftc.estimator.default_structure`).
-    """
-    params = config.estimator.params
-    structure = params.get("structure", default_structure(config.sensors, params))
-    return params.get("track", "filter") != "filter" or structure != "none"
 
 
 def supports(config: ScenarioConfig) -> bool:

@@ -1,7 +1,8 @@
 """The ``fused`` estimator in the compiled loop: the glue of ``FusedEstimator``.
 
-The mathematics (Eqs. (F0)–(F6)) is :func:`~dmfftc.estimator.joint_filter.joint_filter_step`,
-:func:`~dmfftc.estimator.fused_kernels.fused_predict` and
+The mathematics (Eqs. (F0)–(F10)) is :func:`~dmfftc.estimator.joint_filter.joint_filter_step`,
+:func:`~dmfftc.estimator.fused_kernels.fused_predict` (or the Hessian's, the per-axis or the
+revolute chain's :func:`~dmfftc.estimator.revolute.revolute_predict`) and
 :func:`~dmfftc.estimator.fused_kernels.fused_correct`, called as the class calls them; what
 is here is the class's bookkeeping (the ring of past states for late frames, the motion
 average of Eq. (F2), which frame is new) on the arrays of :func:`fused_arguments`, for
@@ -25,6 +26,7 @@ from dmfftc.estimator.fused_kernels import (
     hessian_noise,
 )
 from dmfftc.estimator.joint_filter import joint_filter_step, mean_variance
+from dmfftc.estimator.revolute import revolute_predict
 from dmfftc.kernel_options import LEAF
 
 __all__ = ["fused_arguments", "fused_commanded", "fused_observe", "fused_reset", "fused_restart"]
@@ -33,12 +35,13 @@ __all__ = ["fused_arguments", "fused_commanded", "fused_observe", "fused_reset",
 #: ``I_AXIS`` 1: ``P`` and the ring hold the per-axis covariance (:mod:`.estimator.fused_axis`);
 #: ``I_HESS`` 1: the state holds the Hessian ``H`` (Eqs. (F1h), (F2h)), ``P`` is dense.
 #: ``I_HAS_U`` 1: a command was sent since the reset (``FusedEstimator._u``, Eq. (F0)).
+#: ``I_REV`` 1: ``structure = "revolute"``, the axes in the state (Eqs. (F8)–(F10)).
 (I_HEAD, I_COUNT, I_FIRST, I_HAS_LAST, I_STALE, I_REJECTED, I_RATE, I_ON, I_AXIS, I_HESS,
- I_HAS_U) = range(11)  # fmt: skip
+ I_HAS_U, I_REV) = range(12)  # fmt: skip
 #: Slots of the float state ``ff``.
 (G_T, G_MOTION2, G_LAST_PT, G_NIS, G_DT, G_ALPHA, G_THETA_VAR, G_DRIFT, G_POS_DRIFT,
  G_DRIFT_RATE, G_P_MAX, G_R_VAR, G_P_POS, G_P0, G_P_RATE, G_HESS2,
- G_P_HESS, G_SLIP) = range(18)  # fmt: skip
+ G_P_HESS, G_SLIP, G_AXIS2, G_P_AXIS) = range(20)  # fmt: skip
 _TIME_TOL = 1e-9
 
 
@@ -52,20 +55,20 @@ def fused_arguments(est: FusedEstimator | None, n: int, m: int) -> tuple[np.ndar
         return (z1, z2, z1, z2, np.zeros((1, 1, 1)), np.zeros((1, n)), np.zeros((1, 4)),
                 np.zeros(n), np.zeros(m), np.zeros(n), np.zeros(n), np.zeros((m, m)),
                 np.zeros((1, m)), np.zeros((1, m)), np.zeros(m), np.zeros(m),
-                np.zeros(11, dtype=np.int64), np.zeros(18), np.zeros(m),
-                np.zeros((3, n)))  # fmt: skip
-    if est._rev or est._track_frame:  # unsupported_reason refuses these scenarios
+                np.zeros(12, dtype=np.int64), np.zeros(20), np.zeros(m),
+                np.zeros((3, n)), np.zeros((1, 1)))  # fmt: skip
+    if est._track_frame:  # unsupported_reason refuses these scenarios
         raise ConfigError(
-            "the compiled loop mirrors the fused filter without its axis state or "
-            'track = "frame" (structure = "none", track = "filter" only); use dmfftc.simulate'
+            'the compiled loop mirrors the fused filter without track = "frame" '
+            '(track = "filter" only); use dmfftc.simulate'
         )
-    fi = np.zeros(11, dtype=np.int64)
+    fi = np.zeros(12, dtype=np.int64)
     # the per-axis covariance, else dense (encoder noise and/or the Hessian state)
     fi[I_AXIS], fi[I_HESS] = (1 if est._axis else 0), (1 if est._hess else 0)
     fi[I_HEAD], fi[I_COUNT], fi[I_FIRST] = est._head, est._count, 1 if est._first else 0
     fi[I_RATE], fi[I_ON] = 1 if est._rate else 0, 1
-    fi[I_HAS_U] = 0 if est._u is None else 1
-    ff = np.zeros(18)
+    fi[I_HAS_U], fi[I_REV] = (0 if est._u is None else 1), (1 if est._rev else 0)
+    ff = np.zeros(20)
     ff[G_T], ff[G_MOTION2], ff[G_NIS] = est._t, est._motion2, est.nis
     ff[G_DT], ff[G_ALPHA], ff[G_THETA_VAR] = est.dt, est._alpha, est._theta_var
     ff[G_DRIFT], ff[G_POS_DRIFT], ff[G_DRIFT_RATE] = est.drift, est.position_drift, est.drift_rate
@@ -73,12 +76,15 @@ def fused_arguments(est: FusedEstimator | None, n: int, m: int) -> tuple[np.ndar
     ff[G_P0], ff[G_P_RATE] = est.p0, est.p_rate
     ff[G_HESS2], ff[G_P_HESS] = est.hessian**2, est.p_hessian  # _noise's q_hess, the H prior
     ff[G_SLIP] = est.joint_slip
+    ff[G_AXIS2], ff[G_P_AXIS] = est.axis_noise**2, est.p_axis  # _noise's q_axis, the prior
+    N = est._x.shape[0]  # the revolute transition's scratch: F (N, N), then w, s (n, 3)
+    rev = np.zeros((N + 2 * n, N)) if est._rev else np.zeros((1, 1))
     joints = est._joints  # the joint-angle filter (Eq. (F0)): rows θ̂, its variances, φu
     jf = np.array([joints.theta, joints.var, np.zeros(n) if est._u is None else est._u])
     return (est._x.copy(), est._P.copy(), est._T.copy(), est._X.copy(), est._PB.copy(),
             est._D.copy(), est._Q.copy(), est._theta.copy(), est._rhat.copy(),
             est._dtheta.copy(), est._h.copy(), est._S.copy(), est._K.copy(), est._A.copy(),
-            est._nu.copy(), est._rtmp.copy(), fi, ff, est._r0.copy(), jf)  # fmt: skip
+            est._nu.copy(), est._rtmp.copy(), fi, ff, est._r0.copy(), jf, rev)  # fmt: skip
 
 
 @njit(cache=True)
@@ -113,6 +119,9 @@ def fused_reset(fz, J0, theta0, r0):  # type: ignore[no-untyped-def]
                 P[m + m * n + i, m + m * n + i] = ff[G_P_RATE]
         if fi[I_HESS] != 0:  # a symmetric prior of H (Eq. (F2h))
             hessian_noise(P, m, n, ff[G_P_HESS])
+        if fi[I_REV] != 0:  # the axes: prior mean 0, variance p_axis (Eq. (F10))
+            for i in range(m + m * n, x.shape[0]):
+                P[i, i] = ff[G_P_AXIS]
     for i in range(m):
         for j in range(n):
             x[m + i * n + j] = J0[i, j]
@@ -144,6 +153,11 @@ def _predict(fz, x, P, dtheta, q, m):  # type: ignore[no-untyped-def]
     if fz[16][I_AXIS] != 0:
         axis_predict(x, P, dtheta, m, q[0], q[1], q[2], fz[17][G_DT], q[3], fz[16][I_RATE] != 0,
                      fz[10])  # fmt: skip
+        return
+    if fz[16][I_REV] != 0:  # scratch: F, then w and s (fused_arguments)
+        N, n, R = x.shape[0], dtheta.shape[0], fz[20]
+        revolute_predict(x, P, dtheta, m, q[0], q[1], q[3], q[2], R[:N], R[N : N + n, :3],
+                         R[N + n : N + 2 * n, :3])  # fmt: skip
         return
     if fz[16][I_HESS] != 0:
         fused_predict_hessian(x, P, dtheta, m, q[0], q[1], q[3], q[2])
@@ -193,6 +207,8 @@ def _advance(fz, theta, t, m):  # type: ignore[no-untyped-def]
     q_rate = ff[G_DRIFT_RATE] ** 2 * ff[G_DT]
     if fi[I_HESS] != 0:  # the 4th slot is q_hess (Eq. (F2h)): H walks along the path
         q_rate = ff[G_HESS2] * math.sqrt(moved2)
+    if fi[I_REV] != 0:  # the 4th slot is q_axis (Eq. (F10)): the axes walk along the path
+        q_rate = ff[G_AXIS2] * math.sqrt(moved2)
     shrink = 1.0 - min(q_jac / ff[G_P_MAX], 0.5)
     L = T.shape[0]  # _push (the ring's next row holds q, no temporary array)
     h = (fi[I_HEAD] + 1) % L

@@ -137,6 +137,7 @@ _KERNEL_MODULES = (
     "dmfftc.estimator.fused_kernels",
     "dmfftc.estimator.fused_axis",
     "dmfftc.estimator.joint_filter",
+    "dmfftc.estimator.revolute",
     "dmfftc.runtime.guard",
     "dmfftc.runtime.safety",
 )

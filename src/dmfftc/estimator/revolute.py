@@ -143,45 +143,40 @@ def revolute_transition(
         x[o + 2] = z2 + a0 * z1 - a1 * z0
 
 
-def revolute_predict(
-    x: np.ndarray,
-    P: np.ndarray,
-    dtheta: np.ndarray,
-    m: int,
-    q_pos: float,
-    q_jac: float,
-    q_axis: float,
-    shrink: float,
-    F: np.ndarray,
-    w: np.ndarray,
-    s: np.ndarray,
-) -> None:
+@njit(cache=True)
+def revolute_predict(  # type: ignore[no-untyped-def]
+    x, P, dtheta, m, q_pos, q_jac, q_axis, shrink, F, w, s
+):
     """Time update of the revolute-chain filter, in place (Eqs. (F10), (F2)).
 
     ``x ← f(x, Δθ)`` and ``P ← F P Fᵀ`` (:func:`revolute_transition`); the rows and
-    columns of ``J`` are scaled by ``√shrink`` and ``diag(q_pos I, q_jac I, q_axis I)`` is
-    added [m², (m/rad)², 1].
+    columns of ``J`` are scaled by ``√shrink``, ``P`` is symmetrised as ``½(Pn + Pnᵀ)`` and
+    ``diag(q_pos I, q_jac I, q_axis I)`` is added [m², (m/rad)², 1].
+
+    Args:
+        x: state (N,) [m, m/rad, 1]; P: its covariance (N, N), both updated in place.
+        dtheta: encoder increment (n,) [rad]; m: task dimension (3).
+        q_pos, q_jac, q_axis: process variances of the step; shrink: Eq. (F2)'s factor.
+        F: scratch for the transition matrix (N, N); w, s: scratch (n, 3) each.
+
+    Compiled (the readable filter and the fast engine's loop call it): ``F P Fᵀ`` is two
+    BLAS products as numpy's ``F @ P @ F.T``; the rest hand-written loops.
     """
     revolute_transition(x, dtheta, m, F, w, s)
     Pn = F @ P @ F.T
     n = dtheta.shape[0]
     mn = m * n
+    N = P.shape[0]
     if shrink < 1.0:
         g = math.sqrt(shrink)
-        Pn[m : m + mn, :] *= g
-        Pn[:, m : m + mn] *= g
-    np.add(Pn, Pn.T, out=P)  # the same sums as 0.5 (Pn + Pnᵀ), without two temporaries a step
-    P *= 0.5
-    N = P.shape[0]
-    diag = P.reshape(-1)[:: N + 1] if P.flags.c_contiguous else None  # a view: no index arrays
-    if diag is None:  # a strided P (not the filter's own): index it
-        d = np.arange(N)
-        diag = P[d, d]
-        diag[:m] += q_pos
-        diag[m : m + mn] += q_jac
-        diag[m + mn :] += q_axis
-        P[d, d] = diag
-        return
-    diag[:m] += q_pos
-    diag[m : m + mn] += q_jac
-    diag[m + mn :] += q_axis
+        for a in range(m, m + mn):
+            for b in range(N):
+                Pn[a, b] *= g
+        for a in range(N):
+            for b in range(m, m + mn):
+                Pn[a, b] *= g
+    for a in range(N):
+        for b in range(N):
+            P[a, b] = (Pn[a, b] + Pn[b, a]) * 0.5
+    for i in range(N):
+        P[i, i] += q_pos if i < m else (q_jac if i < m + mn else q_axis)
