@@ -13,15 +13,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from compare_runs import assert_same_runs
 from dmfftc import get_scenario
 from dmfftc.engine import simulate_fast, unsupported_reason
 from dmfftc.estimator.joint_filter import JOINT_FLOOR, JOINT_GATE, JointAngleFilter
-from dmfftc.result import Result
 from dmfftc.scenario.config import ScenarioConfig
 from dmfftc.simulation import simulate
-
-TOL = 1e-9
-ARRAYS = ("theta", "command", "r_e", "J_est", "residual", "theta_measured", "r_measured")
 
 
 def _numpy_step(
@@ -91,18 +88,6 @@ def _early_faults(cfg: ScenarioConfig, scale: float = 0.1) -> ScenarioConfig:
     return replace(cfg, faults=faults)
 
 
-def _assert_same(fast: Result, readable: Result) -> None:
-    for name in ARRAYS:
-        a, b = getattr(fast, name), getattr(readable, name)
-        assert a.shape == b.shape, name
-        diff = float(np.max(np.abs(a - b)))
-        assert diff <= TOL, f"{name}: max |fast - readable| = {diff:.3g}"
-    assert fast.rejected_measurements == readable.rejected_measurements
-    assert fast.outlier_measurements == readable.outlier_measurements
-    assert fast.stale_measurements == readable.stale_measurements
-    assert fast.health == readable.health
-
-
 CASES = {
     "encoders": lambda: _noisy(joint_noise=1e-4),
     # both noises: the default structure is the revolute chain's (Eqs. (F8)–(F10))
@@ -135,7 +120,7 @@ def test_encoder_noise_under_the_fused_filter_runs_compiled_and_equals_the_reada
     cfg = CASES[case]()
     assert unsupported_reason(cfg) is None
     fast, readable = simulate_fast(cfg), simulate(cfg)
-    _assert_same(fast, readable)
+    assert_same_runs(fast, readable)
     assert fast.status == "ok", fast.reason
 
 

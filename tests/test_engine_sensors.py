@@ -7,6 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from compare_runs import assert_same_runs
 from dmfftc import get_scenario
 from dmfftc.batch import simulate_many
 from dmfftc.engine import simulate_fast, unsupported_reason
@@ -25,18 +26,6 @@ def _noisy(estimator: str = "ds1", duration: float = 2.0, faults: bool = True, *
         base = replace(base, faults=())
     cfg = replace(base, sensors=replace(base.sensors, **sensors), seed=7)
     return cfg.with_overrides(estimator=estimator)
-
-
-def _assert_same(a, b) -> None:
-    for name in ("theta", "command", "r_e", "J_est", "residual", "theta_measured", "r_measured"):
-        x, y = getattr(a, name), getattr(b, name)
-        assert x.shape == y.shape, name
-        assert float(np.max(np.abs(x - y))) <= TOL, name
-    assert a.rejected_measurements == b.rejected_measurements
-    assert a.outlier_measurements == b.outlier_measurements
-    assert a.stale_measurements == b.stale_measurements
-    assert a.status == b.status
-    assert a.health == b.health  # the runtime's warnings too (late samples, re-acquisitions)
 
 
 def test_drawing_the_noise_at_once_equals_drawing_it_per_step():
@@ -60,7 +49,7 @@ def test_noisy_paper_b_fast_equals_readable(sensors, faults):
     cfg = _noisy("fused", faults=faults, **sensors)
     assert unsupported_reason(cfg) is None
     fast, readable = simulate_fast(cfg), simulate(cfg)
-    _assert_same(fast, readable)
+    assert_same_runs(fast, readable)
     # the sensors really act: what the controller saw is not the truth
     seen = max(np.max(np.abs(fast.r_measured - fast.r_e)), np.max(fast.theta_measured - fast.theta))
     assert float(seen) > 1e-6
@@ -76,7 +65,7 @@ def test_a_noisy_campaign_chunk_in_one_parallel_call_equals_the_readable_runs():
         configs.append(replace(base, theta0=theta0, seed=100 + i))
     for cfg, out in zip(configs, simulate_many(configs, 2), strict=True):
         assert not isinstance(out, Exception)
-        _assert_same(out, simulate(cfg))
+        assert_same_runs(out, simulate(cfg))
 
 
 def test_what_the_compiled_loop_leaves_to_the_readable_one():
@@ -104,7 +93,7 @@ def test_differencing_estimators_on_noise_run_compiled_with_the_motion_check(est
     fast, readable = simulate_fast(cfg), simulate(cfg)
     flagged = [w for w in readable.health.warnings if "no longer predicts the measured" in w]
     assert flagged  # the readable runtime flagged it (the path is exercised)
-    _assert_same(fast, readable)  # Result.health equal: the motion check's line included
+    assert_same_runs(fast, readable)  # Result.health equal: the motion check's line included
 
 
 def test_auto_on_noisy_sensors_is_the_fused_filter_and_runs_compiled():
@@ -117,7 +106,7 @@ def test_the_fused_filter_on_ideal_sensors_takes_unstamped_frames_in_both_loops(
     ideal = get_scenario("paper-B").with_overrides(estimator="fused", duration=4.0)
     assert ideal.sensors.ideal and unsupported_reason(ideal) is None
     fast = simulate_fast(ideal)
-    _assert_same(fast, simulate(ideal))
+    assert_same_runs(fast, simulate(ideal))
     assert fast.status == "ok" and fast.rmse_mm < 0.1  # [mm]
 
 
@@ -125,7 +114,7 @@ def test_the_fused_filter_on_ideal_sensors_takes_unstamped_frames_in_both_loops(
 def test_a_fused_run_tracks_through_a_lock_in_the_compiled_loop():
     cfg = _noisy("fused", duration=20.0, position_noise=1e-4)
     fast = simulate_fast(cfg)
-    _assert_same(fast, simulate(cfg))
+    assert_same_runs(fast, simulate(cfg))
     assert fast.rmse_mm < 1.0  # [mm] the filtered run tracks (ds1 on this noise does not)
 
 
@@ -139,7 +128,7 @@ def test_the_gate_rejects_the_same_outliers_in_both_loops():
     assert fast.outlier_measurements > 100  # the path is exercised
     assert any("arrived late" in w for w in fast.health.warnings)  # gaps > stale_after
     assert any("re-acquired" in w for w in fast.health.warnings)
-    _assert_same(fast, readable)
+    assert_same_runs(fast, readable)
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")
@@ -174,7 +163,7 @@ def test_a_run_lost_by_the_motion_check_alone_is_lost_in_both_loops():
     fast, readable = simulate_fast(cfg), simulate(cfg)
     assert readable.status == "tracking_lost"
     assert readable.health.reason.startswith("the Jacobian estimate no longer predicts")
-    _assert_same(fast, readable)
+    assert_same_runs(fast, readable)
     assert fast.health.first_loss_s == readable.health.first_loss_s
 
 
@@ -202,7 +191,7 @@ def test_a_prefilter_and_the_secant_estimators_run_compiled_and_equal_the_readab
     cfg = replace(cfg, estimator=replace(cfg.estimator, filter_tau=tau))
     assert unsupported_reason(cfg) is None
     fast, readable = simulate_fast(cfg), simulate(cfg)
-    _assert_same(fast, readable)
+    assert_same_runs(fast, readable)
     if tau > 0:
         plain = simulate_fast(replace(cfg, estimator=replace(cfg.estimator, filter_tau=0.0)))
         assert float(np.max(np.abs(plain.J_est - fast.J_est))) > 1e-6  # the prefilter acted
@@ -219,7 +208,7 @@ def test_kalmans_noise_at_rest_acts_in_the_compiled_loop_as_in_the_readable_one(
         cfg = replace(cfg, estimator=replace(cfg.estimator, params=params))
         assert unsupported_reason(cfg) is None
         fast = simulate_fast(cfg)
-        _assert_same(fast, simulate(cfg))
+        assert_same_runs(fast, simulate(cfg))
         runs.append(fast)
     assert float(np.max(np.abs(runs[0].J_est - runs[1].J_est))) > 1e-9  # the setting acted
 
@@ -236,7 +225,7 @@ def test_the_kalman_hessian_state_runs_compiled_and_equals_the_readable_loop(tau
     cfg = replace(cfg, estimator=replace(cfg.estimator, filter_tau=tau, params=params))
     assert unsupported_reason(cfg) is None
     fast = simulate_fast(cfg)
-    _assert_same(fast, simulate(cfg))
+    assert_same_runs(fast, simulate(cfg))
     plain = simulate_fast(replace(cfg, estimator=replace(cfg.estimator, params={})))
     assert float(np.max(np.abs(plain.J_est - fast.J_est))) > 1e-6  # the Hessian state acted
 

@@ -11,6 +11,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from compare_runs import assert_same_runs
 from dmfftc import InfeasibleError, get_scenario
 from dmfftc.engine import simulate_fast, unsupported_reason
 from dmfftc.engine_health import monitor_flag
@@ -21,9 +22,6 @@ from dmfftc.runtime.health import HealthMonitor
 from dmfftc.scenario.config import ScenarioConfig
 from dmfftc.simulation import simulate
 from dmfftc.trajectory import trajectory_from_config
-
-TOL = 1e-9
-ARRAYS = ("theta", "command", "r_e", "J_est", "residual", "theta_measured", "r_measured")
 
 
 def _stopping(config: ScenarioConfig) -> ScenarioConfig:
@@ -39,26 +37,6 @@ def _out_of_reach(
     return _stopping(replace(base, trajectory=traj, name="far"))
 
 
-def _assert_same(fast: Result, readable: Result) -> None:
-    for name in ARRAYS:
-        a, b = getattr(fast, name), getattr(readable, name)
-        assert a.shape == b.shape, name
-        diff = float(np.max(np.abs(a - b)))
-        assert diff <= TOL, f"{name}: max |fast - readable| = {diff:.3g}"
-    assert fast.rejected_measurements == readable.rejected_measurements
-    assert fast.outlier_measurements == readable.outlier_measurements
-    assert fast.stale_measurements == readable.stale_measurements
-    assert fast.health == readable.health
-    assert fast.runtime_health is not None and readable.runtime_health is not None
-    # the runtime's own verdict (status, first loss and reason), not only the logged series'
-    ours, theirs = fast.runtime_health, readable.runtime_health
-    assert (ours.status, ours.first_loss_s, ours.reason) == (
-        theirs.status,
-        theirs.first_loss_s,
-        theirs.reason,
-    )
-
-
 def _held_from(result: Result) -> int:
     """The first step from which every command is zero (the hold)."""
     moving = np.flatnonzero(np.any(result.command[:-1] != 0.0, axis=1))
@@ -72,7 +50,7 @@ def test_a_lost_run_holds_in_the_fast_engine_as_in_the_readable_loop(
     cfg = _out_of_reach(solver=solver, iterations=iterations)
     assert unsupported_reason(cfg) is None
     fast, readable = simulate_fast(cfg), simulate(cfg)
-    _assert_same(fast, readable)
+    assert_same_runs(fast, readable, runtime=True)
     assert readable.runtime_health is not None
     assert readable.runtime_health.status == "tracking_lost"
     assert readable.runtime_health.reason.startswith("tracking error above")
@@ -99,7 +77,7 @@ def test_a_run_stopped_by_the_motion_check_holds_in_both_loops() -> None:
     fast, readable = simulate_fast(cfg), simulate(cfg)
     assert readable.runtime_health is not None
     assert readable.runtime_health.reason.startswith("the Jacobian estimate no longer predicts")
-    _assert_same(fast, readable)
+    assert_same_runs(fast, readable, runtime=True)
     first = readable.runtime_health.first_loss_s
     assert first is not None and _held_from(fast) == round(first / cfg.dt)
 
@@ -113,7 +91,7 @@ def test_a_noisy_detected_run_with_rejected_samples_holds_in_both_loops() -> Non
     # a gate tighter than the noise: outliers, and samples arriving late
     cfg = replace(cfg, safety=replace(cfg.safety, outlier_sigmas=1.0, max_ee_speed=0.05))
     fast, readable = simulate_fast(cfg), simulate(cfg)
-    _assert_same(fast, readable)
+    assert_same_runs(fast, readable, runtime=True)
     assert readable.outlier_measurements > 0
     assert _held_from(fast) < cfg.steps - 100
 
@@ -124,7 +102,7 @@ def test_a_task_infeasible_after_the_loss_is_held_not_raised() -> None:
     cfg = replace(_out_of_reach(scenario="paper-A"), faults=(Fault("lock", (1, 2, 3), 1.0),))
     readable = simulate(cfg)
     fast = simulate_fast(cfg)
-    _assert_same(fast, readable)
+    assert_same_runs(fast, readable, runtime=True)
     going = replace(cfg, health=replace(cfg.health, on_loss="continue"))
     with pytest.raises(InfeasibleError):
         simulate_fast(going)
