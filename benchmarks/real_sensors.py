@@ -1,0 +1,101 @@
+"""Scenarios of real sensors and hardware policy, compiled against the readable loop beside it.
+
+Three settings that only the readable loop ran before 2026-12-25: the fused filter on
+encoder noise (its joint-angle filter, Eq. (F0)), its revolute chain (the default where both
+the camera and the encoders are noisy, Eqs. (F8)–(F10)), and ``health.on_loss = "stop"`` on
+a lost run (the runtime's hold). Run from the repository root::
+
+    python benchmarks/real_sensors.py                 # paper-B, 20 s each
+    python benchmarks/real_sensors.py --duration 5 --repeats 5
+
+It prints, per setting, the median ``loop_seconds`` of :func:`dmfftc.engine.run` with
+``engine = "fast"`` and ``"readable"`` (same process, alternating, after a warm-up run of
+each, so that no compiling is timed), their ratio and whether the two gave the same arrays.
+Nothing here is a test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import warnings
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_util import Table, machine_lines
+
+from dmfftc import get_scenario
+from dmfftc.engine import run
+from dmfftc.scenario.config import ScenarioConfig
+from dmfftc.trajectory import trajectory_from_config
+
+_ARRAYS = ("theta", "command", "r_e", "J_est", "residual")
+
+
+def settings(duration: float) -> dict[str, ScenarioConfig]:
+    """The three settings on paper-B (seed 1), ``duration`` [s] each."""
+    base = get_scenario("paper-B").with_overrides(duration=duration, estimator="fused")
+    far = trajectory_from_config({"kind": "circle", "radius": 2.0, "period": 2.0})
+    plain = get_scenario("paper-B").with_overrides(duration=duration)
+    return {
+        "fused, encoder noise 1e-4 rad": replace(
+            base, sensors=replace(base.sensors, joint_noise=1e-4), seed=1
+        ),
+        "fused, 1e-4 m and 1e-4 rad (revolute chain)": replace(
+            base, sensors=replace(base.sensors, position_noise=1e-4, joint_noise=1e-4), seed=1
+        ),
+        'on_loss = "stop", path out of reach': replace(
+            plain, trajectory=far, health=replace(plain.health, on_loss="stop")
+        ),
+    }
+
+
+def rows(table: Table, duration: float, repeats: int) -> None:
+    """One row per setting (see the module docstring)."""
+    table.section(f"paper-B, {duration:g} s at 1 kHz: `loop_seconds`, median of {repeats}")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for name, cfg in settings(duration).items():
+            fast, slow = run(cfg, "fast"), run(cfg, "readable")  # warm both
+            tf, ts = [], []
+            for _ in range(repeats):
+                fast = run(cfg, "fast")
+                tf.append(fast.loop_seconds)
+                slow = run(cfg, "readable")
+                ts.append(slow.loop_seconds)
+            same = all(np.array_equal(getattr(fast, a), getattr(slow, a)) for a in _ARRAYS)
+            f, s = statistics.median(tf), statistics.median(ts)
+            table.row(
+                name,
+                f"compiled {1e3 * f:.1f} ms, readable {1e3 * s:.0f} ms: {f / s:.3f}×; "
+                f"same arrays {'yes' if same else 'NO'}; {fast.status}",
+            )
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Measure and print the table (Markdown)."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=20.0, help="[s] (default 20)")
+    parser.add_argument("--repeats", type=int, default=3, help="runs per loop (default 3)")
+    args = parser.parse_args(argv)
+    if not args.duration > 0 or args.repeats < 1:
+        parser.error("--duration must be > 0 and --repeats at least 1")
+    for line in machine_lines():
+        print(line)
+    print()
+    table = Table()
+    rows(table, args.duration, args.repeats)
+    table.print()
+    print()
+    for line in machine_lines(load_only=True):
+        print(line)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
