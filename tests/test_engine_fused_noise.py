@@ -101,6 +101,16 @@ CASES = {
     ),
     # the revolute chain on a noise-free encoder and camera noise (given, not the default)
     "revolute-camera": lambda: _with(_noisy(position_noise=1e-4), structure="revolute"),
+    # track = "frame" (Eq. (F7)) on a slow, late camera: the offset carried through replays
+    "frame": lambda: _with(
+        _noisy(position_noise=1e-4, camera_rate=30.0, camera_latency=0.02),
+        track="frame",  # type: ignore[arg-type]
+        frame_weight=0.5,
+    ),
+    "frame-both-noises": lambda: _with(
+        _noisy(joint_noise=1e-4, position_noise=1e-4),
+        track="frame",  # type: ignore[arg-type]
+    ),
     # the dense covariance with the Hessian state (Eqs. (F1h), (F2h))
     "hessian": lambda: _with(
         _noisy(joint_noise=1e-4, position_noise=1e-4), hessian=0.03, drift_rate=0.0
@@ -124,9 +134,9 @@ def test_encoder_noise_under_the_fused_filter_runs_compiled_and_equals_the_reada
     assert fast.status == "ok", fast.reason
 
 
-def test_what_the_fused_kernel_still_leaves_to_the_readable_loop() -> None:
-    """The frame offset (Eq. (F7)) only; the revolute chain runs compiled."""
+def test_every_fused_option_runs_compiled_and_detect_on_encoder_noise_does_not() -> None:
     cfg = _noisy(joint_noise=1e-4, position_noise=1e-4)
-    assert unsupported_reason(cfg) is None
-    reason = unsupported_reason(_with(cfg, track="frame"))  # type: ignore[arg-type]
+    for params in ({}, {"track": "frame"}, {"structure": "none"}, {"hessian": 0.03}):
+        assert unsupported_reason(_with(cfg, **params)) is None, params  # type: ignore[arg-type]
+    reason = unsupported_reason(replace(cfg, detect=True))
     assert reason is not None and "readable loop" in reason

@@ -140,13 +140,12 @@ def _with(cfg: ScenarioConfig, params: dict[str, float | str]) -> ScenarioConfig
     return dataclasses.replace(cfg, estimator=est)
 
 
-def test_the_fast_engine_leaves_what_it_does_not_mirror_to_the_readable_loop() -> None:
+def test_the_fast_engine_runs_every_fused_option() -> None:
     cfg = get_scenario("paper-B").with_overrides(position_noise=1e-4)
     assert unsupported_reason(cfg) is None
     assert unsupported_reason(_with(cfg, {"hessian": 0.03, "drift_rate": 0.0})) is None
     assert unsupported_reason(_with(cfg, {"joint_noise": 1e-3})) is None  # Eq. (F0) compiled
-    reason = unsupported_reason(_with(cfg, {"track": "frame"}))
-    assert reason is not None and "readable loop" in reason
+    assert unsupported_reason(_with(cfg, {"track": "frame"})) is None  # Eq. (F7) compiled
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")
@@ -167,16 +166,6 @@ def test_the_hessian_state_runs_compiled_and_equals_the_readable_loop(sensors) -
     assert fast.status == ref.status and fast.health == ref.health
     plain = simulate_fast(_with(cfg, {"hessian": 0.0}))
     assert float(np.max(np.abs(plain.J_est - fast.J_est))) > 1e-6
-
-
-def test_the_kernel_state_refuses_a_fused_filter_it_does_not_mirror() -> None:
-    """A direct caller of fused_arguments with the frame offset is refused too."""
-    from dmfftc.engine_fused import fused_arguments
-
-    est = make_estimator("fused", 1e-3, position_noise=1e-4, joint_noise=1e-3, track="frame")
-    est.reset(np.zeros((3, 6)), np.zeros(6), np.zeros(3))
-    with pytest.raises(ConfigError, match='track = "frame"'):
-        fused_arguments(est, 6, 3)
 
 
 def test_noisy_paper_b_accuracy_does_not_regress() -> None:

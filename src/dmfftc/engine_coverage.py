@@ -50,8 +50,6 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
         return f"the fast engine runs the built-in objectives only, not {objective!r}{hint}"
     if config.plant.kind != "kinematic":
         return f"the fast engine runs the kinematic plant only, not {config.plant.kind!r}{hint}"
-    if kind == "fused" and config.estimator.params.get("track", "filter") != "filter":
-        return f'the fused estimator\'s track = "frame" runs in the readable loop only{hint}'
     if config.task != "position":
         return f"the fast engine runs the position task only, not {config.task!r}{hint}"
     if config.detect and config.sensors.joint_noise > 0:

@@ -16,7 +16,6 @@ import math
 import numpy as np
 from numba import njit
 
-from dmfftc.errors import ConfigError
 from dmfftc.estimator.fused import FusedEstimator
 from dmfftc.estimator.fused_axis import axis_correct, axis_predict, axis_reset
 from dmfftc.estimator.fused_kernels import (
@@ -36,12 +35,13 @@ __all__ = ["fused_arguments", "fused_commanded", "fused_observe", "fused_reset",
 #: ``I_HESS`` 1: the state holds the Hessian ``H`` (Eqs. (F1h), (F2h)), ``P`` is dense.
 #: ``I_HAS_U`` 1: a command was sent since the reset (``FusedEstimator._u``, Eq. (F0)).
 #: ``I_REV`` 1: ``structure = "revolute"``, the axes in the state (Eqs. (F8)–(F10)).
+#: ``I_FRAME`` 1: ``track = "frame"``, the newest frame's offset carried forward (Eq. (F7)).
 (I_HEAD, I_COUNT, I_FIRST, I_HAS_LAST, I_STALE, I_REJECTED, I_RATE, I_ON, I_AXIS, I_HESS,
- I_HAS_U, I_REV) = range(12)  # fmt: skip
+ I_HAS_U, I_REV, I_FRAME) = range(13)  # fmt: skip
 #: Slots of the float state ``ff``.
 (G_T, G_MOTION2, G_LAST_PT, G_NIS, G_DT, G_ALPHA, G_THETA_VAR, G_DRIFT, G_POS_DRIFT,
  G_DRIFT_RATE, G_P_MAX, G_R_VAR, G_P_POS, G_P0, G_P_RATE, G_HESS2,
- G_P_HESS, G_SLIP, G_AXIS2, G_P_AXIS) = range(20)  # fmt: skip
+ G_P_HESS, G_SLIP, G_AXIS2, G_P_AXIS, G_FRAME_W) = range(21)  # fmt: skip
 _TIME_TOL = 1e-9
 
 
@@ -55,20 +55,16 @@ def fused_arguments(est: FusedEstimator | None, n: int, m: int) -> tuple[np.ndar
         return (z1, z2, z1, z2, np.zeros((1, 1, 1)), np.zeros((1, n)), np.zeros((1, 4)),
                 np.zeros(n), np.zeros(m), np.zeros(n), np.zeros(n), np.zeros((m, m)),
                 np.zeros((1, m)), np.zeros((1, m)), np.zeros(m), np.zeros(m),
-                np.zeros(12, dtype=np.int64), np.zeros(20), np.zeros(m),
+                np.zeros(13, dtype=np.int64), np.zeros(21), np.zeros((2, m)),
                 np.zeros((3, n)), np.zeros((1, 1)))  # fmt: skip
-    if est._track_frame:  # unsupported_reason refuses these scenarios
-        raise ConfigError(
-            'the compiled loop mirrors the fused filter without track = "frame" '
-            '(track = "filter" only); use dmfftc.simulate'
-        )
-    fi = np.zeros(12, dtype=np.int64)
+    fi = np.zeros(13, dtype=np.int64)
     # the per-axis covariance, else dense (encoder noise and/or the Hessian state)
     fi[I_AXIS], fi[I_HESS] = (1 if est._axis else 0), (1 if est._hess else 0)
     fi[I_HEAD], fi[I_COUNT], fi[I_FIRST] = est._head, est._count, 1 if est._first else 0
     fi[I_RATE], fi[I_ON] = 1 if est._rate else 0, 1
     fi[I_HAS_U], fi[I_REV] = (0 if est._u is None else 1), (1 if est._rev else 0)
-    ff = np.zeros(20)
+    fi[I_FRAME] = 1 if est._track_frame else 0
+    ff = np.zeros(21)
     ff[G_T], ff[G_MOTION2], ff[G_NIS] = est._t, est._motion2, est.nis
     ff[G_DT], ff[G_ALPHA], ff[G_THETA_VAR] = est.dt, est._alpha, est._theta_var
     ff[G_DRIFT], ff[G_POS_DRIFT], ff[G_DRIFT_RATE] = est.drift, est.position_drift, est.drift_rate
@@ -77,6 +73,7 @@ def fused_arguments(est: FusedEstimator | None, n: int, m: int) -> tuple[np.ndar
     ff[G_HESS2], ff[G_P_HESS] = est.hessian**2, est.p_hessian  # _noise's q_hess, the H prior
     ff[G_SLIP] = est.joint_slip
     ff[G_AXIS2], ff[G_P_AXIS] = est.axis_noise**2, est.p_axis  # _noise's q_axis, the prior
+    ff[G_FRAME_W] = est.frame_weight
     N = est._x.shape[0]  # the revolute transition's scratch: F (N, N), then w, s (n, 3)
     rev = np.zeros((N + 2 * n, N)) if est._rev else np.zeros((1, 1))
     joints = est._joints  # the joint-angle filter (Eq. (F0)): rows θ̂, its variances, φu
@@ -84,7 +81,8 @@ def fused_arguments(est: FusedEstimator | None, n: int, m: int) -> tuple[np.ndar
     return (est._x.copy(), est._P.copy(), est._T.copy(), est._X.copy(), est._PB.copy(),
             est._D.copy(), est._Q.copy(), est._theta.copy(), est._rhat.copy(),
             est._dtheta.copy(), est._h.copy(), est._S.copy(), est._K.copy(), est._A.copy(),
-            est._nu.copy(), est._rtmp.copy(), fi, ff, est._r0.copy(), jf, rev)  # fmt: skip
+            est._nu.copy(), est._rtmp.copy(), fi, ff, np.array([est._r0, est._offset]), jf,
+            rev)  # fmt: skip
 
 
 @njit(cache=True)
@@ -126,7 +124,7 @@ def fused_reset(fz, J0, theta0, r0):  # type: ignore[no-untyped-def]
         for j in range(n):
             x[m + i * n + j] = J0[i, j]
         rhat[i] = r0[i]
-        fr0[i] = r0[i]
+        fr0[0, i], fr0[1, i] = r0[i], 0.0  # the reset's frame; "frame": no offset yet
     ftheta[:] = theta0
     jf = fz[19]  # JointAngleFilter.reset; no command since (FusedEstimator._u None)
     for j in range(n):
@@ -225,8 +223,9 @@ def _advance(fz, theta, t, m):  # type: ignore[no-untyped-def]
     for a in range(P.shape[0]):
         for b in range(P.shape[1]):
             Ph[a, b] = P[a, b]
+    off = fz[18][1]  # "frame": the newest frame's offset carried forward (Eq. (F7))
     for i in range(m):
-        rhat[i] = x[i]
+        rhat[i] = x[i] + off[i] if fi[I_FRAME] != 0 else x[i]
 
 
 @njit(cache=True)
@@ -261,6 +260,10 @@ def _correct_at(fz, y, tau, m):  # type: ignore[no-untyped-def]
         fi[I_REJECTED] += 1
         return
     ff[G_NIS] = nis
+    frame, off = fi[I_FRAME] != 0, fz[18][1]
+    if frame:  # the frame's offset from the posterior, carried forward (Eq. (F7))
+        for i in range(m):
+            off[i] = (y[i] - x[i]) * ff[G_FRAME_W]
     X[k, :] = x
     PB[k, :, :] = P
     for i in range(back):
@@ -271,11 +274,11 @@ def _correct_at(fz, y, tau, m):  # type: ignore[no-untyped-def]
     if back:
         x0[:] = x
         P0[:, :] = P
-        for i in range(m):
-            rhat[i] = x[i]
-    else:
-        for i in range(m):
-            rhat[i] = fz[15][i]
+    for i in range(m):
+        if frame:
+            rhat[i] = x0[i] + off[i]
+        else:
+            rhat[i] = x[i] if back else fz[15][i]
 
 
 @njit(cache=True)
@@ -305,7 +308,7 @@ def fused_observe(fz, theta, y, t, pt, stamped):  # type: ignore[no-untyped-def]
         else:
             new = False
             for i in range(m):
-                if y[i] != r0[i]:
+                if y[i] != r0[0, i]:
                     new = True
         ff[G_LAST_PT] = tau
         fi[I_HAS_LAST] = 1
