@@ -178,6 +178,19 @@ class Table:
             print(f"| {label} | {value} | {verdict} |")
 
 
+def print_measured(fill: Callable[[Table], None]) -> None:
+    """Print the machine lines, the :class:`Table` that ``fill`` fills, and the load after."""
+    for line in machine_lines():
+        print(line)
+    print()
+    table = Table()
+    fill(table)
+    table.print()
+    print()
+    for line in machine_lines(load_only=True):
+        print(line)
+
+
 def stack_qps(
     qps: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]],
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -27,7 +27,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_util import Table, machine_lines
+from bench_util import Table, print_measured
 
 from dmfftc.batch import simulate_many
 from dmfftc.campaign import episodes, load_sweep_spec
@@ -86,15 +86,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.limit < 2:
         parser.error("--limit must be at least 2")
-    for line in machine_lines():
-        print(line)
-    print()
-    table = Table()
-    coverage_rows(table, args.limit)
-    table.print()
-    print()
-    for line in machine_lines(load_only=True):
-        print(line)
+    print_measured(lambda t: coverage_rows(t, args.limit))
     return 0
 
 

@@ -27,7 +27,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_util import Table, machine_lines
+from bench_util import Table, print_measured
 
 from dmfftc import get_scenario
 from dmfftc.engine import run
@@ -85,15 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if not args.duration > 0 or args.repeats < 1:
         parser.error("--duration must be > 0 and --repeats at least 1")
-    for line in machine_lines():
-        print(line)
-    print()
-    table = Table()
-    rows(table, args.duration, args.repeats)
-    table.print()
-    print()
-    for line in machine_lines(load_only=True):
-        print(line)
+    print_measured(lambda t: rows(t, args.duration, args.repeats))
     return 0
 
 
