@@ -16,6 +16,7 @@ import pytest
 from compare_runs import assert_same_runs
 from dmfftc import get_scenario
 from dmfftc.engine import simulate_fast, unsupported_reason
+from dmfftc.errors import MeasurementError
 from dmfftc.estimator.joint_filter import JOINT_FLOOR, JOINT_GATE, JointAngleFilter
 from dmfftc.scenario.config import ScenarioConfig
 from dmfftc.simulation import simulate
@@ -71,6 +72,16 @@ def test_the_joint_filter_kernel_gives_the_numpy_formulas_bits(theta_var: float)
     assert filt.mean_var == pytest.approx(float(ref_var.mean()), rel=1e-15, abs=0.0)
     if theta_var > 0:
         assert jumps > 0  # the gate's branch was exercised
+
+
+def test_the_joint_filter_refuses_a_reading_of_another_shape() -> None:
+    """The kernel does not check bounds: the class refuses before it (n = 3 here)."""
+    filt = JointAngleFilter(1e-8, 0.02)
+    filt.reset(np.zeros(3))
+    for theta, move in ((np.zeros(4), np.zeros(3)), (np.zeros(3), np.zeros(2))):
+        with pytest.raises(MeasurementError, match="shape"):
+            filt.step(theta, move)
+    np.testing.assert_array_equal(filt.theta, np.zeros(3))  # nothing was written
 
 
 def _noisy(duration: float = 2.0, scenario: str = "paper-B", **sensors: float) -> ScenarioConfig:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from dmfftc.errors import MeasurementError
 from dmfftc.kernel_options import LEAF
 
 __all__ = ["JOINT_FLOOR", "JOINT_GATE", "JointAngleFilter", "joint_filter_step", "mean_variance"]
@@ -50,10 +51,19 @@ class JointAngleFilter:
 
         :func:`joint_filter_step` on the filter's arrays. Returns θ̂ (the filter's own
         array).
+
+        Raises:
+            MeasurementError: ``theta`` or ``move`` is not of the reset's shape (n,) (the
+                kernel does not check bounds).
         """
         theta = np.ascontiguousarray(theta, dtype=np.float64)
         moved = move is not None
         step = np.ascontiguousarray(move, dtype=np.float64) if moved else self.theta
+        if theta.shape != self.theta.shape or step.shape != self.theta.shape:
+            raise MeasurementError(
+                f"JointAngleFilter.step: theta and move must have shape {self.theta.shape} "
+                f"(the reset's), got {theta.shape} and {step.shape}"
+            )
         joint_filter_step(self.theta, self.var, theta, step, moved, self.theta_var, self.slip)
         return self.theta
 
