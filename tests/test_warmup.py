@@ -75,7 +75,8 @@ def test_run_reports_compile_seconds_in_the_json(engine: str):
         assert warm_readable(config) == 0.0  # warmed once per kind of scenario and process
 
 
-_LOOP_COMPILES = """
+#: The subprocesses' preamble: ``compiled_by(call)``, the kernel signatures a call adds.
+_OVERLOADS = """
 import dataclasses, json, sys
 from numba.core.registry import CPUDispatcher
 from dmfftc.scenario import get_scenario
@@ -87,15 +88,24 @@ def overloads():
             if name.startswith("dmfftc") for k, v in vars(mod).items()
             if isinstance(v, CPUDispatcher)}
 
+def compiled_by(call):
+    before = overloads()
+    call()
+    after = overloads()
+    return {k: [before.get(k, 0), v] for k, v in after.items() if v != before.get(k, 0)}
+"""
+
+_LOOP_COMPILES = (
+    _OVERLOADS
+    + """
+
 base = get_scenario("paper-E").with_overrides(solver="exact")
 faults = tuple(dataclasses.replace(f, start=0.1 * f.start, end=0.1 * f.end) for f in base.faults)
 config = dataclasses.replace(base, faults=faults, duration=2.5)  # locks at 1 s and 2 s
 warm_readable(config)
-before = overloads()
-simulate(config)
-after = overloads()
-print(json.dumps({k: [before.get(k, 0), v] for k, v in after.items() if v != before.get(k, 0)}))
+print(json.dumps(compiled_by(lambda: simulate(config))))
 """
+)
 
 
 def test_the_warm_up_leaves_no_kernel_to_compile_in_the_timed_loop():
@@ -109,28 +119,18 @@ def test_the_warm_up_leaves_no_kernel_to_compile_in_the_timed_loop():
     assert json.loads(p.stdout.strip().splitlines()[-1]) == {}
 
 
-_SECOND_KIND = """
-import json, sys
-from numba.core.registry import CPUDispatcher
-from dmfftc.scenario import get_scenario
-from dmfftc.simulation import simulate
-from dmfftc.warmup import warm_readable
-
-def overloads():
-    return {f"{name}.{k}": len(v.overloads) for name, mod in list(sys.modules.items())
-            if name.startswith("dmfftc") for k, v in vars(mod).items()
-            if isinstance(v, CPUDispatcher)}
+_SECOND_KIND = (
+    _OVERLOADS
+    + """
 
 first = get_scenario("paper-B").with_overrides(duration=0.05, estimator="kalman")
 warm_readable(first)
 simulate(first)
 second = first.with_overrides(objective=sys.argv[1])  # the same kind but for its objective
 warm_readable(second)
-before = overloads()
-simulate(second)
-after = overloads()
-print(json.dumps({k: [before.get(k, 0), v] for k, v in after.items() if v != before.get(k, 0)}))
+print(json.dumps(compiled_by(lambda: simulate(second))))
 """
+)
 
 
 def test_a_run_with_another_objective_is_warmed_apart():
