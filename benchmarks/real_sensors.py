@@ -11,7 +11,8 @@ a lost run (the runtime's hold). Run from the repository root::
 It prints, per setting, the median ``loop_seconds`` of :func:`dmfftc.engine.run` with
 ``engine = "fast"`` and ``"readable"`` (same process, alternating, after a warm-up run of
 each, so that no compiling is timed), their ratio and whether the two gave the same arrays.
-Nothing here is a test.
+Against an older dmfftc (``PYTHONPATH=<its worktree>/src``, e.g. cd9b302, before these
+settings were compiled) it times the readable loop only. Nothing here is a test.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from bench_util import Table, print_measured
 
 from dmfftc import get_scenario
 from dmfftc.engine import run
+from dmfftc.errors import ConfigError
 from dmfftc.scenario.config import ScenarioConfig
 from dmfftc.trajectory import trajectory_from_config
 
@@ -38,11 +40,15 @@ _ARRAYS = ("theta", "command", "r_e", "J_est", "residual")
 
 
 def settings(duration: float) -> dict[str, ScenarioConfig]:
-    """The three settings on paper-B (seed 1), ``duration`` [s] each."""
+    """The three settings on paper-B (seed 1), ``duration`` [s] each, after the camera-noise
+    fused run that was compiled before them (the per-axis filter)."""
     base = get_scenario("paper-B").with_overrides(duration=duration, estimator="fused")
     far = trajectory_from_config({"kind": "circle", "radius": 2.0, "period": 2.0})
     plain = get_scenario("paper-B").with_overrides(duration=duration)
     return {
+        "fused, camera noise 1e-4 m (per axis; compiled before, for comparison)": replace(
+            base, sensors=replace(base.sensors, position_noise=1e-4), seed=1
+        ),
         "fused, encoder noise 1e-4 rad": replace(
             base, sensors=replace(base.sensors, joint_noise=1e-4), seed=1
         ),
@@ -61,15 +67,24 @@ def rows(table: Table, duration: float, repeats: int) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         for name, cfg in settings(duration).items():
-            fast, slow = run(cfg, "fast"), run(cfg, "readable")  # warm both
+            try:
+                fast = run(cfg, "fast")  # warm
+            except ConfigError:  # an older dmfftc (PYTHONPATH): the readable loop only
+                fast = None
+            slow = run(cfg, "readable")
             tf, ts = [], []
             for _ in range(repeats):
-                fast = run(cfg, "fast")
-                tf.append(fast.loop_seconds)
+                if fast is not None:
+                    fast = run(cfg, "fast")
+                    tf.append(fast.loop_seconds)
                 slow = run(cfg, "readable")
                 ts.append(slow.loop_seconds)
+            s = statistics.median(ts)
+            if fast is None:
+                table.row(name, f"compiled: not run by this dmfftc; readable {1e3 * s:.0f} ms")
+                continue
             same = all(np.array_equal(getattr(fast, a), getattr(slow, a)) for a in _ARRAYS)
-            f, s = statistics.median(tf), statistics.median(ts)
+            f = statistics.median(tf)
             table.row(
                 name,
                 f"compiled {1e3 * f:.1f} ms, readable {1e3 * s:.0f} ms: {f / s:.3f}×; "
