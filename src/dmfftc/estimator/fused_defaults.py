@@ -52,9 +52,10 @@ def default_structure(sensors: SensorConfig, params: Mapping[str, Any]) -> str:
     with both noises the structure brings paper-B, iiwa14-B and paper-G from 0.028–0.030 mm
     to 0.017–0.020 mm (median of seeds 0–9); with noise-free encoders it is also better in
     RMSE but several times slower than the per-axis filter in the compiled engine (see
-    ``benchmarks/real_sensors.py``), so the default there stays the per-axis filter (set ``structure = "revolute"`` to trade speed for
-    accuracy; the recorded camera-noise results keep their meaning); with a noise-free
-    camera (σr = 0) it is worse (0.003–0.012 against 0.002–0.003 mm).
+    ``benchmarks/real_sensors.py``), so the default there stays the per-axis filter (set
+    ``structure = "revolute"`` to trade speed for accuracy; the recorded camera-noise results
+    keep their meaning); with a noise-free camera (σr = 0) it is worse (0.003–0.012 against
+    0.002–0.003 mm).
     """
     noisy = sensors.position_noise > 0 and sensors.joint_noise > 0
     chosen = any(k in params for k in STRUCTURE_OPTIONS)
