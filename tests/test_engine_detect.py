@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from dmfftc.batch import simulate_many
-from dmfftc.engine import simulate_fast, supports, unsupported_reason
+from dmfftc.engine import simulate_fast, supports
 from dmfftc.faults import Fault
 from dmfftc.scenario import get_scenario
 from dmfftc.simulation import simulate
@@ -64,8 +64,40 @@ def test_detected_episodes_in_one_parallel_call_equal_the_readable_runs() -> Non
         _assert_same(fast, simulate(cfg))
 
 
-def test_detect_with_encoder_noise_is_left_to_the_readable_loop() -> None:
-    cfg = replace(_paper_b(0.1), sensors=replace(_paper_b(0.1).sensors, joint_noise=1e-4))
-    assert not supports(cfg)
-    reason = unsupported_reason(cfg)
-    assert reason is not None and "readable" in reason
+def _encoders(cfg, joint_noise: float = 1e-4, **observer):  # type: ignore[no-untyped-def]
+    """``cfg`` on noisy encoders (σθ [rad]), the observer's settings replaced by ``observer``."""
+    cfg = replace(cfg, sensors=replace(cfg.sensors, joint_noise=joint_noise))
+    return replace(cfg, observer=replace(cfg.observer, **observer)) if observer else cfg
+
+
+@pytest.mark.parametrize("camera", [0.0, 1e-4])
+def test_a_lock_found_on_noisy_encoders_equals_the_readable_loop(camera: float) -> None:
+    """σθ = 1e-4 rad: the displacement ratio's zones decide (not σ̂); θ3 locked from the
+    start is found, alone, and the compiled loop gives the readable loop's run (1e-9)."""
+    cfg = _encoders(_paper_b(1.5, camera))
+    assert supports(cfg)
+    fast, ref = simulate_fast(cfg), simulate(cfg)
+    _assert_same(fast, ref)
+    assert [(e.joint, e.kind) for e in ref.detections][:1] == [(3, "locked")]
+
+
+def test_a_degraded_joint_on_noisy_encoders_equals_the_readable_loop() -> None:
+    """θ3 at effectiveness 0.4 from 0.5 s: a degraded verdict from ρ̂'s confidence interval
+    (``FaultDetector._window_zone``), with its effectiveness estimate, as the readable loop."""
+    base = get_scenario("paper-A").with_overrides(detect=True, duration=2.0)
+    cfg = _encoders(replace(base, faults=(Fault("degrade", (3,), 0.5, effectiveness=0.4),)))
+    fast, ref = simulate_fast(cfg), simulate(cfg)
+    _assert_same(fast, ref)
+    assert any(e.kind == "degraded" and e.joint == 3 for e in ref.detections)
+
+
+def test_the_conditioning_release_on_noisy_encoders_equals_the_readable_loop() -> None:
+    """``settle``'s release of old beliefs on a poorly conditioned free Ĵ (σθ > 0 only):
+    with ``release_conditioning`` 0.9 every lock set is poor, so θ3's belief (locked at
+    0 s) is given up when θ4's lock (at 1.5 s) changes the set, and found again."""
+    base = get_scenario("paper-A").with_overrides(detect=True, duration=3.0)
+    faults = (Fault("lock", (3,), 0.0), Fault("lock", (4,), 1.5))
+    cfg = _encoders(replace(base, faults=faults), release_conditioning=0.9)
+    fast, ref = simulate_fast(cfg), simulate(cfg)
+    _assert_same(fast, ref)
+    assert (3, "released") in [(e.joint, e.kind) for e in ref.detections]

@@ -145,9 +145,8 @@ def test_encoder_noise_under_the_fused_filter_runs_compiled_and_equals_the_reada
     assert fast.status == "ok", fast.reason
 
 
-def test_every_fused_option_runs_compiled_and_detect_on_encoder_noise_does_not() -> None:
+def test_every_fused_option_runs_compiled_detect_on_encoder_noise_too() -> None:
     cfg = _noisy(joint_noise=1e-4, position_noise=1e-4)
     for params in ({}, {"track": "frame"}, {"structure": "none"}, {"hessian": 0.03}):
         assert unsupported_reason(_with(cfg, **params)) is None, params  # type: ignore[arg-type]
-    reason = unsupported_reason(replace(cfg, detect=True))
-    assert reason is not None and "readable loop" in reason
+    assert unsupported_reason(replace(cfg, detect=True)) is None  # tests/test_engine_detect.py

@@ -69,11 +69,12 @@ def test_a_noisy_campaign_chunk_in_one_parallel_call_equals_the_readable_runs():
 
 
 def test_what_the_compiled_loop_leaves_to_the_readable_one():
-    """detect = true on encoder noise runs in the readable loop (tests/test_engine_detect.py);
-    encoder noise under the fused filter runs compiled (tests/test_engine_fused_noise.py)."""
+    """Encoder noise runs compiled under the fused filter (tests/test_engine_fused_noise.py)
+    and with detect = true (tests/test_engine_detect.py); the pose task does not."""
     assert unsupported_reason(_noisy("fused", joint_noise=1e-4)) is None
-    reason = unsupported_reason(replace(_noisy("fused", joint_noise=1e-4), detect=True))
-    assert reason is not None and "noise-free encoders" in reason
+    assert unsupported_reason(replace(_noisy("fused", joint_noise=1e-4), detect=True)) is None
+    reason = unsupported_reason(get_scenario("iiwa-pose"))
+    assert reason is not None and "position task only" in reason and "simulate" in reason
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")

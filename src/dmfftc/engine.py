@@ -8,7 +8,7 @@ Hessian state), the fused filter (:mod:`dmfftc.engine_fused`: its Hessian state,
 revolute chain and its joint-angle filter of encoder noise too) and the prefilter
 (:mod:`dmfftc.engine_estimator`), QP2's built-in objectives, the ``lvi`` and ``exact``
 solvers, the known fault
-timeline: locks, speed limits, effectiveness, or ``detect = true`` on noise-free encoders:
+timeline: locks, speed limits, effectiveness, or ``detect = true``, noisy encoders included:
 :mod:`dmfftc.engine_detect`) and returns the same
 :class:`~dmfftc.result.Result` as :func:`~dmfftc.simulation.simulate` (the tests check 1e-9;
 on x86-64 the arrays are equal bit for bit). The loop is one ``@njit(cache=True)`` function

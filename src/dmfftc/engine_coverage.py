@@ -52,11 +52,6 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
         return f"the fast engine runs the kinematic plant only, not {config.plant.kind!r}{hint}"
     if config.task != "position":
         return f"the fast engine runs the position task only, not {config.task!r}{hint}"
-    if config.detect and config.sensors.joint_noise > 0:
-        return (
-            "the fast engine runs detect = true on noise-free encoders only (the detector's "
-            f"verdicts for encoder noise run in the readable loop){hint}"
-        )
     if SOLVERS.get(solver) is not _SOLVERS.get(solver, False):
         return f"the fast engine supports the solvers {', '.join(_SOLVERS)}, not {solver!r}{hint}"
     if config.estimator.filter_tau > 0 and kind not in _PREFILTERED:

@@ -6,12 +6,13 @@ The mathematics is the readable path's own kernels: the observer's Eqs. (61)–(
 less work), called as
 :class:`~dmfftc.observer.JointStateObserver` and :class:`~dmfftc.displacement.DisplacementTest`
 call them. What is here is the glue of :class:`~dmfftc.detector.FaultDetector` (zones,
-persistence over excited samples, hysteresis, the lock test, probes, ``settle`` and
-``release``) and of the runtime's ``Controller._track`` (believed locks, degraded speed
-bounds), on the arrays of :func:`detect_arguments`, without encoder noise (the compiled
-loop runs detection on noise-free encoders only: the displacement ratio's verdicts and the
-conditioning release of ``settle`` are for σθ > 0). Hand-written loops, as everything that
-runs inside numba.
+persistence, hysteresis, the lock test, probes) and of the runtime's ``Controller._track``
+(believed locks, degraded speed bounds), on the arrays of :func:`detect_arguments`;
+``settle`` and ``release`` (the part that allocates) are in :mod:`dmfftc.engine_settle`.
+On noise-free encoders σ̂ decides the zones (the paper's detector); under encoder noise the
+displacement ratio does (its confidence interval inside a zone,
+``FaultDetector._window_zone``) and ``settle`` also releases old lock beliefs on a poorly
+conditioned free Jacobian. Hand-written loops, as everything that runs inside numba.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from dmfftc.displacement_prune import displacement_scan_pruned
 from dmfftc.kernel_options import LEAF
 from dmfftc.observer import observer_update
 
-__all__ = ["EVENT_CODES", "detect_arguments"]  # the per-step kernels are the loop's own
+__all__ = ["DP_SIZE", "EVENT_CODES", "detect_arguments"]  # the per-step kernels are the loop's own
 
 #: Event kinds in the event buffer's column 2 (``DetectionEvent.kind``).
 EVENT_CODES = ("locked", "degraded", "recovered", "released")
@@ -35,7 +36,10 @@ _HEALTHY, _DEGRADED, _LOCKED = 0, 1, 2
 (P_DT, P_MU3, P_K1, P_K2, P_MIN_CMD, P_SLO, P_SHI, P_LOCK, P_LOCK_REL, P_DEGRADE, P_RECOVER,
  P_PERSIST_H, P_PERSIST_D, P_PERSIST_L, P_EFF_TAU, P_PROBE_SPEED, P_PROBE_PERIOD,
  P_PROBE_DUR, P_SIGMA0, P_D_SIGMA, P_D_SIGMAS, P_D_RATIO, P_D_CONF, P_D_MIN_STEP,
- P_D_MIN_SPEED, P_D_STD, P_BLOWUP, P_J0_NORM, P_RANK_TOL) = range(29)  # fmt: skip
+ P_D_MIN_SPEED, P_D_STD, P_BLOWUP, P_J0_NORM, P_RANK_TOL, P_NOISY, P_CONF, P_STD_MAX,
+ P_REL_COND) = range(33)  # fmt: skip
+#: Length of ``dp``.
+DP_SIZE = 33
 #: Slots of the integer state ``di``.
 (D_ON, D_ORDER, D_FAST_LOCK, D_FAST_SAMPLES, D_OBS_K, D_OBS_STEPS, D_DISP_K, D_EVENTS,
  D_OVERFLOW, D_TRACKED) = range(10)  # fmt: skip
@@ -64,13 +68,11 @@ def detect_arguments(
     tail = (np.zeros((EVENT_CAPACITY, 4)), np.zeros(n, np.bool_), np.full(n, np.inf),
             np.zeros(n), np.ones(n))  # fmt: skip
     if detector is None:
-        return (np.zeros(29), np.zeros(10, np.int64), f1, f2, f2, f1, b1, f2, f2, f2, f1, i1,
+        return (np.zeros(DP_SIZE), np.zeros(10, np.int64), f1, f2, f2, f1, b1, f2, f2, f2, f1, i1,
                 f1, f1, b1, f1, f1, f1, i1, i1, i1, i1, i1, f1, f1, f1, b1, *tail, f2, f2, b2,
                 b1, f1, i1, i1, np.zeros((1, 1, 1)), np.zeros((1, 1, 1), np.int64),
                 np.zeros((1, 1), np.int64))  # fmt: skip
     obs, disp = detector.observer, detector.displacement
-    if obs.noise_std != 0.0:
-        raise ValueError("the compiled detector runs on noise-free encoders only")
     dp = np.array([obs.dt, obs.mu3, obs.k1, obs.k2, obs.min_command, obs.sigma_bounds[0],
                    obs.sigma_bounds[1], detector.lock_level, detector.lock_release,
                    detector.degrade_level, detector.recover_level,
@@ -79,7 +81,8 @@ def detect_arguments(
                    detector.probe_speed, detector.probe_period, detector.probe_duration,
                    obs.sigma0, disp.noise_std, disp.sigmas, disp.ratio, disp.conf,
                    disp.min_step, disp.min_speed * disp.dt, disp.std_target, blowup_ratio,
-                   J0_norm, rank_tol])  # fmt: skip
+                   J0_norm, rank_tol, 1.0 if obs.noise_std > 0 else 0.0, detector.confidence,
+                   detector.sigma_std_max, detector.release_conditioning])  # fmt: skip
     di = np.array([1, obs.order, int(detector.fast_lock), detector.fast_samples, obs._k,
                    obs.steps, disp._k, 0, 0, 0], dtype=np.int64)  # fmt: skip
     return (dp, di, obs._theta_prev.copy(), obs._Y.copy(), obs._S.copy(), obs._E.copy(),
@@ -95,7 +98,7 @@ def detect_arguments(
 
 
 @njit(**LEAF)
-def _event(det, i, t, kind, eff):  # type: ignore[no-untyped-def]
+def append_event(det, i, t, kind, eff):  # type: ignore[no-untyped-def]
     """Append the event (joint ``i + 1``, ``t`` [s], ``EVENT_CODES[kind]``, ``eff``)."""
     di, ev = det[T_DI], det[T_EVENTS]
     c = di[D_EVENTS]
@@ -107,7 +110,7 @@ def _event(det, i, t, kind, eff):  # type: ignore[no-untyped-def]
 
 
 @njit(**LEAF)
-def _restart_window(det, i):  # type: ignore[no-untyped-def]
+def restart_window(det, i):  # type: ignore[no-untyped-def]
     """``DisplacementTest.restart(i)``."""
     det[T_FIRST][i] = max(det[T_DI][D_DISP_K], 0)
 
@@ -115,20 +118,20 @@ def _restart_window(det, i):  # type: ignore[no-untyped-def]
 @njit(**LEAF)
 def _transition(det, i, zone, now):  # type: ignore[no-untyped-def]
     """``FaultDetector._transition``: joint ``i`` goes to ``zone`` at ``now`` [s]."""
-    _restart_window(det, i)
+    restart_window(det, i)
     det[T_FAST][i] = 0
     det[T_STATE][i] = zone
     det[T_CANDIDATE][i] = -1
     det[T_COUNT][i] = 0.0
     if zone == _LOCKED:
         det[T_LOCKED_AT][i] = now
-        _event(det, i, now, 0, 0.0)
+        append_event(det, i, now, 0, 0.0)
     elif zone == _DEGRADED:
         det[T_LOCKED_AT][i] = math.nan
-        _event(det, i, now, 1, min(max(det[T_EFF][i], 0.0), 1.0))
+        append_event(det, i, now, 1, min(max(det[T_EFF][i], 0.0), 1.0))
     else:
         det[T_LOCKED_AT][i] = math.nan
-        _event(det, i, now, 2, 1.0)
+        append_event(det, i, now, 2, 1.0)
 
 
 @njit(**LEAF)
@@ -143,6 +146,25 @@ def _zone(dp, state, s):  # type: ignore[no-untyped-def]
     if state == _DEGRADED:
         return _HEALTHY if s >= dp[P_RECOVER] else _DEGRADED
     return _DEGRADED if s < dp[P_DEGRADE] else _HEALTHY
+
+
+@njit(**LEAF)
+def _window_zone(dp, state, q, sd):  # type: ignore[no-untyped-def]
+    """``FaultDetector._window_zone``: the zone ``q ± confidence·sd`` is surely in, or -1."""
+    lo, hi = q - dp[P_CONF] * sd, q + dp[P_CONF] * sd
+    if hi < dp[P_LOCK]:
+        return _LOCKED
+    if lo >= dp[P_RECOVER]:
+        return _HEALTHY
+    if state == _LOCKED:
+        if hi < dp[P_LOCK_REL]:
+            return _LOCKED
+        return _DEGRADED if lo >= dp[P_LOCK_REL] and hi < dp[P_DEGRADE] else -1
+    if state == _DEGRADED:
+        return _DEGRADED if lo >= dp[P_LOCK] and hi < dp[P_RECOVER] else -1
+    if lo >= dp[P_DEGRADE]:
+        return _HEALTHY
+    return _DEGRADED if lo >= dp[P_LOCK] and hi < dp[P_DEGRADE] else -1
 
 
 @njit(**LEAF)
@@ -165,7 +187,8 @@ def detector_update(det, theta, cmd, now):  # type: ignore[no-untyped-def]
     The observer (:func:`~dmfftc.observer.observer_update`, Eqs. (61)–(66)), the
     displacement test (:func:`~dmfftc.displacement_prune.displacement_scan_pruned`) and the
     lock test,
-    then the zone, persistence and hysteresis rule on σ̂ (noise-free encoders: σ̂ decides).
+    then the zone, persistence and hysteresis rule: on σ̂ of the excited joints without
+    encoder noise, on the displacement ratio ``ρ̂`` (of a std ≤ ``sigma_std_max``) with it.
     """
     dp, di = det[T_DP], det[T_DI]
     n = theta.shape[0]
@@ -211,12 +234,22 @@ def detector_update(det, theta, cmd, now):  # type: ignore[no-untyped-def]
             else:
                 fast[i] = 0
     excited, eff, cand, count = det[T_EXCITED], det[T_EFF], det[T_CANDIDATE], det[T_COUNT]
+    rho, rho_std = det[T_RHO], det[T_RHO_STD]
+    noisy = dp[P_NOISY] != 0.0  # σ̂'s noise grows with command jitter: ρ̂ decides
     for i in range(n):
         st = state[i]
-        if not excited[i]:
-            continue
-        s = sigma[i]
-        zone = _zone(dp, st, s)
+        if noisy:
+            if not rho_std[i] <= dp[P_STD_MAX]:
+                continue
+            s = rho[i]
+            zone = _window_zone(dp, st, s, rho_std[i])
+            if zone < 0:  # not confidently in any zone: proves nothing, pause
+                continue
+        else:
+            if not excited[i]:
+                continue
+            s = sigma[i]
+            zone = _zone(dp, st, s)
         eff[i] += a * (s - eff[i])
         if zone == st:
             cand[i] = -1
@@ -249,97 +282,8 @@ def probe_kernel(det, t, cmd):  # type: ignore[no-untyped-def]
             cmd[i] += -speed
 
 
-@njit(cache=True)
-def _feasible(det, J, lock):  # type: ignore[no-untyped-def]
-    """``DMFFTCController.feasible(lock)`` on ``J``: 1 feasible, 0 not, -1 ``J`` blew up."""
-    dp = det[T_DP]
-    m, n = J.shape
-    s2 = 0.0
-    for i in range(m):
-        for j in range(n):
-            s2 += J[i, j] * J[i, j]
-    if not math.sqrt(s2) <= dp[P_BLOWUP] * max(dp[P_J0_NORM], 1e-12):
-        return -1
-    free = 0
-    for j in range(n):
-        if not lock[j]:
-            free += 1
-    if free < m:
-        return 0
-    Jf = np.empty((m, free))
-    c = 0
-    for j in range(n):
-        if not lock[j]:
-            for i in range(m):
-                Jf[i, c] = J[i, j]
-            c += 1
-    s = np.linalg.svd(Jf)[1]
-    return 1 if s[s.shape[0] - 1] > dp[P_RANK_TOL] * max(s[0], 1e-300) else 0
-
-
-@njit(cache=True)
-def _release(det, i, t):  # type: ignore[no-untyped-def]
-    """``FaultDetector.release(i + 1, t)``."""
-    det[T_STATE][i] = _HEALTHY
-    det[T_CANDIDATE][i] = -1
-    det[T_COUNT][i] = 0.0
-    det[T_EFF][i] = 1.0
-    det[T_LOCKED_AT][i] = math.nan
-    for r in range(3):  # observer.reset_joint(i)
-        det[T_Y][r, i] = 0.0
-        det[T_S][r, i] = det[T_DP][P_SIGMA0]
-    _restart_window(det, i)
-    _event(det, i, t, 3, 1.0)
-
-
-@njit(cache=True)
-def settle_kernel(det, J, t):  # type: ignore[no-untyped-def]
-    """``FaultDetector.settle(feasible, J, t)`` into ``det``'s ``believed``; -1: ``J`` blew up.
-
-    Without encoder noise only the feasibility release applies: the oldest lock beliefs
-    (``argsort`` of the lock times, NaN last, ties by joint) are given up until the task
-    is feasible.
-    """
-    state, settled, lock = det[T_STATE], det[T_SETTLED], det[T_BELIEVED]
-    n = state.shape[0]
-    same = True
-    for i in range(n):
-        lock[i] = state[i] == _LOCKED
-        if lock[i] != settled[i]:
-            same = False
-    if same:
-        return 0
-    f = _feasible(det, J, lock)
-    if f < 0:
-        return -1
-    if f == 0:
-        at = det[T_LOCKED_AT]
-        order = np.arange(n)
-        for a in range(1, n):  # a stable insertion sort (numpy's argsort for n < 16)
-            v = order[a]
-            b = a - 1
-            while b >= 0 and (at[v] < at[order[b]] or (math.isnan(at[order[b]])
-                                                      and not math.isnan(at[v]))):  # fmt: skip
-                order[b + 1] = order[b]
-                b -= 1
-            order[b + 1] = v
-        for r in range(n):
-            j = order[r]
-            if lock[j]:
-                _release(det, j, t)
-                lock[j] = False
-                f = _feasible(det, J, lock)
-                if f < 0:
-                    return -1
-                if f == 1:
-                    break
-    for i in range(n):
-        settled[i] = lock[i]
-    return 0
-
-
 @njit(**LEAF)
-def _bounds(det, known_locked, vmax):  # type: ignore[no-untyped-def]
+def qp_bounds(det, known_locked, vmax):  # type: ignore[no-untyped-def]
     """The locked set, speed bounds and scale the QP gets (end of ``detect_track``)."""
     lock, want, qlim, scale = det[T_BELIEVED], det[T_WANT], det[T_QLIM], det[T_SCALE]
     speed_scale_kernel(det, scale)
@@ -356,8 +300,9 @@ def detect_track(det, theta, k, t, J, known_locked, vmax):  # type: ignore[no-un
     ``det``'s ``want`` receives the locked set the QP gets (believed | known), ``qlim`` the
     speed bounds (``scale · vmax`` for degraded joints, else inf) and ``scale`` the believed
     effectiveness. Returns 1 when the believed locks changed since the last settle: then
-    :func:`detect_settle` must finish the step (it allocates; this leaf kernel does not, so
-    that the per-step call counts no references of the detector's arrays); else 0.
+    :func:`~dmfftc.engine_settle.detect_settle` must finish the step (it allocates; this
+    leaf kernel does not, so that the per-step call counts no references of the detector's
+    arrays); else 0.
     """
     if k > 0:  # θ_k against what the joints were sent over [t_{k-1}, t_k)
         detector_update(det, theta, det[T_LAST], t)
@@ -369,20 +314,7 @@ def detect_track(det, theta, k, t, J, known_locked, vmax):  # type: ignore[no-un
             same = False
     if not same:
         return 1
-    _bounds(det, known_locked, vmax)
-    return 0
-
-
-@njit(cache=True)
-def detect_settle(det, t, J, known_locked, vmax):  # type: ignore[no-untyped-def]
-    """The rest of ``detect_track`` when it returned 1: settle, then the QP's bounds.
-
-    Returns -1 when the Jacobian estimate blew up (the runtime's EstimatorDivergedError),
-    else 0.
-    """
-    if settle_kernel(det, J, t) < 0:
-        return -1
-    _bounds(det, known_locked, vmax)
+    qp_bounds(det, known_locked, vmax)
     return 0
 
 

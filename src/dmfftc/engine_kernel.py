@@ -22,7 +22,6 @@ from dmfftc.engine_detect import (
     T_WANT,
     detect_command,
     detect_log,
-    detect_settle,
     detect_track,
 )
 from dmfftc.engine_fused import (
@@ -75,6 +74,7 @@ from dmfftc.engine_sensors import (
     sense_kernel,
     sent_kernel,
 )
+from dmfftc.engine_settle import detect_settle
 from dmfftc.estimator.broyden import broyden_update
 from dmfftc.estimator.kalman import kalman_hessian_update, kalman_update
 from dmfftc.estimator.rls import rls_update
@@ -128,6 +128,7 @@ _KERNEL_MODULES = (
     "dmfftc.engine_sensors",
     "dmfftc.engine_fused",
     "dmfftc.engine_detect",
+    "dmfftc.engine_settle",
     "dmfftc.engine_glue",
     "dmfftc.engine_plain",
     "dmfftc.objective.kernels",
