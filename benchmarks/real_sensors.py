@@ -1,9 +1,10 @@
 """Scenarios of real sensors and hardware policy, compiled against the readable loop beside it.
 
-Three settings that only the readable loop ran before 2026-12-25: the fused filter on
+Four settings that only the readable loop ran before 2026-12-25: the fused filter on
 encoder noise (its joint-angle filter, Eq. (F0)), its revolute chain (the default where both
-the camera and the encoders are noisy, Eqs. (F8)–(F10)), and ``health.on_loss = "stop"`` on
-a lost run (the runtime's hold). Run from the repository root::
+the camera and the encoders are noisy, Eqs. (F8)–(F10)), the same with ``detect = true``
+(the detector on noisy encoders: the displacement ratio's zones, the conditioning release)
+and ``health.on_loss = "stop"`` on a lost run (the runtime's hold). Run from the repository root::
 
     python benchmarks/real_sensors.py                 # paper-B, 20 s each
     python benchmarks/real_sensors.py --duration 5 --repeats 5
@@ -40,7 +41,7 @@ _ARRAYS = ("theta", "command", "r_e", "J_est", "residual")
 
 
 def settings(duration: float) -> dict[str, ScenarioConfig]:
-    """The three settings on paper-B (seed 1), ``duration`` [s] each, after the camera-noise
+    """The four settings on paper-B (seed 1), ``duration`` [s] each, after the camera-noise
     fused run that was compiled before them (the per-axis filter)."""
     base = get_scenario("paper-B").with_overrides(duration=duration, estimator="fused")
     far = trajectory_from_config({"kind": "circle", "radius": 2.0, "period": 2.0})
@@ -54,6 +55,12 @@ def settings(duration: float) -> dict[str, ScenarioConfig]:
         ),
         "fused, 1e-4 m and 1e-4 rad (revolute chain)": replace(
             base, sensors=replace(base.sensors, position_noise=1e-4, joint_noise=1e-4), seed=1
+        ),
+        "fused, both noises, detect = true (θ3 found online)": replace(
+            base,
+            sensors=replace(base.sensors, position_noise=1e-4, joint_noise=1e-4),
+            seed=1,
+            detect=True,
         ),
         'on_loss = "stop", path out of reach': replace(
             plain, trajectory=far, health=replace(plain.health, on_loss="stop")
