@@ -248,7 +248,7 @@ def test_every_built_in_scenario_is_run_or_refused_with_a_reason(name: str):
 def test_unsupported_controller_plant_and_sensors():
     base = get_scenario("paper-B")
     for config in (
-        base.with_overrides(controller="model-based"),  # (noisy sensors run compiled now)
+        base.with_overrides(controller="pseudoinverse"),  # (model-based runs compiled now)
         dataclasses.replace(base, plant=dataclasses.replace(base.plant, kind="mujoco")),
     ):
         assert not supports(config)

@@ -63,6 +63,7 @@ from dmfftc.engine_sensors import S_OUTLIERS, S_STALE
 from dmfftc.errors import ConfigError, EstimatorDivergedError, InfeasibleError
 from dmfftc.estimator import motor_babbling
 from dmfftc.estimator.babbling import babble_samples
+from dmfftc.estimator.model import ModelJacobian
 from dmfftc.faults import FaultSchedule
 from dmfftc.kernel_cache import refresh_kernel_cache
 from dmfftc.objective import Objective
@@ -111,7 +112,11 @@ class _RecordingPlant(KinematicPlant):
 def _solver_settings(controller: DMFFTCController) -> tuple[int, int, float]:
     """``(kind, iterations, tol)`` of the controller's solver, or ConfigError if not mirrored."""
     solver = controller.solver
-    if type(controller) is not DMFFTCController or controller.position_model is not None:
+    # the model-based baseline's open loop (feedback = "model") is its model's position
+    fb = controller.position_model
+    if type(controller) is not DMFFTCController or (
+        fb is not None and getattr(fb, "__self__", None) is not controller.estimator
+    ):
         raise ConfigError("the fast engine mirrors DMFFTCController only; use dmfftc.simulate")
     mirrored(controller.estimator)  # or ConfigError
     if type(solver) is LVISolver and solver.warm_start:
@@ -269,7 +274,8 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
     assert true is not None
     theta_p, pos = true.theta.copy(), true.position.copy()
     Jh = np.empty((3, m, n))
-    Jh[:] = J0
+    Jh[:] = J0 if ea.model is None else controller.estimator.J  # the model's J at θ0
+    model = robot if ea.model is None else ea.model  # (the plant's table: a placeholder)
     istate = np.array([plant_k, 0, 0, 0, -1, 0, 0, N + 1], dtype=np.int64)  # N + 1: no hold
     theta, r_e, J_est = np.empty((N + 1, n)), np.empty((N + 1, m)), np.empty((N + 1, m, n))
     command, residual = np.zeros((N + 1, n)), np.zeros(N + 1)
@@ -278,7 +284,7 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
     fpar = [dt, controller.mu1, controller.beta, ea.mu2, ea.min_speed, tol, ea.alpha, ea.gain]
     fpar += [ea.lam, ea.p_max, ea.p0, ea.qdt, ea.rvar, ea.hessian2, ea.p_hessian]
     ipar = [ea.order, ea.feedforward, tz, kind, iterations, ea.fused is not None, ea.secant]
-    ipar.append(ea.at_rest)
+    ipar += [ea.at_rest, controller.position_model is not None]  # the latter: open loop
     args = (
         robot.dh_arrays,
         (P, V, locked_tl, limit_tl, gain_tl, changes),
@@ -294,8 +300,10 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
             Jh,
             *ea.stages,
             *ea.state,
+            *model.dh_arrays,
+            np.empty((n + 1, 4, 4)),
         ),
-        (np.zeros(n, bool), np.zeros(2 * n + m), istate, np.array([np.nan]), J0.copy()),
+        (np.zeros(n, bool), np.zeros(2 * n + m), istate, np.array([np.nan]), Jh[0].copy()),
         (theta, r_e, command, J_est, residual),
         sense_arguments(config, sensed, meas, N),
         fused_arguments(ea.fused, n, m),
@@ -331,7 +339,10 @@ def _rank_check(prep: _Prepared, k: int) -> None:
     """``DMFFTCController._check_rank`` on the estimate of step ``k`` (the controller is idle)."""
     Jh, theta_p, pos = prep.args[6][4], prep.args[5][0], prep.args[5][2]
     estimator = prep.controller.estimator
-    estimator.reset(Jh[0], theta_p, pos)
+    if isinstance(estimator, ModelJacobian):  # its J at the measured angles, as the kernel's
+        estimator.J[:] = Jh[0]
+    else:
+        estimator.reset(Jh[0], theta_p, pos)
     prep.controller._check_rank(prep.args[11][T_WANT].copy())
 
 

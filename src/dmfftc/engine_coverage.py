@@ -41,8 +41,11 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
     kind = resolve_estimator(config.estimator.kind, config.sensors)
     hint = "; run this scenario with dmfftc.simulate"
     ctrl_kind = config.controller.kind
-    if ctrl_kind != "model-free":
-        return f"the fast engine runs the model-free controller only, not {ctrl_kind!r}{hint}"
+    if ctrl_kind not in ("model-free", "model-based"):
+        return (
+            f"the fast engine runs the model-free and model-based controllers only, not "
+            f"{ctrl_kind!r}{hint}"
+        )
     objective = config.controller.objective
     if objective != "min-norm" and not issubclass(
         OBJECTIVES.get(objective, Objective), CompiledObjective

@@ -9,7 +9,9 @@ its class calls, so the readable and the compiled loop share one kernel per equa
 * :class:`~dmfftc.estimator.kalman.KalmanEstimator` (``kalman_update``; with its Hessian
   state, ``kalman_hessian_update``);
 * each of these behind the prefilter :class:`~dmfftc.estimator.filtered.FilteredEstimator`;
-* :class:`~dmfftc.estimator.fused.FusedEstimator` (:mod:`dmfftc.engine_fused`).
+* :class:`~dmfftc.estimator.fused.FusedEstimator` (:mod:`dmfftc.engine_fused`);
+* :class:`~dmfftc.estimator.model.ModelJacobian`, the model-based baseline's Jacobian of
+  its kinematic model (``dh_position_jacobian``; not model-free: Sec. VI-D's comparison).
 
 :func:`mirrored` names what the loop runs (or refuses the rest), and
 :func:`estimator_arguments` hands over the estimator's settings and state as
@@ -28,13 +30,16 @@ from dmfftc.estimator.broyden import BroydenEstimator
 from dmfftc.estimator.filtered import FilteredEstimator
 from dmfftc.estimator.fused import FusedEstimator
 from dmfftc.estimator.kalman import KalmanEstimator
+from dmfftc.estimator.model import ModelJacobian
 from dmfftc.estimator.rls import RLSEstimator
 from dmfftc.estimator.zeroing import ZeroingEstimator
+from dmfftc.robot import DHRobot
 
 __all__ = [
     "SECANT_BROYDEN",
     "SECANT_KALMAN",
     "SECANT_KALMAN_HESSIAN",
+    "SECANT_MODEL",
     "SECANT_NONE",
     "SECANT_RLS",
     "EstimatorArguments",
@@ -42,8 +47,10 @@ __all__ = [
     "mirrored",
 ]
 
-#: ``ipar[6]`` of the kernel: which update runs on ``est`` (DS-I/DS-II when none).
+#: ``ipar[6]`` of the kernel: which update runs on ``est`` (DS-I/DS-II when none; the
+#: model's Jacobian for the model-based baseline).
 SECANT_NONE, SECANT_BROYDEN, SECANT_RLS, SECANT_KALMAN, SECANT_KALMAN_HESSIAN = 0, 1, 2, 3, 4
+SECANT_MODEL = 5
 _SECANT = {
     BroydenEstimator: SECANT_BROYDEN,
     RLSEstimator: SECANT_RLS,
@@ -77,6 +84,8 @@ class EstimatorArguments(NamedTuple):
     #: state: ``Σ``, its scratch ``A`` and ``Σg``, the packed Hessians, ``g``, the packed
     #: index); (0, 0), (0, 0), (0,), (m, 0), (0,), (0, 0) when unused
     state: tuple[np.ndarray, ...]
+    #: the model-based baseline's kinematic model (``ModelJacobian.model``), else None
+    model: DHRobot | None
 
 
 def mirrored(estimator: Estimator) -> Estimator:
@@ -88,11 +97,11 @@ def mirrored(estimator: Estimator) -> Estimator:
     inner = estimator
     if type(estimator) is FilteredEstimator and type(estimator.inner) in _INNER:
         inner = estimator.inner
-    if type(inner) not in (*_INNER, FusedEstimator):
+    if type(inner) not in (*_INNER, FusedEstimator, ModelJacobian):
         raise ConfigError(
             "the fast engine mirrors ZeroingEstimator, BroydenEstimator, RLSEstimator, "
-            "KalmanEstimator (also behind a prefilter) and FusedEstimator only; use "
-            "dmfftc.simulate"
+            "KalmanEstimator (also behind a prefilter), FusedEstimator and ModelJacobian "
+            "only; use dmfftc.simulate"
         )
     return inner
 
@@ -130,10 +139,13 @@ def estimator_arguments(estimator: Estimator, n: int, m: int) -> EstimatorArgume
             sigma, hp, g, sg, a = inner.hessian_state()
             state, hessian_state = (sigma, a, sg), (hp, g, inner.packed_index.copy())
     fused = inner if isinstance(inner, FusedEstimator) else None
+    model = inner.model if isinstance(inner, ModelJacobian) else None
     secant = _SECANT.get(type(inner), SECANT_NONE)
     if secant == SECANT_KALMAN and hessian2 > 0.0:
         secant = SECANT_KALMAN_HESSIAN
+    if model is not None:
+        secant = SECANT_MODEL
     return EstimatorArguments(
         fused, alpha, stages, order, feedforward, mu2, min_speed, gain, secant, lam, p_max,
-        p0, qdt, rvar, at_rest, hessian2, p_hessian, (*state, *hessian_state),
+        p0, qdt, rvar, at_rest, hessian2, p_hessian, (*state, *hessian_state), model,
     )  # fmt: skip

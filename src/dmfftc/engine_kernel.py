@@ -86,6 +86,7 @@ from dmfftc.objective.kernels import (
     objective_preference,
     objective_problem,
 )
+from dmfftc.robot import dh_position, dh_position_jacobian
 from dmfftc.runtime.safety import clamp_kernel
 from dmfftc.solver.base import PROBLEM_OK, check_problem_kernel
 
@@ -162,18 +163,21 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
             factor, RLS's or Kalman's bounds of ``P``, Kalman's process noise per gap,
             measurement variance and Hessian walk (:mod:`dmfftc.engine_estimator`).
         ipar: ``[order, feedforward, taylor_zhang, solver (0 lvi, 1 exact), iterations,
-            fused, secant, noise_at_rest]``: ``fused`` 1 runs the fused estimator (``fz``)
-            instead of ``est``, ``secant`` 1 Broyden's, 2 RLS's, 3 Kalman's and 4 Kalman's
-            with the Hessian state on ``est`` instead of DS-I/DS-II (``noise_at_rest``:
-            Kalman's setting).
+            fused, secant, noise_at_rest, open_loop]``: ``fused`` 1 runs the fused estimator
+            (``fz``) instead of ``est``, ``secant`` 1 Broyden's, 2 RLS's, 3 Kalman's and 4
+            Kalman's with the Hessian state on ``est`` instead of DS-I/DS-II, 5 the model's
+            Jacobian (the model-based baseline; ``open_loop``: its ``feedback = "model"``,
+            the error term on ``f_model(θ)``; ``noise_at_rest``: Kalman's setting).
         plant: ``(θ [rad], (θ_{k−1}; θ_{k−2}), r_e [m], locked, speed_limit, effectiveness)``.
-        est: ``(θ, r, V, W, Jh, fq, fr, P, P2, Ph, Hp, g, idx)``: ``zeroing_update``'s state, then
+        est: ``(θ, r, V, W, Jh, fq, fr, P, P2, Ph, Hp, g, idx, *model, frames)``:
+            ``zeroing_update``'s state, then
             the prefilter's two stages of the angles (2, n) and the position (2, m) ((2, 0)
             without a prefilter: ``FilteredEstimator`` around the estimator), then RLS's or
             Kalman's ``P`` (n, n) and scratch ((0, 0), (0,) for the others; Kalman's ``P2``
             (0, 0)), then the Kalman filter's Hessian state ``Hp``, its scratch ``g`` and
-            ``packed_index`` (its ``P`` (s, s), ``P2`` and ``Ph`` its scratch ``A``, ``Σg``):
-            :mod:`dmfftc.engine_estimator`.
+            ``packed_index`` (its ``P`` (s, s), ``P2`` and ``Ph`` its scratch ``A``, ``Σg``),
+            then the model-based baseline's DH arrays (the plant's when not model-based) and
+            the frames' scratch (n + 1, 4, 4): :mod:`dmfftc.engine_estimator`.
         ctrl: ``(locked, ybuf, istate, fstate, J_good)``: the controller's locked set, the
             solver's warm start (lvi ``[x; u]``, exact ``u``; length 2n + m), the integer
             state (slots ``_PLANT_K`` ...; ``_SOL_N``, ``_SOL_P``: ``n``, ``p`` of the last
@@ -207,7 +211,9 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
     lam, p_max, p0 = fpar[8], fpar[9], fpar[10]  # RLS's λ; RLS's or Kalman's P bound and P0
     qdt, rvar, at_rest = fpar[11], fpar[12], ipar[7] != 0  # Kalman's qφ, r and noise_at_rest
     hessian2, p_hessian = fpar[13], fpar[14]  # Kalman's Hessian state: hessian², its P bound
-    secant = ipar[6]  # 1 Broyden, 2 RLS, 3 Kalman, 4 Kalman + H, else DS-I/DS-II (engine_estimator)
+    secant = ipar[6]  # 1 Broyden, 2 RLS, 3 Kalman, 4 Kalman + H, 5 the model's J, else DS-I/-II
+    model = secant == 5  # the model-based baseline: ModelJacobian, est[13:19] (engine_estimator)
+    mdh, frames = (est[13], est[14], est[15], est[16], est[17]), est[18]
     order, feedforward, taylor_zhang = ipar[0], ipar[1] != 0, ipar[2] != 0
     theta, _, pos, plant_locked, plant_limit, plant_gain = plant
     Jh = est[4]
@@ -221,6 +227,9 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
     detect_on = det[T_DI][0] != 0
     want, qlim = det[T_WANT], det[T_QLIM]
     rpos = fz[8] if fused_on else mpos  # the position the controller tracks
+    open_loop = ipar[8] != 0  # the model-based baseline's feedback = "model": f_model(θ)
+    if open_loop:
+        rpos = np.empty(pos.shape[0])
     theta_meas_out, r_meas_out = sense[17], sense[18]
     n, m, N = theta.shape[0], pos.shape[0], P.shape[0] - 1
     plant_k, est_k, restart = istate[_PLANT_K], istate[_EST_K], istate[_RESTART] != 0
@@ -298,6 +307,8 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
                 if fused_on:
                     fused_restart(fz, mtheta, m)
                     fused_jacobian(fz, J)
+                elif model:  # ModelJacobian.restart_differences: its J at θ
+                    dh_position_jacobian(mtheta, *mdh, frames, J)
                 else:
                     _reset_estimator(est, mtheta, mpos, J)
                     prefilter_start(est[5], est[6], mtheta, mpos)
@@ -324,6 +335,8 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
                                           est[10], est[7], est[11], est[9], est[12], est[8], qdt,
                                           rvar, p_max, hessian2, p_hessian,
                                           min_speed * dt)  # fmt: skip
+                elif model:  # ModelJacobian.update: J = ∂f_model/∂θ at the measured θ
+                    dh_position_jacobian(mtheta, *mdh, frames, J)
                 else:
                     est_k = zeroing_update(eth, er, est[0], est[1], est[2], est[3], est[4],
                                            est_k, order, dt, mu2, min_speed,
@@ -335,6 +348,8 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
                 if fused_on:
                     fused_reset(fz, J_good, mtheta, mpos)
                     fused_jacobian(fz, J)
+                elif model:  # ModelJacobian.reset: its J at θ again
+                    dh_position_jacobian(mtheta, *mdh, frames, J)
                 else:
                     _reset_estimator(est, mtheta, mpos, J_good)
                     prefilter_start(est[5], est[6], mtheta, mpos)
@@ -355,6 +370,8 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
                 _copy(qlim, slim)
             else:
                 _take(limit_tl, k, slim)
+            if open_loop:  # DMFFTCController.step: position_model(θ)
+                dh_position(mtheta, *mdh, rpos)
             assemble_qp(J, locked, rd, vd, rpos, mtheta, mu1, beta, *limits, slim, C, d, lo, hi)
             # C, d, ξ± are finite and ordered by construction here (validated scenario, the
             # finite-estimate fall-back and assemble_qp), so the wrappers' check_problem_kernel
