@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -48,8 +47,7 @@ def test_simulate_takes_the_fast_loop_when_it_supports_the_scenario(monkeypatch)
 
 def test_simulate_falls_back_to_the_readable_loop(monkeypatch):
     calls = _spy(monkeypatch)
-    pinv = get_scenario("paper-D").with_overrides(duration=0.05)
-    dmfftc.simulate(replace(pinv, controller=replace(pinv.controller, kind="pseudoinverse")))
+    dmfftc.simulate(get_scenario("iiwa-pose").with_overrides(duration=0.05))  # the pose task
     assert calls == ["readable"]
     cfg = get_scenario("paper-B").with_overrides(duration=0.05)
     dmfftc.simulate(cfg, KinematicPlant(cfg.robot))  # an external plant
@@ -63,10 +61,8 @@ def test_simulate_rejects_bad_engine_choices():
         dmfftc.simulate(cfg, engine="turbo")
     with pytest.raises(ConfigError, match="engine 'fast' drives its own kinematic plant"):
         dmfftc.simulate(cfg, KinematicPlant(cfg.robot), engine="fast")
-    pinv = get_scenario("paper-D")
-    pinv = replace(pinv, controller=replace(pinv.controller, kind="pseudoinverse"))
-    with pytest.raises(ConfigError, match="model-free and model-based controllers only"):
-        dmfftc.simulate(pinv, engine="fast")
+    with pytest.raises(ConfigError, match="position task only"):
+        dmfftc.simulate(get_scenario("iiwa-pose"), engine="fast")
 
 
 def test_result_plot_writes_the_figures_of_run_out(tmp_path: Path, capsys):

@@ -18,9 +18,8 @@ ARRAYS = ("theta", "command", "r_e", "J_est", "r_d", "rd_dot", "J0", "residual",
 
 
 def _readable_only(config):  # type: ignore[no-untyped-def]
-    """``config`` under the pseudoinverse baseline, which the fast engine does not run."""
-    controller = dataclasses.replace(config.controller, kind="pseudoinverse")
-    return dataclasses.replace(config, controller=controller)
+    """``config`` on a qpsolvers backend, which the fast engine does not run."""
+    return config.with_overrides(solver="qpsolvers:daqp")
 
 
 def _configs() -> list:

@@ -245,10 +245,10 @@ def test_every_built_in_scenario_is_run_or_refused_with_a_reason(name: str):
             simulate_fast(config)
 
 
-def test_unsupported_controller_plant_and_sensors():
+def test_unsupported_task_and_plant():
     base = get_scenario("paper-B")
     for config in (
-        base.with_overrides(controller="pseudoinverse"),  # (model-based runs compiled now)
+        get_scenario("iiwa-pose"),  # the pose task (every controller runs compiled now)
         dataclasses.replace(base, plant=dataclasses.replace(base.plant, kind="mujoco")),
     ):
         assert not supports(config)

@@ -1,9 +1,11 @@
-"""The model-based baseline (Sec. VI-D) in the compiled loop: the readable loop's run.
+"""The baselines of Sec. VI-D in the compiled loop: the readable loop's runs.
 
-Its controller is DMFFTC's QP on the Jacobian of a kinematic model (``ModelJacobian``:
-``dh_position_jacobian`` at the measured angles), optionally in open loop (``feedback =
-"model"``: the error term on the model's position). Each test runs a scenario in both
-loops and requires the arrays to agree to 1e-9 (``tests/compare_runs.py``).
+The model-based controller is DMFFTC's QP on the Jacobian of a kinematic model
+(``ModelJacobian``: ``dh_position_jacobian`` at the measured angles), optionally in open
+loop (``feedback = "model"``: the error term on the model's position); the pseudoinverse
+baseline replaces the QP by the damped pseudoinverse of the free columns, saturated
+(``pinv_kernel``, checked here against numpy). Each run test runs a scenario in both loops
+and requires the arrays to agree to 1e-9 (``tests/compare_runs.py``).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import pytest
 from compare_runs import assert_same_runs
 from dmfftc.engine import simulate_fast, supports, unsupported_reason
 from dmfftc.faults import Fault
+from dmfftc.pseudoinverse import pinv_kernel
 from dmfftc.scenario import get_scenario
 from dmfftc.simulation import simulate
 
@@ -65,3 +68,39 @@ def test_a_lock_found_online_equals_the_readable_loop() -> None:
     fast, ref = _both(replace(_model_based(duration=1.5), detect=True))
     assert [(e.joint, e.kind) for e in ref.detections][:1] == [(3, "locked")]
     assert fast.detections == ref.detections
+
+
+@pytest.mark.parametrize("damping", [0.0, 0.01])
+def test_the_pseudoinverse_baseline_equals_the_readable_loop(damping: float) -> None:
+    """paper-D2 (θ3, θ5 locked) on the biased model: the same run compiled, the locked
+    joints at zero and every command inside ξ± (the saturation)."""
+    fast, _ = _both(_model_based("paper-D2", kind="pseudoinverse", damping=damping))
+    assert not fast.command[:, [2, 4]].any()
+
+
+def test_pinv_kernel_is_the_damped_pseudoinverse_saturated() -> None:
+    """Against numpy's formulas (1e-12): J_Fᵀ(J_F J_Fᵀ + λ²I)⁻¹d, the SVD pseudoinverse
+    when J_F J_Fᵀ is singular (λ = 0, two equal free columns of a 2-row task), the
+    saturation and the residual ‖J x − d‖."""
+    rng = np.random.default_rng(4)
+    n, m = 7, 3
+    for trial in range(20):
+        J = rng.standard_normal((m, n))
+        locked = rng.random(n) < 0.3
+        damping = 0.0 if trial % 2 else 0.05
+        lim = rng.uniform(0.2, 2.0, n)
+        C = np.vstack([J, np.eye(n)[locked]])
+        d = np.concatenate([rng.standard_normal(m), np.zeros(int(locked.sum()))])
+        x = np.empty(n)
+        res = pinv_kernel(C, d, -lim, lim, locked, damping, m, x)
+        Jf = J[:, ~locked]
+        want = np.zeros(n)
+        H = Jf @ Jf.T + damping**2 * np.eye(m)
+        want[~locked] = Jf.T @ np.linalg.solve(H, d[:m])
+        want = np.clip(want, -lim, lim)
+        assert float(np.max(np.abs(x - want))) <= 1e-12
+        assert res == pytest.approx(np.linalg.norm(J @ want - d[:m]), abs=1e-12)
+    J = np.array([[1.0, 1.0, 0.0], [0.0, 0.0, 0.0]])  # rank 1: J Jᵀ singular
+    x = np.empty(3)
+    pinv_kernel(J, np.array([0.4, 0.2]), -np.ones(3), np.ones(3), np.zeros(3, bool), 0.0, 2, x)
+    np.testing.assert_allclose(x, np.linalg.pinv(J) @ np.array([0.4, 0.2]), atol=1e-12)

@@ -64,11 +64,12 @@ def _alive(pid: int) -> bool:
 @pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="needs /proc (Linux)")
 def test_pool_workers_die_with_the_main_process(tmp_path):
     spec = tmp_path / "spec.toml"
-    # the pseudoinverse controller: the readable loop, so worker processes (the fast engine
-    # would use threads; kalman, used here before, runs compiled since 2026-12-24)
+    # a qpsolvers backend: the readable loop, so worker processes (the fast engine would use
+    # threads; kalman and then the pseudoinverse, used here before, run compiled since
+    # 2026-12-24 and 2026-12-25)
     spec.write_text(
         'name = "k"\nbase = "paper-B"\nduration = 20.0\nmax_faults = 1\nposes = 4\n'
-        'controllers = ["pseudoinverse"]\n'
+        'solvers = ["qpsolvers:daqp"]\n'
     )
     from dmfftc.campaign import episodes, load_sweep_spec
     from dmfftc.engine import unsupported_reason

@@ -53,6 +53,7 @@ from dmfftc.engine_kernel import (
     _EXACT,
     _KERNEL_MODULES,
     _LVI,
+    _PINV,
     _REJECTED,
     _episode_kernel,
     _plant_step,
@@ -70,6 +71,7 @@ from dmfftc.objective import Objective
 from dmfftc.objective.builtin import CompiledObjective
 from dmfftc.plant.base import Measurement, Plant
 from dmfftc.plant.kinematic import KinematicPlant
+from dmfftc.pseudoinverse import PseudoinverseController
 from dmfftc.result import Result
 from dmfftc.scenario.config import ScenarioConfig
 from dmfftc.sensors import SensedPlant
@@ -114,11 +116,16 @@ def _solver_settings(controller: DMFFTCController) -> tuple[int, int, float]:
     solver = controller.solver
     # the model-based baseline's open loop (feedback = "model") is its model's position
     fb = controller.position_model
-    if type(controller) is not DMFFTCController or (
+    if type(controller) not in (DMFFTCController, PseudoinverseController) or (
         fb is not None and getattr(fb, "__self__", None) is not controller.estimator
     ):
-        raise ConfigError("the fast engine mirrors DMFFTCController only; use dmfftc.simulate")
+        raise ConfigError(
+            "the fast engine mirrors DMFFTCController and PseudoinverseController only; use "
+            "dmfftc.simulate"
+        )
     mirrored(controller.estimator)  # or ConfigError
+    if type(controller) is PseudoinverseController:
+        return _PINV, 0, 0.0
     if type(solver) is LVISolver and solver.warm_start:
         return _LVI, solver.iterations_per_call, solver.tol
     if type(solver) is ExactSolver and not solver.strict:
@@ -283,6 +290,7 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
     tz = config.integrator == "taylor-zhang"
     fpar = [dt, controller.mu1, controller.beta, ea.mu2, ea.min_speed, tol, ea.alpha, ea.gain]
     fpar += [ea.lam, ea.p_max, ea.p0, ea.qdt, ea.rvar, ea.hessian2, ea.p_hessian]
+    fpar.append(getattr(controller, "damping", 0.0))  # the pseudoinverse baseline's λ
     ipar = [ea.order, ea.feedforward, tz, kind, iterations, ea.fused is not None, ea.secant]
     ipar += [ea.at_rest, controller.position_model is not None]  # the latter: open loop
     args = (

@@ -40,12 +40,6 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
     solver = config.controller.solver
     kind = resolve_estimator(config.estimator.kind, config.sensors)
     hint = "; run this scenario with dmfftc.simulate"
-    ctrl_kind = config.controller.kind
-    if ctrl_kind not in ("model-free", "model-based"):
-        return (
-            f"the fast engine runs the model-free and model-based controllers only, not "
-            f"{ctrl_kind!r}{hint}"
-        )
     objective = config.controller.objective
     if objective != "min-norm" and not issubclass(
         OBJECTIVES.get(objective, Objective), CompiledObjective

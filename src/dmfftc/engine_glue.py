@@ -31,7 +31,7 @@ DONE, RANK_CHECK, BAD_PROBLEM, DIVERGED = 0, 1, 2, 3
 #: then on; past the last step: never).
 PLANT_K, EST_K, RESTART, REJECTED, SOL_N, SOL_P, EST_FAILURES, HOLD = range(8)
 #: Solver kinds (``ipar[3]``).
-SOLVER_LVI, SOLVER_EXACT = 0, 1
+SOLVER_LVI, SOLVER_EXACT, SOLVER_PINV = 0, 1, 2  # PINV: the pseudoinverse baseline
 
 
 @njit(cache=True)

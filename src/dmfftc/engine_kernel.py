@@ -46,6 +46,7 @@ from dmfftc.engine_glue import (
     SOL_P,
     SOLVER_EXACT,
     SOLVER_LVI,
+    SOLVER_PINV,
     _copy,
     _finite,
     _plant_step,
@@ -86,12 +87,13 @@ from dmfftc.objective.kernels import (
     objective_preference,
     objective_problem,
 )
+from dmfftc.pseudoinverse import pinv_kernel
 from dmfftc.robot import dh_position, dh_position_jacobian
 from dmfftc.runtime.safety import clamp_kernel
 from dmfftc.solver.base import PROBLEM_OK, check_problem_kernel
 
 #: Solver kinds (``ipar[3]``).
-_LVI, _EXACT = SOLVER_LVI, SOLVER_EXACT
+_LVI, _EXACT, _PINV = SOLVER_LVI, SOLVER_EXACT, SOLVER_PINV
 #: The gate's verdict while the runtime holds (none of engine_sensors' verdicts).
 _HELD = -1
 #: Kernel return codes.
@@ -142,6 +144,7 @@ _KERNEL_MODULES = (
     "dmfftc.estimator.revolute",
     "dmfftc.runtime.guard",
     "dmfftc.runtime.safety",
+    "dmfftc.pseudoinverse",
 )
 
 
@@ -158,16 +161,18 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
             [m], [m/s] (N+1, m), the known joint condition (N+1, n) and where it changes.
         limits: The controller's ``(θ⁻, θ⁺, θ̇⁺)`` [rad, rad, rad/s], (n,) each.
         fpar: ``[φ [s], μ1 [1/s], β [1/s], μ2 [1/s], min_speed [rad/s], solver tol, α, γ, λ,
-            p_max, p0, qφ, r, hessian², p_hessian]``: ``α = 1 − exp(−φ/τ)`` of the prefilter
-            (``estimator.filter_tau = τ``; 0: none), ``γ`` Broyden's gain, RLS's forgetting
-            factor, RLS's or Kalman's bounds of ``P``, Kalman's process noise per gap,
-            measurement variance and Hessian walk (:mod:`dmfftc.engine_estimator`).
-        ipar: ``[order, feedforward, taylor_zhang, solver (0 lvi, 1 exact), iterations,
-            fused, secant, noise_at_rest, open_loop]``: ``fused`` 1 runs the fused estimator
-            (``fz``) instead of ``est``, ``secant`` 1 Broyden's, 2 RLS's, 3 Kalman's and 4
-            Kalman's with the Hessian state on ``est`` instead of DS-I/DS-II, 5 the model's
-            Jacobian (the model-based baseline; ``open_loop``: its ``feedback = "model"``,
-            the error term on ``f_model(θ)``; ``noise_at_rest``: Kalman's setting).
+            p_max, p0, qφ, r, hessian², p_hessian, damping]``: ``α = 1 − exp(−φ/τ)`` of the
+            prefilter (``estimator.filter_tau = τ``; 0: none), ``γ`` Broyden's gain, RLS's
+            forgetting factor, RLS's or Kalman's bounds of ``P``, Kalman's process noise per
+            gap, measurement variance and Hessian walk (:mod:`dmfftc.engine_estimator`), and
+            the pseudoinverse baseline's damping [m].
+        ipar: ``[order, feedforward, taylor_zhang, solver (0 lvi, 1 exact, 2 the
+            pseudoinverse baseline), iterations, fused, secant, noise_at_rest, open_loop]``:
+            ``fused`` 1 runs the fused estimator (``fz``) instead of ``est``, ``secant`` 1
+            Broyden's, 2 RLS's, 3 Kalman's and 4 Kalman's with the Hessian state on ``est``
+            instead of DS-I/DS-II, 5 the model's Jacobian (the model-based baselines;
+            ``open_loop``: its ``feedback = "model"``, the error term on ``f_model(θ)``;
+            ``noise_at_rest``: Kalman's setting).
         plant: ``(θ [rad], (θ_{k−1}; θ_{k−2}), r_e [m], locked, speed_limit, effectiveness)``.
         est: ``(θ, r, V, W, Jh, fq, fr, P, P2, Ph, Hp, g, idx, *model, frames)``:
             ``zeroing_update``'s state, then
@@ -246,7 +251,7 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
     code, problem, k = _DONE, PROBLEM_OK, k0
     # ideal sensors, DS-I/DS-II, faults told: the leaf loop of engine_plain
     plain = not (fused_on or detect_on) and secant == 0 and sense[2][S_SENSED] == 0 and alpha == 0
-    plain = plain and okind == OBJ_NONE and hold > N
+    plain = plain and okind == OBJ_NONE and hold > N and ipar[3] != _PINV
     while True:
         if plain and not (resume and k == k0):
             counts = np.array([plant_k, est_k, 1 if restart else 0, rejected, failures])
@@ -391,6 +396,8 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
             if ipar[3] == _LVI:
                 y = ybuf[: n + p]
                 last_res = lvi_solve(qC, qd, qlo, qhi, y, x, istate, ipar[4], tol, work)
+            elif ipar[3] == _PINV:  # PseudoinverseController._solve (its damping: fpar[15])
+                last_res = pinv_kernel(C, d, lo, hi, locked, fpar[15], m, x)
             else:
                 last_res = exact_solve(qC, qd, qlo, qhi, u, x, istate, ipar[4], tol, work, H)
             if okind != OBJ_NONE:

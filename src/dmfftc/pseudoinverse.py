@@ -11,12 +11,13 @@ import math
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from dmfftc.controller import DMFFTCController
 from dmfftc.errors import ConfigError
 from dmfftc.solver.exact import ExactSolver
 
-__all__ = ["PseudoinverseController"]
+__all__ = ["PseudoinverseController", "pinv_kernel"]
 
 
 class PseudoinverseController(DMFFTCController):
@@ -49,17 +50,64 @@ class PseudoinverseController(DMFFTCController):
         return self._residual
 
     def _solve(self) -> np.ndarray:
-        m = self.m
-        J = self._C[:m]
-        d = self._d[:m]
-        free = ~self._locked
-        Jf = J[:, free]
-        H = Jf @ Jf.T + self.damping**2 * np.eye(m)
         x = np.zeros(self.n)
-        try:
-            x[free] = Jf.T @ np.linalg.solve(H, d)
-        except np.linalg.LinAlgError:
-            x[free] = np.linalg.pinv(Jf) @ d
-        np.clip(x, self._lo, self._hi, out=x)
-        self._residual = float(np.linalg.norm(J @ x - d))
+        self._residual = pinv_kernel(
+            self._C, self._d, self._lo, self._hi, self._locked, self.damping, self.m, x
+        )
         return x
+
+
+# numba, so that the fast engine's loop calls the class's own arithmetic (np.linalg as
+# numba implements it: LAPACK's LU solve and SVD, as numpy's).
+@njit(cache=True)
+def pinv_kernel(C, d, lo, hi, locked, damping, m, x):  # type: ignore[no-untyped-def]
+    """The damped pseudoinverse command into ``x`` (n,), saturated to ``[lo, hi]``.
+
+    ``θ̇_F = J_Fᵀ (J_F J_Fᵀ + λ² I)⁻¹ d_J`` with ``J = C[:m]``, ``d_J = d[:m]`` (the task
+    rows of QP2's Eq. (18): ``d_J = ṙ_d + μ1 (r_d − r_e)`` [m/s]) and ``F`` the joints not
+    ``locked``; the plain pseudoinverse ``J_F⁺ d_J`` (SVD) if that matrix is singular;
+    ``θ̇_locked = 0``; then clipped to ``ξ±`` of Eq. (17) joint by joint [rad/s].
+
+    Args:
+        C, d: QP2's constraint rows and right-hand side (the task's ``m`` rows first).
+        lo, hi: the bounds ``ξ−``, ``ξ+`` (n,) [rad/s].
+        locked: the locked joints (n,) (bool).
+        damping: ``λ`` [m] (0: the plain pseudoinverse).
+        m: task dimension.
+        x: receives the command (n,) [rad/s].
+
+    Returns:
+        ``‖J x − d_J‖`` after saturation [m/s].
+    """
+    n = x.shape[0]
+    nf = 0
+    for j in range(n):
+        if not locked[j]:
+            nf += 1
+    J = C[:m]
+    dJ = d[:m].copy()
+    Jf = np.empty((m, nf))
+    c = 0
+    for j in range(n):
+        if not locked[j]:
+            Jf[:, c] = J[:, j]
+            c += 1
+    H = Jf @ Jf.T + damping**2 * np.eye(m)
+    try:
+        xf = Jf.T @ np.linalg.solve(H, dJ)
+    except Exception:  # np.linalg.LinAlgError: H is singular
+        xf = np.linalg.pinv(Jf) @ dJ
+    for j in range(n):
+        x[j] = 0.0
+    c = 0
+    for j in range(n):
+        if not locked[j]:
+            x[j] = xf[c]
+            c += 1
+    for j in range(n):  # np.clip (a NaN stays NaN: the controller counts the failure)
+        if x[j] < lo[j]:
+            x[j] = lo[j]
+        elif x[j] > hi[j]:
+            x[j] = hi[j]
+    r = J @ x - dJ
+    return np.linalg.norm(r)
