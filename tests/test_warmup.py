@@ -142,3 +142,40 @@ def test_a_run_with_another_objective_is_warmed_apart():
     )
     assert p.returncode == 0, p.stderr[-2000:]
     assert json.loads(p.stdout.strip().splitlines()[-1]) == {}
+
+
+_BINDINGS = """
+import sys, warnings
+from dataclasses import replace
+from dmfftc import numba_startup
+numba_startup.install()  # the dmfftc command's start-up: scipy.linalg not imported by numba
+from dmfftc import get_scenario
+from dmfftc.engine import _prepare, load_kernel
+from dmfftc.warmup import compiling
+warnings.simplefilter("ignore")
+name = sys.argv[1]
+cfg = get_scenario(name).with_overrides(duration=0.05)
+if name == "paper-D":
+    cfg = replace(cfg, controller=replace(cfg.controller, kind="pseudoinverse"))
+else:
+    cfg = replace(cfg, sensors=replace(cfg.sensors, position_noise=1e-4))
+with compiling():
+    prep = _prepare(cfg)
+    before = "scipy.linalg.cython_lapack" in sys.modules
+    load_kernel(prep)
+blas, lapack = "scipy.linalg.cython_blas", "scipy.linalg.cython_lapack"
+print(before, blas in sys.modules, lapack in sys.modules)
+"""
+
+
+@pytest.mark.parametrize("name", ["paper-B", "paper-D"])  # the fused filter; the pseudoinverse
+def test_blas_bindings_are_imported_before_the_timed_loop(name: str) -> None:
+    """numba's BLAS/LAPACK import scipy.linalg's Cython bindings at their first call; under
+    the ``dmfftc`` command's lean start-up nothing has imported them before, so
+    ``load_kernel`` does (0.15 s that ``dmfftc run paper-B --position-noise 1e-4`` counted
+    in ``loop_seconds`` before: 0.21–0.23 against 0.07–0.08 s after)."""
+    p = subprocess.run(
+        [sys.executable, "-c", _BINDINGS, name], capture_output=True, text=True, timeout=600
+    )
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert p.stdout.split() == ["False", "True", "True"]

@@ -33,6 +33,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import functools
+import importlib
 import time
 from typing import Any
 
@@ -144,6 +145,14 @@ def load_kernel(prep: _Prepared) -> None:
     """
     _refresh_cache()
     _episode_kernel(*prep.args, prep.config.steps, False)  # type: ignore[call-arg]
+    ipar, det = prep.args[4], prep.args[11]
+    if ipar[5] or ipar[3] == _PINV or det[T_DI][0]:
+        # the fused filter (np.dot, F P Fᵀ), the pseudoinverse (LU, SVD) and the detector's
+        # settle (SVD) call numba's BLAS and LAPACK, which import scipy.linalg's Cython
+        # bindings at their first call: in the timed loop, unless done here (the ``dmfftc``
+        # command's lean numba start-up does not import them, dmfftc.numba_startup)
+        importlib.import_module("scipy.linalg.cython_blas")
+        importlib.import_module("scipy.linalg.cython_lapack")
     if prep.config.health.on_loss == "stop":  # the replays _run_prepared calls in its loop
         loss_step(prep.config, prep.args, 0)  # nothing logged yet: nothing is found
 
