@@ -268,7 +268,7 @@ def test_results_do_not_share_the_cached_path():
 
 def test_kept_path_samples_give_the_bits_of_sampling_the_moved_path():
     """The engine adds the start to kept origin-free samples of Eq. (67): the same bits."""
-    from dmfftc.engine import _sample
+    from dmfftc.engine_inputs import path_samples as _sample
 
     rng = np.random.default_rng(7)
     traj = get_scenario("paper-B").trajectory

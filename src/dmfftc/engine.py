@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import functools
 import importlib
 import time
 from typing import Any
@@ -46,6 +45,7 @@ from dmfftc.engine_estimator import estimator_arguments, mirrored
 from dmfftc.engine_fused import fused_arguments
 from dmfftc.engine_glue import HOLD
 from dmfftc.engine_health import loss_step, runtime_health
+from dmfftc.engine_inputs import fault_timeline, objective_arguments, path_samples
 from dmfftc.engine_kernel import (
     _BAD_PROBLEM,
     _DIVERGED,
@@ -66,10 +66,7 @@ from dmfftc.errors import ConfigError, EstimatorDivergedError, InfeasibleError
 from dmfftc.estimator import motor_babbling
 from dmfftc.estimator.babbling import babble_samples
 from dmfftc.estimator.model import ModelJacobian
-from dmfftc.faults import FaultSchedule
 from dmfftc.kernel_cache import refresh_kernel_cache
-from dmfftc.objective import Objective
-from dmfftc.objective.builtin import CompiledObjective
 from dmfftc.plant.base import Measurement, Plant
 from dmfftc.plant.kinematic import KinematicPlant
 from dmfftc.pseudoinverse import PseudoinverseController
@@ -80,8 +77,6 @@ from dmfftc.simulation import build_controller
 from dmfftc.solver.base import raise_for_problem_code
 from dmfftc.solver.exact import ExactSolver
 from dmfftc.solver.lvi import LVISolver
-from dmfftc.trajectory.base import Trajectory
-from dmfftc.trajectory.paper import Paper67
 from dmfftc.warmup import compiling, warm_readable
 
 __all__ = ["ENGINES", "run", "simulate_fast", "supports", "unsupported_reason"]
@@ -231,31 +226,6 @@ class _Prepared:
                       **detection_fields(self.args[11], self.config))  # fmt: skip
 
 
-@functools.lru_cache(maxsize=16)
-def _timeline(schedule: FaultSchedule, N: int, dt: float) -> tuple[np.ndarray, ...]:
-    """``schedule.timeline_changes`` at ``k dt``, k = 0..N (kept: a campaign repeats it)."""
-    return schedule.timeline_changes(np.arange(N + 1) * dt)
-
-
-@functools.lru_cache(maxsize=16)
-def _origin_free_samples(traj: Paper67, N: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """``traj.sample`` at ``k dt``, k = 0..N, for ``traj`` at origin 0 (kept for campaigns)."""
-    return traj.sample(np.arange(N + 1) * dt)
-
-
-def _sample(traj: Trajectory, N: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """``traj.sample`` at ``k dt``, k = 0..N; Eq. (67) from the kept origin-free samples.
-
-    Eq. (67) is ``r f(u(t)) + origin`` term by term, and ``r f + 0.0 + x0`` rounds as
-    ``r f + x0``, so adding the origin to the samples at origin 0 gives the same bits as
-    sampling the moved path (the episodes of a campaign differ only in their start).
-    """
-    if type(traj) is Paper67:
-        P0, V0 = _origin_free_samples(dataclasses.replace(traj, origin=(0.0, 0.0, 0.0)), N, dt)
-        return P0 + np.array(traj.origin), V0.copy()
-    return traj.sample(np.arange(N + 1) * dt)
-
-
 def _prepare(config: ScenarioConfig) -> _Prepared:
     """Babble, sample the path, build the controller and the kernel's arguments for ``config``."""
     robot = config.robot
@@ -263,7 +233,8 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
     n, m = plant.n_joints, plant.task_dim
     dt, N = config.dt, config.steps
     times = np.arange(N + 1) * dt
-    locked_tl, limit_tl, gain_tl, changes = (a.copy() for a in _timeline(config.schedule(), N, dt))
+    timeline = fault_timeline(config.schedule(), N, dt)
+    locked_tl, limit_tl, gain_tl, changes = (a.copy() for a in timeline)
     est = config.estimator
     vmax = np.array(robot.velocity_limit)
     sensors = config.sensors
@@ -275,7 +246,7 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
     )
     J0, meas = motor_babbling(probe, meas, dt, est.babble_step, vmax, est.babble_scheme, samples)
     traj = config.trajectory
-    P, V = _sample(traj.anchored(meas.position) if config.anchor_at_start else traj, N, dt)
+    P, V = path_samples(traj.anchored(meas.position) if config.anchor_at_start else traj, N, dt)
     controller = build_controller(config, n, m)
     controller.reset(meas, J0)
     kind, iterations, tol = _solver_settings(controller)
@@ -330,26 +301,6 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
         objective_arguments(controller.objective, n),
     )
     return _Prepared(config, controller, times, J0, args)
-
-
-def objective_arguments(objective: Objective | None, n: int) -> tuple[np.ndarray, ...]:
-    """The ``ob`` argument of the kernel for QP2's objective (None: the paper's min-norm).
-
-    Raises:
-        ConfigError: ``objective`` is not one the compiled loop mirrors.
-    """
-    if objective is None:
-        zeros = np.zeros(n)
-        return (np.zeros(2, dtype=np.int64), np.zeros(4), np.ones(1), zeros, zeros, zeros, zeros)
-    if not isinstance(objective, CompiledObjective):
-        raise ConfigError(
-            f"the fast engine mirrors the built-in objectives only, not {objective.name!r}; "
-            "use dmfftc.simulate"
-        )
-    code, par, freqs = objective.kernel_arguments()
-    state = np.array([code, objective.k], dtype=np.int64)
-    limits = (objective.lower.copy(), objective.upper.copy(), objective.vmax.copy())
-    return (state, par, freqs, *limits, objective.last.copy())
 
 
 def _rank_check(prep: _Prepared, k: int) -> None:
