@@ -38,10 +38,10 @@ def _same(test: DisplacementTest) -> int:
     return int(lock.sum())
 
 
-def _random_run(seed: int, noise: float, steps: int) -> tuple[int, int]:
+def _random_run(seed: int, noise: float, steps: int, window: float = 0.12) -> tuple[int, int]:
     rng = np.random.default_rng(seed)
     n, dt = 4, 0.001
-    test = DisplacementTest(n, dt, noise, window=0.12)
+    test = DisplacementTest(n, dt, noise, window=window)
     theta = rng.uniform(-1, 1, n)
     gain = np.ones(n)
     speed = rng.uniform(-0.5, 0.5, n)
@@ -81,29 +81,44 @@ def test_pruned_scan_equals_full_scan_on_random_sequences(seed: int, noise: floa
     assert locks > 0  # the sequences do contain locks (the test is not vacuous)
 
 
-@pytest.mark.parametrize("noise", [0.0, 1e-4])
-def test_pruned_scan_equals_full_scan_on_a_recorded_detected_run(noise: float) -> None:
-    """paper-B with θ3 locked and found online (its probes at 1 s and 2 s), replayed."""
+def test_pruned_scan_equals_full_scan_on_random_sequences_at_1e4_rad() -> None:
+    """At 1e-4 rad, the detector's own 0.5 s windows (262: the monotone-run bound prunes
+    most of the lock search); a sequence may hold no lock there, the four together do."""
+    runs = [_random_run(seed, 1e-4, 4000, window=0.5) for seed in range(4)]
+    assert all(checked > 3900 for _, checked in runs)
+    assert sum(locks for locks, _ in runs) > 0
+
+
+@pytest.mark.parametrize(("noise", "encoders"), [(0.0, 0.0), (1e-4, 0.0), (1e-4, 1e-4)])
+def test_pruned_scan_equals_full_scan_on_a_recorded_detected_run(
+    noise: float, encoders: float
+) -> None:
+    """paper-B with θ3 locked and found online (its probes at 1 s and 2 s), replayed: on
+    ideal encoders, with camera noise, and on 1e-4 rad encoder noise (the measured angles;
+    the monotone-run bound prunes the lock search there)."""
     from dmfftc.scenario import get_scenario
     from dmfftc.simulation import simulate
 
     cfg = get_scenario("paper-B").with_overrides(duration=2.5)
     cfg = dataclasses.replace(cfg, detect=True, seed=3)
-    cfg = dataclasses.replace(cfg, sensors=dataclasses.replace(cfg.sensors, position_noise=noise))
-    res = simulate(cfg)
+    sensors = dataclasses.replace(cfg.sensors, position_noise=noise, joint_noise=encoders)
+    res = simulate(dataclasses.replace(cfg, sensors=sensors))
     assert any(e.kind == "locked" and e.joint == 3 for e in res.detections)
     n = res.theta.shape[1]
-    test = DisplacementTest(n, cfg.dt, 0.0, min_speed=1e-4)
+    test = DisplacementTest(n, cfg.dt, encoders, min_speed=1e-4)
     events = sorted(res.detections, key=lambda e: e.detected_s)
-    locks = 0
+    locks = rated = 0
     for k in range(res.theta.shape[0]):
         for e in events:  # the detector's belief changes: its window restarts
             if round(e.detected_s / cfg.dt) == k:
                 test.belief[e.joint - 1] = 0.0 if e.kind == "locked" else 1.0
                 test.restart(e.joint - 1)
-        test.update(res.theta[k], res.command[k - 1] if k > 0 else np.zeros(n))
+        test.update(res.theta_measured[k], res.command[k - 1] if k > 0 else np.zeros(n))
         locks += _same(test)
-    assert locks > 0
+        rated += int(np.isfinite(test.rho).sum())
+    # locks flagged sample by sample; on noisy encoders the detector's verdict came from the
+    # ratio's zone instead, and the ratio windows are found (the pruning starts after them)
+    assert locks > 0 if encoders == 0.0 else rated > n * res.theta.shape[0] // 2
 
 
 @pytest.mark.parametrize("speed", [1.01e-4, 1.5e-4, 3e-4])

@@ -19,6 +19,15 @@ position ``p_j`` from ``CP``). Sliding maxima and minima of ``f`` over ``[lo, k]
 * A lock needs ``ρ̂ ≤ ratio < 1/2``, hence ``|r| ≥ |D| / 2 ≥ T / 2`` (``q = 1 + r/D`` in
   floating point is then ≥ 1/2); with the range of ``e`` over the whole region below that,
   no window locks (a healthy joint without encoder noise: ``e`` is rounding).
+* A lock needs, more sharply, ``|r| ≥ (1 − ratio) |D|``. Over a run of samples in which
+  the commanded position moves one way by at least ``δ`` a sample (the joint's monotone
+  run: every increment of p of one sign and ``|Δp| ≥ δ``), a window inside the run has
+  ``|D| ≥ (B + G) δ``, so no window of the run with ``(B + G) δ − ε > (range(e) + ε) /
+  (1 − ratio)`` locks (``δ`` the least increment of the run's last two blocks of ``H``
+  samples, which cover the region). This is the bound that prunes on noisy encoders, where the range
+  of e is the noise's (a few σθ) but the displacement of a moving joint grows with the
+  window: once the ratio window is known, the lock search stops at about
+  ``2 range(e) / ((1 − ratio) δ)`` samples of span instead of testing every window.
 * The remaining windows are evaluated in order of span (ties in the scan's order), each
   with the scan's own arithmetic, and the joint stops once its lock is found (or
   impossible) and its ratio window (the shortest with ``std(ρ̂) ≤ std_target``) is found.
@@ -48,9 +57,13 @@ __all__ = ["MONOTONE", "PRUNE_SLOTS"]
 #: the commanded path length (the command does not reverse inside it).
 MONOTONE = 0.5
 #: Rows of the integer state ``DQS`` (n columns): deque heads (4), counts (4), the next
-#: sample to push, the sample from which pruning is safe again (after a non-finite f).
-PRUNE_SLOTS = 10
-_NEXT, _BAD = 8, 9
+#: sample to push, the sample from which pruning is safe again (after a non-finite f), the
+#: first sample of the joint's monotone run of p, the run's sign (0: no run) and the first
+#: sample of the run's current block of H samples.
+PRUNE_SLOTS = 13
+_NEXT, _BAD, _RUN, _RSIGN, _BLOCK = 8, 9, 10, 11, 12
+#: A lock needs ``|r| ≥ (1 − ratio)|D|``; this margin covers ``q``'s rounding.
+_Q_MARGIN = 1e-9
 #: Relative and absolute-per-magnitude slack of the bounds (module docstring).
 _REL = 1e-12
 _ABS = 1e-14
@@ -70,13 +83,17 @@ def window_order(
 def prune_state(H: int, n: int) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
     """Empty deques for rings of ``H`` rows and ``n`` joints: ``(FV, DQ, DQS)``.
 
-    With ``L`` the power of two ≥ ``H``: ``FV`` (2, L, n) holds ``f`` of ``e`` and ``p`` by
-    sample ``j mod L``; ``DQ`` (4, L, n)
-    the sample indices of the max/min deques of ``e`` and of ``p``; ``DQS`` their heads,
-    counts, the next sample to push and the end of a non-finite stretch.
+    With ``L`` the power of two ≥ ``H``: ``FV`` (2, L + 1, n) holds ``f`` of ``e`` and ``p``
+    by sample ``j mod L`` (its rows 0 … L − 1; ``FV[0, L]`` and ``FV[1, L]`` the least
+    ``|Δp|`` of each joint's monotone run over its previous and its current block of ``H``
+    samples, so that together they cover the region); ``DQ`` (4, L, n) the sample indices
+    of the max/min deques of ``e`` and of ``p``; ``DQS`` their heads, counts, the next
+    sample to push, the end of a non-finite stretch and the monotone run's first sample,
+    sign and current block.
     """
     L = 1 << max(int(H) - 1, 1).bit_length()  # a power of two ≥ H: slots by a mask, no division
-    return np.zeros((2, L, n)), np.zeros((4, L, n), np.int64), np.zeros((PRUNE_SLOTS, n), np.int64)
+    FV = np.zeros((2, L + 1, n))
+    return FV, np.zeros((4, L, n), np.int64), np.zeros((PRUNE_SLOTS, n), np.int64)
 
 
 @njit(**LEAF)
@@ -186,13 +203,30 @@ def displacement_scan_pruned(  # type: ignore[no-untyped-def]
         lo = max(first[i], k + 2 - H, 0)
         for d in range(4):
             _evict(DQ, DQS, d, lo, i, M)
-        for j in range(max(DQS[_NEXT, i], lo), k + 1):  # the new samples' f = C[j+1] − C[j]
+        j0 = max(DQS[_NEXT, i], lo)
+        for j in range(j0, k + 1):  # the new samples' f = C[j+1] − C[j]
             r0 = kp - 1 - (k - j)  # row j % H without a division (k − j < H)
             if r0 < 0:
                 r0 += H
             r2 = r0 + 1 if r0 + 1 < H else 0
             fe = CE[r2, i] - CE[r0, i]
             fp = CP[r2, i] - CP[r0, i]
+            # the monotone run of p (its previous sample pushed: j − 1 ≥ 0 and in order)
+            if j > 0 and (j > j0 or j0 == DQS[_NEXT, i]):
+                inc = fp - FV[1, (j - 1) & M, i]
+                sign = 1 if inc > 0.0 else (-1 if inc < 0.0 else 0)  # NaN: 0
+                step = abs(inc)
+                if sign != 0 and sign == DQS[_RSIGN, i]:
+                    if j - DQS[_BLOCK, i] >= H:  # a new block of H: the one before forgotten
+                        FV[0, M + 1, i], FV[1, M + 1, i] = FV[1, M + 1, i], step
+                        DQS[_BLOCK, i] = j
+                    else:
+                        FV[1, M + 1, i] = min(FV[1, M + 1, i], step)
+                else:  # a new run: both blocks' least |Δp| start from this increment
+                    DQS[_RUN, i], DQS[_RSIGN, i], DQS[_BLOCK, i] = j - 1, sign, j
+                    FV[0, M + 1, i], FV[1, M + 1, i] = step, step
+            else:
+                DQS[_RUN, i], DQS[_RSIGN, i] = j, 0
             FV[0, j & M, i] = fe
             FV[1, j & M, i] = fp
             if not (math.isfinite(fe) and math.isfinite(fp)):
@@ -202,6 +236,7 @@ def displacement_scan_pruned(  # type: ignore[no-untyped-def]
         DQS[_NEXT, i] = max(DQS[_NEXT, i], k + 1)
         skip = 0  # windows (in span order) that cannot pass |D| ≥ T
         can_lock = True
+        run_span, delta, lock_thr = 0, 0.0, math.inf  # the monotone run's bound (docstring)
         if k >= DQS[_BAD, i] and DQS[4, i] > 0 and DQS[6, i] > 0:
             emax, emin = _front(FV, DQ, DQS, 0, 0, i, M), _front(FV, DQ, DQS, 1, 0, i, M)
             pmax, pmin = _front(FV, DQ, DQS, 2, 1, i, M), _front(FV, DQ, DQS, 3, 1, i, M)
@@ -214,15 +249,28 @@ def displacement_scan_pruned(  # type: ignore[no-untyped-def]
                 can_lock = False
             s_star = _quiet_span(FV, DQ, DQS, i, k, lo, M, T, sp)
             skip = after[min(s_star, after.shape[0] - 1)]
+            if lock_prunable and DQS[_RSIGN, i] != 0:
+                # windows inside the run (span ≤ run_span) with (B + G) δ > lock_thr cannot
+                # lock: |D| ≥ (B + G) δ − sp there, |r| ≤ range(e) + se everywhere
+                run_span = k + 1 - max(DQS[_RUN, i], lo)
+                # the least |Δp| of the run's last two blocks of H samples: over the region
+                delta = min(FV[0, M + 1, i], FV[1, M + 1, i]) * (1.0 - _REL) - _ABS * Fp
+                reach = (emax - emin + se) * (1.0 + _REL) / ((1.0 - ratio) * (1.0 - _Q_MARGIN))
+                lock_thr = (reach + sp) * (1.0 + _REL)
         good = False
         best = -1.0
         best_w = nw
+        whole = run_span >= k + 1 - lo  # the run covers every window of the region
         for o in range(skip, nw):
             if good and (lock[i] or not can_lock):
                 break
             w = order[o]
             B = Bs[w]
             G = Gs[w]
+            if good and delta > 0.0 and run_span >= (2 * B + G) and (B + G) * delta > lock_thr:
+                if whole and (2 * B + G) * delta > 2.0 * lock_thr:
+                    break  # every later window has B + G ≥ (2B + G) / 2: none can lock
+                continue
             a = k + 1 - 2 * B - G  # first sample of the reference block
             if a < k + 2 - H or a < 0 or a < first[i]:
                 continue
