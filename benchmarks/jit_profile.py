@@ -17,6 +17,7 @@ Run from the repository root (``perf`` must be allowed to sample the process: ro
     python benchmarks/jit_profile.py paper-B --detect     # the same with detect = true
     python benchmarks/jit_profile.py paper-C --seconds 10 --top 40
     python benchmarks/jit_profile.py paper-B --noise 1e-4 --estimator auto --detect
+    python benchmarks/jit_profile.py paper-B --joint-noise 1e-4 --estimator auto --detect
 """
 
 from __future__ import annotations
@@ -73,8 +74,10 @@ def child(args: argparse.Namespace, out: str) -> None:
     codegen.CPUCodeLibrary._set_compiled_object = keep  # type: ignore[method-assign]
     warnings.simplefilter("ignore")
     config = dmfftc.get_scenario(args.scenario)
-    if args.noise:
-        sensors = dataclasses.replace(config.sensors, position_noise=args.noise)
+    if args.noise or args.joint_noise:
+        sensors = dataclasses.replace(
+            config.sensors, position_noise=args.noise, joint_noise=args.joint_noise
+        )
         config = dataclasses.replace(config, sensors=sensors)
     if args.detect:
         config = dataclasses.replace(config, detect=True)
@@ -102,6 +105,7 @@ def main() -> None:
     parser.add_argument("scenario", nargs="?", default="paper-B")
     parser.add_argument("--detect", action="store_true", help="run it with detect = true")
     parser.add_argument("--noise", type=float, default=0.0, help="end-effector noise σr [m]")
+    parser.add_argument("--joint-noise", type=float, default=0.0, help="encoder noise σθ [rad]")
     parser.add_argument("--estimator", help="the estimator by name (auto: fused on noise)")
     parser.add_argument("--seconds", type=float, default=6.0, help="how long to loop [s]")
     parser.add_argument("--top", type=int, default=25, help="rows to print")
@@ -141,6 +145,7 @@ def main() -> None:
             shares[" ".join(fields[1:])[:80]] += 1
     what = args.scenario + "".join(
         f" {label}" for label, on in (("detect", args.detect), (f"σr={args.noise:g}", args.noise),
+                                      (f"σθ={args.joint_noise:g}", args.joint_noise),
                                       (f"estimator={args.estimator}", args.estimator)) if on
     )  # fmt: skip
     print(f"{what}: {runs} runs in {args.seconds:g} s, {total} samples")
