@@ -261,14 +261,16 @@ class DMFFTCController:
         """Skip this sample (the runtime's gate rejected it): restart the differences next time."""
         self._restart = True
 
-    def _check_rank(self, locked: np.ndarray) -> None:
+    def _check_rank(self, locked: np.ndarray, J: np.ndarray | None = None) -> None:
+        """Raise unless the task can be served with ``locked`` joints, on the estimate ``J``
+        (m×n [m/rad]; default the estimator's own, the fast engine passes its loop's)."""
         free = ~locked
         idx = np.flatnonzero(locked)
         names = ("joints " if len(idx) > 1 else "joint ") + (
             ", ".join(str(j + 1) for j in idx) or "none"
         )
         verb = "are" if len(idx) > 1 else "is"
-        J = self.estimator.J
+        J = self.estimator.J if J is None else J
         norm = float(np.sqrt(np.sum(J * J)))
         if not norm <= self.blowup_ratio * max(self._J0_norm, 1e-12):
             raise EstimatorDivergedError(
@@ -282,7 +284,7 @@ class DMFFTCController:
                 f"{names} {verb} locked: {int(free.sum())} free joint(s) cannot serve a "
                 f"{self.m}-dimensional task"
             )
-        s = np.linalg.svd(self.estimator.J[:, free], compute_uv=False)
+        s = np.linalg.svd(J[:, free], compute_uv=False)
         if not (s[-1] > self.rank_tol * max(s[0], 1e-300)):
             raise InfeasibleError(
                 f"{names} {verb} locked: the free joints' estimated Jacobian has rank "

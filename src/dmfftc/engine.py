@@ -65,7 +65,6 @@ from dmfftc.engine_sensors import S_OUTLIERS, S_STALE
 from dmfftc.errors import ConfigError, EstimatorDivergedError, InfeasibleError
 from dmfftc.estimator import motor_babbling
 from dmfftc.estimator.babbling import babble_samples
-from dmfftc.estimator.model import ModelJacobian
 from dmfftc.kernel_cache import refresh_kernel_cache
 from dmfftc.plant.base import Measurement, Plant
 from dmfftc.plant.kinematic import KinematicPlant
@@ -270,7 +269,7 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
     tz = config.integrator == "taylor-zhang"
     fpar = [dt, controller.mu1, controller.beta, ea.mu2, ea.min_speed, tol, ea.alpha, ea.gain]
     fpar += [ea.lam, ea.p_max, ea.p0, ea.qdt, ea.rvar, ea.hessian2, ea.p_hessian]
-    fpar.append(getattr(controller, "damping", 0.0))  # the pseudoinverse baseline's λ
+    fpar.append(controller.damping if isinstance(controller, PseudoinverseController) else 0.0)
     ipar = [ea.order, ea.feedforward, tz, kind, iterations, ea.fused is not None, ea.secant]
     ipar += [ea.at_rest, controller.position_model is not None]  # the latter: open loop
     args = (
@@ -305,13 +304,8 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
 
 def _rank_check(prep: _Prepared, k: int) -> None:
     """``DMFFTCController._check_rank`` on the estimate of step ``k`` (the controller is idle)."""
-    Jh, theta_p, pos = prep.args[6][4], prep.args[5][0], prep.args[5][2]
-    estimator = prep.controller.estimator
-    if isinstance(estimator, ModelJacobian):  # its J at the measured angles, as the kernel's
-        estimator.J[:] = Jh[0]
-    else:
-        estimator.reset(Jh[0], theta_p, pos)
-    prep.controller._check_rank(prep.args[11][T_WANT].copy())
+    J = prep.args[6][4][0]  # the loop's estimate Ĵ_k (Jh[0])
+    prep.controller._check_rank(prep.args[11][T_WANT].copy(), J)
 
 
 def _run_prepared(prep: _Prepared) -> None:
