@@ -70,10 +70,20 @@ def settings(duration: float) -> dict[str, ScenarioConfig]:
 
 def rows(table: Table, duration: float, repeats: int) -> None:
     """One row per setting (see the module docstring)."""
-    table.section(f"paper-B, {duration:g} s at 1 kHz: `loop_seconds`, median of {repeats}")
+    title = f"paper-B, {duration:g} s at 1 kHz: `loop_seconds`, median of {repeats}"
+    compare_rows(table, title, settings(duration), repeats)
+
+
+def compare_rows(
+    table: Table, title: str, configs: dict[str, ScenarioConfig], repeats: int
+) -> None:
+    """A section ``title`` with one row per scenario of ``configs``: the median
+    ``loop_seconds`` of each loop (alternating, after a warm-up run of each) and whether
+    their arrays are equal. ``benchmarks/baselines.py`` uses it too."""
+    table.section(title)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        for name, cfg in settings(duration).items():
+        for name, cfg in configs.items():
             try:
                 fast = run(cfg, "fast")  # warm
             except ConfigError:  # an older dmfftc (PYTHONPATH): the readable loop only
