@@ -104,3 +104,19 @@ def test_pinv_kernel_is_the_damped_pseudoinverse_saturated() -> None:
     x = np.empty(3)
     pinv_kernel(J, np.array([0.4, 0.2]), -np.ones(3), np.ones(3), np.zeros(3, bool), 0.0, 2, x)
     np.testing.assert_allclose(x, np.linalg.pinv(J) @ np.array([0.4, 0.2]), atol=1e-12)
+
+
+def test_settings_a_baseline_ignores_do_not_send_it_to_the_readable_loop() -> None:
+    """The baselines use their model's Jacobian (not ``[estimator]``) and the pseudoinverse
+    solves no QP (not ``controller.solver``): a prefilter before ``fused`` or a qpsolvers
+    backend, which the compiled loop does not run, leave them compiled, and the run is the
+    readable loop's."""
+    base = _model_based(duration=0.5)
+    fused = base.with_overrides(estimator="fused")
+    prefiltered = replace(fused, estimator=replace(fused.estimator, filter_tau=0.005))
+    assert unsupported_reason(prefiltered.with_overrides(controller="model-free")) is not None
+    _both(prefiltered)
+    pinv = _model_based(duration=0.5, kind="pseudoinverse")
+    _both(pinv.with_overrides(solver="qpsolvers:daqp"))
+    free = pinv.with_overrides(controller="model-free", solver="qpsolvers:daqp")
+    assert unsupported_reason(free) is not None

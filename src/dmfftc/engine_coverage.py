@@ -49,12 +49,17 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
         return f"the fast engine runs the kinematic plant only, not {config.plant.kind!r}{hint}"
     if config.task != "position":
         return f"the fast engine runs the position task only, not {config.task!r}{hint}"
-    if SOLVERS.get(solver) is not _SOLVERS.get(solver, False):
+    # the baselines use their model's Jacobian, not the [estimator] (model-based and the
+    # pseudoinverse), and the pseudoinverse solves no QP: settings they ignore refuse nothing
+    own_estimator = config.controller.kind == "model-free"
+    if config.controller.kind != "pseudoinverse" and SOLVERS.get(solver) is not _SOLVERS.get(
+        solver, False
+    ):
         return f"the fast engine supports the solvers {', '.join(_SOLVERS)}, not {solver!r}{hint}"
-    if config.estimator.filter_tau > 0 and kind not in _PREFILTERED:
+    if own_estimator and config.estimator.filter_tau > 0 and kind not in _PREFILTERED:
         names = ", ".join(_PREFILTERED)
         return f"the fast engine runs a prefilter (filter_tau > 0) before {names} only{hint}"
-    if kind not in _ESTIMATORS:
+    if own_estimator and kind not in _ESTIMATORS:
         names = ", ".join(_ESTIMATORS)
         return f"the fast engine supports the estimators {names}, not {kind!r}{hint}"
     if config.integrator not in INTEGRATORS:
