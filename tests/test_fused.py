@@ -177,6 +177,29 @@ def test_registry_defaults_and_warnings() -> None:
         build_controller(slow, slow.robot.n, 3)
 
 
+def test_a_prefilter_in_front_of_fused_warns_what_it_drops() -> None:
+    """``filter_tau > 0`` before ``fused`` (explicit, or chosen by ``auto`` on noisy sensors)
+    warns that r̂, the stamps and the commands are dropped; before ``ds1`` (``auto`` on ideal
+    sensors) a short prefilter does not, and ``filter_tau = 0`` before ``fused`` does not."""
+    noisy = get_scenario("paper-B").with_overrides(position_noise=1e-4)
+    short = dataclasses.replace(noisy.estimator, filter_tau=0.004)  # below 5φ
+    with pytest.warns(EstimatorWarning, match='in front of "fused".*raw sample'):
+        build_controller(dataclasses.replace(noisy, estimator=short), noisy.robot.n, 3)
+    explicit = dataclasses.replace(noisy, estimator=dataclasses.replace(short, kind="fused"))
+    with pytest.warns(EstimatorWarning, match='in front of "fused"'):
+        build_controller(explicit, noisy.robot.n, 3)
+    with pytest.warns(EstimatorWarning):
+        res = simulate(explicit.with_overrides(duration=0.05))
+    assert any('in front of "fused"' in w for w in res.to_dict()["warnings"])  # kept in JSON
+    ideal = get_scenario("paper-B")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        build_controller(
+            dataclasses.replace(ideal, estimator=short), ideal.robot.n, 3
+        )  # auto: ds1 on ideal sensors
+        build_controller(noisy.with_overrides(estimator="fused"), noisy.robot.n, 3)
+
+
 def test_noisy_paper_b_tracks_within_the_noise_floor() -> None:
     cfg = get_scenario("paper-B").with_overrides(position_noise=1e-4, duration=5.0)
     res = simulate(cfg)

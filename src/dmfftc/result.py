@@ -166,7 +166,8 @@ class Result:
                     "estimator_failures": self.estimator_failures,
                 }
             )
-        norms = np.sqrt(np.sum(self.J_est**2, axis=(1, 2)))
+        with np.errstate(over="ignore", invalid="ignore"):  # a blown-up estimate: inf, reported
+            norms = np.sqrt(np.sum(self.J_est**2, axis=(1, 2)))
         j0 = max(float(np.linalg.norm(self.J0)), 1e-12)
         blown = np.flatnonzero(~(norms <= hc.blowup_ratio * j0))
         blow_note = ""

@@ -133,6 +133,13 @@ def estimator_choice_warnings(
             f"{sensors.position_noise:g} m, joint_noise = {sensors.joint_noise:g} rad); "
             f'estimator.kind = "fused" (or "auto") filters them'
         )
+    if kind == "fused" and config.filter_tau > 0:
+        out.append(
+            f'estimator.filter_tau = {config.filter_tau:g} s in front of "fused": the fused '
+            f"filter then sees low-passed samples without their time stamps or the commands, "
+            f"and the controller tracks the raw sample, not the fused position; set "
+            f"filter_tau = 0 (the fused filter does the filtering)"
+        )
     if config.filter_tau > 5.0 * dt:
         out.append(
             f"estimator.filter_tau = {config.filter_tau:g} s is above 5φ = {5.0 * dt:g} s: "
@@ -147,8 +154,11 @@ def warn_estimator_choice(
     """Warn (:class:`EstimatorWarning`) on a choice measured to fail (issue 9).
 
     An explicit differencing estimator (``ds1``, ``ds2``, ``broyden``) with declared
-    position or joint noise, and a prefilter ``filter_tau`` above 5φ (0.02 s already
-    failed on some seeds at φ = 1 ms, 0.1 s on all).
+    position or joint noise, a prefilter ``filter_tau`` above 5φ (0.02 s already
+    failed on some seeds at φ = 1 ms, 0.1 s on all), and any prefilter in front of
+    ``fused``: :class:`~dmfftc.estimator.filtered.FilteredEstimator` feeds its inner
+    estimator through ``update`` alone, so the fused filter's r̂, its frame time stamps and
+    the commands it predicts the joints with are dropped.
     """
     for text in estimator_choice_warnings(config, kind, sensors, dt):
         warnings.warn(text, EstimatorWarning, stacklevel=2)
