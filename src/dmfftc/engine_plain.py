@@ -8,7 +8,8 @@ It is the same loop body, the same kernels called in the same order on the same 
 results are the same bits, tested against the readable loop), compiled as a leaf kernel
 (:data:`dmfftc.kernel_options.LEAF`): the general loop keeps numba's reference counting
 because the fused estimator and the detector allocate. The small kernels of the body (the
-gate, the QP assembly, the clamp, the plant step and the array copies) are inlined into it
+gate, the QP assembly, the clamp, the plant step, DS-I/DS-II's update and the array copies)
+are inlined into it
 (numba's ``inline="always"`` on the same Python source): a call of a compiled function
 passes each array field by field, which cost more than these kernels' own work. On ideal
 sensors the sensing after a plant step is a copy (what
@@ -65,6 +66,7 @@ _clamp = njit(inline="always")(clamp_kernel.py_func)
 _sent = njit(inline="always")(_sent_kernel.py_func)
 _gate = njit(inline="always")(gate_kernel.py_func)
 _plant = njit(inline="always")(_plant_step.py_func)
+_zeroing = njit(inline="always")(zeroing_update.py_func)
 
 
 @njit(**LEAF)
@@ -150,8 +152,8 @@ def plain_steps(  # type: ignore[no-untyped-def]
             _reset_estimator(est, mtheta, mpos, J)
             est_k, restart = 0, False
         else:
-            est_k = zeroing_update(mtheta, mpos, est[0], est[1], est[2], est[3], est[4], est_k,
-                                   order, dt, mu2, min_speed, feedforward)  # fmt: skip
+            est_k = _zeroing(mtheta, mpos, est[0], est[1], est[2], est[3], est[4], est_k,
+                             order, dt, mu2, min_speed, feedforward)  # fmt: skip
         if ok and finite2(J):
             copy2(J, J_good)
         elif ok:  # DMFFTCController.step: back to the last finite estimate
