@@ -136,6 +136,35 @@ def test_rank_deficient_free_joints_raise_infeasible_without_nan():
         simulate(cfg)
 
 
+def test_a_non_finite_fused_position_falls_back_to_the_raw_sample():
+    """An estimator's own r̂ is tracked when finite; a non-finite r̂ is replaced by the
+    measured position (the command then equals the one of an estimator without r̂, to
+    1e-15 rad/s), and a finite r̂ does move the command."""
+    from dmfftc.estimator.zeroing import ZeroingEstimator
+
+    class WithPosition(ZeroingEstimator):
+        r_hat: np.ndarray | None = None
+
+        @property
+        def position(self) -> np.ndarray | None:
+            return self.r_hat
+
+    J0 = np.arange(18.0).reshape(3, 6) / 18 + np.eye(3, 6)
+    no_lock, no_limit = np.zeros(6, dtype=bool), np.full(6, math.inf)
+
+    def command(r_hat: np.ndarray | None) -> np.ndarray:
+        est = WithPosition(1e-3)
+        est.r_hat = r_hat
+        ctrl = _controller(estimator=est)
+        ctrl.reset(Measurement(np.zeros(6), np.zeros(3)), J0)
+        m = Measurement(np.full(6, 1e-4), np.array([1e-4, 0.0, 0.0]))
+        return ctrl.step(m, np.array([2e-4, 0.0, 0.0]), np.zeros(3), no_lock, no_limit)
+
+    raw = command(None)
+    np.testing.assert_allclose(command(np.array([math.nan, 0.0, 0.0])), raw, rtol=0, atol=1e-15)
+    assert np.max(np.abs(command(np.array([0.0, 0.0, 0.0])) - raw)) > 1e-3  # r̂ is used
+
+
 def test_non_finite_measurement_is_rejected_with_a_zero_command():
     ctrl = _controller()
     J0 = np.arange(18.0).reshape(3, 6) / 18

@@ -364,15 +364,13 @@ class DMFFTCController:
             self._J_good[:] = J
         if locked.tobytes() != self._locked_key:
             self._set_locked(locked)
-        fused = self.estimator.position
-        # a fusing estimator's r̂ is tracked instead of the raw sample (ModelJacobian's
-        # ``position`` is its forward-kinematics method, not an estimate: skipped)
-        if isinstance(fused, np.ndarray):
-            r_e = fused
         if self.position_model is not None:
             r_e = self.position_model(theta)
         else:
-            fused = self.estimator.position  # a fused estimator's r̂ (None: the raw sample)
+            # a fusing estimator's r̂ is tracked instead of the raw sample, unless it is not
+            # finite (None: the raw sample; ModelJacobian's ``position`` is its
+            # forward-kinematics method, not an estimate: skipped)
+            fused = self.estimator.position
             if isinstance(fused, np.ndarray) and all_finite(fused):
                 r_e = fused
         assemble_qp(

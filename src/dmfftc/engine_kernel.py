@@ -377,7 +377,10 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
                 _take(limit_tl, k, slim)
             if open_loop:  # DMFFTCController.step: position_model(θ)
                 dh_position(mtheta, *mdh, rpos)
-            assemble_qp(J, locked, rd, vd, rpos, mtheta, mu1, beta, *limits, slim, C, d, lo, hi)
+            tracked = rpos
+            if fused_on and not open_loop and not _finite(rpos):  # DMFFTCController.step
+                tracked = mpos  # a non-finite r̂: the raw sample
+            assemble_qp(J, locked, rd, vd, tracked, mtheta, mu1, beta, *limits, slim, C, d, lo, hi)
             # C, d, ξ± are finite and ordered by construction here (validated scenario, the
             # finite-estimate fall-back and assemble_qp), so the wrappers' check_problem_kernel
             # is not repeated; only a non-finite right-hand side is caught
