@@ -17,16 +17,21 @@ from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar
 
 import numpy as np
+from numba import njit
 
 from dmfftc.errors import ConfigError
+from dmfftc.kernel_options import LEAF
 from dmfftc.trajectory import Trajectory
 
 __all__ = [
+    "CHART_SINGULAR",
     "TASKS",
     "PoseTrajectory",
     "matrix_from_rotvec",
+    "pose_vector",
     "rotation_angle",
     "rotvec_from_matrix",
+    "rotvec_kernel",
     "task_dim",
 ]
 
@@ -40,24 +45,68 @@ def task_dim(task: str) -> int:
     return 3 if task == "position" else 6
 
 
-# The two maps below run once per control step in the plant (``KinematicPlant``), where a
-# scipy Rotation per call costs ~30x more (3.5 µs vs 100 µs, loaded machine); batch metrics
-# over a whole run use scipy.spatial.transform (Result.orientation_error_deg). test_task.py
-# cross-checks these against scipy.
-def rotvec_from_matrix(R: np.ndarray) -> np.ndarray:
-    """The rotation vector (axis × angle, angle in [0, π)) of a rotation matrix [rad]."""
+#: What the pose task's plant raises when the orientation reaches the chart's singularity.
+CHART_SINGULAR = (
+    "pose task: the orientation has turned by π from the start; the "
+    "rotation-vector chart is singular there"
+)
+
+
+# Hand-written on purpose (issue 12): the two kernels below run once per control step in the
+# plant (``KinematicPlant`` and the fast engine's compiled loop), where neither scipy nor a
+# Python function can be called (a scipy Rotation per call costs ~30x more: 3.5 µs vs 100 µs,
+# loaded machine); batch metrics over a whole run use scipy.spatial.transform
+# (Result.orientation_error_deg). test_task.py cross-checks them against scipy.
+@njit(**LEAF)
+def rotvec_kernel(R: np.ndarray, out: np.ndarray) -> bool:
+    """``out`` (3,) = the rotation vector (axis × angle, angle in [0, π)) of ``R`` [rad].
+
+    Returns False (``out`` then unset) within 1e-6 rad of angle π, where the chart is
+    singular.
+    """
     c = max(-1.0, min(1.0, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)))
     angle = math.acos(c)
-    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    s = math.sin(angle)
+    w0, w1, w2 = R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]
     if angle < 1e-6:  # first order: R ≈ I + [o]×
-        return 0.5 * w
+        out[0], out[1], out[2] = 0.5 * w0, 0.5 * w1, 0.5 * w2
+        return True
     if math.pi - angle < 1e-6:
-        raise ConfigError(
-            "pose task: the orientation has turned by π from the start; the "
-            "rotation-vector chart is singular there"
-        )
-    return angle / (2.0 * s) * w
+        return False
+    f = angle / (2.0 * math.sin(angle))
+    out[0], out[1], out[2] = f * w0, f * w1, f * w2
+    return True
+
+
+@njit(**LEAF)
+def pose_vector(T: np.ndarray, R0: np.ndarray, R: np.ndarray, out: np.ndarray) -> bool:
+    """The pose task vector ``out`` (6,) = ``[p; log(R_T R₀ᵀ)]`` [m, rad] of the frame ``T``.
+
+    Args:
+        T: the end-effector frame (4×4): rotation ``R_T`` and position ``p`` [m].
+        R0: the end-effector rotation at the start (3×3).
+        R: scratch (3×3): ``R_T R₀ᵀ`` on return.
+        out: output (6,).
+
+    Returns:
+        False at the chart's singularity (:func:`rotvec_kernel`).
+    """
+    for i in range(3):
+        out[i] = T[i, 3]
+        for j in range(3):
+            R[i, j] = T[i, 0] * R0[j, 0] + T[i, 1] * R0[j, 1] + T[i, 2] * R0[j, 2]
+    return rotvec_kernel(R, out[3:])
+
+
+def rotvec_from_matrix(R: np.ndarray) -> np.ndarray:
+    """The rotation vector (axis × angle, angle in [0, π)) of a rotation matrix [rad].
+
+    Raises:
+        ConfigError: the angle is within 1e-6 rad of π (:data:`CHART_SINGULAR`).
+    """
+    out = np.empty(3)
+    if not rotvec_kernel(np.ascontiguousarray(R, dtype=float), out):
+        raise ConfigError(CHART_SINGULAR)
+    return out
 
 
 def matrix_from_rotvec(v: np.ndarray) -> np.ndarray:

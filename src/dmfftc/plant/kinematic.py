@@ -22,7 +22,7 @@ from numba import njit
 from dmfftc.errors import ConfigError, DmfftcError
 from dmfftc.plant.base import Measurement, Plant
 from dmfftc.robot import DHRobot, dh_frames, dh_position
-from dmfftc.task import rotvec_from_matrix, task_dim
+from dmfftc.task import CHART_SINGULAR, pose_vector, task_dim
 
 __all__ = ["INTEGRATORS", "KinematicPlant", "kinematic_step"]
 
@@ -88,6 +88,7 @@ class KinematicPlant(Plant):
         self._m = task_dim(task)
         self._frames = np.empty((robot.n + 1, 4, 4))
         self._R0 = np.eye(3)
+        self._rot = np.empty((3, 3))  # scratch: R R0ᵀ
         n = robot.n
         self._dh = robot.dh_arrays
         self._theta = np.zeros(n)
@@ -116,9 +117,10 @@ class KinematicPlant(Plant):
             dh_position(self._theta, *self._dh, pos)
             return Measurement(self._theta.copy(), pos)
         dh_frames(self._theta, *self._dh, self._frames)  # pose task: [p; log(R R0ᵀ)]
-        T = self._frames[-1]
-        o = rotvec_from_matrix(T[:3, :3] @ self._R0.T)
-        return Measurement(self._theta.copy(), np.concatenate([T[:3, 3], o]))
+        pos = np.empty(6)
+        if not pose_vector(self._frames[-1], self._R0, self._rot, pos):
+            raise ConfigError(CHART_SINGULAR)
+        return Measurement(self._theta.copy(), pos)
 
     def reset(self, theta0: np.ndarray) -> Measurement:
         theta0 = np.asarray(theta0, dtype=float)
