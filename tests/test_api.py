@@ -47,9 +47,9 @@ def test_simulate_takes_the_fast_loop_when_it_supports_the_scenario(monkeypatch)
 
 def test_simulate_falls_back_to_the_readable_loop(monkeypatch):
     calls = _spy(monkeypatch)
-    dmfftc.simulate(get_scenario("iiwa-pose").with_overrides(duration=0.05))  # the pose task
-    assert calls == ["readable"]
     cfg = get_scenario("paper-B").with_overrides(duration=0.05)
+    dmfftc.simulate(cfg.with_overrides(solver="qpsolvers:daqp"))  # a solver it does not mirror
+    assert calls == ["readable"]
     dmfftc.simulate(cfg, KinematicPlant(cfg.robot))  # an external plant
     dmfftc.simulate(cfg, engine="readable")
     assert calls == ["readable"] * 3
@@ -61,8 +61,8 @@ def test_simulate_rejects_bad_engine_choices():
         dmfftc.simulate(cfg, engine="turbo")
     with pytest.raises(ConfigError, match="engine 'fast' drives its own kinematic plant"):
         dmfftc.simulate(cfg, KinematicPlant(cfg.robot), engine="fast")
-    with pytest.raises(ConfigError, match="position task only"):
-        dmfftc.simulate(get_scenario("iiwa-pose"), engine="fast")
+    with pytest.raises(ConfigError, match="supports the solvers exact, lvi"):
+        dmfftc.simulate(cfg.with_overrides(solver="qpsolvers:daqp"), engine="fast")
 
 
 def test_result_plot_writes_the_figures_of_run_out(tmp_path: Path, capsys):

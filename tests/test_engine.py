@@ -245,15 +245,12 @@ def test_every_built_in_scenario_is_run_or_refused_with_a_reason(name: str):
             simulate_fast(config)
 
 
-def test_unsupported_task_and_plant():
+def test_unsupported_plant():
     base = get_scenario("paper-B")
-    for config in (
-        get_scenario("iiwa-pose"),  # the pose task (every controller runs compiled now)
-        dataclasses.replace(base, plant=dataclasses.replace(base.plant, kind="mujoco")),
-    ):
-        assert not supports(config)
-        with pytest.raises(ConfigError, match="fast engine runs"):
-            simulate_fast(config)
+    config = dataclasses.replace(base, plant=dataclasses.replace(base.plant, kind="mujoco"))
+    assert not supports(config)
+    with pytest.raises(ConfigError, match="fast engine runs"):
+        simulate_fast(config)
 
 
 def test_results_do_not_share_the_cached_path():

@@ -70,11 +70,13 @@ def test_a_noisy_campaign_chunk_in_one_parallel_call_equals_the_readable_runs():
 
 def test_what_the_compiled_loop_leaves_to_the_readable_one():
     """Encoder noise runs compiled under the fused filter (tests/test_engine_fused_noise.py)
-    and with detect = true (tests/test_engine_detect.py); the pose task does not."""
+    and with detect = true (tests/test_engine_detect.py); a prefilter in front of fused
+    does not."""
     assert unsupported_reason(_noisy("fused", joint_noise=1e-4)) is None
     assert unsupported_reason(replace(_noisy("fused", joint_noise=1e-4), detect=True)) is None
-    reason = unsupported_reason(get_scenario("iiwa-pose"))
-    assert reason is not None and "position task only" in reason and "simulate" in reason
+    cfg = _noisy("fused", position_noise=1e-4)
+    reason = unsupported_reason(replace(cfg, estimator=replace(cfg.estimator, filter_tau=0.004)))
+    assert reason is not None and "prefilter" in reason and "simulate" in reason
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")

@@ -1,9 +1,10 @@
 """The fast engine: the control loop of :func:`dmfftc.simulation.simulate` in one numba call.
 
 :func:`simulate_fast` runs a scenario made of the built-in components (the model-free
-controller on the position task, the kinematic plant (Euler or Taylor–Zhang) with ideal or
-declared sensors (:mod:`dmfftc.engine_sensors`: encoder and camera noise, camera rate and
-latency, the runtime's gate and clamp), DS-I/DS-II, Broyden, RLS, Kalman (with or without its
+controller on the position or the pose task, the baselines on the position task, the
+kinematic plant (Euler or Taylor–Zhang) with ideal or declared sensors
+(:mod:`dmfftc.engine_sensors`: encoder and camera noise, camera rate and latency, the
+runtime's gate and clamp), DS-I/DS-II, Broyden, RLS, Kalman (with or without its
 Hessian state), the fused filter (:mod:`dmfftc.engine_fused`: its Hessian state, its
 revolute chain and its joint-angle filter of encoder noise too) and the prefilter
 (:mod:`dmfftc.engine_estimator`), QP2's built-in objectives, the ``lvi`` and ``exact``
@@ -45,9 +46,15 @@ from dmfftc.engine_estimator import estimator_arguments, mirrored
 from dmfftc.engine_fused import fused_arguments
 from dmfftc.engine_glue import HOLD
 from dmfftc.engine_health import loss_step, runtime_health
-from dmfftc.engine_inputs import fault_timeline, objective_arguments, path_samples
+from dmfftc.engine_inputs import (
+    RecordingPlant,
+    fault_timeline,
+    objective_arguments,
+    path_samples,
+)
 from dmfftc.engine_kernel import (
     _BAD_PROBLEM,
+    _CHART,
     _DIVERGED,
     _DONE,
     _EST_FAILURES,
@@ -66,8 +73,7 @@ from dmfftc.errors import ConfigError, EstimatorDivergedError, InfeasibleError
 from dmfftc.estimator import motor_babbling
 from dmfftc.estimator.babbling import babble_samples
 from dmfftc.kernel_cache import refresh_kernel_cache
-from dmfftc.plant.base import Measurement, Plant
-from dmfftc.plant.kinematic import KinematicPlant
+from dmfftc.plant.base import Plant
 from dmfftc.pseudoinverse import PseudoinverseController
 from dmfftc.result import Result
 from dmfftc.scenario.config import ScenarioConfig
@@ -76,6 +82,7 @@ from dmfftc.simulation import build_controller
 from dmfftc.solver.base import raise_for_problem_code
 from dmfftc.solver.exact import ExactSolver
 from dmfftc.solver.lvi import LVISolver
+from dmfftc.task import CHART_SINGULAR
 from dmfftc.warmup import compiling, warm_readable
 
 __all__ = ["ENGINES", "run", "simulate_fast", "supports", "unsupported_reason"]
@@ -85,25 +92,6 @@ def _refresh_cache() -> None:
     """Flush numba's cache of the fused kernels if a module compiled into them has changed."""
     kernels = (("_plant_step", _plant_step), ("plain_steps", plain_steps))
     refresh_kernel_cache((*kernels, ("_episode_kernel", _episode_kernel)), _KERNEL_MODULES)
-
-
-class _RecordingPlant(KinematicPlant):
-    """The kinematic plant, remembering the angles it went through (to hand its state over)."""
-
-    def reset(self, theta0: np.ndarray) -> Measurement:
-        meas = super().reset(theta0)
-        self.thetas = [meas.theta]
-        return meas
-
-    def step(self, command: np.ndarray, dt: float) -> Measurement:
-        meas = super().step(command, dt)
-        self.thetas.append(meas.theta)
-        return meas
-
-    def history(self) -> tuple[np.ndarray, int]:
-        """``(θ_{k−1}; θ_{k−2})`` [rad] as a (2, n) array and the steps ``k`` since the reset."""
-        th, k = self.thetas, len(self.thetas) - 1
-        return np.array([th[max(k - 1, 0)], th[max(k - 2, 0)]]), k
 
 
 def _solver_settings(controller: DMFFTCController) -> tuple[int, int, float]:
@@ -228,7 +216,7 @@ class _Prepared:
 def _prepare(config: ScenarioConfig) -> _Prepared:
     """Babble, sample the path, build the controller and the kernel's arguments for ``config``."""
     robot = config.robot
-    plant = _RecordingPlant(robot, config.integrator)
+    plant = RecordingPlant(robot, config.integrator, task=config.task)
     n, m = plant.n_joints, plant.task_dim
     dt, N = config.dt, config.steps
     times = np.arange(N + 1) * dt
@@ -278,7 +266,15 @@ def _prepare(config: ScenarioConfig) -> _Prepared:
         (controller.theta_lo, controller.theta_hi, controller.vmax),
         np.array(fpar),
         np.array(ipar, dtype=np.int64),
-        (theta_p, hist, pos, np.zeros(n, bool), np.full(n, np.inf), np.ones(n)),
+        (
+            theta_p,
+            hist,
+            pos,
+            np.zeros(n, bool),
+            np.full(n, np.inf),
+            np.ones(n),
+            *plant.pose_state(),
+        ),
         (
             meas.theta.copy(),
             meas.position.copy(),
@@ -360,6 +356,8 @@ def pause(prep: _Prepared, code: int, k: int, problem: int) -> None:
     """What the kernel returned for at step ``k``: the rank check, or raise its error."""
     if code == _BAD_PROBLEM:
         raise_for_problem_code(problem)
+    if code == _CHART:  # KinematicPlant._measure raises it there
+        raise ConfigError(CHART_SINGULAR)
     if code == _DIVERGED:
         raise EstimatorDivergedError(
             f"the Jacobian estimate blew up at t = {k * prep.config.dt:.6g} s when the detector's "

@@ -47,8 +47,6 @@ def unsupported_reason(config: ScenarioConfig) -> str | None:
         return f"the fast engine runs the built-in objectives only, not {objective!r}{hint}"
     if config.plant.kind != "kinematic":
         return f"the fast engine runs the kinematic plant only, not {config.plant.kind!r}{hint}"
-    if config.task != "position":
-        return f"the fast engine runs the position task only, not {config.task!r}{hint}"
     # the baselines use their model's Jacobian, not the [estimator] (model-based and the
     # pseudoinverse), and the pseudoinverse solves no QP: settings they ignore refuse nothing
     own_estimator = config.controller.kind == "model-free"

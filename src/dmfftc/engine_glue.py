@@ -17,13 +17,15 @@ import numpy as np
 from numba import njit
 
 from dmfftc.kernel_options import LEAF
-from dmfftc.robot import dh_position
+from dmfftc.robot import dh_frames, dh_position
 from dmfftc.solver.base import kkt_residual_kernel
 from dmfftc.solver.exact import EXACT_CONVERGED, exact_kernel
 from dmfftc.solver.lvi import lvi_kernel
+from dmfftc.task import pose_vector
 
 #: Return codes of the step loops.
-DONE, RANK_CHECK, BAD_PROBLEM, DIVERGED = 0, 1, 2, 3
+#: ``CHART``: the pose task's orientation reached the rotation-vector chart's singularity.
+DONE, RANK_CHECK, BAD_PROBLEM, DIVERGED, CHART = 0, 1, 2, 3, 4
 #: Slots of the loops' integer state vector ``istate`` (it carries the loop state across a
 #: pause): plant step, estimator step, restart flag, rejected count, the last solve's ``n``
 #: and ``p`` (its warm start's shape), estimator failures, and the step at which the runtime
@@ -120,9 +122,11 @@ def _plant_step(cmd, plant, dh, k, dt, taylor_zhang, v):  # type: ignore[no-unty
     """``KinematicPlant.step`` in place: ``cmd`` [rad/s] for ``dt`` [s], then measure.
 
     ``plant`` and ``dh`` are those of :func:`_episode_kernel`, ``k`` the steps done since the
-    reset (the first two are Euler steps under Taylor–Zhang), ``v`` scratch (n,).
+    reset (the first two are Euler steps under Taylor–Zhang), ``v`` scratch (n,). Returns
+    False if the pose task's chart is singular at the new angles (the readable plant raises
+    ``ConfigError(CHART_SINGULAR)`` there).
     """
-    theta, hist, pos, locked, limit, gain = plant
+    theta, hist, pos, locked, limit, gain, frames, rot = plant
     for j in range(theta.shape[0]):
         v[j] = 0.0 if locked[j] else min(max(cmd[j] * gain[j], -limit[j]), limit[j])
     for j in range(theta.shape[0]):
@@ -136,7 +140,11 @@ def _plant_step(cmd, plant, dh, k, dt, taylor_zhang, v):  # type: ignore[no-unty
         hist[1, j] = hist[0, j]
         hist[0, j] = th
         theta[j] = new
-    dh_position(theta, dh[0], dh[1], dh[2], dh[3], dh[4], pos)
+    if pos.shape[0] == 3:  # KinematicPlant._measure: the position task, r_e = f(θ)
+        dh_position(theta, dh[0], dh[1], dh[2], dh[3], dh[4], pos)
+        return True
+    dh_frames(theta, dh[0], dh[1], dh[2], dh[3], dh[4], frames)  # the pose task
+    return pose_vector(frames[theta.shape[0]], rot[0], rot[1], pos)
 
 
 @njit(**LEAF)

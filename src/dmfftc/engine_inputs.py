@@ -1,7 +1,8 @@
 """The inputs of the compiled loop that are the scenario's, not the controller's (Python side).
 
 The path's samples and the fault timeline at the loop's instants (kept across a campaign's
-episodes, which share them), and the arguments of QP2's objective. :mod:`dmfftc.engine`
+episodes, which share them), the arguments of QP2's objective, and the plant that babbles
+before the loop and hands its state over (:class:`RecordingPlant`). :mod:`dmfftc.engine`
 builds the rest of the kernel's arguments.
 """
 
@@ -16,10 +17,12 @@ from dmfftc.errors import ConfigError
 from dmfftc.faults import FaultSchedule
 from dmfftc.objective import Objective
 from dmfftc.objective.builtin import CompiledObjective
+from dmfftc.plant.base import Measurement
+from dmfftc.plant.kinematic import KinematicPlant
 from dmfftc.trajectory.base import Trajectory
 from dmfftc.trajectory.paper import Paper67
 
-__all__ = ["fault_timeline", "objective_arguments", "path_samples"]
+__all__ = ["RecordingPlant", "fault_timeline", "objective_arguments", "path_samples"]
 
 
 @functools.lru_cache(maxsize=16)
@@ -65,3 +68,29 @@ def objective_arguments(objective: Objective | None, n: int) -> tuple[np.ndarray
     state = np.array([code, objective.k], dtype=np.int64)
     limits = (objective.lower.copy(), objective.upper.copy(), objective.vmax.copy())
     return (state, par, freqs, *limits, objective.last.copy())
+
+
+class RecordingPlant(KinematicPlant):
+    """The kinematic plant, remembering the angles it went through (to hand its state over)."""
+
+    def reset(self, theta0: np.ndarray) -> Measurement:
+        meas = super().reset(theta0)
+        self.thetas = [meas.theta]
+        return meas
+
+    def step(self, command: np.ndarray, dt: float) -> Measurement:
+        meas = super().step(command, dt)
+        self.thetas.append(meas.theta)
+        return meas
+
+    def pose_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The pose task's frames (n + 1, 4, 4) and ``[R₀; scratch]`` (2, 3, 3) for the kernel's
+        plant step (small placeholders of the same types on the position task)."""
+        if self.task_dim == 3:
+            return np.empty((1, 4, 4)), np.empty((2, 3, 3))
+        return np.empty((self.n_joints + 1, 4, 4)), np.array([self._R0, np.eye(3)])
+
+    def history(self) -> tuple[np.ndarray, int]:
+        """``(θ_{k−1}; θ_{k−2})`` [rad] as a (2, n) array and the steps ``k`` since the reset."""
+        th, k = self.thetas, len(self.thetas) - 1
+        return np.array([th[max(k - 1, 0)], th[max(k - 2, 0)]]), k

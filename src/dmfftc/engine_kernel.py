@@ -33,6 +33,7 @@ from dmfftc.engine_fused import (
 )
 from dmfftc.engine_glue import (
     BAD_PROBLEM,
+    CHART,
     DIVERGED,
     DONE,
     EST_FAILURES,
@@ -97,7 +98,7 @@ _LVI, _EXACT, _PINV = SOLVER_LVI, SOLVER_EXACT, SOLVER_PINV
 #: The gate's verdict while the runtime holds (none of engine_sensors' verdicts).
 _HELD = -1
 #: Kernel return codes.
-_DONE, _RANK_CHECK, _BAD_PROBLEM, _DIVERGED = DONE, RANK_CHECK, BAD_PROBLEM, DIVERGED
+_DONE, _RANK_CHECK, _BAD_PROBLEM, _DIVERGED, _CHART = DONE, RANK_CHECK, BAD_PROBLEM, DIVERGED, CHART
 #: Slots of the integer state vector (it carries the loop state across a pause).
 _PLANT_K, _EST_K, _RESTART, _REJECTED, _SOL_N, _SOL_P, _EST_FAILURES = (
     PLANT_K,
@@ -115,6 +116,7 @@ _PLANT_K, _EST_K, _RESTART, _REJECTED, _SOL_N, _SOL_P, _EST_FAILURES = (
 _KERNEL_MODULES = (
     "dmfftc.kernel_options",
     "dmfftc.robot",
+    "dmfftc.task",  # the pose task's plant step (pose_vector)
     "dmfftc.controller",
     "dmfftc.estimator.zeroing",
     "dmfftc.estimator.broyden",
@@ -208,7 +210,8 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
         ``(code, k, problem)``: ``_DONE``; ``_RANK_CHECK`` at step ``k`` (``Jh[0]`` is its
         estimate: check it, then call again from ``k`` with ``resume``); or ``_BAD_PROBLEM``
         and the code of :func:`~dmfftc.solver.base.check_problem_kernel`; or ``_DIVERGED``
-        at step ``k``: the detector's rank check found the Jacobian estimate blown up.
+        at step ``k``: the detector's rank check found the Jacobian estimate blown up; or
+        ``_CHART`` after the plant step of step ``k − 1``: the pose task's chart is singular.
     """
     P, Vd, locked_tl, limit_tl, gain_tl, changes = path
     dt, mu1, beta, mu2, min_speed, tol = fpar[0], fpar[1], fpar[2], fpar[3], fpar[4], fpar[5]
@@ -220,7 +223,7 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
     model = secant == 5  # the model-based baseline: ModelJacobian, est[13:19] (engine_estimator)
     mdh, frames = (est[13], est[14], est[15], est[16], est[17]), est[18]
     order, feedforward, taylor_zhang = ipar[0], ipar[1] != 0, ipar[2] != 0
-    theta, _, pos, plant_locked, plant_limit, plant_gain = plant
+    theta, _, pos, plant_locked, plant_limit, plant_gain, _, _ = plant
     Jh = est[4]
     J = Jh[0]  # the estimate Ĵ_k (a view, made once: see _put)
     locked, ybuf, istate, fstate, J_good = ctrl
@@ -427,10 +430,13 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
         _put(x, command, k)
         residual[k] = last_res
         _put(J, J_est, k + 1)
-        _plant_step(x, plant, dh, plant_k, dt, taylor_zhang, v)
+        charted = _plant_step(x, plant, dh, plant_k, dt, taylor_zhang, v)
         sense_kernel(theta, pos, dt, sense)
         plant_k += 1
         k += 1
+        if not charted:  # the pose task's chart is singular: the readable plant raises
+            code = _CHART
+            break
     istate[_PLANT_K], istate[_EST_K], istate[_RESTART] = plant_k, est_k, 1 if restart else 0
     istate[_REJECTED], istate[_EST_FAILURES] = rejected, failures
     fstate[0] = last_res

@@ -28,6 +28,7 @@ from numba import njit
 from dmfftc.controller import assemble_qp
 from dmfftc.engine_glue import (
     BAD_PROBLEM,
+    CHART,
     DONE,
     RANK_CHECK,
     SOLVER_LVI,
@@ -109,7 +110,7 @@ def plain_steps(  # type: ignore[no-untyped-def]
     dt, mu1, beta, mu2, min_speed, tol = fpar[0], fpar[1], fpar[2], fpar[3], fpar[4], fpar[5]
     order, feedforward, taylor_zhang = ipar[0], ipar[1] != 0, ipar[2] != 0
     lvi, max_iterations = ipar[3] == SOLVER_LVI, ipar[4]
-    theta, _, pos, plant_locked, plant_limit, plant_gain = plant
+    theta, _, pos, plant_locked, plant_limit, plant_gain, _, _ = plant
     J = est[4][0]
     locked, _, istate, _, J_good = ctrl
     theta_out, r_e_out, command, J_est, residual = out
@@ -190,11 +191,14 @@ def plain_steps(  # type: ignore[no-untyped-def]
         put1(x, command, k)
         residual[k] = last_res
         put2(J, J_est, k + 1)
-        _plant(x, plant, dh, plant_k, dt, taylor_zhang, v)
+        charted = _plant(x, plant, dh, plant_k, dt, taylor_zhang, v)
         copy1(theta, mtheta)  # sense_kernel on ideal sensors
         copy1(pos, mpos)
         plant_k += 1
         k += 1
+        if not charted:  # the pose task's chart is singular: the readable plant raises
+            code = CHART
+            break
     counts[0], counts[1], counts[2] = plant_k, est_k, 1 if restart else 0
     counts[3], counts[4] = rejected, failures
     return code, k, problem, last_res

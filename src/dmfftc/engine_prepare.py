@@ -60,7 +60,7 @@ def sense_arguments(
         N: the loop's steps.
     """
     robot: DHRobot = config.robot
-    n, m = robot.n, 3
+    n, m = robot.n, meas.position.shape[0]  # 3, or 6 on the pose task
     sensors = config.sensors
     si = np.zeros(16, dtype=np.int64)
     sf = np.zeros(14)

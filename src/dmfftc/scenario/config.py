@@ -150,6 +150,11 @@ class ScenarioConfig:
                 'task = "pose" needs a trajectory of kind "pose" (and a pose '
                 'trajectory needs task = "pose")'
             )
+        if m == 6 and self.controller.kind != "model-free":
+            raise ConfigError(
+                f'controller.kind = "{self.controller.kind}" supports task = "position" only '
+                f"(its model's Jacobian is 3×n); the pose task needs the model-free controller"
+            )
         self.schedule().check_task(m, self.duration)
         if self.controller.mu1 * self.dt >= 2.0:
             raise ConfigError(

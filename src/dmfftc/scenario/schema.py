@@ -155,7 +155,9 @@ class ScenarioFile(BaseModel):
     seed: NonNegativeInt = Field(0, description="seed of the sensor noise")
     detect: Flag = Field(False, description="detect faults online (Sec. V)")
     observer: table(ObserverConfig) = Field(default_factory=ObserverConfig)  # type: ignore[valid-type]
-    task: Literal["position", "pose"] = Field("position", description="m = 3 or m = 6")
+    task: Literal["position", "pose"] = Field(
+        "position", description="m = 3 or m = 6 (the pose task: model-free controller only)"
+    )
     safety: table(SafetyConfig) = Field(default_factory=SafetyConfig)  # type: ignore[valid-type]
     health: table(HealthConfig) = Field(default_factory=HealthConfig)  # type: ignore[valid-type]
 
