@@ -53,6 +53,24 @@ def test_the_pose_task_with_a_lock_detected_on_noisy_sensors_runs_compiled():
     assert float(np.max(np.abs(fast.r_measured - fast.r_e))) > 1e-6  # the sensors act
 
 
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_both_noises_on_the_pose_task_take_the_per_axis_fused_filter():
+    """The revolute chain (the fused default where camera and encoders are both noisy)
+    models a position Jacobian: on the pose task the default is the per-axis filter, not a
+    refusal of a structure nobody set; and it runs compiled, as the readable loop."""
+    base = _pose(duration=0.5, estimator="auto")
+    sensors = dataclasses.replace(base.sensors, position_noise=1e-5, joint_noise=1e-5)
+    config = dataclasses.replace(base, sensors=sensors, seed=5)
+    fast, ref = simulate_fast(config), simulate(config)
+    assert fast.to_dict()["estimator"] == "fused"
+    assert_same_runs(fast, ref)
+    position = get_scenario("paper-B").with_overrides(duration=0.05)
+    position = dataclasses.replace(position, sensors=sensors)
+    from dmfftc.simulation import build_controller
+
+    assert build_controller(position, 7, 3).estimator.structure == "revolute"  # m = 3: kept
+
+
 def test_the_pose_task_with_a_baseline_is_refused_before_the_run():
     """The baselines' model Jacobian is 3×n: a one-line ConfigError, not numpy's broadcast
     error from inside the loop."""

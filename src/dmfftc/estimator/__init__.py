@@ -199,12 +199,15 @@ def make_estimator(name: str, dt: float, **options: Any) -> Estimator:
     return ESTIMATORS[name](dt, **options)
 
 
-def build_estimator(config: EstimatorConfig, sensors: SensorConfig, dt: float) -> Estimator:
+def build_estimator(
+    config: EstimatorConfig, sensors: SensorConfig, dt: float, task_dim: int = 3
+) -> Estimator:
     """The estimator of a scenario: ``config.kind`` resolved against the declared sensors.
 
     ``auto`` becomes ``fused`` or ``ds1`` (:func:`resolve_estimator`); ``fused`` gets its
     noise options from ``sensors`` (:func:`sensor_options`; ``config.params`` override
-    them); a choice measured to fail warns (:func:`warn_estimator_choice`); a prefilter
+    them, and the default structure of :func:`default_structure` for ``task_dim``, the
+    task's m); a choice measured to fail warns (:func:`warn_estimator_choice`); a prefilter
     ``filter_tau > 0`` wraps the result. The one place a scenario's estimator is made
     (``simulation.build_controller``; the runtime's core should call it too).
 
@@ -220,7 +223,7 @@ def build_estimator(config: EstimatorConfig, sensors: SensorConfig, dt: float) -
     options = (config if kind == config.kind else replace(config, kind=kind)).options()
     if kind == "fused":
         defaults: dict[str, Any] = dict(sensor_options(sensors, dt, config.babble_step))
-        if default_structure(sensors, options) == "revolute":
+        if default_structure(sensors, options, task_dim) == "revolute":
             defaults["structure"] = "revolute"
         options = {**defaults, **options}
     warn_estimator_choice(config, kind, sensors, dt)

@@ -43,12 +43,14 @@ def sensor_options(sensors: SensorConfig, dt: float, babble_step: float) -> dict
 STRUCTURE_OPTIONS = ("structure", "hessian", "drift_rate")
 
 
-def default_structure(sensors: SensorConfig, params: Mapping[str, Any]) -> str:
-    """The fused filter's default ``structure`` for the declared sensors.
+def default_structure(sensors: SensorConfig, params: Mapping[str, Any], task_dim: int = 3) -> str:
+    """The fused filter's default ``structure`` for the declared sensors and the task's m.
 
     ``"revolute"`` (Eqs. (F8)–(F10)) where both the camera and the encoders are declared
-    noisy (σr > 0 and σθ > 0) and ``params`` choose none of :data:`STRUCTURE_OPTIONS`;
-    ``"none"`` otherwise. Measured (docs/estimators.md, "A revolute chain's Jacobian"):
+    noisy (σr > 0 and σθ > 0), the task is the 3-D position task (the revolute chain models
+    a position Jacobian: ``task_dim = 3``) and ``params`` choose none of
+    :data:`STRUCTURE_OPTIONS`; ``"none"`` otherwise (the pose task among them). Measured
+    (docs/estimators.md, "A revolute chain's Jacobian"):
     with both noises the structure brings paper-B, iiwa14-B and paper-G from 0.028–0.030 mm
     to 0.017–0.020 mm (median of seeds 0–9); with noise-free encoders it is also better in
     RMSE but several times slower than the per-axis filter in the compiled engine (see
@@ -59,4 +61,4 @@ def default_structure(sensors: SensorConfig, params: Mapping[str, Any]) -> str:
     """
     noisy = sensors.position_noise > 0 and sensors.joint_noise > 0
     chosen = any(k in params for k in STRUCTURE_OPTIONS)
-    return "revolute" if noisy and not chosen else "none"
+    return "revolute" if noisy and task_dim == 3 and not chosen else "none"

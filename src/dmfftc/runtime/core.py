@@ -72,7 +72,7 @@ def _core(
     common: dict[str, Any],
 ) -> DMFFTCController:
     if controller.kind == "model-free":
-        est = build_estimator(estimator, sensors or SensorConfig(), dt)
+        est = build_estimator(estimator, sensors or SensorConfig(), dt, common["task_dim"])
         return DMFFTCController(
             solver=make_solver(controller.solver, **controller.solver_options()),
             estimator=est,
