@@ -1,0 +1,88 @@
+"""paper-B's compiled loop, this checkout against another one, in alternating processes.
+
+For a change to the leaf loop too small for ``benchmarks/run.py`` to resolve on a shared
+machine: each round runs one child process per tree (this checkout's ``src`` and
+``--baseline-src``), and each child times ``--runs`` loops of paper-B by the CPU time of its
+thread (``time.thread_time`` around ``_run_prepared``, after a warm run: compilation is
+never timed). The minimum is the least disturbed figure; the median is printed beside it.
+Each child also prints the sum of its commands, so that a change meant to keep the bits can
+be seen to keep them.
+
+Run from the repository root::
+
+    python benchmarks/loop_ab.py --baseline-src /tmp/old/src
+    python benchmarks/loop_ab.py --baseline-src /tmp/old/src --solver lvi --rounds 3
+
+Nothing here is a test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+_SRC = Path(__file__).resolve().parents[1] / "src"
+
+
+def child(solver: str, runs: int) -> None:
+    """Print ``min median checksum`` [ms, ms, rad/s] of ``runs`` paper-B loops."""
+    import warnings
+
+    import numpy as np
+
+    from dmfftc.engine import _prepare, _run_prepared, simulate_fast
+    from dmfftc.scenario import get_scenario
+
+    warnings.simplefilter("ignore")
+    config = get_scenario("paper-B").with_overrides(solver=solver, iterations=50)
+    simulate_fast(config)  # compile or load every kernel first
+    times = []
+    for _ in range(runs):
+        prep = _prepare(config)
+        start = time.thread_time()
+        _run_prepared(prep)
+        times.append(time.thread_time() - start)
+    check = float(np.sum(prep.result(0.0, 0.0).command))
+    print(f"{1e3 * min(times):.3f} {1e3 * statistics.median(times):.3f} {check:.17g}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the rounds and print the table (Markdown)."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--baseline-src", type=Path, required=True, help="the other src/")
+    parser.add_argument("--solver", choices=("exact", "lvi"), default="exact")
+    parser.add_argument("--runs", type=int, default=101, help="loops per process (101)")
+    parser.add_argument("--rounds", type=int, default=2, help="processes per tree (2)")
+    parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.child:
+        child(args.solver, args.runs)
+        return 0
+    if args.runs < 1 or args.rounds < 1 or not (args.baseline_src / "dmfftc").is_dir():
+        parser.error("--runs and --rounds must be at least 1; --baseline-src must hold dmfftc/")
+    trees = {"this checkout": _SRC, "baseline": args.baseline_src.resolve()}
+    out: dict[str, list[list[str]]] = {name: [] for name in trees}
+    for _ in range(args.rounds):
+        for name, src in trees.items():
+            env = {**os.environ, "PYTHONPATH": str(src)}
+            cmd = [sys.executable, __file__, "--child", "--baseline-src", str(src)]
+            cmd += ["--solver", args.solver, "--runs", str(args.runs)]
+            text = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
+            out[name].append(text.stdout.split()[-3:])
+    print(f"paper-B {args.solver}, thread CPU of the loop [ms], {args.runs} loops per process")
+    print("| tree | min per process | median per process | sum of commands |")
+    print("|---|---|---|---|")
+    for name, rows in out.items():
+        mins = " / ".join(r[0] for r in rows)
+        meds = " / ".join(r[1] for r in rows)
+        print(f"| {name} | {mins} | {meds} | {', '.join(sorted({r[2] for r in rows}))} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
