@@ -8,11 +8,9 @@ Run from the repository root::
     python benchmarks/pose.py
     python benchmarks/pose.py --repeats 5
 
-Per row: the median ``loop_seconds`` of :func:`dmfftc.engine.run` with ``engine = "fast"``
-and ``"readable"`` (same process, alternating, after a warm-up run of each), their ratio and
-whether the arrays are equal (:func:`real_sensors.compare_rows`). Against an older dmfftc
-(``PYTHONPATH=<its worktree>/src``) the rows it cannot compile time the readable loop only.
-Nothing here is a test.
+The rows are those of ``benchmarks/real_sensors.py`` (:func:`real_sensors.compare_rows`:
+both loops' median ``loop_seconds``, their ratio, whether the arrays are equal; an older
+dmfftc on ``PYTHONPATH`` times its readable loop only). Nothing here is a test.
 """
 
 from __future__ import annotations
