@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from dmfftc.detection_event import EVENT_KINDS, DetectionEvent, EventKind
+from dmfftc.detector_zones import DEGRADED, HEALTHY, LOCKED, UNSURE, window_zone, zone
 from dmfftc.displacement import DisplacementTest
 from dmfftc.errors import ConfigError
 from dmfftc.observer import MIN_COMMAND_FLOOR, JointStateObserver
@@ -57,7 +58,7 @@ BoolArray = NDArray[np.bool_]
 #: Per-joint beliefs of :class:`FaultDetector`.
 JOINT_STATES: tuple[str, ...] = ("healthy", "degraded", "locked")
 
-_HEALTHY, _DEGRADED, _LOCKED = 0, 1, 2
+_HEALTHY, _DEGRADED, _LOCKED = HEALTHY, DEGRADED, LOCKED
 
 
 class FaultDetector:
@@ -379,31 +380,13 @@ class FaultDetector:
 
     def _window_zone(self, state: int, q: float, sd: float) -> int | None:
         """The zone the displacement ratio ``q ± confidence·sd`` is confidently in, or None."""
-        lo, hi = q - self.confidence * sd, q + self.confidence * sd
-        if hi < self.lock_level:
-            return _LOCKED
-        if lo >= self.recover_level:
-            return _HEALTHY
-        if state == _LOCKED:
-            if hi < self.lock_release:
-                return _LOCKED
-            return _DEGRADED if lo >= self.lock_release and hi < self.degrade_level else None
-        if state == _DEGRADED:
-            return _DEGRADED if lo >= self.lock_level and hi < self.recover_level else None
-        if lo >= self.degrade_level:
-            return _HEALTHY
-        return _DEGRADED if lo >= self.lock_level and hi < self.degrade_level else None
+        z = window_zone(state, q, sd, self.confidence, self.lock_level, self.lock_release,
+                        self.degrade_level, self.recover_level)  # fmt: skip
+        return None if z == UNSURE else int(z)
 
     def _zone(self, state: int, s: float) -> int:
-        if state == _LOCKED:
-            if s >= self.recover_level:
-                return _HEALTHY
-            return _DEGRADED if s >= self.lock_release else _LOCKED
-        if s < self.lock_level:
-            return _LOCKED
-        if state == _DEGRADED:
-            return _HEALTHY if s >= self.recover_level else _DEGRADED
-        return _DEGRADED if s < self.degrade_level else _HEALTHY
+        return int(zone(state, s, self.lock_level, self.lock_release, self.degrade_level,
+                        self.recover_level))  # fmt: skip
 
     def update(
         self, theta_measured: ArrayLike, command_previous: ArrayLike, t: float | None = None

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from dmfftc.detector_zones import DEGRADED, HEALTHY, LOCKED, window_zone, zone
 from dmfftc.displacement_prune import displacement_scan_pruned
 from dmfftc.kernel_options import LEAF
 from dmfftc.observer import observer_update
@@ -31,7 +32,7 @@ __all__ = ["DP_SIZE", "EVENT_CODES", "detect_arguments"]  # the per-step kernels
 
 #: Event kinds in the event buffer's column 2 (``DetectionEvent.kind``).
 EVENT_CODES = ("locked", "degraded", "recovered", "released")
-_HEALTHY, _DEGRADED, _LOCKED = 0, 1, 2
+_HEALTHY, _DEGRADED, _LOCKED = HEALTHY, DEGRADED, LOCKED
 #: Slots of the float parameters ``dp``.
 (P_DT, P_MU3, P_K1, P_K2, P_MIN_CMD, P_SLO, P_SHI, P_LOCK, P_LOCK_REL, P_DEGRADE, P_RECOVER,
  P_PERSIST_H, P_PERSIST_D, P_PERSIST_L, P_EFF_TAU, P_PROBE_SPEED, P_PROBE_PERIOD,
@@ -136,35 +137,15 @@ def _transition(det, i, zone, now):  # type: ignore[no-untyped-def]
 
 @njit(**LEAF)
 def _zone(dp, state, s):  # type: ignore[no-untyped-def]
-    """``FaultDetector._zone``: the zone of σ̂ = ``s`` for a joint in ``state``."""
-    if state == _LOCKED:
-        if s >= dp[P_RECOVER]:
-            return _HEALTHY
-        return _DEGRADED if s >= dp[P_LOCK_REL] else _LOCKED
-    if s < dp[P_LOCK]:
-        return _LOCKED
-    if state == _DEGRADED:
-        return _HEALTHY if s >= dp[P_RECOVER] else _DEGRADED
-    return _DEGRADED if s < dp[P_DEGRADE] else _HEALTHY
+    """``FaultDetector._zone``: :func:`~dmfftc.detector_zones.zone` with ``dp``'s thresholds."""
+    return zone(state, s, dp[P_LOCK], dp[P_LOCK_REL], dp[P_DEGRADE], dp[P_RECOVER])
 
 
 @njit(**LEAF)
 def _window_zone(dp, state, q, sd):  # type: ignore[no-untyped-def]
-    """``FaultDetector._window_zone``: the zone ``q ± confidence·sd`` is surely in, or -1."""
-    lo, hi = q - dp[P_CONF] * sd, q + dp[P_CONF] * sd
-    if hi < dp[P_LOCK]:
-        return _LOCKED
-    if lo >= dp[P_RECOVER]:
-        return _HEALTHY
-    if state == _LOCKED:
-        if hi < dp[P_LOCK_REL]:
-            return _LOCKED
-        return _DEGRADED if lo >= dp[P_LOCK_REL] and hi < dp[P_DEGRADE] else -1
-    if state == _DEGRADED:
-        return _DEGRADED if lo >= dp[P_LOCK] and hi < dp[P_RECOVER] else -1
-    if lo >= dp[P_DEGRADE]:
-        return _HEALTHY
-    return _DEGRADED if lo >= dp[P_LOCK] and hi < dp[P_DEGRADE] else -1
+    """``FaultDetector._window_zone``: :func:`~dmfftc.detector_zones.window_zone`, or -1."""
+    return window_zone(state, q, sd, dp[P_CONF], dp[P_LOCK], dp[P_LOCK_REL], dp[P_DEGRADE],
+                       dp[P_RECOVER])  # fmt: skip
 
 
 @njit(**LEAF)

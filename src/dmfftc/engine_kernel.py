@@ -132,6 +132,7 @@ _KERNEL_MODULES = (
     "dmfftc.solver.exact_line_search",
     "dmfftc.engine_sensors",
     "dmfftc.engine_fused",
+    "dmfftc.detector_zones",
     "dmfftc.engine_detect",
     "dmfftc.engine_settle",
     "dmfftc.engine_glue",

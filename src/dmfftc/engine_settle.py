@@ -17,6 +17,7 @@ import math
 import numpy as np
 from numba import njit
 
+from dmfftc.detector_zones import HEALTHY, LOCKED
 from dmfftc.engine_detect import (
     P_BLOWUP,
     P_J0_NORM,
@@ -42,7 +43,7 @@ from dmfftc.engine_detect import (
 
 __all__: list[str] = []  # the loop's own kernels (detect_settle)
 
-_HEALTHY, _LOCKED = 0, 2
+_HEALTHY, _LOCKED = HEALTHY, LOCKED
 
 
 @njit(cache=True)
