@@ -30,6 +30,15 @@ def test_rotation_vector_round_trip(seed):
     assert abs(rotation_angle(v, np.zeros(3)) - np.linalg.norm(v)) < 1e-9
 
 
+def test_rotation_vector_refuses_what_its_kernel_cannot_read():
+    """The kernel has no bounds checks: a wrong shape or a NaN is refused before it."""
+    for bad in (np.eye(2), np.eye(4), np.full((3, 3), np.nan), np.zeros(9)):
+        with pytest.raises(ValueError, match="finite 3×3"):
+            rotvec_from_matrix(bad)
+    with pytest.raises(ConfigError, match="singular"):
+        rotvec_from_matrix(np.diag([1.0, -1.0, -1.0]))  # π about x
+
+
 def test_pose_path_derivatives_match_finite_differences():
     traj = PoseTrajectory(
         path=Circle(radius=0.03, period=10.0), amplitude=(0.1, -0.05, 0.02), period=7.0

@@ -101,10 +101,14 @@ def rotvec_from_matrix(R: np.ndarray) -> np.ndarray:
     """The rotation vector (axis × angle, angle in [0, π)) of a rotation matrix [rad].
 
     Raises:
+        ValueError: ``R`` is not a finite 3×3 array (the kernel has no bounds checks).
         ConfigError: the angle is within 1e-6 rad of π (:data:`CHART_SINGULAR`).
     """
+    M = np.ascontiguousarray(R, dtype=float)
+    if M.shape != (3, 3) or not np.isfinite(M).all():
+        raise ValueError(f"R must be a finite 3×3 rotation matrix, got shape {np.shape(R)}")
     out = np.empty(3)
-    if not rotvec_kernel(np.ascontiguousarray(R, dtype=float), out):
+    if not rotvec_kernel(M, out):
         raise ConfigError(CHART_SINGULAR)
     return out
 
