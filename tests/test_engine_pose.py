@@ -73,10 +73,18 @@ def test_both_noises_on_the_pose_task_take_the_per_axis_fused_filter():
 
 def test_the_pose_task_with_a_baseline_is_refused_before_the_run():
     """The baselines' model Jacobian is 3×n: a one-line ConfigError, not numpy's broadcast
-    error from inside the loop."""
+    error from inside the loop, from a scenario and from the streaming runtime alike."""
+    from dmfftc.runtime import Controller
+    from dmfftc.runtime.config import JointLimits
+    from dmfftc.scenario import ControllerConfig
+
+    robot = get_scenario("iiwa-pose").robot
     for kind in ("model-based", "pseudoinverse"):
         with pytest.raises(ConfigError, match=f'controller.kind = "{kind}" supports task'):
             _pose(controller=kind)
+        with pytest.raises(ConfigError, match=f'controller.kind = "{kind}" supports task'):
+            Controller(JointLimits.from_robot(robot), 1e-3, 6,
+                       controller=ControllerConfig(kind=kind), model=robot)  # fmt: skip
 
 
 def test_pose_vector_is_position_and_rotation_vector_of_the_frame():

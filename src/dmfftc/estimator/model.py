@@ -11,10 +11,25 @@ from typing import ClassVar
 
 import numpy as np
 
+from dmfftc.errors import ConfigError
 from dmfftc.estimator.base import Estimator
 from dmfftc.robot import DHRobot, dh_position, dh_position_jacobian
 
-__all__ = ["ModelJacobian"]
+__all__ = ["ModelJacobian", "check_model_task"]
+
+
+def check_model_task(kind: str, task_dim: int) -> None:
+    """Refuse a controller that uses :class:`ModelJacobian` on a task other than the 3-D
+    position task (its model Jacobian is 3×n).
+
+    Raises:
+        ConfigError: ``task_dim`` is not 3.
+    """
+    if task_dim != 3:
+        raise ConfigError(
+            f'controller.kind = "{kind}" supports task = "position" only '
+            f"(its model's Jacobian is 3×n); the pose task needs the model-free controller"
+        )
 
 
 class ModelJacobian(Estimator):

@@ -7,7 +7,7 @@ from typing import Any
 from dmfftc.controller import DMFFTCController
 from dmfftc.errors import ConfigError
 from dmfftc.estimator import build_estimator, estimator_choice_warnings, resolve_estimator
-from dmfftc.estimator.model import ModelJacobian
+from dmfftc.estimator.model import ModelJacobian, check_model_task
 from dmfftc.objective import make_objective
 from dmfftc.pseudoinverse import PseudoinverseController
 from dmfftc.runtime.config import JointLimits
@@ -83,6 +83,7 @@ def _core(
             f"controller.kind = {controller.kind!r} needs a kinematic model (model=DHRobot); "
             f"use kind = 'model-free' for the model-free scheme"
         )
+    check_model_task(controller.kind, common["task_dim"])
     jac = ModelJacobian(model)
     if controller.feedback == "model":
         common["position_model"] = jac.position_at

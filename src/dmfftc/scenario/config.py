@@ -7,6 +7,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from dmfftc.errors import ConfigError
+from dmfftc.estimator.model import check_model_task
 from dmfftc.faults import Fault, FaultSchedule
 from dmfftc.robot import DHRobot
 from dmfftc.scenario.parts import (
@@ -150,11 +151,8 @@ class ScenarioConfig:
                 'task = "pose" needs a trajectory of kind "pose" (and a pose '
                 'trajectory needs task = "pose")'
             )
-        if m == 6 and self.controller.kind != "model-free":
-            raise ConfigError(
-                f'controller.kind = "{self.controller.kind}" supports task = "position" only '
-                f"(its model's Jacobian is 3×n); the pose task needs the model-free controller"
-            )
+        if self.controller.kind != "model-free":  # refused here, before any run or sweep
+            check_model_task(self.controller.kind, m)
         self.schedule().check_task(m, self.duration)
         if self.controller.mu1 * self.dt >= 2.0:
             raise ConfigError(
