@@ -121,6 +121,6 @@ def test_the_compiled_plant_step_reports_the_charts_singularity():
         if charted:
             np.testing.assert_allclose(plant[2][3:], [0.0, 0.0, angle], rtol=0, atol=1e-9)
         else:
-            with pytest.raises(ConfigError, match="singular"):
+            with pytest.raises(ConfigError) as err:
                 rotvec_from_matrix(R @ R0.T)
-    assert "singular" in CHART_SINGULAR
+            assert str(err.value) == CHART_SINGULAR  # what pause() raises for CHART

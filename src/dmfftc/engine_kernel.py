@@ -176,7 +176,9 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
             instead of DS-I/DS-II, 5 the model's Jacobian (the model-based baselines;
             ``open_loop``: its ``feedback = "model"``, the error term on ``f_model(θ)``;
             ``noise_at_rest``: Kalman's setting).
-        plant: ``(θ [rad], (θ_{k−1}; θ_{k−2}), r_e [m], locked, speed_limit, effectiveness)``.
+        plant: ``(θ [rad], (θ_{k−1}; θ_{k−2}), r_e [m], locked, speed_limit, effectiveness,
+            frames, [R₀; scratch])``: the last two the pose task's (n + 1, 4, 4) and (2, 3, 3)
+            (placeholders on the position task; ``RecordingPlant.pose_state``).
         est: ``(θ, r, V, W, Jh, fq, fr, P, P2, Ph, Hp, g, idx, *model, frames)``:
             ``zeroing_update``'s state, then
             the prefilter's two stages of the angles (2, n) and the position (2, m) ((2, 0)
@@ -382,7 +384,7 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
             if open_loop:  # DMFFTCController.step: position_model(θ)
                 dh_position(mtheta, *mdh, rpos)
             tracked = rpos
-            if fused_on and not open_loop and not _finite(rpos):  # DMFFTCController.step
+            if fused_on and not _finite(rpos):  # DMFFTCController.step
                 tracked = mpos  # a non-finite r̂: the raw sample
             assemble_qp(J, locked, rd, vd, tracked, mtheta, mu1, beta, *limits, slim, C, d, lo, hi)
             # C, d, ξ± are finite and ordered by construction here (validated scenario, the
