@@ -239,10 +239,10 @@ def test_the_fused_default_structure_follows_the_declared_sensors(
     from dmfftc.sensors import SensorConfig
 
     sensors = SensorConfig(position_noise=position_noise, joint_noise=joint_noise)
-    assert default_structure(sensors, params) == expected
+    assert default_structure(sensors, params, 3) == expected
     base = get_scenario("paper-B").estimator
     config = dataclasses.replace(base, kind="fused", params=params)
-    est = build_estimator(config, sensors, 1e-3)
+    est = build_estimator(config, sensors, 1e-3, 3)
     inner = getattr(est, "inner", est)
     assert isinstance(inner, FusedEstimator)
     assert inner.structure == (params.get("structure") or expected)

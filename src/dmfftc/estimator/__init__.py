@@ -200,7 +200,7 @@ def make_estimator(name: str, dt: float, **options: Any) -> Estimator:
 
 
 def build_estimator(
-    config: EstimatorConfig, sensors: SensorConfig, dt: float, task_dim: int = 3
+    config: EstimatorConfig, sensors: SensorConfig, dt: float, task_dim: int
 ) -> Estimator:
     """The estimator of a scenario: ``config.kind`` resolved against the declared sensors.
 

@@ -43,7 +43,7 @@ def sensor_options(sensors: SensorConfig, dt: float, babble_step: float) -> dict
 STRUCTURE_OPTIONS = ("structure", "hessian", "drift_rate")
 
 
-def default_structure(sensors: SensorConfig, params: Mapping[str, Any], task_dim: int = 3) -> str:
+def default_structure(sensors: SensorConfig, params: Mapping[str, Any], task_dim: int) -> str:
     """The fused filter's default ``structure`` for the declared sensors and the task's m.
 
     ``"revolute"`` (Eqs. (F8)–(F10)) where both the camera and the encoders are declared
