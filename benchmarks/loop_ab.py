@@ -54,7 +54,7 @@ def child(solver: str, runs: int) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Run the rounds and print the table (Markdown)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--baseline-src", type=Path, required=True, help="the other src/")
+    parser.add_argument("--baseline-src", type=Path, help="the other checkout's src/")
     parser.add_argument("--solver", choices=("exact", "lvi"), default="exact")
     parser.add_argument("--runs", type=int, default=101, help="loops per process (101)")
     parser.add_argument("--rounds", type=int, default=2, help="processes per tree (2)")
@@ -63,15 +63,17 @@ def main(argv: list[str] | None = None) -> int:
     if args.child:
         child(args.solver, args.runs)
         return 0
-    if args.runs < 1 or args.rounds < 1 or not (args.baseline_src / "dmfftc").is_dir():
-        parser.error("--runs and --rounds must be at least 1; --baseline-src must hold dmfftc/")
+    if args.runs < 1 or args.rounds < 1:
+        parser.error("--runs and --rounds must be at least 1")
+    if args.baseline_src is None or not (args.baseline_src / "dmfftc").is_dir():
+        parser.error("--baseline-src must be the src/ folder of another dmfftc checkout")
     trees = {"this checkout": _SRC, "baseline": args.baseline_src.resolve()}
     out: dict[str, list[list[str]]] = {name: [] for name in trees}
     for _ in range(args.rounds):
         for name, src in trees.items():
             env = {**os.environ, "PYTHONPATH": str(src)}
-            cmd = [sys.executable, __file__, "--child", "--baseline-src", str(src)]
-            cmd += ["--solver", args.solver, "--runs", str(args.runs)]
+            cmd = [sys.executable, __file__, "--child", "--solver", args.solver]
+            cmd += ["--runs", str(args.runs)]
             text = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
             out[name].append(text.stdout.split()[-3:])
     print(f"paper-B {args.solver}, thread CPU of the loop [ms], {args.runs} loops per process")
