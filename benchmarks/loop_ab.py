@@ -1,17 +1,20 @@
-"""paper-B's compiled loop, this checkout against another one, in alternating processes.
+"""The compiled loop, this checkout against another one, in alternating processes.
 
-For a change to the leaf loop too small for ``benchmarks/run.py`` to resolve on a shared
+For a change to the loop too small for ``benchmarks/run.py`` to resolve on a shared
 machine: each round runs one child process per tree (this checkout's ``src`` and
-``--baseline-src``), and each child times ``--runs`` loops of paper-B by the CPU time of its
-thread (``time.thread_time`` around ``_run_prepared``, after a warm run: compilation is
-never timed). The minimum is the least disturbed figure; the median is printed beside it.
-Each child also prints the sum of its commands, so that a change meant to keep the bits can
-be seen to keep them.
+``--baseline-src``), and each child times ``--runs`` loops by the CPU time of its thread
+(``time.thread_time`` around ``_run_prepared``, after a warm run: compilation is never
+timed): paper-B (``--case paper-B``, the default), or each of the first 6 episodes of
+``run.py``'s noisy detected campaign (``--case noisy-campaign``: σr = 1e-4 m, the fused
+filter, ``detect = true``; the episodes' figures added up). The minimum is the least
+disturbed figure; the median is printed beside it. Each child also prints the sum of its
+commands, so that a change meant to keep the bits can be seen to keep them.
 
 Run from the repository root::
 
     python benchmarks/loop_ab.py --baseline-src /tmp/old/src
     python benchmarks/loop_ab.py --baseline-src /tmp/old/src --solver lvi --rounds 3
+    python benchmarks/loop_ab.py --baseline-src /tmp/old/src --case noisy-campaign
 
 Nothing here is a test.
 """
@@ -29,8 +32,13 @@ from pathlib import Path
 _SRC = Path(__file__).resolve().parents[1] / "src"
 
 
-def child(solver: str, runs: int) -> None:
-    """Print ``min median checksum`` [ms, ms, rad/s] of ``runs`` paper-B loops."""
+def child(case: str, solver: str, runs: int) -> None:
+    """Print ``min median checksum`` [ms, ms, rad/s] of ``runs`` loops of each episode, summed.
+
+    ``case`` ``paper-B``: paper-B with ``solver`` (50 iterations for lvi); ``noisy-campaign``:
+    the first 6 episodes of ``benchmarks/run.py``'s noisy campaign row (σr = 1e-4 m, fused,
+    ``detect = true``), the minima and medians of the episodes added up.
+    """
     import warnings
 
     import numpy as np
@@ -39,29 +47,41 @@ def child(solver: str, runs: int) -> None:
     from dmfftc.scenario import get_scenario
 
     warnings.simplefilter("ignore")
-    config = get_scenario("paper-B").with_overrides(solver=solver, iterations=50)
-    simulate_fast(config)  # compile or load every kernel first
-    times = []
-    for _ in range(runs):
-        prep = _prepare(config)
-        start = time.thread_time()
-        _run_prepared(prep)
-        times.append(time.thread_time() - start)
-    check = float(np.sum(prep.result(0.0, 0.0).command))
-    print(f"{1e3 * min(times):.3f} {1e3 * statistics.median(times):.3f} {check:.17g}")
+    if case == "paper-B":
+        configs = [get_scenario("paper-B").with_overrides(solver=solver, iterations=50)]
+    else:
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        from run import noisy_campaign_configs  # beside this script
+
+        configs = noisy_campaign_configs(6)[0]
+    low = mid = check = 0.0
+    for config in configs:
+        simulate_fast(config)  # compile or load every kernel first
+        times = []
+        for _ in range(runs):
+            prep = _prepare(config)
+            start = time.thread_time()
+            _run_prepared(prep)
+            times.append(time.thread_time() - start)
+        low, mid = low + min(times), mid + statistics.median(times)
+        check += float(np.sum(prep.result(0.0, 0.0).command))
+    print(f"{1e3 * low:.3f} {1e3 * mid:.3f} {check:.17g}")
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the rounds and print the table (Markdown)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--baseline-src", type=Path, help="the other checkout's src/")
+    parser.add_argument("--case", choices=("paper-B", "noisy-campaign"), default="paper-B")
     parser.add_argument("--solver", choices=("exact", "lvi"), default="exact")
-    parser.add_argument("--runs", type=int, default=101, help="loops per process (101)")
+    parser.add_argument("--runs", type=int, help="loops per process (paper-B 101, else 5)")
     parser.add_argument("--rounds", type=int, default=2, help="processes per tree (2)")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.runs is None:
+        args.runs = 101 if args.case == "paper-B" else 5
     if args.child:
-        child(args.solver, args.runs)
+        child(args.case, args.solver, args.runs)
         return 0
     if args.runs < 1 or args.rounds < 1:
         parser.error("--runs and --rounds must be at least 1")
@@ -72,11 +92,12 @@ def main(argv: list[str] | None = None) -> int:
     for _ in range(args.rounds):
         for name, src in trees.items():
             env = {**os.environ, "PYTHONPATH": str(src)}
-            cmd = [sys.executable, __file__, "--child", "--solver", args.solver]
-            cmd += ["--runs", str(args.runs)]
+            cmd = [sys.executable, __file__, "--child", "--case", args.case]
+            cmd += ["--solver", args.solver, "--runs", str(args.runs)]
             text = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
             out[name].append(text.stdout.split()[-3:])
-    print(f"paper-B {args.solver}, thread CPU of the loop [ms], {args.runs} loops per process")
+    what = f"paper-B {args.solver}" if args.case == "paper-B" else "6 noisy detected sweep episodes"
+    print(f"{what}, thread CPU of the loop [ms], {args.runs} loops per process (and episode)")
     print("| tree | min per process | median per process | sum of commands |")
     print("|---|---|---|---|")
     for name, rows in out.items():

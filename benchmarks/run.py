@@ -382,17 +382,12 @@ def campaign_episode_rows(table: Table, count: int) -> None:
         table.row("lost episodes: share of QPs not solved (infeasible or not converged)", shares)
 
 
-def noisy_campaign_rows(table: Table, limit: int, repeats: int = 3) -> None:
-    """The first ``limit`` episodes of ``examples/sweep.toml``: σr = 1e-4 m, fused, detected.
+def noisy_campaign_configs(limit: int) -> tuple[list[ScenarioConfig], list[ScenarioConfig]]:
+    """The first ``limit`` episodes of the sweep noisy and detected, and as the sweep has them.
 
-    The controller is not told the locks (``detect = true``: the observer and detector find
-    them online). One :func:`~dmfftc.batch.simulate_many` call (compiled, both cores; median
-    of ``repeats``) beside the same episodes on ideal sensors with the locks known (the
-    campaign's own setting) and the readable loop on the first two episodes (one
-    process), steps per second each.
+    Noisy: σr = 1e-4 m, ``estimator = "auto"`` (the fused filter), ``detect = true``, the
+    episode's seed.
     """
-    import warnings
-
     spec = load_sweep_spec(SWEEP)
     base = spec.base_config()
 
@@ -404,8 +399,21 @@ def noisy_campaign_rows(table: Table, limit: int, repeats: int = 3) -> None:
         )
 
     chosen = episodes(spec)[:limit]
-    configs = [noisy(ep) for ep in chosen]
-    ideal = [ep.config(base, spec) for ep in chosen]
+    return [noisy(ep) for ep in chosen], [ep.config(base, spec) for ep in chosen]
+
+
+def noisy_campaign_rows(table: Table, limit: int, repeats: int = 3) -> None:
+    """The first ``limit`` episodes of ``examples/sweep.toml``: σr = 1e-4 m, fused, detected.
+
+    The controller is not told the locks (``detect = true``: the observer and detector find
+    them online). One :func:`~dmfftc.batch.simulate_many` call (compiled, both cores; median
+    of ``repeats``) beside the same episodes on ideal sensors with the locks known (the
+    campaign's own setting) and the readable loop on the first two episodes (one
+    process), steps per second each.
+    """
+    import warnings
+
+    configs, ideal = noisy_campaign_configs(limit)
     steps = configs[0].steps
     table.section(
         f"noisy campaign: {limit} episodes of `examples/sweep.toml`, σr = 1e-4 m, fused, "

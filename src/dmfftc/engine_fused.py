@@ -7,6 +7,13 @@ revolute chain's :func:`~dmfftc.estimator.revolute.revolute_predict`) and
 is here is the class's bookkeeping (the ring of past states for late frames, the motion
 average of Eq. (F2), which frame is new) on the arrays of :func:`fused_arguments`, for
 :mod:`dmfftc.engine_kernel`. Hand-written loops, as everything that runs inside numba.
+
+The kernels of a step (:func:`fused_observe`, :func:`fused_restart`, :func:`fused_jacobian`
+and what they call) are leaf kernels (:data:`dmfftc.kernel_options.LEAF`): they allocate
+nothing (a late frame is replayed in the scratch of :func:`fused_arguments`; the revolute
+chain's ``F P Fᵀ`` is a :data:`~dmfftc.kernel_options.SELF_CONTAINED` kernel), so a call no
+longer counts the references of the state's 23 arrays. On the noisy detected campaign's
+episodes this took 0.89× the loop's CPU time, the same commands (docs/performance.md).
 """
 
 from __future__ import annotations
@@ -48,7 +55,9 @@ _TIME_TOL = 1e-9
 def fused_arguments(est: FusedEstimator | None, n: int, m: int) -> tuple[np.ndarray, ...]:
     """The fused filter's state for the kernel: a copy of ``est`` just after its reset.
 
-    ``est`` ``None`` (another estimator): placeholders the kernel does not read.
+    The last two entries are scratch for a late frame's replay (the ring's state at the
+    frame: ``x`` and ``P``'s shapes), so that the kernels allocate nothing. ``est`` ``None``
+    (another estimator): placeholders the kernel does not read.
     """
     if est is None:
         z1, z2 = np.zeros(1), np.zeros((1, 1))
@@ -56,7 +65,7 @@ def fused_arguments(est: FusedEstimator | None, n: int, m: int) -> tuple[np.ndar
                 np.zeros(n), np.zeros(m), np.zeros(n), np.zeros(n), np.zeros((m, m)),
                 np.zeros((1, m)), np.zeros((1, m)), np.zeros(m), np.zeros(m),
                 np.zeros(13, dtype=np.int64), np.zeros(21), np.zeros((2, m)),
-                np.zeros((3, n)), np.zeros((1, 1)))  # fmt: skip
+                np.zeros((3, n)), np.zeros((1, 1)), z1, z2)  # fmt: skip
     fi = np.zeros(13, dtype=np.int64)
     # the per-axis covariance, else dense (encoder noise and/or the Hessian state)
     fi[I_AXIS], fi[I_HESS] = (1 if est._axis else 0), (1 if est._hess else 0)
@@ -82,7 +91,7 @@ def fused_arguments(est: FusedEstimator | None, n: int, m: int) -> tuple[np.ndar
             est._D.copy(), est._Q.copy(), est._theta.copy(), est._rhat.copy(),
             est._dtheta.copy(), est._h.copy(), est._S.copy(), est._K.copy(), est._A.copy(),
             est._nu.copy(), est._rtmp.copy(), fi, ff, np.array([est._r0, est._offset]), jf,
-            rev)  # fmt: skip
+            rev, np.zeros_like(est._x), np.zeros_like(est._P))  # fmt: skip
 
 
 @njit(cache=True)
@@ -146,7 +155,7 @@ def fused_reset(fz, J0, theta0, r0):  # type: ignore[no-untyped-def]
     ff[G_NIS] = math.nan
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _predict(fz, x, P, dtheta, q, m):  # type: ignore[no-untyped-def]
     if fz[16][I_AXIS] != 0:
         axis_predict(x, P, dtheta, m, q[0], q[1], q[2], fz[17][G_DT], q[3], fz[16][I_RATE] != 0,
@@ -164,14 +173,22 @@ def _predict(fz, x, P, dtheta, q, m):  # type: ignore[no-untyped-def]
                   0.0, fz[10])  # fmt: skip
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _copy_row(src, dst):  # type: ignore[no-untyped-def]
     """``dst[:] = src`` (1-D) as a plain loop."""
     for i in range(src.shape[0]):
         dst[i] = src[i]
 
 
-@njit(cache=True)
+@njit(**LEAF)
+def _copy_matrix(src, dst):  # type: ignore[no-untyped-def]
+    """``dst[:, :] = src`` (2-D) as plain loops (a slice assignment may allocate)."""
+    for a in range(src.shape[0]):
+        for b in range(src.shape[1]):
+            dst[a, b] = src[a, b]
+
+
+@njit(**LEAF)
 def _advance(fz, theta, t, m):  # type: ignore[no-untyped-def]
     """``FusedEstimator._advance``: the encoder increment to ``theta`` at time ``t`` [s]."""
     x, P, T, X, PB, D, Q, ftheta, rhat = (
@@ -219,16 +236,13 @@ def _advance(fz, theta, t, m):  # type: ignore[no-untyped-def]
     T[h] = t
     _copy_row(dtheta, D[h])
     _copy_row(x, X[h])
-    Ph = PB[h]
-    for a in range(P.shape[0]):
-        for b in range(P.shape[1]):
-            Ph[a, b] = P[a, b]
+    _copy_matrix(P, PB[h])
     off = fz[18][1]  # "frame": the newest frame's offset carried forward (Eq. (F7))
     for i in range(m):
         rhat[i] = x[i] + off[i] if fi[I_FRAME] != 0 else x[i]
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _correct_at(fz, y, tau, m):  # type: ignore[no-untyped-def]
     """``FusedEstimator._correct_at``: frame ``y`` taken at ``tau`` [s], replayed (Eq. (F6))."""
     x0, P0, T, X, PB, D, Q, rhat = fz[0], fz[1], fz[2], fz[3], fz[4], fz[5], fz[6], fz[8]
@@ -247,10 +261,11 @@ def _correct_at(fz, y, tau, m):  # type: ignore[no-untyped-def]
         fi[I_STALE] += 1
         return
     k = (h - back) % L
-    if back == 0:
-        x, P = x0, P0
-    else:
-        x, P = X[k].copy(), PB[k].copy()
+    x, P = x0, P0
+    if back > 0:  # the ring's state at the frame, in the scratch (fused_arguments)
+        x, P = fz[21], fz[22]
+        _copy_row(X[k], x)
+        _copy_matrix(PB[k], P)
     if fi[I_AXIS] != 0:
         nis = axis_correct(x, P, y, n, ff[G_R_VAR], fz[12], fz[13], fz[14], fz[15])
     else:
@@ -264,16 +279,16 @@ def _correct_at(fz, y, tau, m):  # type: ignore[no-untyped-def]
     if frame:  # the frame's offset from the posterior, carried forward (Eq. (F7))
         for i in range(m):
             off[i] = (y[i] - x[i]) * ff[G_FRAME_W]
-    X[k, :] = x
-    PB[k, :, :] = P
+    _copy_row(x, X[k])
+    _copy_matrix(P, PB[k])
     for i in range(back):
         j = (k + 1 + i) % L
         _predict(fz, x, P, D[j], Q[j], m)
-        X[j, :] = x
-        PB[j, :, :] = P
+        _copy_row(x, X[j])
+        _copy_matrix(P, PB[j])
     if back:
-        x0[:] = x
-        P0[:, :] = P
+        _copy_row(x, x0)
+        _copy_matrix(P, P0)
     for i in range(m):
         if frame:
             rhat[i] = x0[i] + off[i]
@@ -281,7 +296,7 @@ def _correct_at(fz, y, tau, m):  # type: ignore[no-untyped-def]
             rhat[i] = x[i] if back else fz[15][i]
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def fused_observe(fz, theta, y, t, pt, stamped):  # type: ignore[no-untyped-def]
     """``FusedEstimator.observe(Measurement(θ, y, t, position_t = pt))`` in place.
 
@@ -321,7 +336,7 @@ def fused_observe(fz, theta, y, t, pt, stamped):  # type: ignore[no-untyped-def]
         _correct_at(fz, y, min(tau, t), m)
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def fused_restart(fz, theta, m):  # type: ignore[no-untyped-def]
     """``FusedEstimator.restart_differences``: advance with the encoders only."""
     for j in range(theta.shape[0]):
@@ -330,7 +345,7 @@ def fused_restart(fz, theta, m):  # type: ignore[no-untyped-def]
     _advance(fz, theta, fz[17][G_T] + fz[17][G_DT], m)
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def fused_jacobian(fz, J):  # type: ignore[no-untyped-def]
     """``FusedEstimator.J`` (the view into the state) copied into ``J`` (m×n)."""
     x = fz[0]

@@ -7,9 +7,9 @@ the ideal campaigns.
 It is the same loop body, the same kernels called in the same order on the same arrays (the
 results are the same bits, tested against the readable loop), compiled as a leaf kernel
 (:data:`dmfftc.kernel_options.LEAF`): the general loop keeps numba's reference counting
-because the fused estimator and the detector allocate. The small kernels of the body (the
-gate, the QP assembly, the clamp, the plant step, DS-I/DS-II's update and the array copies)
-are inlined into it
+because it allocates its scratch and the detector's settling allocates. The small kernels
+of the body (the gate, the QP assembly, the clamp, the plant step, DS-I/DS-II's update and
+the array copies) are inlined into it
 (numba's ``inline="always"`` on the same Python source): a call of a compiled function
 passes each array field by field, which cost more than these kernels' own work. On ideal
 sensors the sensing after a plant step is a copy (what

@@ -23,10 +23,12 @@ import math
 import numpy as np
 from numba import njit
 
+from dmfftc.kernel_options import LEAF
+
 __all__ = ["axis_correct", "axis_dense", "axis_predict", "axis_reset"]
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def axis_reset(Pa: np.ndarray, n: int, p_position: float, p0: float, p_rate: float) -> None:
     """``P_axis = diag(p_position, p0 I_n, p_rate I_n)`` in place (the reset, ``I_m ⊗ P₀``).
 
@@ -48,7 +50,7 @@ def axis_reset(Pa: np.ndarray, n: int, p_position: float, p0: float, p_rate: flo
         Pa[a, a] = p_rate
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def axis_predict(
     x: np.ndarray,
     Pa: np.ndarray,
@@ -126,7 +128,7 @@ def axis_predict(
         Pa[a, a] += q_rate
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def axis_correct(
     x: np.ndarray,
     Pa: np.ndarray,
@@ -202,7 +204,7 @@ def axis_correct(
     return nis
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def axis_dense(Pa: np.ndarray, m: int, n: int, P: np.ndarray) -> None:
     """The dense covariance ``P`` (N×N, the layout of ``fused_kernels``) of ``I_m ⊗ P_axis``."""
     K = Pa.shape[0]
@@ -217,7 +219,7 @@ def axis_dense(Pa: np.ndarray, m: int, n: int, P: np.ndarray) -> None:
                 P[ga, _glob(i, b, m, n)] = Pa[a, b]
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _glob(i: int, a: int, m: int, n: int) -> int:
     """The dense index of local index ``a`` of axis ``i``."""
     if a == 0:

@@ -17,10 +17,12 @@ import math
 import numpy as np
 from numba import njit
 
+from dmfftc.kernel_options import LEAF
+
 __all__ = ["fused_correct", "fused_predict", "fused_predict_hessian", "hessian_noise"]
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def fused_predict(
     x: np.ndarray,
     P: np.ndarray,
@@ -134,7 +136,7 @@ def fused_predict(
             P[a, a] += q_rate
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def fused_correct(
     x: np.ndarray,
     P: np.ndarray,
@@ -251,7 +253,7 @@ def fused_correct(
     return nis
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def fused_predict_hessian(
     x: np.ndarray,
     P: np.ndarray,
@@ -343,7 +345,7 @@ def fused_predict_hessian(
     hessian_noise(P, m, n, q_hess)
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _shrink_symmetrise_add(  # type: ignore[no-untyped-def]
     P, m, shrunk_end, jac_end, shrink, q_pos, q_jac
 ):
@@ -368,7 +370,7 @@ def _shrink_symmetrise_add(  # type: ignore[no-untyped-def]
         P[a, a] += q_jac
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def hessian_noise(P: np.ndarray, m: int, n: int, q: float) -> None:
     """Add ``q`` [(m/rad²)²] to the Hessian block of ``P``, keeping ``H`` symmetric.
 

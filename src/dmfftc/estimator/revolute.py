@@ -26,10 +26,12 @@ import math
 import numpy as np
 from numba import njit
 
+from dmfftc.kernel_options import LEAF, SELF_CONTAINED
+
 __all__ = ["revolute_predict", "revolute_transition"]
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def _cross_rows(  # type: ignore[no-untyped-def]
     F, row, col, a0, a1, a2, scale
 ):
@@ -43,7 +45,7 @@ def _cross_rows(  # type: ignore[no-untyped-def]
     F[row[2], col[1]] += scale * a0
 
 
-@njit(cache=True)
+@njit(**LEAF)
 def revolute_transition(
     x: np.ndarray, dtheta: np.ndarray, m: int, F: np.ndarray, w: np.ndarray, s: np.ndarray
 ) -> None:
@@ -143,7 +145,7 @@ def revolute_transition(
         x[o + 2] = z2 + a0 * z1 - a1 * z0
 
 
-@njit(cache=True)
+@njit(**SELF_CONTAINED)  # F P Fᵀ allocates: callable from the leaf kernels
 def revolute_predict(  # type: ignore[no-untyped-def]
     x, P, dtheta, m, q_pos, q_jac, q_axis, shrink, F, w, s
 ):

@@ -1,0 +1,118 @@
+"""What dmfftc.kernel_options promises: leaf kernels allocate nothing per call, and a
+SELF_CONTAINED kernel called from a leaf kernel frees what it allocates.
+
+numba's runtime counts its allocations and frees when its statistics are on
+(``memsys_enable_stats``); the counts are read around compiled calls. Arrays handed in from
+Python are wrapped once per call from Python, whatever the kernel does inside, so "nothing
+per step" is checked as: the counts of a run of many steps equal those of a run of one.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+from numba import njit
+from numba.core.runtime import _nrt_python, rtsys
+
+import dmfftc
+from dmfftc.engine import _prepare, _run_prepared
+from dmfftc.estimator.revolute import revolute_predict, revolute_transition
+from dmfftc.sensors import SensorConfig
+
+
+@pytest.fixture
+def nrt_stats() -> Iterator[None]:
+    enabled = _nrt_python.memsys_stats_enabled()
+    _nrt_python.memsys_enable_stats()
+    yield
+    if not enabled:
+        _nrt_python.memsys_disable_stats()
+
+
+def _counts() -> tuple[int, int]:
+    stats = rtsys.get_allocation_stats()
+    return stats.alloc, stats.free
+
+
+@njit(cache=False, _nrt=False)
+def _leaf_calls(x, P, dtheta, F, w, s, count):  # type: ignore[no-untyped-def]
+    """A leaf kernel calling the SELF_CONTAINED ``revolute_predict`` ``count`` times."""
+    for _ in range(count):
+        revolute_predict(x, P, dtheta, 3, 1e-8, 1e-6, 1e-5, 1.0, F, w, s)
+
+
+def _revolute_state(n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    N = 3 + 3 * n + 3 * n
+    x = rng.normal(size=N)
+    A = rng.normal(size=(N, N))
+    return x, A @ A.T / N + np.eye(N), 0.01 * rng.normal(size=n)
+
+
+def test_a_self_contained_kernel_frees_what_it_allocates_under_a_leaf_caller(nrt_stats):
+    n = 6
+    x, P, dtheta = _revolute_state(n, 3)
+    N = x.shape[0]
+    F, w, s = np.empty((N, N)), np.empty((n, 3)), np.empty((n, 3))
+    _leaf_calls(x.copy(), P.copy(), dtheta, F, w, s, 1)  # compile outside the counts
+    # the reference: numpy's F P Fᵀ on the transition the kernel builds, symmetrised, + diag q
+    xr, Fr = x.copy(), np.empty((N, N))
+    revolute_transition(xr, dtheta, 3, Fr, np.empty((n, 3)), np.empty((n, 3)))
+    Pn = Fr @ P @ Fr.T
+    q = np.r_[np.full(3, 1e-8), np.full(3 * n, 1e-6), np.full(3 * n, 1e-5)]
+    expected = 0.5 * (Pn + Pn.T) + np.diag(q)
+    xk, Pk = x.copy(), P.copy()
+    before = _counts()
+    _leaf_calls(xk, Pk, dtheta, F, w, s, 1)
+    one = _counts()
+    _leaf_calls(x.copy(), P.copy(), dtheta, F, w, s, 50)
+    fifty = _counts()
+    np.testing.assert_allclose(Pk, expected, rtol=0.0, atol=1e-12)
+    np.testing.assert_allclose(xk, xr, rtol=0.0, atol=1e-15)
+    # it does allocate (F P Fᵀ's temporaries), and frees every one of them before it returns
+    assert fifty[0] - one[0] >= 49 * 2
+    assert one[0] - before[0] == one[1] - before[1]
+    assert fifty[0] - one[0] == fifty[1] - one[1]
+
+
+def _noisy_detected(duration: float) -> dmfftc.ScenarioConfig:
+    cfg = dmfftc.get_scenario("paper-B").with_overrides(
+        duration=duration, position_noise=1e-4, estimator="auto", detect=True
+    )
+    assert isinstance(cfg.sensors, SensorConfig) and cfg.sensors.position_noise == 1e-4
+    return cfg
+
+
+def _loop_counts(config: dmfftc.ScenarioConfig) -> tuple[int, int, int]:
+    """Allocations and frees of the runtime in the compiled loop, and the detector's events."""
+    prep = _prepare(config)
+    before = _counts()
+    _run_prepared(prep)
+    after = _counts()
+    events = len(prep.result(0.0, 0.0).detections)
+    return after[0] - before[0], after[1] - before[1], events
+
+
+@pytest.mark.parametrize("kind", ["ideal", "noisy detected"])
+def test_the_compiled_loop_allocates_nothing_per_step(nrt_stats, kind):
+    """paper-B in the fast engine: runs of 1 s and 3 s (1000 and 3000 steps) make the same
+    number of allocations (the kernel's scratch, the arrays handed in), also with the camera
+    noisy, the fused filter and ``detect = true`` (where settling a new belief of the
+    detector allocates, once per change: both runs must have the same detection events)."""
+    make = (
+        (lambda d: dmfftc.get_scenario("paper-B").with_overrides(duration=d))
+        if kind == "ideal"
+        else _noisy_detected
+    )
+    short, long = make(1.0), make(3.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        _loop_counts(long)  # compile or load outside the counts
+        a_short, f_short, e_short = _loop_counts(short)
+        a_long, f_long, e_long = _loop_counts(long)
+    assert e_short == e_long  # no belief changed between 1 s and 3 s
+    assert a_long == a_short > 0
+    assert a_short == f_short and a_long == f_long
