@@ -15,7 +15,7 @@ import numpy as np
 from numba import njit
 
 from dmfftc.controller import DMFFTCController, assemble_qp
-from dmfftc.engine_kernel import _copy, _finite, _reset_estimator
+from dmfftc.engine_glue import _copy, _finite, _reset_estimator
 from dmfftc.estimator.zeroing import ZeroingEstimator, zeroing_update
 from dmfftc.plant.base import Measurement
 from dmfftc.solver.exact import EXACT_CONVERGED, ExactSolver, exact_kernel

@@ -44,7 +44,19 @@ from dmfftc.engine_coverage import supports, unsupported_reason
 from dmfftc.engine_detect import D_OVERFLOW, T_DI, T_WANT, detect_arguments, detection_fields
 from dmfftc.engine_estimator import estimator_arguments, mirrored
 from dmfftc.engine_fused import fused_arguments
-from dmfftc.engine_glue import HOLD
+from dmfftc.engine_glue import (
+    BAD_PROBLEM,
+    CHART,
+    DIVERGED,
+    DONE,
+    EST_FAILURES,
+    HOLD,
+    REJECTED,
+    SOLVER_EXACT,
+    SOLVER_LVI,
+    SOLVER_PINV,
+    _plant_step,
+)
 from dmfftc.engine_health import loss_step, runtime_health
 from dmfftc.engine_inputs import (
     RecordingPlant,
@@ -52,20 +64,8 @@ from dmfftc.engine_inputs import (
     objective_arguments,
     path_samples,
 )
-from dmfftc.engine_kernel import (
-    _BAD_PROBLEM,
-    _CHART,
-    _DIVERGED,
-    _DONE,
-    _EST_FAILURES,
-    _EXACT,
-    _KERNEL_MODULES,
-    _LVI,
-    _PINV,
-    _REJECTED,
-    _episode_kernel,
-    _plant_step,
-)
+from dmfftc.engine_kernel import _episode_kernel
+from dmfftc.engine_modules import KERNEL_MODULES
 from dmfftc.engine_plain import plain_steps
 from dmfftc.engine_prepare import sense_arguments
 from dmfftc.engine_sensors import S_OUTLIERS, S_STALE
@@ -91,7 +91,7 @@ __all__ = ["ENGINES", "run", "simulate_fast", "supports", "unsupported_reason"]
 def _refresh_cache() -> None:
     """Flush numba's cache of the fused kernels if a module compiled into them has changed."""
     kernels = (("_plant_step", _plant_step), ("plain_steps", plain_steps))
-    refresh_kernel_cache((*kernels, ("_episode_kernel", _episode_kernel)), _KERNEL_MODULES)
+    refresh_kernel_cache((*kernels, ("_episode_kernel", _episode_kernel)), KERNEL_MODULES)
 
 
 def _solver_settings(controller: DMFFTCController) -> tuple[int, int, float]:
@@ -108,11 +108,11 @@ def _solver_settings(controller: DMFFTCController) -> tuple[int, int, float]:
         )
     mirrored(controller.estimator)  # or ConfigError
     if type(controller) is PseudoinverseController:
-        return _PINV, 0, 0.0
+        return SOLVER_PINV, 0, 0.0
     if type(solver) is LVISolver and solver.warm_start:
-        return _LVI, solver.iterations_per_call, solver.tol
+        return SOLVER_LVI, solver.iterations_per_call, solver.tol
     if type(solver) is ExactSolver and not solver.strict:
-        return _EXACT, solver.max_iterations, solver.tol
+        return SOLVER_EXACT, solver.max_iterations, solver.tol
     raise ConfigError("the fast engine mirrors the warm-started LVISolver and the non-strict "
                       "ExactSolver only; use dmfftc.simulate")  # fmt: skip
 
@@ -128,7 +128,7 @@ def load_kernel(prep: _Prepared) -> None:
     _refresh_cache()
     _episode_kernel(*prep.args, prep.config.steps, False)  # type: ignore[call-arg]
     ipar, det = prep.args[4], prep.args[11]
-    if ipar[5] or ipar[3] == _PINV or det[T_DI][0]:
+    if ipar[5] or ipar[3] == SOLVER_PINV or det[T_DI][0]:
         # the fused filter (np.dot, F P Fᵀ), the pseudoinverse (LU, SVD) and the detector's
         # settle (SVD) call numba's BLAS and LAPACK, which import scipy.linalg's Cython
         # bindings at their first call: in the timed loop, unless done here (the ``dmfftc``
@@ -202,8 +202,8 @@ class _Prepared:
         return Result(config=self.config, t=self.times, theta=theta, command=command, r_d=P,
                       rd_dot=V, r_e=r_e, J_est=J_est, J0=self.J0, residual=residual,
                       locked=locked_tl, speed_limit=limit_tl, loop_seconds=loop_seconds,
-                      rejected_measurements=int(istate[_REJECTED]),
-                      estimator_failures=int(istate[_EST_FAILURES]),
+                      rejected_measurements=int(istate[REJECTED]),
+                      estimator_failures=int(istate[EST_FAILURES]),
                       theta_measured=sense[17] if sensed else theta,
                       r_measured=sense[18] if sensed else r_e,
                       outlier_measurements=int(si[S_OUTLIERS]),
@@ -325,7 +325,7 @@ def _steps(prep: _Prepared, start: tuple[Any, ...] | None) -> bool:
     k, resume = 0, False
     while True:
         code, k, problem = _episode_kernel(*prep.args, k, resume)  # type: ignore[call-arg]
-        if code == _DONE:
+        if code == DONE:
             return False
         try:
             pause(prep, int(code), k, int(problem))
@@ -354,11 +354,11 @@ def _hold_from_loss(prep: _Prepared, start: tuple[Any, ...] | None, end: int) ->
 
 def pause(prep: _Prepared, code: int, k: int, problem: int) -> None:
     """What the kernel returned for at step ``k``: the rank check, or raise its error."""
-    if code == _BAD_PROBLEM:
+    if code == BAD_PROBLEM:
         raise_for_problem_code(problem)
-    if code == _CHART:  # KinematicPlant._measure raises it there
+    if code == CHART:  # KinematicPlant._measure raises it there
         raise ConfigError(CHART_SINGULAR)
-    if code == _DIVERGED:
+    if code == DIVERGED:
         raise EstimatorDivergedError(
             f"the Jacobian estimate blew up at t = {k * prep.config.dt:.6g} s when the detector's "
             "lock beliefs changed: the estimator diverged; use a filtering estimator on noisy "

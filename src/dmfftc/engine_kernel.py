@@ -43,9 +43,6 @@ from dmfftc.engine_glue import (
     RANK_CHECK,
     REJECTED,
     RESTART,
-    SOL_N,
-    SOL_P,
-    SOLVER_EXACT,
     SOLVER_LVI,
     SOLVER_PINV,
     _copy,
@@ -93,62 +90,8 @@ from dmfftc.robot import dh_position, dh_position_jacobian
 from dmfftc.runtime.safety import clamp_kernel
 from dmfftc.solver.base import PROBLEM_OK, check_problem_kernel
 
-#: Solver kinds (``ipar[3]``).
-_LVI, _EXACT, _PINV = SOLVER_LVI, SOLVER_EXACT, SOLVER_PINV
 #: The gate's verdict while the runtime holds (none of engine_sensors' verdicts).
 _HELD = -1
-#: Kernel return codes.
-_DONE, _RANK_CHECK, _BAD_PROBLEM, _DIVERGED, _CHART = DONE, RANK_CHECK, BAD_PROBLEM, DIVERGED, CHART
-#: Slots of the integer state vector (it carries the loop state across a pause).
-_PLANT_K, _EST_K, _RESTART, _REJECTED, _SOL_N, _SOL_P, _EST_FAILURES = (
-    PLANT_K,
-    EST_K,
-    RESTART,
-    REJECTED,
-    SOL_N,
-    SOL_P,
-    EST_FAILURES,
-)
-#: Modules whose kernels are compiled into the fused loop. numba invalidates its cache of a
-#: function when the function's own file changes, not when a callee's does, so a change in one
-#: of these flushes the engine's cached kernels
-#: (see :func:`dmfftc.kernel_cache.refresh_kernel_cache`).
-_KERNEL_MODULES = (
-    "dmfftc.kernel_options",
-    "dmfftc.robot",
-    "dmfftc.task",  # the pose task's plant step (pose_vector)
-    "dmfftc.controller",
-    "dmfftc.estimator.zeroing",
-    "dmfftc.estimator.broyden",
-    "dmfftc.estimator.rls",
-    "dmfftc.estimator.kalman",  # kalman_update, and rls_update's helpers
-    "dmfftc.estimator.kalman_hessian",
-    "dmfftc.solver.base",
-    "dmfftc.solver.lvi",
-    "dmfftc.solver.lvi_unrolled",
-    "dmfftc.solver.exact",
-    "dmfftc.solver.exact_kernel",
-    "dmfftc.solver.exact_parts",
-    "dmfftc.solver.exact_line_search",
-    "dmfftc.engine_sensors",
-    "dmfftc.engine_fused",
-    "dmfftc.detector_zones",
-    "dmfftc.engine_detect",
-    "dmfftc.engine_settle",
-    "dmfftc.engine_glue",
-    "dmfftc.engine_plain",
-    "dmfftc.objective.kernels",
-    "dmfftc.observer",
-    "dmfftc.observer_kernel",
-    "dmfftc.displacement_prune",  # the displacement scan compiled into the loop
-    "dmfftc.estimator.fused_kernels",
-    "dmfftc.estimator.fused_axis",
-    "dmfftc.estimator.joint_filter",
-    "dmfftc.estimator.revolute",
-    "dmfftc.runtime.guard",
-    "dmfftc.runtime.safety",
-    "dmfftc.pseudoinverse",
-)
 
 
 # nogil: the threads of dmfftc.batch_pool run one episode each in this kernel at the same time
@@ -190,7 +133,7 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
             the frames' scratch (n + 1, 4, 4): :mod:`dmfftc.engine_estimator`.
         ctrl: ``(locked, ybuf, istate, fstate, J_good)``: the controller's locked set, the
             solver's warm start (lvi ``[x; u]``, exact ``u``; length 2n + m), the integer
-            state (slots ``_PLANT_K`` ...; ``_SOL_N``, ``_SOL_P``: ``n``, ``p`` of the last
+            state (slots ``PLANT_K`` ...; ``SOL_N``, ``SOL_P``: ``n``, ``p`` of the last
             solve, ``n = −1`` for none or after a failed exact solve), ``[residual of the last
             solve]`` and the last finite estimate.
         out: The Result arrays ``(theta, r_e, command, J_est, residual)``, filled in place.
@@ -210,11 +153,11 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
             install the new locked set and go on.
 
     Returns:
-        ``(code, k, problem)``: ``_DONE``; ``_RANK_CHECK`` at step ``k`` (``Jh[0]`` is its
-        estimate: check it, then call again from ``k`` with ``resume``); or ``_BAD_PROBLEM``
-        and the code of :func:`~dmfftc.solver.base.check_problem_kernel`; or ``_DIVERGED``
+        ``(code, k, problem)``: ``DONE``; ``RANK_CHECK`` at step ``k`` (``Jh[0]`` is its
+        estimate: check it, then call again from ``k`` with ``resume``); or ``BAD_PROBLEM``
+        and the code of :func:`~dmfftc.solver.base.check_problem_kernel`; or ``DIVERGED``
         at step ``k``: the detector's rank check found the Jacobian estimate blown up; or
-        ``_CHART`` after the plant step of step ``k − 1``: the pose task's chart is singular.
+        ``CHART`` after the plant step of step ``k − 1``: the pose task's chart is singular.
     """
     P, Vd, locked_tl, limit_tl, gain_tl, changes = path
     dt, mu1, beta, mu2, min_speed, tol = fpar[0], fpar[1], fpar[2], fpar[3], fpar[4], fpar[5]
@@ -243,9 +186,9 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
         rpos = np.empty(pos.shape[0])
     theta_meas_out, r_meas_out = sense[17], sense[18]
     n, m, N = theta.shape[0], pos.shape[0], P.shape[0] - 1
-    plant_k, est_k, restart = istate[_PLANT_K], istate[_EST_K], istate[_RESTART] != 0
+    plant_k, est_k, restart = istate[PLANT_K], istate[EST_K], istate[RESTART] != 0
     hold = istate[HOLD]  # health.on_loss = "stop": the step of the loss (past N: none)
-    rejected, failures = istate[_REJECTED], istate[_EST_FAILURES]
+    rejected, failures = istate[REJECTED], istate[EST_FAILURES]
     last_res = fstate[0]
     C, d, H = fault_rows(locked, m)
     okind, ocount = ob[0][0], ob[0][1]  # the objective (OBJ_NONE: min-norm), its solves so far
@@ -254,10 +197,10 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
     rd, vd, slim = np.empty(m), np.empty(m), np.empty(n)  # this step's r_d, ṙ_d, speed limits
     u = ybuf[: C.shape[0]]  # the exact solver's multipliers (p changes only at a resume)
     work = np.empty(7 * n + 4 * (m + n))  # enough for either solver
-    code, problem, k = _DONE, PROBLEM_OK, k0
+    code, problem, k = DONE, PROBLEM_OK, k0
     # ideal sensors, DS-I/DS-II, faults told: the leaf loop of engine_plain
     plain = not (fused_on or detect_on) and secant == 0 and sense[2][S_SENSED] == 0 and alpha == 0
-    plain = plain and okind == OBJ_NONE and hold > N and ipar[3] != _PINV
+    plain = plain and okind == OBJ_NONE and hold > N and ipar[3] != SOLVER_PINV
     while True:
         if plain and not (resume and k == k0):
             counts = np.array([plant_k, est_k, 1 if restart else 0, rejected, failures])
@@ -305,7 +248,7 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
                 if tracked > 0:  # the believed locks changed: settle (allocates, so apart)
                     tracked = detect_settle(det, k * dt, J, known_locked, limits[2])
                 if tracked < 0:
-                    code = _DIVERGED
+                    code = DIVERGED
                     break
             elif ok:
                 _take(locked_tl, k, want)
@@ -367,7 +310,7 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
                     secant_start(est[7], est[10], p0, p_hessian)  # SecantEstimator.reset
                 est_k = 0
             if ok and not _same(want, locked):
-                code = _RANK_CHECK
+                code = RANK_CHECK
                 break
         else:  # the rank check passed: DMFFTCController._set_locked
             locked[:] = want
@@ -392,7 +335,7 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
             # is not repeated; only a non-finite right-hand side is caught
             if not _finite(d):
                 problem = check_problem_kernel(C, d, lo, hi)
-                code = _BAD_PROBLEM
+                code = BAD_PROBLEM
                 break
             p = C.shape[0]
             qC, qd, qlo, qhi = C, d, lo, hi
@@ -402,10 +345,10 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
                 ocount += 1
                 objective_problem(C, d, lo, hi, pv, sv, locked, Cs, ds, los, his)
                 qC, qd, qlo, qhi = Cs, ds, los, his
-            if ipar[3] == _LVI:
+            if ipar[3] == SOLVER_LVI:
                 y = ybuf[: n + p]
                 last_res = lvi_solve(qC, qd, qlo, qhi, y, x, istate, ipar[4], tol, work)
-            elif ipar[3] == _PINV:  # PseudoinverseController._solve (its damping: fpar[15])
+            elif ipar[3] == SOLVER_PINV:  # PseudoinverseController._solve (its damping: fpar[15])
                 last_res = pinv_kernel(C, d, lo, hi, locked, fpar[15], m, x)
             else:
                 last_res = exact_solve(qC, qd, qlo, qhi, u, x, istate, ipar[4], tol, work, H)
@@ -438,10 +381,10 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
         plant_k += 1
         k += 1
         if not charted:  # the pose task's chart is singular: the readable plant raises
-            code = _CHART
+            code = CHART
             break
-    istate[_PLANT_K], istate[_EST_K], istate[_RESTART] = plant_k, est_k, 1 if restart else 0
-    istate[_REJECTED], istate[_EST_FAILURES] = rejected, failures
+    istate[PLANT_K], istate[EST_K], istate[RESTART] = plant_k, est_k, 1 if restart else 0
+    istate[REJECTED], istate[EST_FAILURES] = rejected, failures
     fstate[0] = last_res
     ob[0][1] = ocount
     return code, k, problem

@@ -38,7 +38,7 @@ def refresh_kernel_cache(kernels: tuple[tuple[str, Any], ...], modules: tuple[st
     of the same ``modules`` compiled since) keeps their fresh caches. Before, the campaign
     kernel's first use flushed the fast engine's just-compiled kernels, so a fresh install
     compiled the engine twice (``dmfftc warmup`` twice: 307 s, then 128 s again). Every
-    caller passes the same ``modules`` (:data:`dmfftc.engine_kernel._KERNEL_MODULES`), so
+    caller passes the same ``modules`` (:data:`dmfftc.engine_modules.KERNEL_MODULES`), so
     they share one stamp.
 
     Args:

@@ -13,7 +13,7 @@ a module of the package (hand-written kernel code, as numba needs, only produced
 
 (numba's cache of a caller, such as ``lvi_kernel`` in ``lvi.py``, is not invalidated when a
 callee's file changes: :func:`main` therefore flushes the caches of ``lvi.py``'s kernels after
-writing, and the compiled engine flushes every cached kernel of ``engine_kernel._KERNEL_MODULES``
+writing, and the compiled engine flushes every cached kernel of ``engine_modules.KERNEL_MODULES``
 when one of those files changed.)
 
 Every generated statement performs the operations of ``lvi_kernel``'s loops in the same order
