@@ -278,6 +278,7 @@ def campaign_rows(table: Table, limit: int | None) -> None:
     steps = round(spec.duration / 0.001) if spec.duration else paper_b().steps
     table.section(f"campaign `examples/sweep.toml`, {total} episodes of {steps} steps, 2 cores")
     walls = {}
+    kept: list[dict[str, str]] = []
     for label, threads in (("threads (one process)", True), ("2 processes", False)):
         with tempfile.TemporaryDirectory() as out:
             # two episodes first, so that a cold numba cache compiles outside the timed run
@@ -291,6 +292,7 @@ def campaign_rows(table: Table, limit: int | None) -> None:
             )
             walls[label] = wall = time.perf_counter() - start
             rate = len(rows) * steps / wall / 1e6
+            kept = rows if threads else kept  # the threaded rows, for their episode times
         met = table.verdict(
             rate >= TARGET_CAMPAIGN_MSTEPS, f"target ≥ {TARGET_CAMPAIGN_MSTEPS} M/s"
         )
@@ -301,7 +303,35 @@ def campaign_rows(table: Table, limit: int | None) -> None:
         )
     a, b = walls.values()
     table.row("threads / processes wall time", f"{a / b:.2f}×")
+    episode_time_rows(table, kept)
+    configs = [ep.config(spec.base_config(), spec) for ep in episodes(spec)[: len(kept)]]
+    start = time.perf_counter()
+    simulate_many(configs, threads=2)
+    wall = time.perf_counter() - start
+    table.row(
+        "the same episodes through `simulate_many` (2 threads; no rows, files or planning)",
+        f"{len(configs) * steps / wall / 1e6:.2f} M/s ({wall:.1f} s)",
+    )
     planning_rows(table, spec)
+
+
+def episode_time_rows(table: Table, rows: list[dict[str, str]]) -> None:
+    """The rows' ``seconds`` (each episode's time on its thread) by status, and the tail."""
+    by: dict[str, list[float]] = {}
+    for row in rows:
+        by.setdefault(row["status"], []).append(float(row["seconds"]))
+    total = sum(sum(v) for v in by.values())
+    for status, values in sorted(by.items()):
+        table.row(
+            f"{status}: episode time (the rows' `seconds`), sum / median / max",
+            f"{sum(values):.1f} s / {1e3 * statistics.median(values):.1f} ms / "
+            f"{1e3 * max(values):.0f} ms ({len(values)} episodes)",
+        )
+    slow = [x for v in by.values() for x in v if x > 0.05]
+    table.row(
+        "episodes above 50 ms: count, their share of the episode time",
+        f"{len(slow)}, {sum(slow):.1f} of {total:.1f} s ({100 * sum(slow) / total:.0f} %)",
+    )
 
 
 def planning_rows(table: Table, spec: Any) -> None:
