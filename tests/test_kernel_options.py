@@ -9,8 +9,12 @@ per step" is checked as: the counts of a run of many steps equal those of a run 
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import warnings
 from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -76,6 +80,37 @@ def test_a_self_contained_kernel_frees_what_it_allocates_under_a_leaf_caller(nrt
     assert fifty[0] - one[0] >= 49 * 2
     assert one[0] - before[0] == one[1] - before[1]
     assert fifty[0] - one[0] == fifty[1] - one[1]
+
+
+_COLD_CALLER = """
+import numpy as np
+from numba import njit
+from dmfftc.estimator.revolute import revolute_predict
+
+@njit(_nrt=False)
+def leaf(x, P, dtheta, F, w, s):
+    revolute_predict(x, P, dtheta, 3, 1e-8, 1e-6, 1e-5, 1.0, F, w, s)
+
+n = 2
+N = 3 + 6 * n
+leaf(np.zeros(N), np.eye(N), np.full(n, 0.01), np.empty((N, N)), np.empty((n, 3)),
+     np.empty((n, 3)))
+print("ok")
+"""
+
+
+def test_a_leaf_kernel_compiles_its_self_contained_callee_from_a_cold_cache(tmp_path: Path):
+    """numba gives a callee its caller's runtime setting unless the callee sets it: compiled
+    first from a leaf caller (an empty cache), ``revolute_predict`` must still get the
+    runtime its ``F P Fᵀ`` needs (a few seconds: one small kernel)."""
+    src = str(Path(__file__).resolve().parents[1] / "src")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba"), "PYTHONPATH": src}
+    out = subprocess.run(
+        [sys.executable, "-c", _COLD_CALLER], capture_output=True, text=True, env=env, timeout=300
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == "ok"
+    assert any((tmp_path / "numba").rglob("*.nbi")), "the run did not use the fresh cache"
 
 
 def _noisy_detected(duration: float) -> dmfftc.ScenarioConfig:
