@@ -26,7 +26,6 @@ import os
 import statistics
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 _SRC = Path(__file__).resolve().parents[1] / "src"
@@ -43,26 +42,19 @@ def child(case: str, solver: str, runs: int) -> None:
 
     import numpy as np
 
-    from dmfftc.engine import _prepare, _run_prepared, simulate_fast
     from dmfftc.scenario import get_scenario
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from run import loop_thread_times, noisy_campaign_configs  # beside this script
 
     warnings.simplefilter("ignore")
     if case == "paper-B":
         configs = [get_scenario("paper-B").with_overrides(solver=solver, iterations=50)]
     else:
-        sys.path.insert(0, str(Path(__file__).resolve().parent))
-        from run import noisy_campaign_configs  # beside this script
-
         configs = noisy_campaign_configs(6)[0]
     low = mid = check = 0.0
     for config in configs:
-        simulate_fast(config)  # compile or load every kernel first
-        times = []
-        for _ in range(runs):
-            prep = _prepare(config)
-            start = time.thread_time()
-            _run_prepared(prep)
-            times.append(time.thread_time() - start)
+        times, prep = loop_thread_times(config, runs)  # compiled or loaded first
         low, mid = low + min(times), mid + statistics.median(times)
         check += float(np.sum(prep.result(0.0, 0.0).command))
     print(f"{1e3 * low:.3f} {1e3 * mid:.3f} {check:.17g}")

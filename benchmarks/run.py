@@ -82,8 +82,11 @@ def loop_ms(run: Callable[[ScenarioConfig], Result], config: ScenarioConfig, rep
     return 1e3 * statistics.median(run(config).loop_seconds for _ in range(repeats))
 
 
-def loop_cpu_ms(config: ScenarioConfig, repeats: int, warm: bool = True) -> float:
-    """Median CPU time [ms] of this thread in the compiled loop of ``config`` (warm).
+def loop_thread_times(
+    config: ScenarioConfig, repeats: int, warm: bool = True
+) -> tuple[list[float], Any]:
+    """CPU times [s] of this thread in ``repeats`` compiled loops of ``config``, and the last
+    run's preparation (its ``result(...)`` gives the run's arrays).
 
     As ``loop_seconds`` (the engine's own preparation and ``_run_prepared``, compilation
     outside), timed by ``time.thread_time``: on a machine shared with other work the wall
@@ -94,13 +97,19 @@ def loop_cpu_ms(config: ScenarioConfig, repeats: int, warm: bool = True) -> floa
 
     if warm:
         simulate_fast(config)  # compile or load every kernel
-    times = []
+    times, prep = [], None
     for _ in range(repeats):
         prep = _prepare(config)
         start = time.thread_time()
         _run_prepared(prep)
         times.append(time.thread_time() - start)
-    return 1e3 * statistics.median(times)
+    return times, prep
+
+
+def loop_cpu_ms(config: ScenarioConfig, repeats: int, warm: bool = True) -> float:
+    """Median CPU time [ms] of this thread in the compiled loop of ``config``
+    (:func:`loop_thread_times`)."""
+    return 1e3 * statistics.median(loop_thread_times(config, repeats, warm)[0])
 
 
 def loop_verdict(table: Table, label: str, ms: float, ref_ms: float) -> str:
