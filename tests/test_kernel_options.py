@@ -29,6 +29,8 @@ from dmfftc.sensors import SensorConfig
 
 @pytest.fixture
 def nrt_stats() -> Iterator[None]:
+    """numba's allocation counters on: ``NUMBA_NRT_STATS=1`` switched at run time (the
+    function numba's own tests call; the environment variable is read at import only)."""
     enabled = _nrt_python.memsys_stats_enabled()
     _nrt_python.memsys_enable_stats()
     yield
