@@ -185,6 +185,13 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
     if open_loop:
         rpos = np.empty(pos.shape[0])
     theta_meas_out, r_meas_out = sense[17], sense[18]
+    # the arrays the steps index, taken out of their tuples once: a tuple's item taken in
+    # the loop counts a reference at every step (numba's runtime is on in this kernel)
+    late_gap, passed, stamps, held_stamps = sense[19], sense[20], sense[21], sense[22]
+    stamped = sense[2][S_SENSED] != 0
+    lower, upper, vmax = limits
+    last_sent = det[T_LAST]
+    joints, fused_int = fz[19], fz[16]
     n, m, N = theta.shape[0], pos.shape[0], P.shape[0] - 1
     plant_k, est_k, restart = istate[PLANT_K], istate[EST_K], istate[RESTART] != 0
     hold = istate[HOLD]  # health.on_loss = "stop": the step of the loss (past N: none)
@@ -238,15 +245,15 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
             if verdict == ACCEPTED:
                 _copy(mtheta, theta_ref)
                 if sf[F_LAST_GAP] > sf[F_STALE_AFTER]:  # Controller.step: "arrived late"
-                    sense[19][k] = sf[F_LAST_GAP]
+                    late_gap[k] = sf[F_LAST_GAP]
             ok = verdict == ACCEPTED
-            sense[20][k] = ok  # for the motion check after the loop (motion_replay)
-            if sense[21].shape[0] > 0:
-                sense[21][k], sense[22][k] = sf[F_TIME], sf[F_HELD_T]
+            passed[k] = ok  # for the motion check after the loop (motion_replay)
+            if stamps.shape[0] > 0:
+                stamps[k], held_stamps[k] = sf[F_TIME], sf[F_HELD_T]
             if ok and detect_on:  # Controller._track: the detector, on the estimate so far
-                tracked = detect_track(det, mtheta, k, k * dt, J, known_locked, limits[2])
+                tracked = detect_track(det, mtheta, k, k * dt, J, known_locked, vmax)
                 if tracked > 0:  # the believed locks changed: settle (allocates, so apart)
-                    tracked = detect_settle(det, k * dt, J, known_locked, limits[2])
+                    tracked = detect_settle(det, k * dt, J, known_locked, vmax)
                 if tracked < 0:
                     code = DIVERGED
                     break
@@ -268,7 +275,7 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
                     prefilter_start(est[5], est[6], mtheta, mpos)
                 est_k, restart = 0, False
             elif fused_on:  # FusedEstimator.observe
-                fused_observe(fz, mtheta, mpos, sf[F_TIME], sf[F_HELD_T], sense[2][S_SENSED] != 0)
+                fused_observe(fz, mtheta, mpos, sf[F_TIME], sf[F_HELD_T], stamped)
                 fused_jacobian(fz, J)
             else:
                 eth, er = mtheta, mpos
@@ -329,7 +336,8 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
             tracked = rpos
             if fused_on and not _finite(rpos):  # DMFFTCController.step
                 tracked = mpos  # a non-finite r̂: the raw sample
-            assemble_qp(J, locked, rd, vd, tracked, mtheta, mu1, beta, *limits, slim, C, d, lo, hi)
+            assemble_qp(J, locked, rd, vd, tracked, mtheta, mu1, beta, lower, upper, vmax, slim,
+                        C, d, lo, hi)  # fmt: skip
             # C, d, ξ± are finite and ordered by construction here (validated scenario, the
             # finite-estimate fall-back and assemble_qp), so the wrappers' check_problem_kernel
             # is not repeated; only a non-finite right-hand side is caught
@@ -366,12 +374,12 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
         if k == hold:  # Controller.step: lost under on_loss = "stop": command zero and hold
             x[:] = 0.0
         # Controller._send: the safety clamp at the last accepted sample, then the gate's record
-        clamp_kernel(x, theta_ref, limits[0], limits[1], limits[2], known_limit, known_locked)
+        clamp_kernel(x, theta_ref, lower, upper, vmax, known_limit, known_locked)
         sent_kernel(x, dt, sense)
         if fused_on:  # FusedEstimator.commanded: the move its joint-angle filter predicts
-            fused_commanded(fz[19], fz[16], x, dt)
+            fused_commanded(joints, fused_int, x, dt)
         if detect_on:
-            _copy(x, det[T_LAST])
+            _copy(x, last_sent)
             detect_log(det, k, False)
         _put(x, command, k)
         residual[k] = last_res
