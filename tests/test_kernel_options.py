@@ -1,5 +1,6 @@
 """What dmfftc.kernel_options promises: leaf kernels allocate nothing per call, and a
-SELF_CONTAINED kernel called from a leaf kernel frees what it allocates.
+SELF_CONTAINED kernel called from a leaf kernel frees what it allocates; and that the
+compiled loop allocates nothing per step in the settings that claim it.
 
 numba's runtime counts its allocations and frees when its statistics are on
 (``memsys_enable_stats``); the counts are read around compiled calls. Arrays handed in from
@@ -133,18 +134,30 @@ def _loop_counts(config: dmfftc.ScenarioConfig) -> tuple[int, int, int]:
     return after[0] - before[0], after[1] - before[1], events
 
 
-@pytest.mark.parametrize("kind", ["ideal", "noisy detected"])
+#: Settings over paper-B whose compiled loop allocates nothing per step. Two do allocate
+#: per step (``python benchmarks/allocations.py``): the revolute chain's ``F P Fᵀ`` (its two
+#: BLAS temporaries, SELF_CONTAINED) and the pseudoinverse baseline (LAPACK's solve).
+_NO_STEP_ALLOCATION = {
+    "ideal": {},
+    "lvi": {"solver": "lvi", "iterations": 50},
+    "kalman noisy": {"estimator": "kalman", "position_noise": 1e-4},
+    "model-based": {"controller": "model-based"},
+}
+
+
+@pytest.mark.parametrize("kind", [*_NO_STEP_ALLOCATION, "noisy detected"])
 def test_the_compiled_loop_allocates_nothing_per_step(nrt_stats, kind):
     """paper-B in the fast engine: runs of 1 s and 3 s (1000 and 3000 steps) make the same
-    number of allocations (the kernel's scratch, the arrays handed in), also with the camera
-    noisy, the fused filter and ``detect = true`` (where settling a new belief of the
-    detector allocates, once per change: both runs must have the same detection events)."""
-    make = (
-        (lambda d: dmfftc.get_scenario("paper-B").with_overrides(duration=d))
-        if kind == "ideal"
-        else _noisy_detected
-    )
-    short, long = make(1.0), make(3.0)
+    number of allocations (the kernel's scratch, the arrays handed in), for the settings
+    above and with the camera noisy, the fused filter and ``detect = true`` (where settling
+    a new belief of the detector allocates, once per change: both runs must have the same
+    detection events)."""
+    if kind == "noisy detected":
+        short, long = _noisy_detected(1.0), _noisy_detected(3.0)
+    else:
+        base = dmfftc.get_scenario("paper-B")
+        short, long = (base.with_overrides(duration=d, **_NO_STEP_ALLOCATION[kind])
+                       for d in (1.0, 3.0))  # fmt: skip
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         _loop_counts(long)  # compile or load outside the counts

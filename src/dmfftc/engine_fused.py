@@ -9,10 +9,11 @@ average of Eq. (F2), which frame is new) on the arrays of :func:`fused_arguments
 :mod:`dmfftc.engine_kernel`. Hand-written loops, as everything that runs inside numba.
 
 The kernels of a step (:func:`fused_observe`, :func:`fused_restart`, :func:`fused_jacobian`
-and what they call) are leaf kernels (:data:`dmfftc.kernel_options.LEAF`): they allocate
-nothing (a late frame is replayed in the scratch of :func:`fused_arguments`; the revolute
-chain's ``F P Fᵀ`` is a :data:`~dmfftc.kernel_options.SELF_CONTAINED` kernel), so a call no
-longer counts the references of the state's 23 arrays. On the noisy detected campaign's
+and what they call) are leaf kernels (:data:`dmfftc.kernel_options.LEAF`), so a call no
+longer counts the references of the state's 23 arrays. They allocate nothing (a late frame
+is replayed in the scratch of :func:`fused_arguments`), but for the revolute chain's
+``F P Fᵀ``: a :data:`~dmfftc.kernel_options.SELF_CONTAINED` kernel, two BLAS temporaries a
+step (``benchmarks/allocations.py``). On the noisy detected campaign's
 episodes this took 0.89× the loop's CPU time, the same commands (docs/performance.md).
 """
 
