@@ -20,7 +20,7 @@ from typing import Any
 from numba.core.runtime import _nrt_python, rtsys
 
 from dmfftc import ScenarioConfig, get_scenario
-from dmfftc.engine import _prepare, _run_prepared
+from dmfftc.engine import _prepare, _run_prepared, simulate_fast
 
 #: Settings over paper-B (``ScenarioConfig.with_overrides`` keywords).
 CASES: dict[str, dict[str, Any]] = {
@@ -62,7 +62,7 @@ def main() -> int:
     for name, overrides in CASES.items():
         short = base.with_overrides(duration=1.0, **overrides)
         long = base.with_overrides(duration=3.0, **overrides)
-        allocations(long)  # compile or load the kernels first
+        simulate_fast(long)  # compile or load the kernels first (the cache refreshed)
         a1, a3 = allocations(short), allocations(long)
         print(f"| {name} | {a1} | {a3} | {(a3 - a1) / (long.steps - short.steps):.2f} |")
     return 0

@@ -181,7 +181,7 @@ def test_the_revolute_prediction_kernel_equals_its_numpy_reading() -> None:
     ref = 0.5 * (Pn + Pn.T) + np.diag(np.r_[[q_pos] * m, [q_jac] * (m * n), [q_axis] * (3 * n)])
     got = P.copy()
     revolute_predict(x, got, dtheta, m, q_pos, q_jac, q_axis, shrink, np.zeros((N, N)),
-                     np.zeros((n, 3)), np.zeros((n, 3)))  # fmt: skip
+                     np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((N, N)))  # fmt: skip
     np.testing.assert_array_equal(x, x_ref)
     np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-15)
     np.testing.assert_array_equal(got, got.T)

@@ -23,7 +23,7 @@ from numba import njit
 from numba.core.runtime import _nrt_python, rtsys
 
 import dmfftc
-from dmfftc.engine import _prepare, _run_prepared
+from dmfftc.engine import _prepare, _run_prepared, simulate_fast
 from dmfftc.estimator.revolute import revolute_predict, revolute_transition
 from dmfftc.sensors import SensorConfig
 
@@ -44,11 +44,25 @@ def _counts() -> tuple[int, int]:
     return stats.alloc, stats.free
 
 
+@njit(cache=False, _nrt=True)  # SELF_CONTAINED without the cache: allocates and frees
+def _allocating(F, P):  # type: ignore[no-untyped-def]
+    Pn = F @ P @ F.T
+    for a in range(P.shape[0]):
+        for b in range(P.shape[1]):
+            P[a, b] = Pn[a, b]
+
+
 @njit(cache=False, _nrt=False)
-def _leaf_calls(x, P, dtheta, F, w, s, count):  # type: ignore[no-untyped-def]
+def _leaf_allocating(F, P, count):  # type: ignore[no-untyped-def]
+    for _ in range(count):
+        _allocating(F, P)
+
+
+@njit(cache=False, _nrt=False)
+def _leaf_calls(x, P, dtheta, F, w, s, G, count):  # type: ignore[no-untyped-def]
     """A leaf kernel calling the SELF_CONTAINED ``revolute_predict`` ``count`` times."""
     for _ in range(count):
-        revolute_predict(x, P, dtheta, 3, 1e-8, 1e-6, 1e-5, 1.0, F, w, s)
+        revolute_predict(x, P, dtheta, 3, 1e-8, 1e-6, 1e-5, 1.0, F, w, s, G)
 
 
 def _revolute_state(n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -60,11 +74,28 @@ def _revolute_state(n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarr
 
 
 def test_a_self_contained_kernel_frees_what_it_allocates_under_a_leaf_caller(nrt_stats):
+    rng = np.random.default_rng(5)
+    F, P = np.eye(5) + 0.01 * rng.normal(size=(5, 5)), np.eye(5)
+    expected = P.copy()
+    for _ in range(3):
+        expected = F @ expected @ F.T
+    _leaf_allocating(F, np.eye(5), 1)  # compile outside the counts
+    before = _counts()
+    _leaf_allocating(F, P, 3)
+    after = _counts()
+    np.testing.assert_allclose(P, expected, rtol=1e-14, atol=0.0)
+    assert after[0] - before[0] >= 3 * 2  # F P Fᵀ's temporaries, every call
+    assert after[0] - before[0] == after[1] - before[1]  # all freed before it returned
+
+
+def test_the_revolute_prediction_allocates_nothing_under_a_leaf_caller(nrt_stats):
+    """``revolute_predict`` writes ``F P Fᵀ`` into its scratch and ``P`` (numpy's product, to
+    1e-12), and 50 calls from a leaf kernel make no allocation."""
     n = 6
     x, P, dtheta = _revolute_state(n, 3)
     N = x.shape[0]
-    F, w, s = np.empty((N, N)), np.empty((n, 3)), np.empty((n, 3))
-    _leaf_calls(x.copy(), P.copy(), dtheta, F, w, s, 1)  # compile outside the counts
+    F, w, s, G = np.empty((N, N)), np.empty((n, 3)), np.empty((n, 3)), np.empty((N, N))
+    _leaf_calls(x.copy(), P.copy(), dtheta, F, w, s, G, 1)  # compile outside the counts
     # the reference: numpy's F P Fᵀ on the transition the kernel builds, symmetrised, + diag q
     xr, Fr = x.copy(), np.empty((N, N))
     revolute_transition(xr, dtheta, 3, Fr, np.empty((n, 3)), np.empty((n, 3)))
@@ -73,16 +104,13 @@ def test_a_self_contained_kernel_frees_what_it_allocates_under_a_leaf_caller(nrt
     expected = 0.5 * (Pn + Pn.T) + np.diag(q)
     xk, Pk = x.copy(), P.copy()
     before = _counts()
-    _leaf_calls(xk, Pk, dtheta, F, w, s, 1)
-    one = _counts()
-    _leaf_calls(x.copy(), P.copy(), dtheta, F, w, s, 50)
-    fifty = _counts()
+    _leaf_calls(xk, Pk, dtheta, F, w, s, G, 1)
+    _leaf_calls(x.copy(), P.copy(), dtheta, F, w, s, G, 50)
+    after = _counts()
     np.testing.assert_allclose(Pk, expected, rtol=0.0, atol=1e-12)
+    np.testing.assert_array_equal(Pk, Pk.T)
     np.testing.assert_allclose(xk, xr, rtol=0.0, atol=1e-15)
-    # it does allocate (F P Fᵀ's temporaries), and frees every one of them before it returns
-    assert fifty[0] - one[0] >= 49 * 2
-    assert one[0] - before[0] == one[1] - before[1]
-    assert fifty[0] - one[0] == fifty[1] - one[1]
+    assert after == before
 
 
 _COLD_CALLER = """
@@ -91,13 +119,13 @@ from numba import njit
 from dmfftc.estimator.revolute import revolute_predict
 
 @njit(_nrt=False)
-def leaf(x, P, dtheta, F, w, s):
-    revolute_predict(x, P, dtheta, 3, 1e-8, 1e-6, 1e-5, 1.0, F, w, s)
+def leaf(x, P, dtheta, F, w, s, G):
+    revolute_predict(x, P, dtheta, 3, 1e-8, 1e-6, 1e-5, 1.0, F, w, s, G)
 
 n = 2
 N = 3 + 6 * n
 leaf(np.zeros(N), np.eye(N), np.full(n, 0.01), np.empty((N, N)), np.empty((n, 3)),
-     np.empty((n, 3)))
+     np.empty((n, 3)), np.empty((N, N)))
 print("ok")
 """
 
@@ -105,7 +133,7 @@ print("ok")
 def test_a_leaf_kernel_compiles_its_self_contained_callee_from_a_cold_cache(tmp_path: Path):
     """numba gives a callee its caller's runtime setting unless the callee sets it: compiled
     first from a leaf caller (an empty cache), ``revolute_predict`` must still get the
-    runtime its ``F P Fᵀ`` needs (a few seconds: one small kernel)."""
+    runtime that ``np.dot`` with an ``out`` array needs (a few seconds: one small kernel)."""
     src = str(Path(__file__).resolve().parents[1] / "src")
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba"), "PYTHONPATH": src}
     out = subprocess.run(
@@ -134,11 +162,12 @@ def _loop_counts(config: dmfftc.ScenarioConfig) -> tuple[int, int, int]:
     return after[0] - before[0], after[1] - before[1], events
 
 
-#: Settings over paper-B whose compiled loop allocates nothing per step. Two do allocate
-#: per step (``python benchmarks/allocations.py``): the revolute chain's ``F P Fᵀ`` (its two
-#: BLAS temporaries, SELF_CONTAINED) and the pseudoinverse baseline (LAPACK's solve).
+#: Settings over paper-B whose compiled loop allocates nothing per step. One does allocate
+#: per step (``python benchmarks/allocations.py``): the pseudoinverse baseline (LAPACK's
+#: solve in ``pinv_kernel``).
 _NO_STEP_ALLOCATION = {
     "ideal": {},
+    "revolute chain": {"estimator": "auto", "position_noise": 1e-4, "joint_noise": 1e-5},
     "lvi": {"solver": "lvi", "iterations": 50},
     "kalman noisy": {"estimator": "kalman", "position_noise": 1e-4},
     "model-based": {"controller": "model-based"},
@@ -160,7 +189,7 @@ def test_the_compiled_loop_allocates_nothing_per_step(nrt_stats, kind):
                        for d in (1.0, 3.0))  # fmt: skip
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        _loop_counts(long)  # compile or load outside the counts
+        simulate_fast(long)  # compile or load (the cache refreshed) outside the counts
         a_short, f_short, e_short = _loop_counts(short)
         a_long, f_long, e_long = _loop_counts(long)
     assert e_short == e_long  # no belief changed between 1 s and 3 s

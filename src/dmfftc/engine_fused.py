@@ -11,9 +11,9 @@ average of Eq. (F2), which frame is new) on the arrays of :func:`fused_arguments
 The kernels of a step (:func:`fused_observe`, :func:`fused_restart`, :func:`fused_jacobian`
 and what they call) are leaf kernels (:data:`dmfftc.kernel_options.LEAF`), so a call no
 longer counts the references of the state's 23 arrays. They allocate nothing (a late frame
-is replayed in the scratch of :func:`fused_arguments`), but for the revolute chain's
-``F P Fᵀ``: a :data:`~dmfftc.kernel_options.SELF_CONTAINED` kernel, two BLAS temporaries a
-step (``benchmarks/allocations.py``). On the noisy detected campaign's
+is replayed in the scratch of :func:`fused_arguments`; the revolute chain's ``F P Fᵀ``, a
+:data:`~dmfftc.kernel_options.SELF_CONTAINED` kernel, writes its BLAS products into
+scratch too: ``benchmarks/allocations.py``). On the noisy detected campaign's
 episodes this took 0.89× the loop's CPU time, the same commands (docs/performance.md).
 """
 
@@ -84,8 +84,8 @@ def fused_arguments(est: FusedEstimator | None, n: int, m: int) -> tuple[np.ndar
     ff[G_SLIP] = est.joint_slip
     ff[G_AXIS2], ff[G_P_AXIS] = est.axis_noise**2, est.p_axis  # _noise's q_axis, the prior
     ff[G_FRAME_W] = est.frame_weight
-    N = est._x.shape[0]  # the revolute transition's scratch: F (N, N), then w, s (n, 3)
-    rev = np.zeros((N + 2 * n, N)) if est._rev else np.zeros((1, 1))
+    N = est._x.shape[0]  # the revolute transition's scratch: F (N, N), w, s (n, 3), G (N, N)
+    rev = np.zeros((2 * N + 2 * n, N)) if est._rev else np.zeros((1, 1))
     joints = est._joints  # the joint-angle filter (Eq. (F0)): rows θ̂, its variances, φu
     jf = np.array([joints.theta, joints.var, np.zeros(n) if est._u is None else est._u])
     return (est._x.copy(), est._P.copy(), est._T.copy(), est._X.copy(), est._PB.copy(),
@@ -162,10 +162,10 @@ def _predict(fz, x, P, dtheta, q, m):  # type: ignore[no-untyped-def]
         axis_predict(x, P, dtheta, m, q[0], q[1], q[2], fz[17][G_DT], q[3], fz[16][I_RATE] != 0,
                      fz[10])  # fmt: skip
         return
-    if fz[16][I_REV] != 0:  # scratch: F, then w and s (fused_arguments)
+    if fz[16][I_REV] != 0:  # scratch: F, w, s, then G (fused_arguments)
         N, n, R = x.shape[0], dtheta.shape[0], fz[20]
         revolute_predict(x, P, dtheta, m, q[0], q[1], q[3], q[2], R[:N], R[N : N + n, :3],
-                         R[N + n : N + 2 * n, :3])  # fmt: skip
+                         R[N + n : N + 2 * n, :3], R[N + 2 * n : 2 * N + 2 * n])  # fmt: skip
         return
     if fz[16][I_HESS] != 0:
         fused_predict_hessian(x, P, dtheta, m, q[0], q[1], q[3], q[2])

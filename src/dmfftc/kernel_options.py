@@ -12,11 +12,11 @@ Only a kernel whose callees are LEAF kernels themselves, or :data:`SELF_CONTAINE
 be one: numba compiles a callee that does not set ``_nrt`` with its caller's setting, so an
 allocating callee first compiled from a LEAF caller (a cold cache) fails.
 ``@njit(**SELF_CONTAINED)`` sets the runtime explicitly, so such a callee is compiled with it
-whatever its caller: it may allocate temporaries as long as it frees them before it returns
-(it returns no new array and keeps none), as
-:func:`dmfftc.estimator.revolute.revolute_predict` does with ``F P Fᵀ``
-(``tests/test_kernel_options.py`` counts the runtime's allocations and frees across such a
-call). The engine's step loop (:func:`dmfftc.engine_kernel._episode_kernel`) keeps the
+whatever its caller: it may use what needs the runtime (``np.dot`` with an ``out`` array, as
+:func:`dmfftc.estimator.revolute.revolute_predict` does for ``F P Fᵀ``) and allocate
+temporaries, as long as it frees them before it returns (it returns no new array and keeps
+none; ``tests/test_kernel_options.py`` counts the runtime's allocations and frees across
+such calls). The engine's step loop (:func:`dmfftc.engine_kernel._episode_kernel`) keeps the
 runtime: it allocates its scratch, and the detector's settling allocates.
 """
 

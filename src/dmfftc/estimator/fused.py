@@ -239,6 +239,7 @@ class FusedEstimator(Estimator):
         if self._rev:  # the axes: prior mean 0, variance p_axis (Eq. (F10))
             diag.append(np.full(3 * n, self.p_axis))
             self._F = np.zeros((N, N))
+            self._G = np.zeros((N, N))  # scratch of revolute_predict: F P
             self._w = np.zeros((n, 3))
             self._s = np.zeros((n, 3))
         # σθ = 0, no Hessian or axis state: the covariance stays I_m ⊗ P_axis (fused_axis)
@@ -337,7 +338,7 @@ class FusedEstimator(Estimator):
             return
         if self._rev:
             revolute_predict(
-                x, P, dtheta, self.m, q[0], q[1], q[3], q[2], self._F, self._w, self._s
+                x, P, dtheta, self.m, q[0], q[1], q[3], q[2], self._F, self._w, self._s, self._G
             )
             return
         if self._hess:

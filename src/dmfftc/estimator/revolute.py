@@ -145,9 +145,10 @@ def revolute_transition(
         x[o + 2] = z2 + a0 * z1 - a1 * z0
 
 
-@njit(**SELF_CONTAINED)  # F P Fᵀ allocates: callable from the leaf kernels
+# SELF_CONTAINED: np.dot with an out array needs numba's runtime (it allocates nothing here)
+@njit(**SELF_CONTAINED)
 def revolute_predict(  # type: ignore[no-untyped-def]
-    x, P, dtheta, m, q_pos, q_jac, q_axis, shrink, F, w, s
+    x, P, dtheta, m, q_pos, q_jac, q_axis, shrink, F, w, s, G
 ):
     """Time update of the revolute-chain filter, in place (Eqs. (F10), (F2)).
 
@@ -159,13 +160,16 @@ def revolute_predict(  # type: ignore[no-untyped-def]
         x: state (N,) [m, m/rad, 1]; P: its covariance (N, N), both updated in place.
         dtheta: encoder increment (n,) [rad]; m: task dimension (3).
         q_pos, q_jac, q_axis: process variances of the step; shrink: Eq. (F2)'s factor.
-        F: scratch for the transition matrix (N, N); w, s: scratch (n, 3) each.
+        F: scratch for the transition matrix (N, N); w, s: scratch (n, 3) each; G: scratch
+            (N, N) for ``F P``.
 
     Compiled (the readable filter and the fast engine's loop call it): ``F P Fᵀ`` is two
-    BLAS products as numpy's ``F @ P @ F.T``; the rest hand-written loops.
+    BLAS products, numpy's ``F @ P @ F.T`` (the same bits) written into ``G`` and then into
+    ``P`` itself, so that a step allocates nothing; the rest hand-written loops.
     """
     revolute_transition(x, dtheta, m, F, w, s)
-    Pn = F @ P @ F.T
+    np.dot(F, P, G)
+    np.dot(G, F.T, P)  # P is not read again: it receives F P Fᵀ
     n = dtheta.shape[0]
     mn = m * n
     N = P.shape[0]
@@ -173,12 +177,14 @@ def revolute_predict(  # type: ignore[no-untyped-def]
         g = math.sqrt(shrink)
         for a in range(m, m + mn):
             for b in range(N):
-                Pn[a, b] *= g
+                P[a, b] *= g
         for a in range(N):
             for b in range(m, m + mn):
-                Pn[a, b] *= g
-    for a in range(N):
-        for b in range(N):
-            P[a, b] = (Pn[a, b] + Pn[b, a]) * 0.5
+                P[a, b] *= g
+    for a in range(N):  # ½(Pn + Pnᵀ) in place (the diagonal is unchanged: (v + v)·½ = v)
+        for b in range(a + 1, N):
+            v = (P[a, b] + P[b, a]) * 0.5
+            P[a, b] = v
+            P[b, a] = v
     for i in range(N):
         P[i, i] += q_pos if i < m else (q_jac if i < m + mn else q_axis)
