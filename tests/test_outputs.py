@@ -45,6 +45,38 @@ def test_sigterm_leaves_no_hidden_temporary_folder(tmp_path):
     assert hidden() == [] and not out.exists()
 
 
+_PROBE = """
+import sys
+from dmfftc import cli, console
+
+def interrupted(argv=None):
+    try:  # a KeyboardInterrupt out of code run from a source string, as numba's generated code
+        exec("raise KeyboardInterrupt")
+    except KeyboardInterrupt:
+        return 130  # handled, as cli.main handles it
+    return 0
+
+if sys.argv[1] == "console":
+    cli.main = interrupted  # console.main looks it up when called
+    sys.exit(console.main([]))
+sys.exit(interrupted())
+"""
+
+
+def test_a_handled_interrupt_exits_130_under_python_m(tmp_path):
+    # CPython's python -m exits by SIGINT (-2) after a KeyboardInterrupt left an exec'd source
+    # string, even a caught one (the CI failure of test_sigterm above); the command clears it
+    (tmp_path / "probe.py").write_text(_PROBE)
+
+    def run(how: str) -> subprocess.CompletedProcess[bytes]:
+        cmd = [sys.executable, "-m", "probe", how]
+        return subprocess.run(cmd, cwd=tmp_path, env=ENV, capture_output=True, timeout=120)
+
+    bare, command = run("bare"), run("console")
+    assert bare.returncode in (-2, 130), bare.stderr.decode()  # -2 on CPython 3.11-3.13
+    assert command.returncode == 130, command.stderr.decode()
+
+
 def _children(pid: int) -> list[int]:
     try:
         text = Path(f"/proc/{pid}/task/{pid}/children").read_text()
