@@ -47,34 +47,37 @@ def test_sigterm_leaves_no_hidden_temporary_folder(tmp_path):
 
 _PROBE = """
 import sys
-from dmfftc import cli, console
+from dmfftc import cli
 
-def interrupted(argv=None):
-    try:  # a KeyboardInterrupt out of code run from a source string, as numba's generated code
-        exec("raise KeyboardInterrupt")
-    except KeyboardInterrupt:
-        return 130  # handled, as cli.main handles it
-    return 0
+def interrupt():  # a KeyboardInterrupt out of code run from a source string, as numba's
+    exec("raise KeyboardInterrupt")
 
-if sys.argv[1] == "console":
-    cli.main = interrupted  # console.main looks it up when called
-    sys.exit(console.main([]))
-sys.exit(interrupted())
+if sys.argv[1] == "command":  # through dmfftc.cli.main and its own handler
+    cli._cmd_list = interrupt  # looked up when `dmfftc list` runs
+    sys.exit(cli.main(["list"]))
+try:  # the same interrupt handled by plain code: CPython's flag stays set
+    interrupt()
+except KeyboardInterrupt:
+    pass
+sys.exit(130)
 """
 
 
 def test_a_handled_interrupt_exits_130_under_python_m(tmp_path):
     # CPython's python -m exits by SIGINT (-2) after a KeyboardInterrupt left an exec'd source
-    # string, even a caught one (the CI failure of test_sigterm above); the command clears it
+    # string, even a caught one (the CI failure of test_sigterm above); cli.main's handler
+    # clears that flag, so the command's 130 reaches the parent
     (tmp_path / "probe.py").write_text(_PROBE)
 
     def run(how: str) -> subprocess.CompletedProcess[bytes]:
         cmd = [sys.executable, "-m", "probe", how]
         return subprocess.run(cmd, cwd=tmp_path, env=ENV, capture_output=True, timeout=120)
 
-    bare, command = run("bare"), run("console")
-    assert bare.returncode in (-2, 130), bare.stderr.decode()  # -2 on CPython 3.11-3.13
+    bare, command = run("bare"), run("command")
+    if (3, 11) <= sys.version_info[:2] <= (3, 13):  # the versions checked: the probe is real
+        assert bare.returncode == -2, bare.stderr.decode()
     assert command.returncode == 130, command.stderr.decode()
+    assert command.stderr.decode().strip().splitlines() == ["dmfftc: interrupted"]
 
 
 def _children(pid: int) -> list[int]:

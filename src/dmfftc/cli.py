@@ -22,7 +22,7 @@ from pathlib import Path
 
 from dmfftc.cli_parser import build_parser
 from dmfftc.errors import ConfigError, DmfftcError
-from dmfftc.interrupts import interruptible
+from dmfftc.interrupts import forget_handled_interrupt, interruptible
 from dmfftc.outputs import check_output
 from dmfftc.validation import one_line
 
@@ -374,6 +374,7 @@ def _dispatch_command(args: argparse.Namespace) -> int:
         print(f"dmfftc: error: cannot write{where}: {exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
+        forget_handled_interrupt()  # or python -m exits by SIGINT after returning 130
         print("dmfftc: interrupted", file=sys.stderr)
         return 130
 

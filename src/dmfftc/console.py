@@ -18,8 +18,6 @@ collector:
   about to give back anyway. Outputs are complete by then (files are closed where they are
   written; the interpreter flushes the standard streams), and objects are still freed when
   their last reference goes.
-
-And an interrupt the command handled stays handled: see :func:`forget_handled_interrupt`.
 """
 
 from __future__ import annotations
@@ -27,7 +25,7 @@ from __future__ import annotations
 import gc
 from collections.abc import Sequence
 
-__all__ = ["forget_handled_interrupt", "main"]
+__all__ = ["main"]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -45,23 +43,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         if collecting:
             gc.enable()
     code = cli_main(argv)
-    forget_handled_interrupt()
     gc.freeze()
     return code
 
-
-def forget_handled_interrupt() -> None:
-    """Clear CPython's record of a ``KeyboardInterrupt`` that left code run from a string.
-
-    CPython (3.11.7, 3.12.1 and 3.13.0 checked; bpo-1054041) makes ``python -m`` exit by
-    SIGINT (exit status -2 to a parent, not the command's 130) when a flag says a
-    ``KeyboardInterrupt`` went unhandled. An ``exec`` or ``eval`` of a *source string* sets
-    that flag when a ``KeyboardInterrupt`` leaves it, even one caught further up, and numba
-    and ``dataclasses`` build functions that way. So a SIGTERM or Ctrl-C that landed in one
-    (seen in CI, ``dmfftc reproduce`` stopped in its first second) made the command die by
-    SIGINT after it had removed its temporary folder, printed ``dmfftc: interrupted`` and
-    returned 130. The C function that runs a source string clears the flag when it starts,
-    so running an empty one clears it. Called once the command has returned: an interrupt
-    that reached this point was handled by the command.
-    """
-    exec("pass")  # a source string on purpose (see above), not a code object

@@ -21,7 +21,7 @@ import threading
 from collections.abc import Iterator
 from types import FrameType
 
-__all__ = ["RETRY_S", "interruptible"]
+__all__ = ["RETRY_S", "forget_handled_interrupt", "interruptible"]
 
 RETRY_S = 0.02
 """Delay before a deferred signal is delivered again [s]."""
@@ -71,3 +71,21 @@ def interruptible() -> Iterator[None]:
     finally:
         for signum, old in previous.items():
             signal.signal(signum, old)  # type: ignore[arg-type]
+
+
+def forget_handled_interrupt() -> None:
+    """Clear CPython's record of a ``KeyboardInterrupt`` that left code run from a string.
+
+    CPython (3.11.7, 3.12.1 and 3.13.0 checked; bpo-1054041) makes ``python -m`` exit by
+    SIGINT (exit status -2 to a parent, not the command's 130) when a flag says a
+    ``KeyboardInterrupt`` went unhandled. An ``exec`` or ``eval`` of a *source string* sets
+    that flag when a ``KeyboardInterrupt`` leaves it, even one caught further up, and numba
+    and ``dataclasses`` build functions that way. So a SIGTERM or Ctrl-C that landed in one
+    (seen in CI, ``dmfftc reproduce`` stopped in its first second) made the command die by
+    SIGINT after it had removed its temporary folder, printed ``dmfftc: interrupted`` and
+    returned 130. The C function that runs a source string clears the flag when it starts,
+    so running an empty one clears it. Called where the interrupt is handled: an interrupt
+    that reached :func:`dmfftc.cli.main`'s handler was handled there (it calls this), whoever
+    called ``main``: the ``dmfftc`` command, ``python -m dmfftc`` or a user's script.
+    """
+    exec("pass")  # a source string on purpose (see above), not a code object
