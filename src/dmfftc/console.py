@@ -45,4 +45,3 @@ def main(argv: Sequence[str] | None = None) -> int:
     code = cli_main(argv)
     gc.freeze()
     return code
-
