@@ -23,7 +23,7 @@ from numba import njit
 from numba.core.runtime import _nrt_python, rtsys
 
 import dmfftc
-from dmfftc.engine import _prepare, _run_prepared, simulate_fast
+from dmfftc.engine import prepare, simulate_fast
 from dmfftc.estimator.revolute import revolute_predict, revolute_transition
 from dmfftc.sensors import SensorConfig
 
@@ -154,9 +154,9 @@ def _noisy_detected(duration: float) -> dmfftc.ScenarioConfig:
 
 def _loop_counts(config: dmfftc.ScenarioConfig) -> tuple[int, int, int]:
     """Allocations and frees of the runtime in the compiled loop, and the detector's events."""
-    prep = _prepare(config)
+    prep = prepare(config)
     before = _counts()
-    _run_prepared(prep)
+    prep.run()
     after = _counts()
     events = len(prep.result(0.0, 0.0).detections)
     return after[0] - before[0], after[1] - before[1], events
@@ -194,4 +194,21 @@ def test_the_compiled_loop_allocates_nothing_per_step(nrt_stats, kind):
         a_long, f_long, e_long = _loop_counts(long)
     assert e_short == e_long  # no belief changed between 1 s and 3 s
     assert a_long == a_short > 0
+    assert a_short == f_short and a_long == f_long
+
+
+def test_the_pseudoinverse_baseline_allocates_a_fixed_count_per_step_and_frees_it(nrt_stats):
+    """The one setting above that allocates at every step: ``pinv_kernel``'s LAPACK solve and
+    its copies (16 allocations per step in ``python benchmarks/allocations.py``). Runs of 1 s
+    and 3 s: the extra 2000 steps make the same whole number of allocations each, at most 16,
+    and the runtime frees every one of them (no leak over a long run)."""
+    base = dmfftc.get_scenario("paper-B")
+    short, long = (base.with_overrides(duration=d, controller="pseudoinverse") for d in (1.0, 3.0))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        simulate_fast(long)  # compile or load outside the counts
+        a_short, f_short, _ = _loop_counts(short)
+        a_long, f_long, _ = _loop_counts(long)
+    per_step, rest = divmod(a_long - a_short, 2000)
+    assert rest == 0 and 0 < per_step <= 16, (a_short, a_long)
     assert a_short == f_short and a_long == f_long
