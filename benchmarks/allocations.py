@@ -1,7 +1,7 @@
 """What the compiled loop allocates per step, setting by setting (numba's runtime counters).
 
 Each row runs paper-B in the fast engine for 1 s and for 3 s with one setting changed and
-prints the runtime's allocations inside ``_run_prepared`` (compiled or loaded first, so
+prints the runtime's allocations inside ``PreparedEpisode.run`` (compiled or loaded first, so
 compilation is outside), and the allocations per extra step: ``(a₃ − a₁) / 2000``. Zero
 means the loop allocates only its scratch and what it is handed, whatever the run's length
 (``tests/test_kernel_options.py`` asserts it for several of these settings). Run from the
@@ -20,7 +20,7 @@ from typing import Any
 from numba.core.runtime import _nrt_python, rtsys
 
 from dmfftc import ScenarioConfig, get_scenario
-from dmfftc.engine import _prepare, _run_prepared, simulate_fast
+from dmfftc.engine import prepare, simulate_fast
 
 #: Settings over paper-B (``ScenarioConfig.with_overrides`` keywords).
 CASES: dict[str, dict[str, Any]] = {
@@ -46,9 +46,9 @@ CASES: dict[str, dict[str, Any]] = {
 
 def allocations(config: ScenarioConfig) -> int:
     """The runtime's allocations inside one compiled run of ``config``."""
-    prep = _prepare(config)
+    prep = prepare(config)
     before = rtsys.get_allocation_stats().alloc
-    _run_prepared(prep)
+    prep.run()
     return rtsys.get_allocation_stats().alloc - before
 
 

@@ -3,7 +3,7 @@
 For a change to the loop too small for ``benchmarks/run.py`` to resolve on a shared
 machine: each round runs one child process per tree (this checkout's ``src`` and
 ``--baseline-src``), and each child times ``--runs`` loops by the CPU time of its thread
-(``time.thread_time`` around ``_run_prepared``, after a warm run: compilation is never
+(``time.thread_time`` around ``PreparedEpisode.run``, after a warm run: compilation is never
 timed): paper-B (``--case paper-B``, the default), or each of the first 6 episodes of
 ``run.py``'s noisy detected campaign (``--case noisy-campaign``: σr = 1e-4 m, the fused
 filter, ``detect = true``; the episodes' figures added up). The minimum is the least

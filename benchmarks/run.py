@@ -50,7 +50,7 @@ from unrolled_kernels import exact_kernel_times
 from dmfftc.batch import simulate_many
 from dmfftc.campaign import episodes, load_sweep_spec, run_campaign
 from dmfftc.controller import assemble_qp
-from dmfftc.engine import simulate_fast
+from dmfftc.engine import PreparedEpisode, prepare, simulate_fast
 from dmfftc.errors import DmfftcError
 from dmfftc.estimator import motor_babbling
 from dmfftc.plant.kinematic import KinematicPlant
@@ -84,24 +84,24 @@ def loop_ms(run: Callable[[ScenarioConfig], Result], config: ScenarioConfig, rep
 
 def loop_thread_times(
     config: ScenarioConfig, repeats: int, warm: bool = True
-) -> tuple[list[float], Any]:
+) -> tuple[list[float], PreparedEpisode]:
     """CPU times [s] of this thread in ``repeats`` compiled loops of ``config``, and the last
-    run's preparation (its ``result(...)`` gives the run's arrays).
+    run's episode (its ``result(...)`` gives the run's arrays).
 
-    As ``loop_seconds`` (the engine's own preparation and ``_run_prepared``, compilation
+    As ``loop_seconds`` (the engine's own ``prepare`` and ``PreparedEpisode.run``, compilation
     outside), timed by ``time.thread_time``: on a machine shared with other work the wall
     time also counts the time the thread waited for a core. ``warm = False``: the caller
     has run ``config`` already (its kernels are loaded).
     """
-    from dmfftc.engine import _prepare, _run_prepared
-
     if warm:
         simulate_fast(config)  # compile or load every kernel
-    times, prep = [], None
+    if repeats < 1:
+        raise ValueError(f"repeats must be at least 1, got {repeats}")
+    times = []
     for _ in range(repeats):
-        prep = _prepare(config)
+        prep = prepare(config)
         start = time.thread_time()
-        _run_prepared(prep)
+        prep.run()
         times.append(time.thread_time() - start)
     return times, prep
 

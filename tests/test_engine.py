@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from dmfftc import ConfigError, InfeasibleError
-from dmfftc.engine import simulate_fast, supports, unsupported_reason
+from dmfftc.engine import prepare, simulate_fast, supports, unsupported_reason
 from dmfftc.estimator import available_estimators
 from dmfftc.faults import Fault
 from dmfftc.result import Result
@@ -251,6 +251,28 @@ def test_unsupported_plant():
     assert not supports(config)
     with pytest.raises(ConfigError, match="fast engine runs"):
         simulate_fast(config)
+
+
+def test_a_prepared_episode_runs_as_simulate_fast_and_prepare_checks_its_input():
+    """``prepare`` / ``load_kernel`` / ``run`` / ``result``: the pieces of simulate_fast."""
+    config = CASES["paper-E"]()  # a change of the locked set: the kernel pauses for Python
+    episode = prepare(config)
+    episode.load_kernel()
+    before = episode.args[8][2].copy()  # the command log, untouched until the run
+    episode.run()
+    result = episode.result(loop_seconds=0.25, compile_seconds=0.5)
+    assert not np.any(before[1:]) and np.any(result.command[1:])
+    reference = simulate_fast(config)
+    for name in ("theta", "command", "J_est", "r_e", "residual"):
+        np.testing.assert_array_equal(getattr(result, name), getattr(reference, name), name)
+    assert (result.loop_seconds, result.compile_seconds) == (0.25, 0.5)
+    assert result.status == reference.status
+    with pytest.raises(ConfigError, match="config must be a ScenarioConfig.*got dict"):
+        prepare({"name": "paper-B"})  # type: ignore[arg-type]
+    base = get_scenario("paper-B")
+    mujoco = dataclasses.replace(base, plant=dataclasses.replace(base.plant, kind="mujoco"))
+    with pytest.raises(ConfigError, match="fast engine runs"):
+        prepare(mujoco)
 
 
 def test_results_do_not_share_the_cached_path():

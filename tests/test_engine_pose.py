@@ -16,7 +16,7 @@ import pytest
 from compare_runs import assert_same_runs
 from dmfftc import ConfigError
 from dmfftc.engine import simulate_fast, unsupported_reason
-from dmfftc.engine_glue import _plant_step
+from dmfftc.engine_glue import plant_step
 from dmfftc.robot import dh_frames
 from dmfftc.scenario import get_scenario
 from dmfftc.simulation import simulate
@@ -115,7 +115,7 @@ def test_the_compiled_plant_step_reports_the_charts_singularity():
         R0 = matrix_from_rotvec(np.array([0.0, 0.0, angle])).T @ R  # R R0ᵀ: the turn
         plant = (theta.copy(), np.array([theta, theta]), np.empty(6), np.zeros(n, bool),
                  np.full(n, np.inf), np.ones(n), frames, np.array([R0, np.eye(3)]))  # fmt: skip
-        assert _plant_step(np.zeros(n), plant, robot.dh_arrays, 0, 1e-3, False, np.empty(n)) is (
+        assert plant_step(np.zeros(n), plant, robot.dh_arrays, 0, 1e-3, False, np.empty(n)) is (
             charted
         )
         if charted:

@@ -150,7 +150,7 @@ from dataclasses import replace
 from dmfftc import numba_startup
 numba_startup.install()  # the dmfftc command's start-up: scipy.linalg not imported by numba
 from dmfftc import get_scenario
-from dmfftc.engine import _prepare, load_kernel
+from dmfftc.engine import prepare
 from dmfftc.warmup import compiling
 warnings.simplefilter("ignore")
 name = sys.argv[1]
@@ -160,9 +160,9 @@ if name == "paper-D":
 else:
     cfg = replace(cfg, sensors=replace(cfg.sensors, position_noise=1e-4))
 with compiling():
-    prep = _prepare(cfg)
+    prep = prepare(cfg)
     before = "scipy.linalg.cython_lapack" in sys.modules
-    load_kernel(prep)
+    prep.load_kernel()
 blas, lapack = "scipy.linalg.cython_blas", "scipy.linalg.cython_lapack"
 print(before, blas in sys.modules, lapack in sys.modules)
 """

@@ -2,7 +2,7 @@
 
 :func:`simulate_pooled` is what :func:`dmfftc.batch.simulate_many` runs: ``threads`` worker
 threads take the episodes one at a time, in order; each prepares its episode in Python (motor
-babbling, path sampling, the controller: :func:`dmfftc.engine._prepare`) and runs its control
+babbling, path sampling, the controller: :func:`dmfftc.engine.prepare`) and runs its control
 loop in the engine's own kernel (:func:`dmfftc.engine_kernel._episode_kernel`, compiled with
 ``nogil``: it releases the GIL). So
 
@@ -25,8 +25,7 @@ import time
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 
-from dmfftc.engine import _prepare, _run_prepared, load_kernel, unsupported_reason
-from dmfftc.errors import ConfigError
+from dmfftc.engine import prepare, unsupported_reason
 from dmfftc.result import Result
 from dmfftc.scenario.config import ScenarioConfig
 from dmfftc.warmup import compiling
@@ -45,10 +44,10 @@ def warm(config: ScenarioConfig) -> float:
         return 0.0
     with compiling() as watch:
         try:
-            prep = _prepare(config)
+            episode = prepare(config)
         except Exception:  # reported by the episode itself
             return 0.0
-        load_kernel(prep)
+        episode.load_kernel()
     return watch.seconds
 
 
@@ -61,16 +60,13 @@ def simulate_in_thread(config: ScenarioConfig) -> Result | Exception:
         would raise (ConfigError, InfeasibleError, ValueError, ...).
     """
     try:
-        reason = unsupported_reason(config)
-        if reason is not None:
-            raise ConfigError(reason)
-        prep = _prepare(config)
+        episode = prepare(config)  # ConfigError if the engine does not support config
         start = time.perf_counter()
-        _run_prepared(prep)
+        episode.run()
         seconds = time.perf_counter() - start
     except Exception as exc:  # this episode's error, as simulate_fast raises it
         return exc
-    return prep.result(seconds, 0.0)
+    return episode.result(seconds, 0.0)
 
 
 def simulate_pooled(

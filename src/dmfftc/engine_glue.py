@@ -118,7 +118,7 @@ def _same(a, b):  # type: ignore[no-untyped-def]
 
 
 @njit(**LEAF)
-def _plant_step(cmd, plant, dh, k, dt, taylor_zhang, v):  # type: ignore[no-untyped-def]
+def plant_step(cmd, plant, dh, k, dt, taylor_zhang, v):  # type: ignore[no-untyped-def]
     """``KinematicPlant.step`` in place: ``cmd`` [rad/s] for ``dt`` [s], then measure.
 
     ``plant`` and ``dh`` are those of :func:`_episode_kernel`, ``k`` the steps done since the

@@ -47,7 +47,6 @@ from dmfftc.engine_glue import (
     SOLVER_PINV,
     _copy,
     _finite,
-    _plant_step,
     _put,
     _reset_estimator,
     _same,
@@ -56,6 +55,7 @@ from dmfftc.engine_glue import (
     fault_rows,
     lvi_solve,
     objective_scratch,
+    plant_step,
     prefilter,
     prefilter_start,
     secant_start,
@@ -384,7 +384,7 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
         _put(x, command, k)
         residual[k] = last_res
         _put(J, J_est, k + 1)
-        charted = _plant_step(x, plant, dh, plant_k, dt, taylor_zhang, v)
+        charted = plant_step(x, plant, dh, plant_k, dt, taylor_zhang, v)
         sense_kernel(theta, pos, dt, sense)
         plant_k += 1
         k += 1

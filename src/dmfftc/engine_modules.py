@@ -2,7 +2,7 @@
 
 numba invalidates its cache of a function when the function's own file changes, not when a
 callee's does, so a change in one of these flushes the engine's cached kernels
-(:func:`dmfftc.kernel_cache.refresh_kernel_cache`, called by :mod:`dmfftc.engine`).
+(:func:`dmfftc.kernel_cache.refresh_kernel_cache`, called by :mod:`dmfftc.engine_episode`).
 """
 
 from __future__ import annotations

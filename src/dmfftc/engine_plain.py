@@ -32,7 +32,6 @@ from dmfftc.engine_glue import (
     DONE,
     RANK_CHECK,
     SOLVER_LVI,
-    _plant_step,
     _reset_estimator,
     copy1,
     copy2,
@@ -40,6 +39,7 @@ from dmfftc.engine_glue import (
     finite1,
     finite2,
     lvi_solve,
+    plant_step,
     put1,
     put2,
     same1,
@@ -66,7 +66,7 @@ _assemble_qp = njit(inline="always")(assemble_qp.py_func)
 _clamp = njit(inline="always")(clamp_kernel.py_func)
 _sent = njit(inline="always")(_sent_kernel.py_func)
 _gate = njit(inline="always")(gate_kernel.py_func)
-_plant = njit(inline="always")(_plant_step.py_func)
+_plant = njit(inline="always")(plant_step.py_func)
 _zeroing = njit(inline="always")(zeroing_update.py_func)
 
 
