@@ -136,6 +136,33 @@ def test_rank_deficient_free_joints_raise_infeasible_without_nan():
         simulate(cfg)
 
 
+def test_check_rank_refuses_what_cannot_serve_the_task_and_checks_its_inputs():
+    """``DMFFTCController.check_rank`` (the fast engine calls it at a change of the faults):
+    fewer free joints than the task, a rank-deficient free block, a blown-up estimate, and
+    malformed arguments, each with its own error; a servable set passes."""
+    from dmfftc import EstimatorDivergedError
+
+    ctrl = _controller()
+    J0 = np.hstack([np.eye(3), np.eye(3)])  # columns 4-6 repeat columns 1-3
+    ctrl.reset(Measurement(np.zeros(6), np.zeros(3)), J0)
+    assert ctrl.J0_norm == pytest.approx(math.sqrt(6.0), rel=1e-15)
+    ctrl.check_rank(np.array([True, True, True, False, False, False]))  # 4-6 free: rank 3
+    with pytest.raises(InfeasibleError, match="2 free joint"):
+        ctrl.check_rank(np.array([True, True, True, True, False, False]))
+    rank2 = J0.copy()
+    rank2[:, 5] = 0.0  # joint 6 moves nothing: joints 4-6 free have rank 2
+    with pytest.raises(InfeasibleError, match="rank < 3"):
+        ctrl.check_rank(np.array([True, True, True, False, False, False]), rank2)
+    with pytest.raises(EstimatorDivergedError, match="blew up"):
+        ctrl.check_rank(np.zeros(6, dtype=bool), J0 * ctrl.blowup_ratio * 1.01)
+    with pytest.raises(ConfigError, match="locked must be 6 booleans, got shape \\(5,\\)"):
+        ctrl.check_rank(np.zeros(5, dtype=bool))
+    with pytest.raises(ConfigError, match="locked must be 6 booleans.*float64"):
+        ctrl.check_rank(np.zeros(6))
+    with pytest.raises(ConfigError, match="J must be 3×6"):
+        ctrl.check_rank(np.zeros(6, dtype=bool), np.zeros((6, 3)))
+
+
 def test_a_non_finite_fused_position_falls_back_to_the_raw_sample():
     """An estimator's own r̂ is tracked when finite; a non-finite r̂ is replaced by the
     measured position (the command then equals the one of an estimator without r̂, to

@@ -239,7 +239,7 @@ class DMFFTCController:
         locked = np.asarray(locked, dtype=bool).copy()
         idx = np.flatnonzero(locked)
         if check:
-            self._check_rank(locked)
+            self.check_rank(locked)
         C = np.zeros((self.m + len(idx), self.n))
         for r, j in enumerate(idx):
             C[self.m + r, j] = 1.0  # Eq. (7): one unit row per locked joint
@@ -252,7 +252,7 @@ class DMFFTCController:
     def feasible(self, locked: np.ndarray) -> bool:
         """Whether the task can be served with ``locked`` joints (from the estimate Ĵ)."""
         try:
-            self._check_rank(np.asarray(locked, dtype=bool))
+            self.check_rank(np.asarray(locked, dtype=bool))
         except InfeasibleError:
             return False
         return True
@@ -261,17 +261,41 @@ class DMFFTCController:
         """Skip this sample (the runtime's gate rejected it): restart the differences next time."""
         self._restart = True
 
-    def _check_rank(self, locked: np.ndarray, J: np.ndarray | None = None) -> None:
-        """Raise unless the task can be served with ``locked`` joints, on the estimate ``J``
-        (m×n [m/rad]; default the estimator's own, the fast engine passes its loop's)."""
-        free = ~locked
-        idx = np.flatnonzero(locked)
+    @property
+    def J0_norm(self) -> float:
+        """‖J0‖_F [m/rad] of the babbling estimate given to :meth:`reset` (0 before it): the
+        scale against which ``blowup_ratio`` judges the estimate at a change of the faults."""
+        return self._J0_norm
+
+    def check_rank(self, locked: npt.ArrayLike, J: npt.ArrayLike | None = None) -> None:
+        """Raise unless the task can be served with the ``locked`` joints, on the estimate ``J``.
+
+        Args:
+            locked: n booleans, True for a locked joint.
+            J: m×n estimate [m/rad]; default the estimator's own (the fast engine passes its
+                loop's).
+
+        Raises:
+            ConfigError: ``locked`` or ``J`` has the wrong shape.
+            EstimatorDivergedError: ‖J‖_F exceeds ``blowup_ratio`` × ‖J0‖_F (or is not finite).
+            InfeasibleError: fewer than m joints are free, or their columns of ``J`` have rank
+                below m (``rank_tol``).
+        """
+        mask = np.asarray(locked)
+        if mask.shape != (self.n,) or mask.dtype != bool:
+            raise ConfigError(
+                f"locked must be {self.n} booleans, got shape {mask.shape} of {mask.dtype}"
+            )
+        est = self.estimator.J if J is None else np.asarray(J, dtype=float)
+        if est.shape != (self.m, self.n):
+            raise ConfigError(f"J must be {self.m}×{self.n} [m/rad], got shape {est.shape}")
+        free = ~mask
+        idx = np.flatnonzero(mask)
         names = ("joints " if len(idx) > 1 else "joint ") + (
             ", ".join(str(j + 1) for j in idx) or "none"
         )
         verb = "are" if len(idx) > 1 else "is"
-        J = self.estimator.J if J is None else J
-        norm = float(np.sqrt(np.sum(J * J)))
+        norm = float(np.sqrt(np.sum(est * est)))
         if not norm <= self.blowup_ratio * max(self._J0_norm, 1e-12):
             raise EstimatorDivergedError(
                 f"the Jacobian estimate blew up (‖Ĵ‖_F = {norm:.3g}, ‖J0‖_F = "
@@ -284,7 +308,7 @@ class DMFFTCController:
                 f"{names} {verb} locked: {int(free.sum())} free joint(s) cannot serve a "
                 f"{self.m}-dimensional task"
             )
-        s = np.linalg.svd(J[:, free], compute_uv=False)
+        s = np.linalg.svd(est[:, free], compute_uv=False)
         if not (s[-1] > self.rank_tol * max(s[0], 1e-300)):
             raise InfeasibleError(
                 f"{names} {verb} locked: the free joints' estimated Jacobian has rank "

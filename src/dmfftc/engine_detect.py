@@ -62,7 +62,7 @@ def detect_arguments(
     ``detector`` ``None`` (``detect = false``): placeholders of the same kinds that the kernel
     does not read, but ``want`` and ``qlim`` (the locked set and speed limits the QP gets).
     ``blowup_ratio``, ``J0_norm`` and ``rank_tol`` are the controller's rank check's
-    (``DMFFTCController._check_rank``, run by ``FaultDetector.settle``).
+    (``DMFFTCController.check_rank``, run by ``FaultDetector.settle``).
     """
     f1, i1, b1 = np.zeros(1), np.zeros(1, np.int64), np.zeros(1, np.bool_)
     f2, b2 = np.zeros((1, 1)), np.zeros((1, 1), np.bool_)

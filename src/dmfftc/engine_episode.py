@@ -278,7 +278,7 @@ def prepare(config: ScenarioConfig) -> PreparedEpisode:
         sense_arguments(config, sensed, meas, N),
         fused_arguments(ea.fused, n, m),
         detect_arguments(
-            detector, config.health.blowup_ratio, controller._J0_norm, controller.rank_tol, n, N
+            detector, config.health.blowup_ratio, controller.J0_norm, controller.rank_tol, n, N
         ),
         objective_arguments(controller.objective, n),
     )
@@ -286,9 +286,9 @@ def prepare(config: ScenarioConfig) -> PreparedEpisode:
 
 
 def _rank_check(prep: PreparedEpisode, k: int) -> None:
-    """``DMFFTCController._check_rank`` on the estimate of step ``k`` (the controller is idle)."""
+    """``DMFFTCController.check_rank`` on the estimate of step ``k`` (the controller is idle)."""
     J = prep.args[6][4][0]  # the loop's estimate Ĵ_k (Jh[0])
-    prep.controller._check_rank(prep.args[11][T_WANT].copy(), J)
+    prep.controller.check_rank(prep.args[11][T_WANT].copy(), J)
 
 
 def run_episode(prep: PreparedEpisode) -> None:

@@ -4,7 +4,7 @@ The part of online detection (:mod:`dmfftc.engine_detect`) that runs only when t
 locks change, and allocates (the free columns of Ĵ and their SVD, as numpy's
 ``np.linalg.svd``): a joint believed locked is not driven, so it may have recovered unseen,
 and the oldest lock beliefs are given up while the task is infeasible with them (the
-controller's rank check, ``DMFFTCController._check_rank``) and, under encoder noise, while
+controller's rank check, ``DMFFTCController.check_rank``) and, under encoder noise, while
 the estimated free Jacobian is poorly conditioned (``σ_min/σ_max < release_conditioning``;
 only beliefs at least ``probe_period`` old). Hand-written loops, as everything that runs
 inside numba.
