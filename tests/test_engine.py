@@ -267,12 +267,32 @@ def test_a_prepared_episode_runs_as_simulate_fast_and_prepare_checks_its_input()
         np.testing.assert_array_equal(getattr(result, name), getattr(reference, name), name)
     assert (result.loop_seconds, result.compile_seconds) == (0.25, 0.5)
     assert result.status == reference.status
+    for again in (episode.run, episode.load_kernel):  # its arguments hold the finished run
+        with pytest.raises(ConfigError, match="is 'done', not 'prepared'.*prepare\\(config\\)"):
+            again()
+    with pytest.raises(ConfigError, match="result\\(\\) on an episode that is 'prepared'"):
+        prepare(config).result(0.0, 0.0)  # not run: its logs are empty
     with pytest.raises(ConfigError, match="config must be a ScenarioConfig.*got dict"):
         prepare({"name": "paper-B"})  # type: ignore[arg-type]
     base = get_scenario("paper-B")
     mujoco = dataclasses.replace(base, plant=dataclasses.replace(base.plant, kind="mujoco"))
     with pytest.raises(ConfigError, match="fast engine runs"):
         prepare(mujoco)
+
+
+def test_an_episode_whose_run_raised_gives_no_result():
+    """A run stopped by an error (the task infeasible at a change of the faults) leaves a
+    half-filled log: its ``result`` is refused, as is a second run."""
+    base = get_scenario("paper-A").with_overrides(duration=2.0)
+    cfg = dataclasses.replace(base, faults=(Fault("lock", (1, 2, 3), 1.0),))  # rank 2 < 3
+    episode = prepare(cfg)
+    with pytest.raises(InfeasibleError, match="rank"):
+        episode.run()
+    assert episode.state == "failed"
+    with pytest.raises(ConfigError, match="'failed', not 'done'"):
+        episode.result(0.0, 0.0)
+    with pytest.raises(ConfigError, match="'failed', not 'prepared'"):
+        episode.run()
 
 
 def test_results_do_not_share_the_cached_path():

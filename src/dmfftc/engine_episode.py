@@ -65,7 +65,7 @@ from dmfftc.solver.exact import ExactSolver
 from dmfftc.solver.lvi import LVISolver
 from dmfftc.task import CHART_SINGULAR
 
-__all__ = ["PreparedEpisode", "load_kernel", "pause", "prepare", "run_episode"]
+__all__ = ["PreparedEpisode", "load_kernel", "prepare"]
 
 
 def _refresh_cache() -> None:
@@ -115,7 +115,7 @@ def load_kernel(prep: PreparedEpisode) -> None:
         # command's lean numba start-up does not import them, dmfftc.numba_startup)
         importlib.import_module("scipy.linalg.cython_blas")
         importlib.import_module("scipy.linalg.cython_lapack")
-    if prep.config.health.on_loss == "stop":  # the replays _run_prepared calls in its loop
+    if prep.config.health.on_loss == "stop":  # the replays _run_episode calls in its loop
         loss_step(prep.config, prep.args, 0)  # nothing logged yet: nothing is found
 
 
@@ -129,17 +129,45 @@ class PreparedEpisode:
     times: np.ndarray
     J0: np.ndarray
     args: tuple[Any, ...]
+    #: ``"prepared"``, then ``"done"`` after :meth:`run` (``"failed"`` if it raised).
+    state: str = dataclasses.field(default="prepared", init=False)
 
     def load_kernel(self) -> None:
         """Compile this episode's kernel, or load it from numba's cache (:func:`load_kernel`)."""
+        self._expect("load_kernel", "prepared")
         load_kernel(self)
 
     def run(self) -> None:
-        """Run every step (the kernel, pausing for the Python rank checks; :func:`run_episode`)."""
-        run_episode(self)
+        """Run every step (the kernel, pausing for the Python rank checks; :func:`_run_episode`).
+
+        Raises:
+            ConfigError: The episode has run already (prepare it again).
+            InfeasibleError, EstimatorDivergedError, ValueError: as ``simulate_fast``.
+        """
+        self._expect("run", "prepared")
+        self.state = "failed"  # until every step has run
+        _run_episode(self)
+        self.state = "done"
+
+    def _expect(self, call: str, state: str) -> None:
+        if self.state != state:
+            raise ConfigError(
+                f"PreparedEpisode.{call}() on an episode that is {self.state!r}, not {state!r}: "
+                "an episode runs once (its arguments hold the run); call "
+                "dmfftc.engine.prepare(config) again for another run"
+            )
 
     def result(self, loop_seconds: float, compile_seconds: float) -> Result:
-        """The :class:`~dmfftc.result.Result` once the kernel has run every step."""
+        """The :class:`~dmfftc.result.Result` once :meth:`run` has run every step.
+
+        Args:
+            loop_seconds: The loop's time to report [s].
+            compile_seconds: The kernels' compile (or load) time to report [s].
+
+        Raises:
+            ConfigError: :meth:`run` has not completed (not called, or it raised).
+        """
+        self._expect("result", "done")
         if self.config.detect and self.args[11][T_DI][D_OVERFLOW]:  # too many events to keep
             import warnings
 
@@ -291,7 +319,7 @@ def _rank_check(prep: PreparedEpisode, k: int) -> None:
     prep.controller.check_rank(prep.args[11][T_WANT].copy(), J)
 
 
-def run_episode(prep: PreparedEpisode) -> None:
+def _run_episode(prep: PreparedEpisode) -> None:
     """Run every step of ``prep`` (the kernel, pausing for the Python rank checks).
 
     Under ``health.on_loss = "stop"`` the runtime commands zero at the step at which it calls

@@ -9,7 +9,8 @@ over the logged run by :meth:`~dmfftc.runtime.health.MotionCheck.replay`) and th
 The runtime's health monitor (``HealthMonitor.update`` on the accepted samples) is replayed
 the same way (:func:`monitor_flag`); :func:`loss_step` is the step at which the runtime calls
 the run lost, where ``health.on_loss = "stop"`` makes it command zero and hold
-(:func:`dmfftc.engine_episode.run_episode` then runs the episode again holding from that step).
+(:meth:`dmfftc.engine_episode.PreparedEpisode.run` then runs the episode again, holding
+from that step).
 The tracking error's status comes from the logged series (``Result.health``), as for the
 readable loop.
 """
