@@ -14,7 +14,7 @@ the array copies) are inlined into it
 passes each array field by field, which cost more than these kernels' own work. On ideal
 sensors the sensing after a plant step is a copy (what
 :func:`~dmfftc.engine_sensors.sense_kernel` does for them) and the gate's record of the sent
-command is :func:`~dmfftc.runtime.guard._sent_kernel` plus the clock (what
+command is :func:`~dmfftc.runtime.guard.gate_sent_kernel` plus the clock (what
 :func:`~dmfftc.engine_sensors.sent_kernel` does) on the arrays unpacked once.
 Measured side by side (paper-B, 20 000 steps, CPU time, the shared 2-core machine at load 2):
 21.0–21.8 ms before, 13.8–14.1 ms with it (docs/performance.md). Hand-written loops, as
@@ -55,7 +55,7 @@ from dmfftc.engine_sensors import (
 )
 from dmfftc.estimator.zeroing import zeroing_update
 from dmfftc.kernel_options import LEAF
-from dmfftc.runtime.guard import _sent_kernel
+from dmfftc.runtime.guard import gate_sent_kernel
 from dmfftc.runtime.safety import clamp_kernel
 from dmfftc.solver.base import PROBLEM_OK, check_problem_kernel
 
@@ -64,7 +64,7 @@ __all__ = ["plain_steps"]
 # The small kernels of the loop body inlined (numba IR): the same source, the same arithmetic.
 _assemble_qp = njit(inline="always")(assemble_qp.py_func)
 _clamp = njit(inline="always")(clamp_kernel.py_func)
-_sent = njit(inline="always")(_sent_kernel.py_func)
+_sent = njit(inline="always")(gate_sent_kernel.py_func)
 _gate = njit(inline="always")(gate_kernel.py_func)
 _plant = njit(inline="always")(plant_step.py_func)
 _zeroing = njit(inline="always")(zeroing_update.py_func)

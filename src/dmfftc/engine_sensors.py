@@ -7,7 +7,7 @@ drawn here: :mod:`dmfftc.engine` draws it in Python, all at once, from the very
 them), and the kernel adds it in the same order (one draw of ``(N, n)`` gives the same
 numbers as ``N`` draws of ``(n,)``; tested). :func:`gate_kernel` is the glue of
 :meth:`dmfftc.runtime.guard.MeasurementGate.check` around its own compiled test
-(:func:`~dmfftc.runtime.guard._gate_kernel`); the clamp is
+(:func:`~dmfftc.runtime.guard.gate_test_kernel`); the clamp is
 :func:`~dmfftc.runtime.safety.clamp_kernel` itself. Hand-written loops, as everything that
 runs inside numba.
 """
@@ -19,7 +19,7 @@ import math
 from numba import njit
 
 from dmfftc.kernel_options import LEAF
-from dmfftc.runtime.guard import _gate_kernel, _sent_kernel
+from dmfftc.runtime.guard import gate_sent_kernel, gate_test_kernel
 
 #: Slots of the sensors' integer state ``si``.
 (S_SENSED, S_ENC, S_CAM, S_HAS_RATE, S_LAT_SAMPLES, S_NEXT, S_USED, S_HEAD, S_LEN, S_RUN,
@@ -105,7 +105,7 @@ def gate_kernel(mtheta, mpos, dt, sense):  # type: ignore[no-untyped-def]
         return STALE
     r_gap = max(sf[F_CLOCK] - sf[F_R_TIME], dt)
     r_tol = sf[F_R_TOL0] + sf[F_EE_SPEED] * r_gap
-    code = _gate_kernel(mtheta, mpos, g_theta, g_r, moved, cmd_sum, sf[F_JOINT_TOL],
+    code = gate_test_kernel(mtheta, mpos, g_theta, g_r, moved, cmd_sum, sf[F_JOINT_TOL],
                         sf[F_SLACK], r_tol)  # fmt: skip
     if code == 1:
         return NONFINITE
@@ -146,5 +146,5 @@ def gate_kernel(mtheta, mpos, dt, sense):  # type: ignore[no-untyped-def]
 @njit(**LEAF)
 def sent_kernel(cmd, dt, sense):  # type: ignore[no-untyped-def]
     """``MeasurementGate.sent``: record the command [rad/s] sent for the coming gap."""
-    _sent_kernel(cmd, dt, sense[13], sense[12], sense[11])
+    gate_sent_kernel(cmd, dt, sense[13], sense[12], sense[11])
     sense[3][F_CLOCK] += dt

@@ -30,6 +30,8 @@ __all__ = [
     "STALE",
     "MeasurementGate",
     "as_vector",
+    "gate_sent_kernel",
+    "gate_test_kernel",
     "is_vector",
 ]
 
@@ -38,7 +40,7 @@ _ACCEPT, _NONFINITE, _STALE, _OUTLIER, _ACCEPT_MOVED = range(5)
 
 
 @njit(**LEAF)
-def _gate_kernel(theta, r, ref_theta, ref_r, moved, cmd_sum, joint_tol, slack, r_tol):  # type: ignore[no-untyped-def]
+def gate_test_kernel(theta, r, ref_theta, ref_r, moved, cmd_sum, joint_tol, slack, r_tol):  # type: ignore[no-untyped-def]
     """The gate's test on one sample (hand-written numba: it runs every control step).
 
     Returns 1 non-finite, 2 a stale repeat (bit-identical sample while the joints were
@@ -75,7 +77,14 @@ def _gate_kernel(theta, r, ref_theta, ref_r, moved, cmd_sum, joint_tol, slack, r
 
 
 @njit(**LEAF)
-def _sent_kernel(cmd, dt, speed, cmd_sum, moved):  # type: ignore[no-untyped-def]
+def gate_sent_kernel(cmd, dt, speed, cmd_sum, moved):  # type: ignore[no-untyped-def]
+    """The gate's record of a sent command ``cmd`` [rad/s] over ``dt`` [s], in place.
+
+    ``cmd_sum`` [rad] adds ``cmd·dt`` (a bit-identical repeat is called stale only while it
+    is not 0); ``moved`` [rad] adds ``max(|cmd|, speed)·dt``, a bound on how far each joint
+    may have moved since the gate's reference sample (``speed`` [rad/s]: its speed limit).
+    Hand-written numba: it runs every control step.
+    """
     for i in range(cmd.shape[0]):
         cmd_sum[i] += cmd[i] * dt
         moved[i] += max(abs(cmd[i]), speed[i]) * dt
@@ -177,7 +186,7 @@ class MeasurementGate:
 
     def sent(self, command: np.ndarray, dt: float) -> None:
         """Record the command sent for the coming gap."""
-        _sent_kernel(command, dt, self.speed, self._cmd_sum, self._moved)
+        gate_sent_kernel(command, dt, self.speed, self._cmd_sum, self._moved)
         self._clock += dt
 
     def check(self, theta: np.ndarray, r: np.ndarray, t: float | None) -> str:
@@ -199,7 +208,7 @@ class MeasurementGate:
             self.safety.outlier_sigmas * math.sqrt(2.0 * r.size) * self.position_noise
             + self.safety.max_ee_speed * r_gap
         )
-        code = _gate_kernel(
+        code = gate_test_kernel(
             theta,
             r,
             self._theta,
