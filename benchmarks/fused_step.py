@@ -15,7 +15,7 @@ import numpy as np
 from numba import njit
 
 from dmfftc.controller import DMFFTCController, assemble_qp
-from dmfftc.engine_glue import _copy, _finite, _reset_estimator
+from dmfftc.engine_glue import copy_array, finite_array, reset_estimator
 from dmfftc.estimator.zeroing import ZeroingEstimator, zeroing_update
 from dmfftc.plant.base import Measurement
 from dmfftc.solver.exact import EXACT_CONVERGED, ExactSolver, exact_kernel
@@ -27,21 +27,21 @@ def _step(  # type: ignore[no-untyped-def]
     H, u, x, work, lim_lo, lim_hi, vmax, fpar, state
 ):  # fmt: skip
     """Update Ĵ, solve QP2, write the command into ``x``; ``state = [k, restart, warm]``."""
-    if not (_finite(theta) and _finite(r_e)):
+    if not (finite_array(theta) and finite_array(r_e)):
         state[1] = 1
         x[:] = 0.0
         return
     est = (e_theta, e_r, V, W, Jh)
     if state[1]:
-        _reset_estimator(est, theta, r_e, Jh[0])
+        reset_estimator(est, theta, r_e, Jh[0])
         state[0], state[1] = 0, 0
     else:
         state[0] = zeroing_update(theta, r_e, e_theta, e_r, V, W, Jh, state[0], int(fpar[4]),
                                   fpar[0], fpar[3], fpar[5], True)  # fmt: skip
-    if _finite(Jh[0]):
-        _copy(Jh[0], J_good)
+    if finite_array(Jh[0]):
+        copy_array(Jh[0], J_good)
     else:
-        _reset_estimator(est, theta, r_e, J_good)
+        reset_estimator(est, theta, r_e, J_good)
         state[0] = 0
     assemble_qp(Jh[0], locked, r_d, rd_dot, r_e, theta, fpar[1], fpar[2], lim_lo, lim_hi,
                 vmax, speed_limit, C, d, lo, hi)  # fmt: skip
@@ -52,7 +52,7 @@ def _step(  # type: ignore[no-untyped-def]
     for j in range(x.shape[0]):
         if locked[j]:
             x[j] = 0.0
-    if not _finite(x):
+    if not finite_array(x):
         x[:] = 0.0
 
 

@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit
 
 from dmfftc.controller import assemble_qp
-from dmfftc.engine_glue import _reset_estimator, copy2, finite1, finite2
+from dmfftc.engine_glue import copy2, finite1, finite2, reset_estimator
 from dmfftc.estimator.zeroing import ZeroingEstimator, zeroing_update
 from dmfftc.kernel_options import LEAF
 from dmfftc.runtime.guard import is_vector
@@ -73,7 +73,7 @@ def compiled_step(  # type: ignore[no-untyped-def]
     if not (finite1(theta) and finite1(r_e)):  # rejected: command 0, restart next time
         return REJECTED, est_k, 0, PROBLEM_OK, 0, math.nan, EXACT_NONFINITE
     if restart:  # ZeroingEstimator.restart_differences: Ĵ kept, the differences from here
-        _reset_estimator(est, theta, r_e, Jh[0])
+        reset_estimator(est, theta, r_e, Jh[0])
         est_k = 0
     else:  # ZeroingEstimator.update
         est_k = zeroing_update(theta, r_e, *est, est_k, order, dt, mu2, min_speed, feedforward)
@@ -83,7 +83,7 @@ def compiled_step(  # type: ignore[no-untyped-def]
         copy2(J, J_good)
     else:  # ZeroingEstimator.reset(J_good, θ, r_e): back to the last finite estimate
         failed = 1
-        _reset_estimator(est, theta, r_e, J_good)
+        reset_estimator(est, theta, r_e, J_good)
         est_k = 0
     assemble_qp(J, locked, r_d, rd_dot, r_e, theta, mu1, beta, theta_lo, theta_hi, vmax,
                 speed_limit, C, d, lo, hi)  # fmt: skip

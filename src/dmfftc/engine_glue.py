@@ -59,7 +59,7 @@ def objective_scratch(C, n):  # type: ignore[no-untyped-def]
 
 
 @njit(**LEAF)
-def _finite(a):  # type: ignore[no-untyped-def]
+def finite_array(a):  # type: ignore[no-untyped-def]
     """Whether every entry of the 1-D or 2-D array ``a`` is finite (no temporary array)."""
     if a.ndim == 1:
         for i in range(a.shape[0]):  # noqa: SIM110 (no generator expressions in numba)
@@ -74,7 +74,7 @@ def _finite(a):  # type: ignore[no-untyped-def]
 
 
 @njit(**LEAF)
-def _copy(src, dst):  # type: ignore[no-untyped-def]
+def copy_array(src, dst):  # type: ignore[no-untyped-def]
     """``dst[:] = src`` for 1-D or 2-D arrays, as plain loops (no view objects)."""
     if src.ndim == 1:
         for i in range(src.shape[0]):
@@ -86,7 +86,7 @@ def _copy(src, dst):  # type: ignore[no-untyped-def]
 
 
 @njit(**LEAF)
-def _put(src, dst, k):  # type: ignore[no-untyped-def]
+def put_at(src, dst, k):  # type: ignore[no-untyped-def]
     """``dst[k] = src`` for a 1-D ``src`` and 2-D ``dst`` or a 2-D ``src`` and 3-D ``dst``.
 
     Written as loops on ``dst`` itself: a view ``dst[k]`` handed to a function costs more than
@@ -102,14 +102,14 @@ def _put(src, dst, k):  # type: ignore[no-untyped-def]
 
 
 @njit(**LEAF)
-def _take(src, k, dst):  # type: ignore[no-untyped-def]
-    """``dst[:] = src[k]`` for a 2-D ``src`` (loops, no view: see :func:`_put`)."""
+def take_row(src, k, dst):  # type: ignore[no-untyped-def]
+    """``dst[:] = src[k]`` for a 2-D ``src`` (loops, no view: see :func:`put_at`)."""
     for i in range(dst.shape[0]):
         dst[i] = src[k, i]
 
 
 @njit(**LEAF)
-def _same(a, b):  # type: ignore[no-untyped-def]
+def same_mask(a, b):  # type: ignore[no-untyped-def]
     """Whether the 1-D masks ``a`` and ``b`` are equal."""
     for i in range(a.shape[0]):  # noqa: SIM110 (no generator expressions in numba)
         if a[i] != b[i]:
@@ -148,19 +148,19 @@ def plant_step(cmd, plant, dh, k, dt, taylor_zhang, v):  # type: ignore[no-untyp
 
 
 @njit(**LEAF)
-def _reset_estimator(est, theta, pos, J):  # type: ignore[no-untyped-def]
+def reset_estimator(est, theta, pos, J):  # type: ignore[no-untyped-def]
     """``ZeroingEstimator.reset(J, θ, r_e)`` in place (``J`` may be ``Jh[0]`` itself).
 
     ``est`` starts with ``(θ, r_e, V, W, Jh)`` of the zeroing estimator (the fast engine's
     tuple also carries the prefilter's state behind them: :func:`prefilter_start`).
     """
     est_theta, est_r, Vh, Wh, Jh = est[0], est[1], est[2], est[3], est[4]
-    _copy(theta, est_theta)
-    _copy(pos, est_r)
+    copy_array(theta, est_theta)
+    copy_array(pos, est_r)
     Vh[:] = 0.0
     Wh[:] = 0.0
     for i in (2, 1, 0):  # Jh[0] last: J may be a view of it
-        _copy(J, Jh[i])
+        copy_array(J, Jh[i])
 
 
 @njit(**LEAF)

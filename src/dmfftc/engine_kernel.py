@@ -45,20 +45,20 @@ from dmfftc.engine_glue import (
     RESTART,
     SOLVER_LVI,
     SOLVER_PINV,
-    _copy,
-    _finite,
-    _put,
-    _reset_estimator,
-    _same,
-    _take,
+    copy_array,
     exact_solve,
     fault_rows,
+    finite_array,
     lvi_solve,
     objective_scratch,
     plant_step,
     prefilter,
     prefilter_start,
+    put_at,
+    reset_estimator,
+    same_mask,
     secant_start,
+    take_row,
 )
 from dmfftc.engine_plain import plain_steps
 from dmfftc.engine_sensors import (
@@ -171,7 +171,7 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
     order, feedforward, taylor_zhang = ipar[0], ipar[1] != 0, ipar[2] != 0
     theta, _, pos, plant_locked, plant_limit, plant_gain, _, _ = plant
     Jh = est[4]
-    J = Jh[0]  # the estimate Ĵ_k (a view, made once: see _put)
+    J = Jh[0]  # the estimate Ĵ_k (a view, made once: see put_at)
     locked, ybuf, istate, fstate, J_good = ctrl
     theta_out, r_e_out, command, J_est, residual = out
     mtheta, mpos, theta_ref = sense[7], sense[8], sense[14]
@@ -223,11 +223,11 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
             break
         ok = True
         if not (resume and k == k0):
-            _put(theta, theta_out, k)
-            _put(pos, r_e_out, k)
+            put_at(theta, theta_out, k)
+            put_at(pos, r_e_out, k)
             if theta_meas_out.shape[0] > 0:  # sensors that are not ideal: log what they gave
-                _put(mtheta, theta_meas_out, k)
-                _put(mpos, r_meas_out, k)
+                put_at(mtheta, theta_meas_out, k)
+                put_at(mpos, r_meas_out, k)
             if k == N:
                 if detect_on:
                     detect_log(det, k, True)
@@ -243,7 +243,7 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
             # "stop") no gate and no estimator: the branches below of a rejected sample
             verdict = _HELD if k > hold else gate_kernel(mtheta, mpos, dt, sense)
             if verdict == ACCEPTED:
-                _copy(mtheta, theta_ref)
+                copy_array(mtheta, theta_ref)
                 if sf[F_LAST_GAP] > sf[F_STALE_AFTER]:  # Controller.step: "arrived late"
                     late_gap[k] = sf[F_LAST_GAP]
             ok = verdict == ACCEPTED
@@ -258,7 +258,7 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
                     code = DIVERGED
                     break
             elif ok:
-                _take(locked_tl, k, want)
+                take_row(locked_tl, k, want)
             if verdict == NONFINITE:  # DMFFTCController.step: command 0, restart later
                 rejected += 1
                 restart = True
@@ -271,7 +271,7 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
                 elif model:  # ModelJacobian.restart_differences: its J at θ
                     dh_position_jacobian(mtheta, *mdh, frames, J)
                 else:
-                    _reset_estimator(est, mtheta, mpos, J)
+                    reset_estimator(est, mtheta, mpos, J)
                     prefilter_start(est[5], est[6], mtheta, mpos)
                 est_k, restart = 0, False
             elif fused_on:  # FusedEstimator.observe
@@ -302,8 +302,8 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
                     est_k = zeroing_update(eth, er, est[0], est[1], est[2], est[3], est[4],
                                            est_k, order, dt, mu2, min_speed,
                                            feedforward)  # fmt: skip
-            if ok and _finite(J):
-                _copy(J, J_good)
+            if ok and finite_array(J):
+                copy_array(J, J_good)
             elif ok:  # DMFFTCController.step: back to the last finite estimate
                 failures += 1
                 if fused_on:
@@ -312,11 +312,11 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
                 elif model:  # ModelJacobian.reset: its J at θ again
                     dh_position_jacobian(mtheta, *mdh, frames, J)
                 else:
-                    _reset_estimator(est, mtheta, mpos, J_good)
+                    reset_estimator(est, mtheta, mpos, J_good)
                     prefilter_start(est[5], est[6], mtheta, mpos)
                     secant_start(est[7], est[10], p0, p_hessian)  # SecantEstimator.reset
                 est_k = 0
-            if ok and not _same(want, locked):
+            if ok and not same_mask(want, locked):
                 code = RANK_CHECK
                 break
         else:  # the rank check passed: DMFFTCController._set_locked
@@ -325,23 +325,23 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
             Cs, ds, pv, sv, los, his = objective_scratch(C, n)
             u = ybuf[: C.shape[0]]
         if ok:
-            _take(P, k, rd)
-            _take(Vd, k, vd)
+            take_row(P, k, rd)
+            take_row(Vd, k, vd)
             if detect_on:  # the detector's bounds on degraded joints (Controller._track)
-                _copy(qlim, slim)
+                copy_array(qlim, slim)
             else:
-                _take(limit_tl, k, slim)
+                take_row(limit_tl, k, slim)
             if open_loop:  # DMFFTCController.step: position_model(θ)
                 dh_position(mtheta, *mdh, rpos)
             tracked = rpos
-            if fused_on and not _finite(rpos):  # DMFFTCController.step
+            if fused_on and not finite_array(rpos):  # DMFFTCController.step
                 tracked = mpos  # a non-finite r̂: the raw sample
             assemble_qp(J, locked, rd, vd, tracked, mtheta, mu1, beta, lower, upper, vmax, slim,
                         C, d, lo, hi)  # fmt: skip
             # C, d, ξ± are finite and ordered by construction here (validated scenario, the
             # finite-estimate fall-back and assemble_qp), so the wrappers' check_problem_kernel
             # is not repeated; only a non-finite right-hand side is caught
-            if not _finite(d):
+            if not finite_array(d):
                 problem = check_problem_kernel(C, d, lo, hi)
                 code = BAD_PROBLEM
                 break
@@ -363,11 +363,11 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
             if okind != OBJ_NONE:
                 objective_command(pv, sv, x, x)
                 if okind == OBJ_SMOOTH:  # Smooth.solved: the command before the locks' zeros
-                    _copy(x, ob[6])
+                    copy_array(x, ob[6])
             for j in range(n):
                 if locked[j]:
                     x[j] = 0.0
-        if not (ok and _finite(x)):
+        if not (ok and finite_array(x)):
             x[:] = 0.0
         if ok and detect_on:  # Controller._track: the degraded scaling undone, the probes
             detect_command(det, k * dt, x)
@@ -379,11 +379,11 @@ def _episode_kernel(  # type: ignore[no-untyped-def]
         if fused_on:  # FusedEstimator.commanded: the move its joint-angle filter predicts
             fused_commanded(joints, fused_int, x, dt)
         if detect_on:
-            _copy(x, last_sent)
+            copy_array(x, last_sent)
             detect_log(det, k, False)
-        _put(x, command, k)
+        put_at(x, command, k)
         residual[k] = last_res
-        _put(J, J_est, k + 1)
+        put_at(J, J_est, k + 1)
         charted = plant_step(x, plant, dh, plant_k, dt, taylor_zhang, v)
         sense_kernel(theta, pos, dt, sense)
         plant_k += 1

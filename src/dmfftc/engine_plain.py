@@ -32,7 +32,6 @@ from dmfftc.engine_glue import (
     DONE,
     RANK_CHECK,
     SOLVER_LVI,
-    _reset_estimator,
     copy1,
     copy2,
     exact_solve,
@@ -42,6 +41,7 @@ from dmfftc.engine_glue import (
     plant_step,
     put1,
     put2,
+    reset_estimator,
     same1,
     take1,
 )
@@ -150,7 +150,7 @@ def plain_steps(  # type: ignore[no-untyped-def]
         elif not ok:  # an outlier or a stale sample: Controller.step rejects it
             restart = True
         elif restart:  # Estimator.restart_differences
-            _reset_estimator(est, mtheta, mpos, J)
+            reset_estimator(est, mtheta, mpos, J)
             est_k, restart = 0, False
         else:
             est_k = _zeroing(mtheta, mpos, est[0], est[1], est[2], est[3], est[4], est_k,
@@ -159,7 +159,7 @@ def plain_steps(  # type: ignore[no-untyped-def]
             copy2(J, J_good)
         elif ok:  # DMFFTCController.step: back to the last finite estimate
             failures += 1
-            _reset_estimator(est, mtheta, mpos, J_good)
+            reset_estimator(est, mtheta, mpos, J_good)
             est_k = 0
         if ok and not same1(want, locked):
             code = RANK_CHECK
