@@ -28,6 +28,31 @@ def test_quickstart_as_a_script():
     assert p.stdout.count("paper-B") == 2
 
 
+def test_time_loop_times_the_loop_of_the_run_simulate_fast_makes():
+    import numpy as np
+
+    from dmfftc import get_scenario
+    from dmfftc.engine import simulate_fast
+
+    module = runpy.run_path(str(EXAMPLES / "time_loop.py"))
+    cpu, wall, result = module["time_loop"]("paper-B", runs=2, duration=0.3)
+    assert len(cpu) == len(wall) == 2 and all(t > 0.0 for t in cpu + wall)
+    reference = simulate_fast(get_scenario("paper-B").with_overrides(duration=0.3))
+    np.testing.assert_array_equal(result.command, reference.command)
+    assert result.status == "ok" and result.loop_seconds == wall[-1]
+
+
+def test_time_loop_as_a_script_and_its_bad_input():
+    run = [sys.executable, str(EXAMPLES / "time_loop.py")]
+    p = subprocess.run([*run, "--runs", "1", "--duration", "0.2"], capture_output=True,
+                       text=True, timeout=300)  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.startswith("paper-B: 200 steps, median over 1 runs: loop ")
+    for bad, says in ((["--runs", "0"], "--runs must be at least 1"), (["paper-Q"], "paper-Q")):
+        p = subprocess.run([*run, *bad], capture_output=True, text=True, timeout=300)
+        assert p.returncode == 2 and says in p.stderr and "Traceback" not in p.stderr, p.stderr
+
+
 def test_detection_study_runs_and_reports_every_joint():
     module = runpy.run_path(str(EXAMPLES / "detection_study.py"))
     rows = module["study"](runs=2, lock_runs=1, duration=4.0, settings=((0.0, 0.0),))
