@@ -18,7 +18,8 @@ import sys
 import time
 from typing import Any
 
-from dmfftc import DmfftcError, get_scenario
+from dmfftc import ConfigError, DmfftcError, get_scenario
+from dmfftc.cli import EXIT_NOT_OK
 from dmfftc.engine import prepare
 from dmfftc.result import Result
 
@@ -36,6 +37,11 @@ def time_loop(
     if runs < 1:
         raise ValueError(f"runs must be at least 1, got {runs}")
     config = get_scenario(name).with_overrides(**overrides)
+    if "iterations" in overrides and config.controller.solver != "lvi":  # as `dmfftc run` says
+        raise ConfigError(
+            "iterations applies to the lvi solver only, and the solver is "
+            f"{config.controller.solver!r}: add solver='lvi' (--solver lvi)"
+        )
     cpu, wall = [], []
     result = None
     for _ in range(runs):
@@ -81,6 +87,10 @@ def main() -> None:
         f"µs per step), {1e3 * statistics.median(wall):.2f} ms wall; status {result.status}, "
         f"RMSE {result.rmse_mm:.3g} mm"
     )
+    health = result.health
+    if health.status != "ok":  # a lost path or a blown-up estimate: said, as `dmfftc run` does
+        print(f"time_loop.py: status {health.status}: {health.reason}", file=sys.stderr)
+        raise SystemExit(EXIT_NOT_OK)
 
 
 if __name__ == "__main__":

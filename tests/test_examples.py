@@ -48,9 +48,35 @@ def test_time_loop_as_a_script_and_its_bad_input():
                        text=True, timeout=300)  # fmt: skip
     assert p.returncode == 0, p.stderr
     assert p.stdout.startswith("paper-B: 200 steps, median over 1 runs: loop ")
-    for bad, says in ((["--runs", "0"], "--runs must be at least 1"), (["paper-Q"], "paper-Q")):
+    bad_input = (
+        (["--runs", "0"], "--runs must be at least 1"),
+        (["paper-Q"], "paper-Q"),
+        (["--iterations", "5"], "iterations applies to the lvi solver only"),  # not ignored
+    )
+    for bad, says in bad_input:
         p = subprocess.run([*run, *bad], capture_output=True, text=True, timeout=300)
         assert p.returncode == 2 and says in p.stderr and "Traceback" not in p.stderr, p.stderr
+
+
+def test_time_loop_says_when_the_run_lost_its_path(monkeypatch, capsys):
+    """The script's exit status and last line for a run that did not stay ``ok`` (its timing
+    function replaced by one returning such a run: the status handling alone)."""
+    import dataclasses
+
+    import pytest
+
+    from dmfftc.cli import EXIT_NOT_OK
+
+    module = runpy.run_path(str(EXAMPLES / "time_loop.py"))
+    cpu, wall, result = module["time_loop"]("paper-B", runs=1, duration=0.1)
+    lost = dataclasses.replace(result.health, status="tracking_lost", reason="error 5 mm")
+    monkeypatch.setattr(type(result), "health", property(lambda self: lost))
+    monkeypatch.setitem(module, "time_loop", lambda *a, **k: (cpu, wall, result))
+    monkeypatch.setattr(sys, "argv", ["time_loop.py", "--runs", "1"])
+    with pytest.raises(SystemExit) as stop:
+        module["main"]()
+    assert stop.value.code == EXIT_NOT_OK
+    assert capsys.readouterr().err.strip() == "time_loop.py: status tracking_lost: error 5 mm"
 
 
 def test_detection_study_runs_and_reports_every_joint():
