@@ -2,8 +2,9 @@
 
 A private name (``_name``) is a module's own business: another package of ``dmfftc`` (a
 sub-package such as ``dmfftc.runtime``, or the top level for a sub-package) and the scripts
-beside the package (``benchmarks/``, ``examples/``) use only public names. Modules of one
-package may share private helpers.
+beside the package (``benchmarks/``, ``examples/``) do not import one. Modules of one
+package may share private helpers. What is checked is ``from dmfftc… import _name``; a
+private attribute reached through an object (``est._theta``) is not seen.
 """
 
 from __future__ import annotations
